@@ -1,0 +1,1 @@
+"""rclpy nodes over walker_analysis."""

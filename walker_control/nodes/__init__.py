@@ -1,0 +1,1 @@
+"""Controller nodes (thin rclpy wrappers over walker_control.laws)."""

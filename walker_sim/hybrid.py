@@ -1,0 +1,284 @@
+"""The hybrid system: stance phase, heel-strike guard and reset, step by step or tick by tick.
+
+Two drivers share the model, the guard, the reset map and the integrator:
+
+* :func:`simulate_step` runs one walking step under a continuous state-feedback law (offline
+  analysis, limit cycles, the CLI), and returns a :class:`StepRecord` or a :class:`Failure`.
+* :class:`TickSimulator` advances a fixed tick with the torque held constant (zero-order hold),
+  which is what the ROS simulator node does between controller commands. Heel strikes inside a
+  tick are located, reset, and the tick continues.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
+from walker_sim.impact import ImpactResult, heel_strike_reset
+from walker_sim.integrator import Deriv, Integrator, State4, Tolerances
+from walker_sim.model import TorqueFn, WalkerModel
+from walker_sim.state import WalkerState
+
+
+class FailureKind(enum.Enum):
+    """The ways a gait fails."""
+
+    FALL = "fall"  # the hip dropped below fall_height (forward or backward)
+    BACKWARD = "backward"  # the stance leg rotates backwards: the walker will not pass midstance
+    SINGULARITY = "singularity"  # the control law hit its torque limit (singular denominator)
+    NO_HEEL_STRIKE = "no-heel-strike"  # no heel strike within max_step_time
+    NO_LIFT_OFF = "no-lift-off"  # the trailing foot would be pulled into the ground at impact
+
+
+@dataclass(frozen=True)
+class Failure:
+    kind: FailureKind
+    time: float
+    state: WalkerState
+    message: str
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One step from just after a heel strike to just after the next (Eq. 24-27 per step)."""
+
+    t_start: float
+    period: float  # T [s]
+    start: WalkerState  # theta(0+)
+    end: WalkerState  # theta(T-), just before impact
+    next_start: WalkerState  # theta(T+), after impact and leg swap
+    x_offset: float  # world x of the stance frame's origin during this step [m]
+    step_length: float  # Delta X_g, the CoM advance [m]
+    input_energy: float  # int |theta'^T S u| dt per joint (Eq. 25 numerator) [J]
+    input_work: float  # int theta'^T S u dt = E(T-) - E(0+) (Eq. 3) [J]
+    virtual_ankle_work: float  # int theta1' (-M R g sin theta1) dt (Eq. 31) [J]
+    impact_loss: float  # kinetic energy lost at the heel strike [J]
+    saturated: bool  # the torque limit was hit during the step
+    impact: ImpactResult = field(repr=False)
+
+    @property
+    def speed(self) -> float:
+        """v = Delta X_g / T (Eq. 26) [m/s]."""
+        return self.step_length / self.period
+
+    def specific_resistance(self, total_mass: float, gravity: float) -> float:
+        """p / (M g v) = int |p| dt / (M g Delta X_g) (Eq. 24, 27)."""
+        if self.step_length <= 0.0:
+            return math.nan
+        return self.input_energy / (total_mass * gravity * self.step_length)
+
+
+@dataclass(frozen=True)
+class SimulationLimits:
+    """When a step is declared failed."""
+
+    fall_height: float = 0.5  # hip height below fall_height * l [-]
+    max_step_time: float = 5.0  # s without heel strike
+    fail_on_saturation: bool = True
+
+
+DEFAULT_TOLERANCES = Tolerances()
+
+
+def _flagged_torque(
+    law_torque: Callable[[float, float, float, float], tuple[float, float, bool]],
+) -> TorqueFn:
+    def torque(t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
+        u1, u2, _ = law_torque(t1, t2, d1, d2)
+        return (u1, u2)
+
+    return torque
+
+
+def simulate_step(
+    model: WalkerModel,
+    torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
+    start: WalkerState,
+    t_start: float = 0.0,
+    x_offset: float = 0.0,
+    limits: SimulationLimits | None = None,
+    tolerances: Tolerances | None = None,
+    trajectory: list[tuple[float, WalkerState]] | None = None,
+) -> StepRecord | Failure:
+    """Integrate one step from just after a heel strike (``start``) to the next heel strike.
+
+    ``torque_flagged`` is a law's :meth:`~walker_control.laws.ControlLaw.torque_flagged`.
+    If ``trajectory`` is a list, the accepted integration points are appended to it.
+    """
+    lim = limits or SimulationLimits()
+    rhs = model.make_rhs(_flagged_torque(torque_flagged))
+    integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
+    min_hip = lim.fall_height * model.l
+    failure: list[Failure] = []
+    saturated = [False]
+
+    def watch(t: float, y: State4, dy: Deriv) -> bool:
+        st = WalkerState(*y)
+        if trajectory is not None:
+            trajectory.append((t, st))
+        if torque_flagged(*y)[2]:
+            saturated[0] = True
+            if lim.fail_on_saturation:
+                failure.append(
+                    Failure(
+                        FailureKind.SINGULARITY, t, st, "the control law hit its torque limit (singularity)"
+                    )
+                )
+                return True
+        if model.hip_position(y[0])[1] < min_hip:
+            failure.append(
+                Failure(
+                    FailureKind.FALL, t, st, f"the hip fell below {min_hip:.3g} m ({lim.fall_height:g} l)"
+                )
+            )
+            return True
+        if y[2] <= 0.0:
+            failure.append(
+                Failure(FailureKind.BACKWARD, t, st, "the stance leg rotates backwards (theta1' <= 0)")
+            )
+            return True
+        return False
+
+    if trajectory is not None:
+        trajectory.append((t_start, start))
+    e_start = model.mechanical_energy(start, x_offset)
+    res = integrator.integrate(
+        rhs,
+        t_start,
+        tuple(start),  # type: ignore[arg-type]
+        t_start + lim.max_step_time,
+        event=heel_strike_guard,
+        event_rate=heel_strike_guard_rate,
+        armed=heel_strike_armed,
+        on_step=watch,
+    )
+    if failure:
+        return failure[0]
+    end = WalkerState(*res.y)
+    if not res.event:
+        return Failure(
+            FailureKind.NO_HEEL_STRIKE, res.t, end, f"no heel strike within {lim.max_step_time:g} s"
+        )
+    impact = heel_strike_reset(model, end)
+    if not impact.trailing_foot_lifts:
+        return Failure(FailureKind.NO_LIFT_OFF, res.t, end, "the trailing foot does not leave the ground")
+    x_g0 = model.com_position(start.theta1, start.theta2)[0] + x_offset
+    x_g1 = model.com_position(end.theta1, end.theta2)[0] + x_offset
+    e_end = model.mechanical_energy(end, x_offset)
+    del e_start, e_end  # the net input work is integrated directly; E is the tests' cross-check
+    return StepRecord(
+        t_start=t_start,
+        period=res.t - t_start,
+        start=start,
+        end=end,
+        next_start=impact.state,
+        x_offset=x_offset,
+        step_length=x_g1 - x_g0,
+        input_energy=res.quad[0],
+        input_work=res.quad[1],
+        virtual_ankle_work=res.quad[2],
+        impact_loss=impact.energy_loss,
+        saturated=saturated[0],
+        impact=impact,
+    )
+
+
+def simulate(
+    model: WalkerModel,
+    torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
+    start: WalkerState,
+    steps: int,
+    limits: SimulationLimits | None = None,
+    tolerances: Tolerances | None = None,
+) -> tuple[list[StepRecord], Failure | None]:
+    """Walk ``steps`` steps from ``start``; stops at the first failure."""
+    records: list[StepRecord] = []
+    t, x_offset, state = 0.0, 0.0, start
+    for _ in range(steps):
+        out = simulate_step(model, torque_flagged, state, t, x_offset, limits, tolerances)
+        if isinstance(out, Failure):
+            return records, out
+        records.append(out)
+        t += out.period
+        x_offset += out.impact.x_offset_advance
+        state = out.next_start
+    return records, None
+
+
+@dataclass
+class TickResult:
+    """What happened during one tick."""
+
+    heel_strikes: list[tuple[float, ImpactResult]]
+    input_energy: float
+    input_work: float
+    virtual_ankle_work: float
+
+
+class TickSimulator:
+    """Fixed-tick hybrid integration under zero-order-hold torques (the simulator node's core).
+
+    The state (theta, x_offset, time) is only replaced when a tick completes without error, so a
+    bad command or a numerical failure never corrupts it.
+    """
+
+    def __init__(self, model: WalkerModel, state: WalkerState, tolerances: Tolerances | None = None) -> None:
+        self.model = model
+        self.state = state
+        self.time = 0.0
+        self.x_offset = 0.0
+        self.steps = 0
+        self._integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
+        self._u = (0.0, 0.0)
+
+        def held(t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
+            return self._u
+
+        self._rhs = model.make_rhs(held)
+
+    def reset(self, state: WalkerState) -> None:
+        self.state = state
+        self.time = 0.0
+        self.x_offset = 0.0
+        self.steps = 0
+
+    def applied_torque(self, command: tuple[float, float]) -> tuple[float, float]:
+        return self.model.applied_torque(self.state, command)
+
+    def advance(self, dt: float, command: tuple[float, float]) -> TickResult:
+        """Advance by dt with the command held; locate, reset and continue at heel strikes."""
+        self._u = command
+        t, t_end = self.time, self.time + dt
+        y: State4 = tuple(self.state)  # type: ignore[assignment]
+        x_offset, steps = self.x_offset, self.steps
+        strikes: list[tuple[float, ImpactResult]] = []
+        w = [0.0, 0.0, 0.0]
+        while True:
+            res = self._integrator.integrate(
+                self._rhs,
+                t,
+                y,
+                t_end,
+                event=heel_strike_guard,
+                event_rate=heel_strike_guard_rate,
+                armed=heel_strike_armed,
+            )
+            w = [w[i] + res.quad[i] for i in range(3)]
+            if not all(math.isfinite(v) for v in res.y):
+                raise FloatingPointError(f"non-finite state at t={res.t:.6f} s")
+            if not res.event:
+                y = res.y
+                break
+            impact = heel_strike_reset(self.model, WalkerState(*res.y))
+            strikes.append((res.t, impact))
+            x_offset += impact.x_offset_advance
+            steps += 1
+            t, y = res.t, tuple(impact.state)  # type: ignore[assignment]
+            if t_end - t <= 1e-12:
+                break
+        self.state = WalkerState(*y)
+        self.time, self.x_offset, self.steps = t_end, x_offset, steps
+        return TickResult(strikes, w[0], w[1], w[2])

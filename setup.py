@@ -25,7 +25,6 @@ setup(
     maintainer_email="compass-walker@example.org",
     description="Compass-like biped simulation and UVPDW analysis after Asano and Luo, on ROS 2 Jazzy.",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "walker = walker_analysis.cli:main",

@@ -1,0 +1,82 @@
+"""The `walker` command: one entry point for the offline tools and the ROS 2 stack.
+
+Subcommands are loaded lazily, so `walker simulate` does not pay for importing rclpy or
+matplotlib. Exit codes: 0 success, 1 the job failed (no gait, a node died, a bad bag),
+2 bad arguments (one line naming the flag and what is valid; never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Callable, Sequence
+
+from walker_analysis.model_args import UsageError
+
+# subcommand -> (module, function adding its parser(s) to the subparsers, help)
+SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
+    "gait": ("walker_analysis.gait_cli", "add_gait_parser", "find the limit cycle and its stability"),
+    "simulate": ("walker_analysis.gait_cli", "add_simulate_parser", "walk N steps, one record per step"),
+    "run": ("walker_analysis.executables", "add_parser", "run a node like `ros2 run compass_walker <exe>`"),
+    "bringup": (
+        "walker_analysis.bringup",
+        "add_parser",
+        "start the whole stack (sim, controllers, analysis, bag)",
+    ),
+    "analyze": ("walker_analysis.offline", "add_parser", "per-step table of a recorded bag"),
+    "figures": ("walker_analysis.figures", "add_parser", "PNG figures reproducing the paper's"),
+    "sweep": ("walker_analysis.sweep", "add_parser", "limit cycles along a parameter"),
+    "bag": ("walker_analysis.bag.cli", "add_bag_parser", "bag tools: info, recover"),
+    "demo": ("walker_analysis.demo", "add_parser", "what `make demo` runs"),
+}
+
+
+def build_parser(command: str | None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="walker",
+        description="Compass-like biped after Asano & Luo: simulate, analyse, run the ROS 2 stack.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, adder, help_text) in SUBCOMMANDS.items():
+        if name == command:
+            add: Callable[[argparse._SubParsersAction[argparse.ArgumentParser]], None] = getattr(
+                importlib.import_module(module), adder
+            )
+            add(sub)
+        else:
+            sub.add_parser(name, help=help_text, add_help=False)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in args_list if not a.startswith("-")), None)
+    if command not in SUBCOMMANDS:
+        command = None
+    parser = build_parser(command)
+    if not args_list or command is None:
+        if args_list and args_list[0] not in ("-h", "--help"):
+            parser.error(f"unknown command {args_list[0]!r}: expected one of {', '.join(SUBCOMMANDS)}")
+        parser.print_help()
+        return 0 if args_list else 2
+    args = parser.parse_args(args_list)
+    func = getattr(args, "func", None)
+    if func is None:
+        parser.error(f"{command}: choose a subcommand (see `walker {command} --help`)")
+    try:
+        return int(func(args))
+    except UsageError as exc:
+        print(f"walker {command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # `walker ... | head`: the reader left; stay quiet as Unix tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,67 @@
+"""`walker demo` (what `make demo` runs): the paper's headline results, then the ROS 2 stack.
+
+1. The UVPDW gait with semicircular feet (R = 0.5 m, phi = 0.01 rad, Fig. 8): specific resistance
+   equals tan(phi) (Eq. 27).
+2. CTR on flat feet (phi = 0.02 rad): mu = 8 walks faster than mu = 2.5 (Sec. III-B).
+3. Unless --offline: a ~20 s (sim time) lockstep bringup of the whole stack that swaps UVPDW
+   phi 0.01 -> 0.02 halfway, records a bag and prints the per-step table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+from collections.abc import Callable
+
+from walker_analysis.gait_cli import gait_summary
+from walker_analysis.limit_cycle import find_limit_cycle
+from walker_control.laws import make_law
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import Feet, WalkerParameters
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("demo", help="the paper's headline gaits, then a recorded bringup with a swap")
+    p.add_argument("--offline", action="store_true", help="only the offline gaits (no ROS 2 stack)")
+    p.add_argument("--duration", type=float, default=20.0, help="bringup length in sim seconds")
+    p.add_argument("--record", default=None, help="bag directory (default: a new one under ./bags/)")
+    p.set_defaults(func=run)
+
+
+def _row(label: str, s: dict[str, object]) -> str:
+    if not s["converged"]:
+        return f"  {label:<34} no gait: {s['reason']}"
+    return (
+        f"  {label:<34} T = {s['period']:.4f} s  L = {s['step_length']:.4f} m  v = {s['speed']:.4f} m/s  "
+        f"SR = {s['specific_resistance']:.5f}  {'stable' if s['stable'] else 'unstable'}"
+    )
+
+
+def offline_gaits(echo: Callable[[str], None] = print) -> None:
+    echo("UVPDW, semicircular feet (Fig. 8): hip torque only, Eq. (23)")
+    model = WalkerModel(WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5))
+    law = make_law("uvpdw", model, phi=0.01)
+    s = gait_summary(model, find_limit_cycle(model, law.torque_flagged))
+    echo(_row("R = 0.5 m, phi = 0.01 rad", s))
+    echo("  (specific resistance = tan(phi) = 0.01000, Eq. 27)")
+    echo("CTR formula, flat feet, phi = 0.02 rad (Fig. 3-5): Eq. (12)")
+    flat = WalkerModel(WalkerParameters(feet=Feet.FLAT, radius=0.0))
+    speeds = {}
+    for mu in (2.5, 8.0):
+        s = gait_summary(flat, find_limit_cycle(flat, make_law("ctr", flat, phi=0.02, mu=mu).torque_flagged))
+        speeds[mu] = s["speed"]
+        echo(_row(f"mu = {mu:g}", s))
+    if all(isinstance(v, float) for v in speeds.values()):
+        echo(f"  mu = 8 walks {100.0 * (speeds[8.0] / speeds[2.5] - 1.0):.1f} % faster than mu = 2.5")
+
+
+def run(args: argparse.Namespace) -> int:
+    offline_gaits()
+    if args.offline:
+        return 0
+    if importlib.util.find_spec("walker_analysis.bringup") is None:
+        print("(the ROS 2 bringup is not available in this build)")
+        return 0
+    bringup = importlib.import_module("walker_analysis.bringup")
+    return int(bringup.demo(duration=args.duration, record=args.record))

@@ -1,0 +1,65 @@
+"""Errors of the bag layer.
+
+Every failure the bag layer reports is a :class:`BagError`, so the CLI and the nodes can catch
+one type and print ``str(error)``: one line that names the file and says what was expected.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class BagError(Exception):
+    """Base of every error raised by :mod:`walker_analysis.bag`.
+
+    ``path`` is the file or directory concerned (None when there is none).
+    """
+
+    def __init__(self, message: str, path: Path | str | None = None) -> None:
+        super().__init__(message)
+        self.path: Path | None = Path(path) if path is not None else None
+
+
+class BagExistsError(BagError):
+    """The output bag directory (or file) already exists; bags are never overwritten."""
+
+    def __init__(self, path: Path | str) -> None:
+        super().__init__(f"{path}: already exists; refusing to overwrite a bag (choose another output)", path)
+
+
+class BagNotFoundError(BagError):
+    """The bag path does not exist or holds no MCAP file."""
+
+
+class BagFormatError(BagError):
+    """A file is not a (readable) rosbag2 MCAP bag: foreign, corrupt or truncated.
+
+    ``offset`` is the byte offset where the problem was found, when known.
+    """
+
+    def __init__(self, message: str, path: Path | str | None = None, offset: int | None = None) -> None:
+        super().__init__(message, path)
+        self.offset = offset
+
+
+class BagTruncatedError(BagFormatError):
+    """An MCAP file without footer/summary: its writer was killed. ``walker bag recover`` fixes it."""
+
+
+class BagWriteError(BagError):
+    """Writing the bag failed (disk full, I/O error, writer used after close, unknown topic)."""
+
+
+class MessageDefinitionError(BagError):
+    """A message definition (.msg) could not be found or parsed.
+
+    ``type_name`` is the ROS type (``pkg/msg/Type``) concerned.
+    """
+
+    def __init__(self, message: str, type_name: str, path: Path | str | None = None) -> None:
+        super().__init__(message, path)
+        self.type_name = type_name
+
+
+class MetadataError(BagFormatError):
+    """metadata.yaml is missing a field, has a wrong type or an unsupported version."""

@@ -1,0 +1,243 @@
+"""The DOP853 integrator and the heel-strike event location (walker_sim.integrator, guard).
+
+The integrator is checked on problems with closed-form solutions (its order, its event location,
+the armed/upward-only rule) and on the walker itself against a much tighter run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import pytest
+
+from walker_control.laws import make_law
+from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
+from walker_sim.hybrid import StepRecord, simulate_step
+from walker_sim.integrator import Deriv, Integrator, State4, Tolerances, dop853_step
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import Feet, WalkerParameters
+from walker_sim.state import WalkerState
+
+# Fixed points (just after heel strike) of two gaits, from find_limit_cycle; any nearby walking
+# state would do, these just make sure a heel strike happens.
+UVPDW_START = WalkerState(-0.3001310130093143, 0.3001310130093143, 1.1185826004828414, 0.8408012079056443)
+PASSIVE_START = WalkerState(-0.27127461799231717, 0.27127461799231717, 1.0928668105488477, 0.3761345933977209)
+
+
+def bisect(f: Callable[[float], float], lo: float, hi: float) -> float:
+    """Root of f in [lo, hi] (f(lo) < 0 < f(hi)) to rounding."""
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid in (lo, hi):
+            break
+        if f(mid) < 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+# --- the method itself ------------------------------------------------------------------------
+def test_dop853_is_eighth_order_in_state_and_quadrature() -> None:
+    # Fixed steps on y'' = -y, z'' = -4 z with the power channel theta1^2: halving h divides the
+    # global error by 2^8 = 256 for an 8th-order method (measured 258, and 263 for the
+    # quadrature). Accept 180..400: a 7th-order slip (128) or a broken weight fails.
+    def rhs(a: float, b: float, c: float, d: float) -> Deriv:
+        return (c, d, -a, -4.0 * b, 0.0, a * a, 0.0)
+
+    T = 4.0
+    exact = (math.cos(T), math.sin(2 * T), -math.sin(T), 2 * math.cos(2 * T))
+    q_exact = T / 2 + math.sin(2 * T) / 4  # int_0^T cos^2
+    errors, q_errors = [], []
+    for h in (0.5, 0.25, 0.125):
+        y: State4 = (1.0, 0.0, 0.0, 2.0)
+        k = rhs(*y)
+        q = 0.0
+        for _ in range(round(T / h)):
+            y, k, _, dq = dop853_step(rhs, y, k, h)
+            q += dq[1]
+        errors.append(max(abs(a - b) for a, b in zip(y, exact, strict=True)))
+        q_errors.append(abs(q - q_exact))
+    for e in (errors, q_errors):
+        assert 180 < e[0] / e[1] < 400, e
+        assert 180 < e[1] / e[2] < 400, e
+
+
+def test_adaptive_error_follows_tolerance() -> None:
+    # Over 5 s of a harmonic oscillator (about one period), the global error stays within 100x the
+    # local tolerance (error control per step; the error accumulates over ~20-60 steps).
+    def rhs(a: float, b: float, c: float, d: float) -> Deriv:
+        return (c, d, -a, -b, abs(c), c * c, 0.0)
+
+    for tol in (1e-8, 1e-11):
+        res = Integrator(Tolerances(rtol=tol, atol=tol)).integrate(rhs, 0.0, (1.0, 0.0, 0.0, 1.0), 5.0)
+        assert not res.event
+        assert res.t == 5.0
+        exact = (math.cos(5.0), math.sin(5.0), -math.sin(5.0), math.cos(5.0))
+        assert max(abs(a - b) for a, b in zip(res.y, exact, strict=True)) < 100 * tol
+        assert res.quad[1] == pytest.approx(2.5 - math.sin(10.0) / 4, abs=100 * tol)
+
+
+def test_non_finite_rhs_raises_floating_point_error() -> None:
+    def rhs(a: float, b: float, c: float, d: float) -> Deriv:
+        return (c, d, math.nan, 0.0, 0.0, 0.0, 0.0)
+
+    with pytest.raises(FloatingPointError):
+        Integrator().integrate(rhs, 0.0, (0.0, 0.0, 1.0, 0.0), 1.0)
+
+
+def test_on_step_can_stop_the_integration() -> None:
+    def rhs(a: float, b: float, c: float, d: float) -> Deriv:
+        return (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    seen: list[float] = []
+
+    def stop_late(t: float, y: State4, dy: Deriv) -> bool:
+        seen.append(t)
+        return y[0] > 0.5
+
+    res = Integrator().integrate(rhs, 0.0, (0.0, 0.0, 0.0, 0.0), 10.0, on_step=stop_late)
+    assert 0.5 < res.t < 10.0
+    assert res.t == seen[-1]
+    assert res.y[0] == pytest.approx(res.t, abs=1e-12)
+
+
+# --- event location on a closed-form motion ------------------------------------------------------
+# theta1 = -0.3 + 0.5 t (uniform), theta2 = 0.3 - 0.5 sin(10 t) (harmonic): the guard
+# g = theta1 + theta2 = 0.5 t - 0.5 sin(10 t) starts at 0 going down, crosses upward at t ~ 0.27
+# with theta1 < 0 (swing foot behind: must be ignored), comes back down, and crosses upward again
+# at t ~ 0.86 with theta1 > 0: the heel strike.
+def _synthetic(a: float, b: float, c: float, d: float) -> Deriv:
+    # power channels: 1 (integrates to the elapsed time) and theta2' (to theta2(t) - theta2(0))
+    return (c, d, 0.0, -100.0 * (b - 0.3), 1.0, d, 0.0)
+
+
+def _g_exact(t: float) -> float:
+    return 0.5 * t - 0.5 * math.sin(10.0 * t)
+
+
+def _state_exact(t: float) -> State4:
+    return (-0.3 + 0.5 * t, 0.3 - 0.5 * math.sin(10 * t), 0.5, -5.0 * math.cos(10 * t))
+
+
+def test_event_is_upward_armed_crossing_of_closed_form_motion() -> None:
+    # Exact crossings by bisection of the closed form. The located time must match to 1e-10 s
+    # (the local error tolerance is 1e-11; the brief asks for 1e-9 s).
+    first = bisect(_g_exact, 0.1, 0.314)  # upward, theta1 < 0: not armed
+    down = bisect(lambda t: -_g_exact(t), 0.32, 0.7)  # downward: never an event
+    strike = bisect(_g_exact, 0.75, 0.95)
+    assert _state_exact(first)[0] < 0.0 < _state_exact(strike)[0]
+    assert first < down < strike
+    for max_step in (0.05, 0.003, 1.0):
+        integ = Integrator(Tolerances(max_step=max_step))
+        res = integ.integrate(
+            _synthetic,
+            0.0,
+            _state_exact(0.0),
+            2.0,
+            heel_strike_guard,
+            heel_strike_guard_rate,
+            heel_strike_armed,
+        )
+        assert res.event
+        assert res.t == pytest.approx(strike, abs=1e-10)
+        assert heel_strike_guard(res.y) == pytest.approx(0.0, abs=1e-12)
+        assert res.y == pytest.approx(_state_exact(res.t), abs=1e-9)
+        # the quadrature stops at the event too, not at the end of the step that crossed
+        assert res.quad[0] == pytest.approx(strike, abs=1e-10)
+        assert res.quad[1] == pytest.approx(_state_exact(strike)[1] - 0.3, abs=1e-9)
+    # without the armed rule, the first upward crossing is taken
+    res = Integrator().integrate(
+        _synthetic, 0.0, _state_exact(0.0), 2.0, heel_strike_guard, heel_strike_guard_rate
+    )
+    assert res.t == pytest.approx(first, abs=1e-10)
+    # event location without the rate (pure bisection) is just as exact
+    res = Integrator().integrate(
+        _synthetic, 0.0, _state_exact(0.0), 2.0, heel_strike_guard, None, heel_strike_armed
+    )
+    assert res.t == pytest.approx(strike, abs=1e-10)
+
+
+def test_event_not_triggered_at_start_on_the_guard() -> None:
+    # A step starts exactly on the guard (theta1 + theta2 = 0 just after the previous strike),
+    # and may even start with the guard increasing: no event at t = 0, only the real strike.
+    def climbing(a: float, b: float, c: float, d: float) -> Deriv:
+        return (c, d, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    # theta1 = -0.2 + t, theta2 = 0.2 + 0.5 t: g = 1.5 t rises from 0 at once and never comes
+    # back from below zero, so there is no heel strike even once theta1 > 0 (t > 0.2).
+    res = Integrator().integrate(
+        climbing,
+        0.0,
+        (-0.2, 0.2, 1.0, 0.5),
+        1.0,
+        heel_strike_guard,
+        heel_strike_guard_rate,
+        heel_strike_armed,
+    )
+    assert not res.event
+    # the same with the swing foot already ahead (a state on the guard with theta1 > 0): the
+    # guard is already at 0, so there is no crossing from below, hence no zero-length step
+    res = Integrator().integrate(
+        climbing,
+        0.0,
+        (0.2, -0.2, 1.0, 0.5),
+        1.0,
+        heel_strike_guard,
+        heel_strike_guard_rate,
+        heel_strike_armed,
+    )
+    assert not res.event and res.t == 1.0
+    res = Integrator().integrate(
+        _synthetic, 0.0, _state_exact(0.0), 0.5, heel_strike_guard, heel_strike_guard_rate, heel_strike_armed
+    )
+    assert not res.event and res.t == 0.5
+
+
+def test_guard_definitions() -> None:
+    # theta1 + theta2 is zero where the swing foot's lowest point, (l - R)(cos theta1 - cos theta2),
+    # touches the ground with theta1 = -theta2; armed only with the swing foot ahead (theta1 > 0).
+    assert heel_strike_guard((0.3, -0.3, 1.0, 2.0)) == 0.0
+    assert heel_strike_guard((0.2, -0.3, 0.0, 0.0)) == pytest.approx(-0.1)
+    assert heel_strike_guard_rate((0.0, 0.0, 0.0, 0.0), (1.0, 2.5, 0.0, 0.0, 0.0, 0.0, 0.0)) == 3.5
+    assert heel_strike_armed((0.1, -0.1, 0.0, 0.0))
+    assert not heel_strike_armed((-0.1, 0.1, 0.0, 0.0))
+    model = WalkerModel(WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5))
+    assert model.swing_foot_height(0.3, -0.3) == pytest.approx(0.0, abs=1e-15)
+    assert model.swing_foot_height(0.3, -0.2) < 0.0  # past the guard (g > 0): below ground
+    assert model.swing_foot_height(0.3, -0.35) > 0.0  # before it (g < 0): above ground
+
+
+# --- the walker ---------------------------------------------------------------------------------
+def _step(model: WalkerModel, law_name: str, start: WalkerState, tol: Tolerances | None) -> StepRecord:
+    law = make_law(law_name, model, phi=0.01)
+    out = simulate_step(model, law.torque_flagged, start, tolerances=tol)
+    assert isinstance(out, StepRecord), out
+    return out
+
+
+@pytest.mark.parametrize(
+    ("params", "law", "start"),
+    [
+        (WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5), "uvpdw", UVPDW_START),
+        (WalkerParameters(feet=Feet.FLAT, radius=0.0, slope=0.0525), "passive", PASSIVE_START),
+        (WalkerParameters(feet=Feet.VIRTUAL_FLAT, radius=0.5), "uvpdw", UVPDW_START),
+    ],
+    ids=["uvpdw-semicircular", "passive-slope", "uvpdw-virtual-flat"],
+)
+def test_heel_strike_time_accurate_to_1e9(params: WalkerParameters, law: str, start: WalkerState) -> None:
+    # Default tolerances (1e-11) vs rtol = atol = 1e-13: the heel-strike time agrees to 1e-9 s (the
+    # brief's requirement), the pre-impact state to 1e-8. The strike is where theta1 + theta2 = 0
+    # (|g| < 1e-12) with theta1 > 0, a full step after the start (which is on the guard too).
+    model = WalkerModel(params)
+    ref = _step(model, law, start, Tolerances(rtol=1e-13, atol=1e-13))
+    got = _step(model, law, start, None)
+    assert got.period == pytest.approx(ref.period, abs=1e-9)
+    assert tuple(got.end) == pytest.approx(tuple(ref.end), abs=1e-8)
+    assert got.end.theta1 + got.end.theta2 == pytest.approx(0.0, abs=1e-12)
+    assert got.end.theta1 > 0.1
+    assert got.period > 0.5
+    # a coarse max_step must not change where the event is found
+    coarse = _step(model, law, start, Tolerances(max_step=1.0))
+    assert coarse.period == pytest.approx(ref.period, abs=1e-9)

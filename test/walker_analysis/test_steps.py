@@ -1,0 +1,160 @@
+"""Per-step metrics from sampled joint states (Eq. 24-27, the VPDW check), online == offline."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from walker_analysis import virtual_gravity as vg
+from walker_analysis.limit_cycle import find_limit_cycle
+from walker_analysis.offline import SampledRun, simulate_samples
+from walker_analysis.steps import (
+    STEP_FIELDS,
+    JointSamples,
+    StepTracker,
+    analyze_steps,
+    detect_strikes,
+    find_strikes,
+    parse_heel_strike,
+    running_quantities,
+)
+from walker_control.laws import make_law
+from walker_sim.hybrid import TickSimulator
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import Feet, WalkerParameters
+
+
+def _run(feet: Feet, controller: str, seconds: float, rate: float = 500.0, **gains: float) -> SampledRun:
+    model = WalkerModel(WalkerParameters(feet=feet, radius=0.0 if feet is Feet.FLAT else 0.5))
+    law = make_law(controller, model, **gains)
+    lc = find_limit_cycle(model, law.torque_flagged)
+    assert lc.fixed_point is not None
+    return simulate_samples(model, law.torque_flagged, lc.fixed_point, seconds, rate)
+
+
+@pytest.fixture(scope="module")
+def uvpdw() -> SampledRun:
+    return _run(Feet.SEMICIRCULAR, "uvpdw", 4.2, phi=0.01)
+
+
+def test_uvpdw_specific_resistance_is_tan_phi_from_samples(uvpdw: SampledRun) -> None:
+    """Eq. (27): UVPDW achieves the minimum specific resistance tan(phi), here from 500 Hz samples."""
+    model = uvpdw.model
+    for strikes in (uvpdw.strike_times, []):  # exact heel-strike events, or estimated from samples
+        steps = analyze_steps(model, uvpdw.samples, strikes)
+        assert len(steps) == 4
+        for s in steps:
+            assert s.specific_resistance == pytest.approx(math.tan(0.01), rel=3e-3)
+            assert s.tan_phi_effective == pytest.approx(s.specific_resistance, rel=1e-9)  # u_H theta_H' > 0
+            assert s.period == pytest.approx(0.8246, rel=2e-3)
+            assert s.step_length == pytest.approx(0.5958, rel=2e-3)
+            assert s.speed == pytest.approx(s.step_length / s.period)
+            assert abs(s.virtual_ankle_work) < 0.01 * s.input_work  # Eq. (31): ~0 per step
+            assert abs(s.vpdw_error(model, 0.01)) < 3e-3 * s.input_work  # dE = M g tan(phi) dX_g
+            assert s.input_work == pytest.approx(s.energy_end - s.energy_start, rel=1e-6)  # Eq. (3)
+
+
+def test_strike_times_from_samples_match_the_simulator(uvpdw: SampledRun) -> None:
+    strikes = find_strikes(uvpdw.model, uvpdw.samples)
+    assert len(strikes) == len(uvpdw.strike_times) == 5
+    for s, exact in zip(strikes, uvpdw.strike_times, strict=True):
+        assert not s.exact
+        assert s.time == pytest.approx(exact, abs=1e-7)
+        assert uvpdw.samples.t[s.index - 1] < exact <= uvpdw.samples.t[s.index]
+
+
+def test_sampled_work_and_impact_loss_equal_the_simulators_exact_ones() -> None:
+    """Against TickSimulator's own integrals (same ticks): input work per step and each impact's loss."""
+    model = WalkerModel(WalkerParameters(feet=Feet.FLAT, radius=0.0))
+    law = make_law("ctr", model, phi=0.02, mu=2.5)
+    lc = find_limit_cycle(model, law.torque_flagged)
+    assert lc.fixed_point is not None
+    sim = TickSimulator(model, lc.fixed_point)
+    rows = []
+    cmd = law.torque(*sim.state)
+    applied = sim.applied_torque(cmd)
+    rows.append((0.0, *sim.state[:1], sim.state.theta_h, sim.state.dtheta1, sim.state.dtheta_h, *applied))
+    losses, work, works = [], 0.0, []
+    for k in range(1, 1600):
+        applied = sim.applied_torque(cmd)
+        res = sim.advance(0.002, cmd)
+        for _t, imp in res.heel_strikes:
+            losses.append(imp.energy_loss)
+        st = sim.state
+        # split the tick's work at the strike is not available: compare whole steps between strikes
+        work += res.input_work
+        if res.heel_strikes:
+            works.append(work)
+            work = 0.0
+        rows.append((k * 0.002, st.theta1, st.theta_h, st.dtheta1, st.dtheta_h, *applied))
+        cmd = law.torque(*st)
+    samples = JointSamples.from_rows(rows)
+    steps = analyze_steps(model, samples)
+    assert len(steps) >= 2
+    for i, s in enumerate(steps):
+        assert s.impact_loss == pytest.approx(losses[i + 1], rel=1e-6)
+        # work between strikes, up to the partial ticks at both ends (~2 ms of ~0.75 s)
+        assert s.input_work == pytest.approx(works[i + 1], rel=1e-2)
+        assert s.input_energy >= s.input_work
+
+
+def test_tracker_online_equals_offline_bit_for_bit(uvpdw: SampledRun) -> None:
+    model = uvpdw.model
+    s = uvpdw.samples
+    for strikes in ([], uvpdw.strike_times):
+        tracker = StepTracker(model)
+        online = []
+        pending = list(strikes)
+        for row in zip(s.t, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, s.u1, s.u2, strict=True):
+            while pending and pending[0] <= row[0]:  # the event arrives with the tick's joint state
+                tracker.add_heel_strike(pending.pop(0))
+            online += tracker.add_sample(*(float(v) for v in row))
+        offline = analyze_steps(model, s, strikes)
+        assert [x.record() for x in online] == [x.record() for x in offline]
+        assert len(online) == 4
+
+
+def test_running_quantities_match_the_tracker(uvpdw: SampledRun) -> None:
+    model = uvpdw.model
+    s = uvpdw.samples
+    run = running_quantities(model, s)
+    tracker = StepTracker(model)
+    for k, row in enumerate(zip(s.t, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, s.u1, s.u2, strict=True)):
+        tracker.add_sample(*(float(v) for v in row))
+        x_off, hip, restored, virtual = tracker.running(float(s.theta1[k]))
+        assert (x_off, hip, restored, virtual) == (
+            run.x_offset[k],
+            run.hip_work[k],
+            run.energy_restored[k],
+            run.virtual_ankle_work[k],
+        )
+    # the reconstructed stance frame = the simulator's world CoM x
+    x_world = run.x_offset + vg.com_position(model, s.theta1, s.theta2)[0]
+    np.testing.assert_allclose(x_world, uvpdw.com_x, atol=1e-6)
+    # Eq. (32): the restored energy equals E in UVPDW with semicircular feet (hip power only)
+    np.testing.assert_allclose(run.energy_restored, run.energy, atol=2e-3)
+
+
+def test_detect_strikes_and_event_parsing() -> None:
+    t1 = np.array([0.1, 0.2, 0.3, -0.3, -0.2])
+    th = np.array([0.1, 0.3, 0.6, -0.6, -0.3])
+    assert detect_strikes(t1, th).tolist() == [3]
+    assert detect_strikes(t1[:1], th[:1]).tolist() == []
+    assert parse_heel_strike('{"time": 1.5, "step": 3}') == 1.5
+    assert parse_heel_strike('{"stamp": {"sec": 2, "nanosec": 500000000}}') == 2.5
+    assert parse_heel_strike('{"t": 0.25}') == 0.25
+    assert parse_heel_strike("not json") is None
+    assert parse_heel_strike('{"time": "x"}') is None
+
+
+def test_records_have_the_analyze_fields_and_json_nulls() -> None:
+    run = _run(Feet.FLAT, "ctr", 1.7, phi=0.02, mu=8.0)
+    steps = run.steps()
+    assert len(steps) == 1
+    rec = steps[0].record()
+    assert set(STEP_FIELDS) <= set(rec)
+    json.dumps(rec, allow_nan=False)
+    assert rec["specific_resistance"] > math.tan(0.02)  # CTR spends negative power too (Eq. 27)

@@ -187,6 +187,64 @@ def decode_joint_state(data: bytes) -> JointStateMsg:
         raise CdrError(f"truncated JointState: {exc}") from None
 
 
+class JointStateDecoder:
+    """Decodes JointState bytes into (stamp_ns, position, velocity, effort), fast for a fixed layout.
+
+    Messages of one publisher share frame_id, names and array lengths, hence one byte layout:
+    after the first full decode the layout is cached (the bytes between the stamp and the first
+    array, and a struct format for the rest) and reused whenever a message matches it.
+    """
+
+    __slots__ = ("_counts", "_fmt", "_prefix", "_size")
+
+    def __init__(self) -> None:
+        self._prefix = b""
+        self._fmt: struct.Struct | None = None
+        self._counts = (0, 0, 0)
+        self._size = -1
+
+    def decode(self, data: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        fmt = self._fmt
+        if fmt is not None and len(data) == self._size and data[12 : 12 + len(self._prefix)] == self._prefix:
+            sec, nsec = _STAMP.unpack_from(data, 4)
+            v = fmt.unpack_from(data, 12 + len(self._prefix))
+            a, b, _c = self._counts
+            # v = (n_pos, pos..., n_vel, vel..., n_eff, eff...)
+            return sec * 1_000_000_000 + nsec, v[1 : 1 + a], v[2 + a : 2 + a + b], v[3 + a + b :]
+        m = decode_joint_state(data)
+        self._learn(data, m)
+        return m.stamp_ns, m.position, m.velocity, m.effort
+
+    def _learn(self, data: bytes, m: JointStateMsg) -> None:
+        r = _Reader(data)
+        r.stamp_ns()
+        r.string()
+        for _ in range(r.u32()):
+            r.string()
+        r.align(4)
+        start = r.pos
+        parts = ["<"]
+        pos = start
+        for n in (len(m.position), len(m.velocity), len(m.effort)):
+            pad = (-(pos - 4)) % 4
+            parts.append("x" * pad + "I")
+            pos += pad + 4
+            if n:
+                pad = (-(pos - 4)) % 8
+                parts.append("x" * pad + f"{n}d")
+                pos += pad + 8 * n
+        if pos != len(data):
+            self._fmt = None
+            return
+        self._fmt = struct.Struct("".join(parts))
+        self._prefix = bytes(data[12:start])
+        self._counts = (len(m.position), len(m.velocity), len(m.effort))
+        self._size = len(data)
+
+
+_STAMP = struct.Struct("<iI")
+
+
 def encode_pose_stamped(
     stamp_ns: int,
     position: Sequence[float],
@@ -349,17 +407,18 @@ def load_bag(
         com: list[tuple[float, float, float]] = []
         description: dict[str, Any] | None = None
         bad = 0
+        decoder = JointStateDecoder()
         for msg in reader.messages(topics=wanted):
             if msg.topic == js:
                 try:
-                    m = decode_joint_state(msg.data)
+                    stamp, p, v, e = decoder.decode(msg.data)
                 except CdrError:
                     bad += 1
                     continue
-                if len(m.position) != 2 or len(m.velocity) != 2 or len(m.effort) != 2:
+                if len(p) != 2 or len(v) != 2 or len(e) != 2:
                     bad += 1
                     continue
-                rows.append((m.stamp_ns * 1e-9, *m.position, *m.velocity, *m.effort))
+                rows.append((stamp * 1e-9, p[0], p[1], v[0], v[1], e[0], e[1]))
             elif msg.topic == cp:
                 stamp, _frame, pos, _q = decode_pose_stamped(msg.data)
                 com.append((stamp * 1e-9, pos[0], pos[2]))
@@ -387,6 +446,51 @@ def load_bag(
     return SampledRun(
         params, samples, sorted(strikes), c[:, 0].copy(), c[:, 1].copy(), c[:, 2].copy(), str(path)
     )
+
+
+def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/walker") -> Path:
+    """Write a sampled run as the simulator would publish it (for tests and benchmarks).
+
+    Topics ``<ns>/model_description`` (String JSON, latched), ``<ns>/joint_states``,
+    ``<ns>/com_pose`` (world frame) and ``<ns>/heel_strike`` (String ``{"time": t}``).
+    """
+    from walker_analysis.bag.writer import BagWriter
+
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    s = run.samples
+    with BagWriter(directory) as w:
+        for name, type_name in (
+            ("model_description", STRING),
+            ("joint_states", JOINT_STATE),
+            ("com_pose", POSE_STAMPED),
+            ("heel_strike", STRING),
+        ):
+            w.add_topic(f"{ns}/{name}", type_name)
+        w.write(f"{ns}/model_description", encode_string(json.dumps(run.params.to_dict())), 0)
+        strikes = list(run.strike_times)
+        si = 0
+        for k in range(len(s)):
+            t_ns = round(float(s.t[k]) * 1e9)
+            while si < len(strikes) and strikes[si] <= s.t[k]:
+                w.write(f"{ns}/heel_strike", encode_string(json.dumps({"time": strikes[si]})), t_ns)
+                si += 1
+            w.write(
+                f"{ns}/joint_states",
+                encode_joint_state(
+                    t_ns,
+                    (float(s.theta1[k]), float(s.theta_h[k])),
+                    (float(s.dtheta1[k]), float(s.dtheta_h[k])),
+                    (float(s.u1[k]), float(s.u2[k])),
+                ),
+                t_ns,
+            )
+            if k < len(run.com_x):
+                w.write(
+                    f"{ns}/com_pose",
+                    encode_pose_stamped(t_ns, (float(run.com_x[k]), 0.0, float(run.com_z[k]))),
+                    t_ns,
+                )
+    return Path(directory)
 
 
 # --- walker analyze -----------------------------------------------------------------------------------

@@ -1,0 +1,385 @@
+"""``walker sweep``: the limit cycle along a parameter (mu, phi or the foot radius).
+
+At each value the period-1 fixed point of the heel-strike Poincare map is found by Newton's
+method (:func:`walker_analysis.limit_cycle.find_limit_cycle`), continued from the previous value's
+fixed point (a secant predictor once two are known); where continuation fails, a fresh grid
+search is tried. The values are split into contiguous chunks, one per worker process, each
+continuing along its own chunk. Every value gets a CSV row -- unconverged ones with the reason --
+and a PNG plots speed, period, specific resistance (Eq. 24) and the largest Floquet multiplier.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import math
+import multiprocessing as mp
+import os
+import queue
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from walker_analysis.model_args import UsageError, add_model_arguments, controller_name, model_and_law
+from walker_sim.errors import WalkerSimError
+from walker_sim.parameters import Feet
+
+MAX_POINTS = 1000
+PARAMS = ("mu", "phi", "radius")
+CSV_FIELDS = (
+    "index",
+    "param",
+    "value",
+    "converged",
+    "stable",
+    "period",
+    "step_length",
+    "speed",
+    "specific_resistance",
+    "input_work",
+    "impact_loss",
+    "max_multiplier",
+    "theta1",
+    "dtheta1",
+    "dtheta2",
+    "iterations",
+    "residual",
+    "start",
+    "reason",
+)
+
+
+def parse_values(text: str) -> list[float]:
+    """START:STOP:STEP (inclusive of STOP) -> the values; UsageError with one clear line otherwise."""
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise UsageError(f"--values {text!r}: expected START:STOP:STEP, e.g. 2.5:8:0.5")
+    try:
+        start, stop, step = (float(p) for p in parts)
+    except ValueError:
+        raise UsageError(f"--values {text!r}: START, STOP and STEP must be numbers") from None
+    if not all(math.isfinite(v) for v in (start, stop, step)):
+        raise UsageError(f"--values {text!r}: START, STOP and STEP must be finite (no NaN or inf)")
+    if step == 0.0:
+        raise UsageError(f"--values {text!r}: STEP must not be 0")
+    if (stop - start) * step < 0.0:
+        raise UsageError(
+            f"--values {text!r}: STEP {step:g} goes away from STOP {stop:g} (START {start:g}); flip its sign"
+        )
+    count = math.floor((stop - start) / step + 1e-9) + 1
+    if count > MAX_POINTS:
+        raise UsageError(f"--values {text!r}: {count} points, at most {MAX_POINTS}; use a larger STEP")
+    return [start + i * step for i in range(count)]
+
+
+def _args_for(args: argparse.Namespace, value: float) -> argparse.Namespace:
+    a = copy.copy(args)
+    setattr(a, args.param, value)
+    return a
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Flag combinations that cannot sweep; UsageError naming the flag."""
+    feet = Feet.parse(args.feet)
+    ctrl = controller_name(args, feet)
+    if args.param == "mu" and ctrl != "ctr":
+        raise UsageError(f"--param mu needs --controller ctr (mu is the CTR torque ratio), not {ctrl}")
+    if args.param == "phi" and ctrl == "passive":
+        raise UsageError("--param phi needs a virtual-slope controller (uvpdw, ctr or vpdw), not passive")
+    if args.param == "radius" and feet is Feet.FLAT:
+        raise UsageError("--param radius needs --feet semicircular or virtual-flat (flat feet have R = 0)")
+    model_and_law(args)  # the base model and law must be valid
+
+
+def _row(index: int, param: str, value: float) -> dict[str, Any]:
+    return {"index": index, "param": param, "value": value, "converged": False, "stable": False}
+
+
+def solve_point(
+    args: argparse.Namespace, index: int, value: float, guesses: Sequence[Sequence[float]]
+) -> dict[str, Any]:
+    """The limit cycle at one value: Newton from each guess in turn, then a grid search."""
+    from walker_analysis.limit_cycle import find_limit_cycle
+
+    row = _row(index, args.param, value)
+    try:
+        model, law = model_and_law(_args_for(args, value))
+    except (UsageError, WalkerSimError, ValueError) as exc:
+        row["reason"] = f"invalid model at {args.param}={value:g}: {exc}"
+        return row
+    reasons = []
+    cycle = None
+    for label, guess in [*(("continued", g) for g in guesses), ("grid", None)]:
+        cycle = find_limit_cycle(model, law.torque_flagged, guess=guess)
+        if cycle.converged:
+            row["start"] = label
+            break
+        reasons.append(f"{label}: {cycle.reason}")
+    assert cycle is not None
+    if not cycle.converged or cycle.step is None or cycle.fixed_point is None:
+        row["reason"] = "; ".join(reasons)
+        row["iterations"] = cycle.iterations
+        row["residual"] = cycle.residual
+        return row
+    st, fp = cycle.step, cycle.fixed_point
+    row.update(
+        converged=True,
+        stable=cycle.stable,
+        period=st.period,
+        step_length=st.step_length,
+        speed=st.speed,
+        specific_resistance=st.specific_resistance(model.M, model.g),
+        input_work=st.input_work,
+        impact_loss=st.impact_loss,
+        max_multiplier=cycle.max_multiplier,
+        theta1=fp.theta1,
+        dtheta1=fp.dtheta1,
+        dtheta2=fp.dtheta2,
+        iterations=cycle.iterations,
+        residual=cycle.residual,
+        reason="" if cycle.stable else "converged to an unstable cycle",
+    )
+    return row
+
+
+def sweep_chunk(
+    args: argparse.Namespace, chunk: Sequence[tuple[int, float]], out: Any | None = None
+) -> list[dict[str, Any]]:
+    """Continue along one contiguous chunk; each row is also put on ``out`` (a queue) when given."""
+    rows = []
+    known: list[tuple[float, tuple[float, float, float]]] = []  # (value, fixed point) of the last successes
+    for index, value in chunk:
+        guesses: list[tuple[float, ...]] = []
+        if len(known) >= 2:
+            (v0, z0), (v1, z1) = known[-2], known[-1]
+            if v1 != v0:
+                f = (value - v1) / (v1 - v0)
+                guesses.append(tuple(b + f * (b - a) for a, b in zip(z0, z1, strict=True)))  # secant
+        if known:
+            guesses.append(known[-1][1])
+        row = solve_point(args, index, value, guesses)
+        if row["converged"]:
+            known = [*known[-1:], (value, (row["theta1"], row["dtheta1"], row["dtheta2"]))]
+        rows.append(row)
+        if out is not None:
+            out.put(row)
+    return rows
+
+
+def _worker(args: argparse.Namespace, chunk: list[tuple[int, float]], out: Any) -> None:
+    try:
+        sweep_chunk(args, chunk, out)
+    except Exception as exc:  # report, never hang the parent
+        for index, value in chunk:
+            row = _row(index, args.param, value)
+            row["reason"] = f"worker failed: {exc!r}"
+            out.put(row)
+
+
+def split_chunks(values: Sequence[float], jobs: int) -> list[list[tuple[int, float]]]:
+    """Contiguous chunks, as equal as possible."""
+    n = len(values)
+    jobs = max(1, min(jobs, n))
+    bounds = [round(i * n / jobs) for i in range(jobs + 1)]
+    return [[(i, values[i]) for i in range(bounds[j], bounds[j + 1])] for j in range(jobs)]
+
+
+class Progress:
+    """A one-line progress bar on stderr."""
+
+    def __init__(self, total: int, enabled: bool, stream: Any = None) -> None:
+        self.total, self.done, self.failed = total, 0, 0
+        self.enabled = enabled
+        self.stream = stream if stream is not None else sys.stderr
+        self.t0 = time.monotonic()
+
+    def update(self, row: dict[str, Any]) -> None:
+        self.done += 1
+        self.failed += 0 if row["converged"] else 1
+        if not self.enabled:
+            return
+        width = 30
+        full = int(width * self.done / max(1, self.total))
+        bar = "#" * full + "." * (width - full)
+        self.stream.write(
+            f"\rsweep [{bar}] {self.done}/{self.total} {row['param']}={row['value']:.4g}"
+            f" ({self.failed} unconverged, {time.monotonic() - self.t0:.1f} s)"
+        )
+        if self.done == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_sweep(
+    args: argparse.Namespace, values: Sequence[float], jobs: int, progress: Progress
+) -> list[dict[str, Any]]:
+    chunks = split_chunks(values, jobs)
+    if len(chunks) == 1:
+        rows = []
+        for row in sweep_chunk(args, chunks[0]):
+            progress.update(row)
+            rows.append(row)
+        return rows
+    ctx: Any = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    out = ctx.Queue()
+    procs = [ctx.Process(target=_worker, args=(args, c, out), daemon=True) for c in chunks]
+    for p in procs:
+        p.start()
+    rows = []
+    try:
+        while len(rows) < len(values):
+            try:
+                row = out.get(timeout=0.5)
+            except queue.Empty:
+                if not any(p.is_alive() for p in procs) and out.empty():
+                    break
+                continue
+            rows.append(row)
+            progress.update(row)
+    finally:
+        for p in procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
+    seen = {r["index"] for r in rows}
+    for i, v in enumerate(values):  # a worker that died without reporting
+        if i not in seen:
+            row = _row(i, args.param, v)
+            row["reason"] = "worker process died"
+            rows.append(row)
+    return sorted(rows, key=lambda r: r["index"])
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, lineterminator="\n", extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in CSV_FIELDS})
+
+
+PARAM_LABEL = {
+    "mu": "torque ratio mu = u1/u2 [-]",
+    "phi": "virtual slope phi [rad]",
+    "radius": "foot radius R [m]",
+}
+
+
+def plot(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    panels = (
+        ("speed", "walking speed v [m/s]"),
+        ("period", "step period T [s]"),
+        ("specific_resistance", "specific resistance p/(Mgv) [-]"),
+        ("max_multiplier", "largest |Floquet multiplier| [-]"),
+    )
+    ok = [r for r in rows if r["converged"]]
+    bad = [r for r in rows if not r["converged"]]
+    for ax, (key, label) in zip(axes.flat, panels, strict=True):
+        xs = [r["value"] for r in ok]
+        ys = [r[key] for r in ok]
+        ax.plot(xs, ys, "-", color="0.6", lw=1)
+        st = [r for r in ok if r["stable"]]
+        un = [r for r in ok if not r["stable"]]
+        ax.plot([r["value"] for r in st], [r[key] for r in st], "o", color="C0", ms=4, label="stable cycle")
+        if un:
+            ax.plot(
+                [r["value"] for r in un],
+                [r[key] for r in un],
+                "o",
+                mfc="none",
+                color="C3",
+                ms=5,
+                label="unstable cycle",
+            )
+        if bad:
+            for r in bad:
+                ax.axvline(r["value"], color="C1", alpha=0.3, lw=1)
+        if key == "max_multiplier":
+            ax.axhline(1.0, color="k", lw=0.8, ls="--")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel(PARAM_LABEL[param])
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if bad:
+        from matplotlib.lines import Line2D
+
+        handles.append(Line2D([], [], color="C1", alpha=0.5))
+        labels.append(f"no cycle ({len(bad)})")
+    axes[0, 0].legend(handles, labels, fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("sweep", help="limit cycles along a parameter (CSV + PNG)")
+    _configure(p)
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--param", choices=PARAMS, required=True, help="the swept parameter")
+    p.add_argument(
+        "--values", required=True, metavar="START:STOP:STEP", help="inclusive range, e.g. 2.5:8:0.5"
+    )
+    p.add_argument("--out", required=True, help="output directory (sweep_<param>.csv, sweep_<param>.png)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the CPU count)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_model_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    values = parse_values(args.values)
+    check_args(args)
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    if jobs < 1:
+        raise UsageError(f"--jobs {jobs}: expected at least 1")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"walker sweep: cannot create {out}: {exc.strerror}", file=sys.stderr)
+        return 1
+    progress = Progress(len(values), not args.no_progress)
+    rows = run_sweep(args, values, jobs, progress)
+    csv_path, png_path = out / f"sweep_{args.param}.csv", out / f"sweep_{args.param}.png"
+    write_csv(rows, csv_path)
+    ctrl = controller_name(args, Feet.parse(args.feet))
+    fixed = {
+        "mu": f"phi={args.phi:g}",
+        "phi": f"mu={args.mu:g}" if ctrl == "ctr" else "",
+        "radius": f"phi={args.phi:g}",
+    }
+    title = f"{ctrl} on {args.feet} feet, {fixed[args.param]}: limit cycles vs {args.param}".replace(
+        ",  :", ":"
+    )
+    plot(rows, args.param, png_path, title)
+    n_ok = sum(1 for r in rows if r["converged"])
+    print(f"{n_ok}/{len(rows)} limit cycles found; wrote {csv_path} and {png_path}")
+    return 0 if n_ok else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="walker sweep", description="limit cycles along a parameter")
+    _configure(p)
+    args = p.parse_args(list(argv) if argv is not None else None)
+    try:
+        return run(args)
+    except UsageError as exc:
+        print(f"walker sweep: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

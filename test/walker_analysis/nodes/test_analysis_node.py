@@ -1,0 +1,159 @@
+"""The analysis node publishes exactly what the offline functions compute on the same samples."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from walker_analysis.limit_cycle import find_limit_cycle
+from walker_analysis.offline import SampledRun, simulate_samples
+from walker_analysis.steps import analyze_steps, running_quantities
+from walker_control.laws import make_law
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import Feet, WalkerParameters
+
+DOMAIN_ID = 57
+PUBLISH_EVERY = 7
+
+
+def _run(feet: Feet) -> SampledRun:
+    model = WalkerModel(WalkerParameters(feet=feet, radius=0.0 if feet is Feet.FLAT else 0.5))
+    law = make_law("ctr" if feet is Feet.FLAT else "uvpdw", model, phi=0.02, mu=2.5)
+    lc = find_limit_cycle(model, law.torque_flagged)
+    assert lc.fixed_point is not None
+    return simulate_samples(model, law.torque_flagged, lc.fixed_point, 2.1)
+
+
+@pytest.fixture
+def ros(monkeypatch: pytest.MonkeyPatch) -> Any:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+def _spin_until(executor: Any, cond: Any, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.01)
+    return True
+
+
+@pytest.mark.parametrize("feet", [Feet.FLAT, Feet.SEMICIRCULAR])
+def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from walker_analysis.nodes.analysis_node import SCALAR_NAMES, AnalysisNode, scalar_values
+
+    run = _run(feet)
+    model = run.model
+    node = AnalysisNode(context=ros, parameter_overrides=[Parameter("publish_every", value=PUBLISH_EVERY)])
+    feeder = Node("feeder", context=ros)
+    ex = SingleThreadedExecutor(context=ros)
+    ex.add_node(node)
+    ex.add_node(feeder)
+    try:
+        latched = QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+        )
+        rel = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+        pub_model = feeder.create_publisher(String, "model_description", latched)
+        pub_js = feeder.create_publisher(JointState, "joint_states", rel)
+        pub_hs = feeder.create_publisher(String, "heel_strike", rel)
+        got: dict[str, list[Any]] = {k: [] for k in ("fg", "f1", "f2", "scalars", "steps", "markers")}
+        for key, topic, kind in (
+            ("fg", "analysis/virtual_gravity", Vector3Stamped),
+            ("f1", "analysis/virtual_gravity_ankle", Vector3Stamped),
+            ("f2", "analysis/virtual_gravity_hip", Vector3Stamped),
+            ("scalars", "analysis/scalars", JointState),
+            ("steps", "analysis/steps", String),
+        ):
+            feeder.create_subscription(kind, topic, lambda m, k=key: got[k].append(m), rel)
+        feeder.create_subscription(MarkerArray, "analysis/markers", lambda m: got["markers"].append(m), 10)
+        assert _spin_until(ex, lambda: pub_js.get_subscription_count() > 0 and len(got) > 0)
+        assert _spin_until(ex, lambda: all(p.get_subscription_count() for p in (pub_js, pub_hs, pub_model)))
+        time.sleep(0.2)
+        pub_model.publish(String(data=json.dumps(run.params.to_dict())))
+        assert _spin_until(ex, lambda: node.model is not None)
+        # parameters are validated
+        bad = node.set_parameters([Parameter("publish_every", value=0)])[0]
+        assert not bad.successful and "publish_every" in bad.reason
+        s = run.samples
+        strikes = list(run.strike_times)
+        for k in range(len(s)):
+            while strikes and strikes[0] <= s.t[k]:
+                pub_hs.publish(String(data=json.dumps({"time": strikes.pop(0)})))
+            msg = JointState()
+            ns = round(float(s.t[k]) * 1e9)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            msg.name = ["stance_ankle", "hip"]
+            msg.position = [float(s.theta1[k]), float(s.theta_h[k])]
+            msg.velocity = [float(s.dtheta1[k]), float(s.dtheta_h[k])]
+            msg.effort = [float(s.u1[k]), float(s.u2[k])]
+            pub_js.publish(msg)
+            assert _spin_until(ex, lambda k=k: node.samples == k + 1)  # lockstep: one sample at a time
+        n_pub = len(s) // PUBLISH_EVERY
+        assert _spin_until(ex, lambda: len(got["scalars"]) == n_pub)
+        # --- the offline functions on the same samples ---
+        r = s.evaluate(model)
+        run_q = running_quantities(model, s)
+        stamps = np.round(s.t * 1e9).astype(np.int64)
+        index = {int(v): i for i, v in enumerate(stamps)}
+        for m in got["scalars"]:
+            k = index[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec]
+            assert (k + 1) % PUBLISH_EVERY == 0
+            assert list(m.name) == list(SCALAR_NAMES)
+            expect = scalar_values(
+                r,
+                k,
+                float(run_q.x_offset[k]),
+                float(run_q.energy[k]),
+                float(run_q.hip_work[k]),
+                float(run_q.energy_restored[k]),
+                float(run_q.virtual_ankle_work[k]),
+            )
+            np.testing.assert_array_equal(np.array(m.position), np.array(expect))  # NaN == NaN here
+        published = [
+            index[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec] for m in got["scalars"]
+        ]
+        regular = [k for k in published if not r.singular[k]]
+        assert 0 < len(regular) < len(published)  # some samples are singular: vectors skipped there
+        assert _spin_until(ex, lambda: len(got["fg"]) == len(regular))
+        for key, fx, fz in (("fg", r.f_g_x, r.f_g_z), ("f1", r.f_1_x, r.f_1_z), ("f2", r.f_2_x, r.f_2_z)):
+            assert len(got[key]) == len(regular)
+            for m, k in zip(got[key], regular, strict=True):
+                assert m.header.frame_id == "world"
+                assert (m.vector.x, m.vector.y, m.vector.z) == (float(fx[k]), 0.0, float(fz[k]))
+                assert math.isfinite(m.vector.x)
+        offline_steps = [x.record() for x in analyze_steps(model, s, run.strike_times)]
+        assert len(offline_steps) >= 1
+        assert [json.loads(m.data) for m in got["steps"]] == json.loads(json.dumps(offline_steps))
+        assert got["markers"] and len(got["markers"][-1].markers) == 5
+        assert got["markers"][-1].markers[0].header.frame_id == "world"
+        com_x = run_q.x_offset + r.com_x
+        assert (
+            abs(np.max(np.array([p.x for p in got["markers"][-1].markers[2].points])) - np.max(com_x)) < 0.05
+        )
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        feeder.destroy_node()

@@ -1,0 +1,413 @@
+"""analysis: the generalized virtual gravity and the per-step metrics of the running walker, live.
+
+A thin node around the pure functions of :mod:`walker_analysis.virtual_gravity` and
+:mod:`walker_analysis.steps` -- the ones ``walker analyze`` and ``walker figures`` call -- so the
+numbers it publishes are those of the offline analysis of the same samples.
+
+Subscriptions (relative names; bringup puts them in ``/walker``):
+  model_description  std_msgs/String, reliable + transient_local: WalkerParameters.to_dict() JSON
+                     of the simulator. Samples before it arrives are counted and dropped.
+  joint_states       sensor_msgs/JointState, reliable, depth 1000: names [stance_ankle, hip],
+                     position [theta1, theta_H], velocity [theta1', theta_H'], effort [u1, u2].
+  heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]).
+
+Publications (every ``publish_every``-th joint state, stamped with its stamp):
+  analysis/virtual_gravity        geometry_msgs/Vector3Stamped, frame world: f_g [N] (Eq. 4), x, z
+  analysis/virtual_gravity_ankle  idem, f_1 [N] (Eq. 5)
+  analysis/virtual_gravity_hip    idem, f_2 [N] (Eq. 5, Eq. 28)
+      Vectors are NOT published at samples flagged singular (|Delta_g| small, see
+      virtual_gravity.SINGULAR_RATIO): no huge numbers on the wire.
+  analysis/scalars  sensor_msgs/JointState used as a named vector: ``name`` = SCALAR_NAMES,
+                    ``position`` = the values (SI units, see SCALAR_NAMES), velocity/effort empty.
+                    Entries that need f_g (pf_g_perp_norm, f1_f2_ratio near u2 = 0,
+                    eq13_residual) are NaN at singular samples; ``singular`` is 1.0 there.
+  analysis/steps    std_msgs/String JSON, one per completed step: the ``walker analyze`` record
+                    (t_start, period, step_length, speed, input_work, impact_loss,
+                    specific_resistance, ...), published when the step ends.
+  analysis/markers  visualization_msgs/MarkerArray at most every ``marker_period`` s of sim time:
+                    stick figure, CoM orbit and the f_g arrow at the CoM (Fig. 3), frame world.
+
+Parameters (validated; a rejected value is refused with the reason):
+  publish_every  int >= 1, default 10 (50 Hz at 500 Hz): one analysis per N joint states, so the
+                 node costs one callback per tick plus a few messages per N ticks.
+  marker_period  float >= 0 s of sim time, default 0.05 (20 Hz); 0 disables the markers.
+  strike_wait    int >= 0, default 3: samples to wait for the heel_strike event of a detected
+                 strike before timing it from the samples.
+  force_scale    float > 0 m/N, default 0.02: arrow length per newton.
+  orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+from collections import deque
+from collections.abc import Sequence
+from types import FrameType
+from typing import Any, cast
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Point, Vector3Stamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import ok
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from walker_analysis import virtual_gravity as vg
+from walker_analysis.steps import StepMetrics, StepTracker, parse_heel_strike
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import WalkerParameters
+
+_QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
+
+SCALAR_NAMES = (
+    "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
+    "pf_2",  # theta_H' u2 / |r_g'| [N] (Eq. 18)
+    "pf_g",  # dE/dt / |r_g'| [N] (Eq. 18)
+    "pf_g_perp_norm",  # |f_g - pf_g| [N] (Eq. 20, Fig. 5); NaN if singular
+    "f1_f2_ratio",  # |f_1| / |f_2| [-] (Eq. 7)
+    "energy",  # E [J] (Eq. 2), slope potential in world x
+    "energy_rate",  # dE/dt = theta'^T S u [W] (Eq. 3)
+    "energy_restored",  # E(0+) + int theta_H' u_H dt [J] (Eq. 32)
+    "hip_work",  # int theta_H' u_H dt since the step's first sample [J]
+    "virtual_ankle_torque",  # -M R g sin(theta1) [N m] (Eq. 30)
+    "virtual_ankle_work",  # M R g (cos theta1 - cos theta1(0+)) [J] (Eq. 31)
+    "zmp_x",  # ZMP, world x [m]: R theta1 (semicircular), -u1/N (flat feet)
+    "contact_x",  # stance contact point, world x [m]
+    "normal_force",  # M (Z_g'' + g_n) [N]
+    "delta_g",  # det J_g [m^2] (Eq. 6)
+    "singular",  # 1.0 where |Delta_g| < SINGULAR_RATIO * Delta_ref, else 0.0
+    "com_x",  # CoM world x [m]
+    "com_z",  # CoM height [m]
+    "com_vx",  # X_g' [m/s]
+    "com_vz",  # Z_g' [m/s]
+    "eq13_residual",  # r_g'^T f_g - dE/dt [W] (Eq. 13); NaN if singular
+)
+
+PARAMETERS: dict[str, tuple[Any, str]] = {
+    "publish_every": (10, "analyse and publish every N-th joint state (int >= 1)"),
+    "marker_period": (0.05, "s of sim time between marker arrays (>= 0; 0 = off)"),
+    "strike_wait": (3, "joint states to wait for a heel_strike event (int >= 0)"),
+    "force_scale": (0.02, "marker arrow length per newton [m/N] (> 0)"),
+    "orbit_length": (400, "CoM orbit points in the marker (int >= 2)"),
+}
+
+
+def validate_parameter(name: str, value: Any) -> str | None:
+    """None if ``value`` is valid for ``name``, else the reason."""
+    if name not in PARAMETERS:
+        return None
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    is_num = (is_int or isinstance(value, float)) and math.isfinite(float(value))
+    if name == "publish_every":
+        return None if is_int and value >= 1 else f"publish_every={value!r}: expected an integer >= 1"
+    if name == "strike_wait":
+        return None if is_int and value >= 0 else f"strike_wait={value!r}: expected an integer >= 0"
+    if name == "orbit_length":
+        return None if is_int and 2 <= value <= 100_000 else f"orbit_length={value!r}: expected 2..100000"
+    if name == "marker_period":
+        return None if is_num and value >= 0.0 else f"marker_period={value!r}: expected a number >= 0 s"
+    if name == "force_scale":
+        return None if is_num and value > 0.0 else f"force_scale={value!r}: expected a number > 0 m/N"
+    return None
+
+
+def _stamp_seconds(stamp: Any) -> float:
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+class AnalysisNode(Node):
+    """Subscribes to the simulator, publishes virtual gravity, scalars, step records and markers."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("analysis", **kwargs)
+        self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
+        for name, (default, text) in PARAMETERS.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        for name in PARAMETERS:
+            reason = validate_parameter(name, self.get_parameter(name).value)
+            if reason is not None:
+                raise ValueError(reason)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._read_parameters()
+        self.model: WalkerModel | None = None
+        self.tracker: StepTracker | None = None
+        self.samples = 0
+        self.dropped = 0
+        self.steps: list[StepMetrics] = []
+        self._count = 0
+        self._next_marker = -math.inf
+        self._orbit: deque[tuple[float, float]] = deque(maxlen=self.orbit_length)
+        latched = _QOS(
+            depth=1,
+            history=HistoryPolicy.KEEP_LAST,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(String, "model_description", self._on_model, latched)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state, reliable)
+        self.create_subscription(String, "heel_strike", self._on_heel_strike, reliable)
+        self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)
+        self.pub_f1 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_ankle", out)
+        self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
+        self.pub_scalars = self.create_publisher(JointState, "analysis/scalars", out)
+        self.pub_steps = self.create_publisher(String, "analysis/steps", out)
+        self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", _QOS(depth=10))
+        # Messages reused at every publication (no per-tick allocation of message objects).
+        self._vec = [Vector3Stamped(), Vector3Stamped(), Vector3Stamped()]
+        for v in self._vec:
+            v.header.frame_id = "world"
+        self._scalars = JointState()
+        self._scalars.name = list(SCALAR_NAMES)
+        self._markers = self._make_markers()
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _read_parameters(self) -> None:
+        self.publish_every = int(self.get_parameter("publish_every").value)
+        self.marker_period = float(self.get_parameter("marker_period").value)
+        self.strike_wait = int(self.get_parameter("strike_wait").value)
+        self.force_scale = float(self.get_parameter("force_scale").value)
+        self.orbit_length = int(self.get_parameter("orbit_length").value)
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for p in parameters:
+            reason = validate_parameter(p.name, p.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        for p in parameters:
+            if p.name == "publish_every":
+                self.publish_every = int(p.value)
+            elif p.name == "marker_period":
+                self.marker_period = float(p.value)
+            elif p.name == "strike_wait":
+                self.strike_wait = int(p.value)
+                if self.tracker is not None:
+                    self.tracker.strike_wait = self.strike_wait
+            elif p.name == "force_scale":
+                self.force_scale = float(p.value)
+            elif p.name == "orbit_length":
+                self.orbit_length = int(p.value)
+                self._orbit = deque(self._orbit, maxlen=self.orbit_length)
+        return SetParametersResult(successful=True)
+
+    # -- inputs -------------------------------------------------------------------------------
+    def _on_model(self, msg: String) -> None:
+        try:
+            params = WalkerParameters.from_dict(json.loads(msg.data))
+        except (ValueError, TypeError) as exc:
+            self.log.error(f"model_description rejected: {exc}")
+            return
+        if self.model is not None and self.model.params == params:
+            return
+        self.model = WalkerModel(params)
+        self.tracker = StepTracker(self.model, self.strike_wait)
+        self._count = 0
+        self._orbit.clear()
+        self.log.info(f"model: {params.to_dict()}")
+
+    def _on_heel_strike(self, msg: String) -> None:
+        t = parse_heel_strike(msg.data)
+        if t is not None and self.tracker is not None:
+            self.tracker.add_heel_strike(t)
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        tracker, model = self.tracker, self.model
+        if tracker is None or model is None:
+            self.dropped += 1
+            if self.dropped in (1, 100, 10_000):
+                self.log.warning(f"{self.dropped} joint states before the model_description: dropped")
+            return
+        p, v, e = msg.position, msg.velocity, msg.effort
+        if len(p) != 2 or len(v) != 2 or len(e) != 2:
+            self.dropped += 1
+            return
+        t = _stamp_seconds(msg.header.stamp)
+        t1, th, d1, dh, u1, u2 = float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(e[0]), float(e[1])
+        if not all(math.isfinite(x) for x in (t, t1, th, d1, dh, u1, u2)):
+            self.dropped += 1
+            return
+        self.samples += 1
+        for step in tracker.add_sample(t, t1, th, d1, dh, u1, u2):
+            self.steps.append(step)
+            self.pub_steps.publish(String(data=json.dumps(step.record())))
+        self._count += 1
+        if self._count >= self.publish_every:
+            self._count = 0
+            self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+
+    # -- outputs ------------------------------------------------------------------------------
+    def _publish(
+        self, stamp: TimeMsg, t: float, model: WalkerModel, tracker: StepTracker, s: Sequence[float]
+    ) -> None:
+        r = vg.evaluate(model, *(np.array([x]) for x in s))
+        x_off, hip_work, restored, virtual = tracker.running(s[0])
+        energy = tracker.energy((t, *s))
+        singular = bool(r.singular[0])
+        if not singular:
+            for msg, pub, fx, fz in (
+                (self._vec[0], self.pub_fg, r.f_g_x, r.f_g_z),
+                (self._vec[1], self.pub_f1, r.f_1_x, r.f_1_z),
+                (self._vec[2], self.pub_f2, r.f_2_x, r.f_2_z),
+            ):
+                msg.header.stamp = stamp
+                msg.vector.x, msg.vector.y, msg.vector.z = float(fx[0]), 0.0, float(fz[0])
+                pub.publish(msg)
+        values = scalar_values(r, 0, x_off, energy, hip_work, restored, virtual)
+        self._scalars.header.stamp = stamp
+        self._scalars.position = values
+        self.pub_scalars.publish(self._scalars)
+        com = (x_off + float(r.com_x[0]), float(r.com_z[0]))
+        self._orbit.append(com)
+        if self.marker_period > 0.0 and t >= self._next_marker:
+            self._next_marker = t + self.marker_period
+            self._publish_markers(
+                stamp, model, s, x_off, com, None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
+            )
+
+    def _make_markers(self) -> MarkerArray:
+        arr = MarkerArray()
+        specs = (
+            (0, "legs", Marker.LINE_LIST, (0.1, 0.1, 0.1, 1.0), (0.02, 0.0, 0.0)),
+            (1, "masses", Marker.SPHERE_LIST, (0.2, 0.3, 0.8, 1.0), (0.08, 0.08, 0.08)),
+            (2, "com_orbit", Marker.LINE_STRIP, (0.0, 0.6, 0.0, 1.0), (0.01, 0.0, 0.0)),
+            (3, "virtual_gravity", Marker.ARROW, (0.85, 0.1, 0.1, 1.0), (0.015, 0.04, 0.05)),
+            (4, "ground", Marker.LINE_LIST, (0.4, 0.4, 0.4, 1.0), (0.01, 0.0, 0.0)),
+        )
+        for mid, ns, kind, rgba, scale in specs:
+            m = Marker()
+            m.header.frame_id = "world"
+            m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
+            m.pose.orientation.w = 1.0
+            m.scale.x, m.scale.y, m.scale.z = scale
+            m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+            arr.markers.append(m)
+        return arr
+
+    def _publish_markers(
+        self,
+        stamp: TimeMsg,
+        model: WalkerModel,
+        s: Sequence[float],
+        x_off: float,
+        com: tuple[float, float],
+        f_g: tuple[float, float] | None,
+    ) -> None:
+        legs, masses, orbit, arrow, ground = self._markers.markers
+        for m in self._markers.markers:
+            m.header.stamp = stamp
+        pts = stick_figure(model, s[0], s[0] - s[1], x_off)
+        legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
+        masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
+        orbit.points = [Point(x=x, y=0.0, z=z) for x, z in self._orbit]
+        ground.points = [Point(x=com[0] - 2.0, y=0.0, z=0.0), Point(x=com[0] + 2.0, y=0.0, z=0.0)]
+        if f_g is None:
+            arrow.action = Marker.DELETE
+            arrow.points = []
+        else:
+            arrow.action = Marker.ADD
+            k = self.force_scale
+            arrow.points = [
+                Point(x=com[0], y=0.0, z=com[1]),
+                Point(x=com[0] + k * f_g[0], y=0.0, z=com[1] + k * f_g[1]),
+            ]
+        self.pub_markers.publish(self._markers)
+
+
+def scalar_values(
+    r: vg.VirtualGravity,
+    i: int,
+    x_offset: float,
+    energy: float,
+    hip_work: float,
+    restored: float,
+    virtual_work: float,
+) -> list[float]:
+    """The ``analysis/scalars`` vector (SCALAR_NAMES order) of sample ``i`` of an evaluation."""
+    return [
+        float(r.pf_1[i]),
+        float(r.pf_2[i]),
+        float(r.pf_g[i]),
+        float(r.pf_g_perp_norm[i]),
+        float(r.f1_f2_ratio[i]),
+        energy,
+        float(r.energy_rate[i]),
+        restored,
+        hip_work,
+        float(r.rolling_torque[i]),
+        virtual_work,
+        x_offset + float(r.zmp_x[i]),
+        x_offset + float(r.contact_x[i]),
+        float(r.normal_force[i]),
+        float(r.delta_g[i]),
+        1.0 if bool(r.singular[i]) else 0.0,
+        x_offset + float(r.com_x[i]),
+        float(r.com_z[i]),
+        float(r.com_vx[i]),
+        float(r.com_vz[i]),
+        float(r.eq13_residual[i]),
+    ]
+
+
+def stick_figure(
+    model: WalkerModel, theta1: float, theta2: float, x_offset: float
+) -> dict[str, list[tuple[float, float]]]:
+    """World-frame points: legs as segment pairs (hip to each leg's end), the three point masses."""
+    (sx, sz), (hx, hz), (wx, wz) = model.point_masses(theta1, theta2)
+    l = model.l
+    tip1 = (hx - l * math.sin(theta1), hz - l * math.cos(theta1))
+    tip2 = (hx - l * math.sin(theta2), hz - l * math.cos(theta2))
+    hip = (hx + x_offset, hz)
+    legs = [hip, (tip1[0] + x_offset, tip1[1]), hip, (tip2[0] + x_offset, tip2[1])]
+    masses = [(sx + x_offset, sz), hip, (wx + x_offset, wz)]
+    return {"legs": legs, "masses": masses}
+
+
+class _StopFlag:
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv if argv is None else argv)
+    stop = _StopFlag()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node: AnalysisNode | None = None
+    try:
+        try:
+            node = AnalysisNode()
+        except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            print(f"analysis: error: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.requested:
+            executor.spin_once(timeout_sec=0.1)
+        return 0
+    finally:
+        if node is not None:
+            cast(Any, node).destroy_node()
+        if ok():
+            rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

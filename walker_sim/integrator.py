@@ -5,6 +5,11 @@ walking step at tolerances of 1e-11, which is what pure Python can afford. The s
 4-tuple of floats and the stage loop is unrolled over the four components: no per-call
 allocation beyond the tuples themselves, and no numpy on the hot path.
 
+The input powers ride along as quadrature channels with the method's own weights. |p| (Eq. 25)
+is kinked where a joint's power changes sign, which would spoil that order; so a step in which a
+power changes sign is split at the zero (located like an event) and |p| is the sum of the absolute
+signed integrals of the pieces, each smooth.
+
 Events (the heel-strike guard) are located by re-taking a single DOP853 step of length tau from
 the start of the step in which the guard changed sign, solving guard(step(tau)) = 0 with a
 safeguarded Newton iteration (guard' from the state derivative). The located time is exact up
@@ -13,6 +18,7 @@ to the integrator's local error, far below 1e-9 s.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,10 +26,12 @@ from dataclasses import dataclass
 from walker_sim._dop853_tableau import A_ROWS, E3, E5, B, C
 
 State4 = tuple[float, float, float, float]
-# rhs(theta1, theta2, dtheta1, dtheta2) -> (theta', theta'', p_abs, p_net, p_virtual): the state
-# derivative plus three powers integrated alongside by the same quadrature (see Quad).
+# rhs(theta1, theta2, dtheta1, dtheta2) -> (theta', theta'', p_ankle, p_hip, p_virtual): the state
+# derivative plus three signed powers integrated alongside by the same quadrature.
 Deriv = tuple[float, float, float, float, float, float, float]
 Rhs4 = Callable[[float, float, float, float], Deriv]
+# dop853_step's quadrature: (int p_ankle, int p_hip, int p_virtual) over the step;
+# IntegrationResult.quad: (int |p_ankle| + |p_hip| (Eq. 25), int p_ankle + p_hip (Eq. 3), int p_virtual).
 Quad = tuple[float, float, float]
 # An event: value(y) and its time derivative value'(y, dy) (for Newton). Crossing from - to +.
 EventValue = Callable[[State4], float]
@@ -95,6 +103,73 @@ def error_norm(ks: list[Deriv], y: State4, y_new: State4, h: float, tol: Toleran
     return abs(h) * e5n / math.sqrt((e5n + 0.01 * e3n) * 4.0)
 
 
+_POWER_CHANNELS = (4, 5)
+
+
+def _sign_brackets(ks: list[Deriv], ch: int) -> list[tuple[float, float]]:
+    """Fractions (c_a, c_b) of the step between which channel ch changes sign, from the stages."""
+    pts = sorted((c, k[ch]) for c, k in zip((*C, 1.0), ks, strict=True))
+    out = []
+    for (ca, va), (cb, vb) in itertools.pairwise(pts):
+        if va * vb < 0.0 and cb > ca:
+            out.append((ca, cb))
+    return out
+
+
+def _power_root(rhs: Rhs4, y: State4, k: Deriv, ch: int, lo: float, hi: float) -> float | None:
+    """tau in [lo, hi] where power channel ch vanishes on the exact (re-stepped) solution."""
+    f_lo = dop853_step(rhs, y, k, lo)[1][ch] if lo > 0.0 else k[ch]
+    f_hi = dop853_step(rhs, y, k, hi)[1][ch]
+    if f_lo * f_hi > 0.0:
+        return None
+    side = 0
+    for _ in range(100):  # Illinois (regula falsi with halving): superlinear and bracketed
+        tau = (lo * f_hi - hi * f_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
+        f = dop853_step(rhs, y, k, tau)[1][ch]
+        if f == 0.0 or hi - lo < 1e-13:
+            return tau
+        if f * f_hi < 0.0:
+            lo, f_lo = hi, f_hi
+            hi, f_hi = tau, f
+            if side == -1:
+                f_lo *= 0.5
+            side = -1
+        else:
+            hi, f_hi = tau, f
+            f_lo *= 0.5 if side == 1 else 1.0
+            side = 1
+    return tau
+
+
+def abs_power_integral(rhs: Rhs4, y: State4, k: Deriv, h: float, ks: list[Deriv], dq: Quad) -> float:
+    """int_0^h |p_ankle| + |p_hip| dt over one step, split at the powers' zeros."""
+    total = 0.0
+    for ch in _POWER_CHANNELS:
+        signed = dq[ch - 4]
+        lo = hi = ks[0][ch]
+        for kk in ks:
+            v = kk[ch]
+            if v < lo:
+                lo = v
+            elif v > hi:
+                hi = v
+        if lo >= 0.0 or hi <= 0.0:  # one sign throughout the step (the common case): no kink
+            total += abs(signed)
+            continue
+        brackets = _sign_brackets(ks, ch)
+        if not brackets:
+            total += abs(signed)
+            continue
+        roots = [r for a, b in brackets if (r := _power_root(rhs, y, k, ch, a * h, b * h)) is not None]
+        prev_tau, prev_int = 0.0, 0.0
+        for tau in [*sorted(roots), h]:
+            integral = signed if tau == h else dop853_step(rhs, y, k, tau)[3][ch - 4]
+            if tau > prev_tau:
+                total += abs(integral - prev_int)
+            prev_tau, prev_int = tau, integral
+    return total
+
+
 @dataclass
 class IntegrationResult:
     """Where an integration stopped: at t_end, or at an event (then ``event`` is True)."""
@@ -154,16 +229,22 @@ class Integrator:
             if event is not None:
                 g_new = event(y_new)
                 if g_old < 0.0 <= g_new and (armed is None or armed(y_new)):
-                    tau, y_ev, dq = self._locate(rhs, y, k, h, g_old, g_new, event, event_rate)
-                    quad = (w0 + dq[0], w1 + dq[1], w2 + dq[2])
+                    tau, y_ev, dq, ks_ev = self._locate(rhs, y, k, h, g_old, g_new, event, event_rate)
+                    quad = (
+                        w0 + abs_power_integral(rhs, y, k, tau, ks_ev, dq),
+                        w1 + dq[0] + dq[1],
+                        w2 + dq[2],
+                    )
                     if on_step is not None:
                         on_step(t + tau, y_ev, rhs(*y_ev))
                     self.h_guess = h
                     return IntegrationResult(t + tau, y_ev, True, steps, quad)
                 g_old = g_new
+            w0 += abs_power_integral(rhs, y, k, h, ks, dq)
+            w1 += dq[0] + dq[1]
+            w2 += dq[2]
             t = t_end if last else t + h
             y, k = y_new, k_new
-            w0, w1, w2 = w0 + dq[0], w1 + dq[1], w2 + dq[2]
             h = min(h * factor, tol.max_step)
             if on_step is not None and on_step(t, y, k):
                 break
@@ -180,13 +261,13 @@ class Integrator:
         g_hi: float,
         event: EventValue,
         event_rate: EventRate | None,
-    ) -> tuple[float, State4, Quad]:
+    ) -> tuple[float, State4, Quad, list[Deriv]]:
         """Solve event(step(y, tau)) = 0 for tau in (0, h]: Newton, bracketed by bisection."""
         lo, hi = 0.0, h
         tau = h * (-g_lo) / (g_hi - g_lo)
-        y_tau, done, dq = y, -1.0, (0.0, 0.0, 0.0)
+        y_tau, done, dq, ks = y, -1.0, (0.0, 0.0, 0.0), [k]
         for _ in range(60):
-            y_tau, k_tau, _, dq = dop853_step(rhs, y, k, tau)
+            y_tau, k_tau, ks, dq = dop853_step(rhs, y, k, tau)
             done = tau
             g = event(y_tau)
             if g < 0.0:
@@ -205,5 +286,5 @@ class Integrator:
                 break
             tau = nxt
         if done != tau:
-            y_tau, _, _, dq = dop853_step(rhs, y, k, tau)
-        return tau, y_tau, dq
+            y_tau, _, ks, dq = dop853_step(rhs, y, k, tau)
+        return tau, y_tau, dq, ks

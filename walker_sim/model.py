@@ -28,7 +28,7 @@ from walker_sim.state import WalkerState
 Vec2 = tuple[float, float]
 Mat2 = tuple[tuple[float, float], tuple[float, float]]
 TorqueFn = Callable[[float, float, float, float], tuple[float, float]]
-# (theta', theta'', |input power|, input power, virtual ankle power): see make_rhs.
+# (theta', theta'', ankle power, hip power, virtual ankle power): see make_rhs.
 Deriv = tuple[float, float, float, float, float, float, float]
 Rhs = Callable[[float, float, float, float], Deriv]
 
@@ -123,12 +123,13 @@ class WalkerModel:
         return WalkerState(state.dtheta1, state.dtheta2, dd1, dd2)
 
     def make_rhs(self, torque: TorqueFn) -> Rhs:
-        """A fast closure (t1, t2, d1, d2) -> (d1, d2, dd1, dd2, p_abs, p_in, p_virtual).
+        """A fast closure (t1, t2, d1, d2) -> (d1, d2, dd1, dd2, p_ankle, p_hip, p_virtual).
 
         ``torque`` returns the commanded [u1, u2]; the closure adds the virtual ankle torque
         (virtual-flat) or drops u1 (semicircular), as :meth:`applied_torque` does. The powers are
-        those of the real actuators, theta'^T S u = theta1' u1 + theta_H' u2 (Eq. 3), its absolute
-        value per joint (the integrand of Eq. 25), and the virtual ankle's theta1' u1 (Eq. 31).
+        the real actuators' theta1' u1 and theta_H' u2 (their sum is theta'^T S u, Eq. 3) and the
+        virtual ankle's theta1' u1 (Eq. 31), all signed: smooth, so the integrator's quadrature of
+        them is high order, and it integrates |p| (Eq. 25) by splitting steps at their zeros.
         """
         A0, A1, K, mb, M22 = self.A0, self.A1, self.K, self.mb, self.M22
         R, lR, g_n, g_t = self.R, self.l - self.R, self.g_n, self.g_t
@@ -144,13 +145,11 @@ class WalkerModel:
             th = t1 - t2
             sh, ch = sin(th), cos(th)
             u1, u2 = torque(t1, t2, d1, d2)
-            p_hip = (d1 - d2) * u2
             if ankle_free:
                 u1 = -vgain * s1 if virtual else 0.0
-                p_abs, p_in, p_virt = abs(p_hip), p_hip, d1 * u1
+                p_ankle, p_virt = 0.0, d1 * u1
             else:
-                p_ankle = d1 * u1
-                p_abs, p_in, p_virt = abs(p_ankle) + abs(p_hip), p_ankle + p_hip, 0.0
+                p_ankle, p_virt = d1 * u1, 0.0
             m11 = A0 + A1 * c1
             m12 = -mb * (R * c2 + lR * ch)
             # S u - C theta' - g(theta), Eq. (21) with the slope terms of gravity_term.
@@ -158,7 +157,15 @@ class WalkerModel:
             r1 += K * g_n * s1 + g_t * (MR * (1.0 - c1) + K0 * c1)
             r2 = -u2 - mb * lR * sh * d1 * d1 - mb * g_n * s2 - g_t * mb * c2
             det = m11 * M22 - m12 * m12
-            return (d1, d2, (M22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det, p_abs, p_in, p_virt)
+            return (
+                d1,
+                d2,
+                (M22 * r1 - m12 * r2) / det,
+                (m11 * r2 - m12 * r1) / det,
+                p_ankle,
+                (d1 - d2) * u2,
+                p_virt,
+            )
 
         return rhs
 

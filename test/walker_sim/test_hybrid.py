@@ -199,22 +199,17 @@ def test_input_energy_without_sign_change() -> None:
     assert rec.input_energy == pytest.approx(_abs_power_integral(model, law, rec, 2400), abs=1e-6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: input_energy integrates |p| (kinked where a joint power changes sign) with "
-    "DOP853's 8th-order weights over ~0.03 s steps: off by 1.3e-5 J (vpdw) and 2.1e-4 J (ctr "
-    "mu=2.5), i.e. 1e-4 relative in the specific resistance",
-)
 @pytest.mark.parametrize(("name", "start"), [("vpdw", VPDW_02), ("ctr", CTR_25)])
 def test_input_energy_with_sign_change(name: str, start: WalkerState) -> None:
-    # VPDW and CTR on flat feet: the hip power changes sign once per step, so |p| has a kink.
+    # VPDW and CTR on flat feet: the hip power changes sign once per step, so |p| has a kink;
+    # the integrator splits the step at the zero (integrator.abs_power_integral).
     # Eq. (25)'s int |p| per joint against a fine trapezoid (n = 4800, h ~ 1.5e-4 s: the kink
     # costs ~h^2 |dp/dt| ~ 1e-7 J; n = 4800 and 19200 agree to 4e-8 J): tolerance 1e-6 J, the
     # accuracy a specific resistance to 1e-6 relative needs.
     model = WalkerModel(WalkerParameters(feet=Feet.FLAT, radius=0.0))
     law = make_law(name, model, phi=0.02, mu=2.5).torque_flagged
     rec = _step(model, law, start)
-    assert rec.input_energy > abs(rec.input_work) + 1e-3  # some power is negative
+    assert rec.input_energy > abs(rec.input_work) + 5e-4  # some power is negative (vpdw: 8e-4 J)
     assert rec.input_energy == pytest.approx(_abs_power_integral(model, law, rec, 4800), abs=1e-6)
 
 

@@ -68,7 +68,7 @@ def test_adaptive_error_follows_tolerance() -> None:
     # Over 5 s of a harmonic oscillator (about one period), the global error stays within 100x the
     # local tolerance (error control per step; the error accumulates over ~20-60 steps).
     def rhs(a: float, b: float, c: float, d: float) -> Deriv:
-        return (c, d, -a, -b, abs(c), c * c, 0.0)
+        return (c, d, -a, -b, 0.0, c * c, 0.0)
 
     for tol in (1e-8, 1e-11):
         res = Integrator(Tolerances(rtol=tol, atol=tol)).integrate(rhs, 0.0, (1.0, 0.0, 0.0, 1.0), 5.0)
@@ -109,8 +109,9 @@ def test_on_step_can_stop_the_integration() -> None:
 # with theta1 < 0 (swing foot behind: must be ignored), comes back down, and crosses upward again
 # at t ~ 0.86 with theta1 > 0: the heel strike.
 def _synthetic(a: float, b: float, c: float, d: float) -> Deriv:
-    # power channels: 1 (integrates to the elapsed time) and theta2' (to theta2(t) - theta2(0))
-    return (c, d, 0.0, -100.0 * (b - 0.3), 1.0, d, 0.0)
+    # power channels: ankle 1 (integrates to the elapsed time), hip 0, and "virtual" theta2'
+    # (integrates to theta2(t) - theta2(0), a signed channel through a sign change)
+    return (c, d, 0.0, -100.0 * (b - 0.3), 1.0, 0.0, d)
 
 
 def _g_exact(t: float) -> float:
@@ -146,7 +147,8 @@ def test_event_is_upward_armed_crossing_of_closed_form_motion() -> None:
         assert res.y == pytest.approx(_state_exact(res.t), abs=1e-9)
         # the quadrature stops at the event too, not at the end of the step that crossed
         assert res.quad[0] == pytest.approx(strike, abs=1e-10)
-        assert res.quad[1] == pytest.approx(_state_exact(strike)[1] - 0.3, abs=1e-9)
+        assert res.quad[1] == pytest.approx(strike, abs=1e-10)
+        assert res.quad[2] == pytest.approx(_state_exact(strike)[1] - 0.3, abs=1e-9)
     # without the armed rule, the first upward crossing is taken
     res = Integrator().integrate(
         _synthetic, 0.0, _state_exact(0.0), 2.0, heel_strike_guard, heel_strike_guard_rate

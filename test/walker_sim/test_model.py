@@ -319,9 +319,9 @@ def test_rhs_equals_accelerations_and_lagrange(p: WalkerParameters) -> None:
         p_hip = (st.dtheta1 - st.dtheta2) * u[1]
         if p.feet is Feet.FLAT:
             p_ankle = st.dtheta1 * u[0]
-            assert out[4:7] == pytest.approx((abs(p_ankle) + abs(p_hip), p_ankle + p_hip, 0.0), abs=1e-13)
+            assert out[4:7] == pytest.approx((p_ankle, p_hip, 0.0), abs=1e-13)
         else:
-            assert out[4:7] == pytest.approx((abs(p_hip), p_hip, st.dtheta1 * u[0]), abs=1e-13)
+            assert out[4:7] == pytest.approx((0.0, p_hip, st.dtheta1 * u[0]), abs=1e-13)
 
 
 def test_semicircular_r0_equals_flat_with_zero_ankle_torque() -> None:

@@ -118,27 +118,33 @@ def _sign_brackets(ks: list[Deriv], ch: int) -> list[tuple[float, float]]:
 
 def _power_root(rhs: Rhs4, y: State4, k: Deriv, ch: int, lo: float, hi: float) -> float | None:
     """tau in [lo, hi] where power channel ch vanishes on the exact (re-stepped) solution."""
-    f_lo = dop853_step(rhs, y, k, lo)[1][ch] if lo > 0.0 else k[ch]
-    f_hi = dop853_step(rhs, y, k, hi)[1][ch]
-    if f_lo * f_hi > 0.0:
+
+    def f(tau: float) -> float:
+        return dop853_step(rhs, y, k, tau)[1][ch] if tau > 0.0 else k[ch]
+
+    a, b = lo, hi
+    fa, fb = f(a), f(b)
+    if fa * fb > 0.0:
         return None
     side = 0
-    for _ in range(100):  # Illinois (regula falsi with halving): superlinear and bracketed
-        tau = (lo * f_hi - hi * f_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (lo + hi)
-        f = dop853_step(rhs, y, k, tau)[1][ch]
-        if f == 0.0 or hi - lo < 1e-13:
-            return tau
-        if f * f_hi < 0.0:
-            lo, f_lo = hi, f_hi
-            hi, f_hi = tau, f
+    c = a
+    for _ in range(100):  # Illinois: regula falsi that halves a stuck end's value; bracketed
+        c_prev = c
+        c = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        fc = f(c)
+        if fc == 0.0 or abs(c - c_prev) < 1e-14 or b - a < 1e-13:
+            break
+        if fc * fb > 0.0:
+            b, fb = c, fc
             if side == -1:
-                f_lo *= 0.5
+                fa *= 0.5
             side = -1
         else:
-            hi, f_hi = tau, f
-            f_lo *= 0.5 if side == 1 else 1.0
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
             side = 1
-    return tau
+    return c
 
 
 def abs_power_integral(rhs: Rhs4, y: State4, k: Deriv, h: float, ks: list[Deriv], dq: Quad) -> float:

@@ -1,0 +1,226 @@
+"""The shared controller node: one control law answering every joint_states with one command.
+
+A law node is a wiring diagram:
+
+* reads the simulator's latched ``model_description`` and rebuilds ``WalkerParameters.from_dict``
+  + ``WalkerModel`` + the law (``walker_control.laws.make_law``), so the model cannot differ from
+  the simulator's;
+* subscribes ``joint_states`` and answers each message with one ``~/effort_command``
+  (sensor_msgs/JointState, name + effort) stamped with the state's stamp;
+* ``phi``, ``mu`` and ``torque_limit`` are dynamic parameters, validated by building the law with
+  the new values (the law's ControlError is the rejection reason).
+
+A law that cannot drive the simulator's feet (ctr or vpdw on semicircular feet) is a fatal
+configuration error: it is logged as one clear line, nothing is published, and the process exits
+with code 1.
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.utilities import try_shutdown
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from walker_control.errors import ControlError
+from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
+from walker_sim.errors import ParameterError
+from walker_sim.model import WalkerModel
+from walker_sim.node import (
+    ANKLE,
+    COMMAND_QOS_DEPTH,
+    HIP,
+    help_requested,
+    latched_qos,
+    spin_node,
+    stream_qos,
+)
+from walker_sim.parameters import WalkerParameters
+
+EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
+
+
+class ControllerNode(Node):
+    """Base class: subclasses set ``law_name`` (passive | vpdw | ctr | uvpdw) and ``gains``."""
+
+    law_name: ClassVar[str]
+    gains: ClassVar[tuple[str, ...]] = ()  # which of phi, mu the law uses
+
+    def __init__(self, node_name: str | None = None, **kwargs: Any) -> None:
+        super().__init__(node_name or f"{self.law_name}_controller", **kwargs)
+        self.log = self.get_logger()  # type: ignore[no-untyped-call]
+        self.fatal: str | None = None
+        self.model: WalkerModel | None = None
+        self.law: ControlLaw | None = None
+        self.description: dict[str, Any] | None = None
+        self.answered = 0
+        self.ignored = 0  # joint_states received before the model description
+        defaults = {"phi": 0.01, "mu": 2.5, "torque_limit": DEFAULT_TORQUE_LIMIT}
+        texts = {
+            "phi": "virtual slope angle [rad]",
+            "mu": "torque ratio u1 / u2 of the CTR formula",
+            "torque_limit": "law-side torque clip [N m]",
+        }
+        for name in (*self.gains, "torque_limit"):
+            try:
+                self.declare_parameter(name, defaults[name], ParameterDescriptor(description=texts[name]))
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                raise ControlError(f"{name}: wrong parameter type: expected a double ({exc})") from None
+        self.values: dict[str, float] = {
+            n: self.get_parameter(n).value for n in (*self.gains, "torque_limit")
+        }
+        self._check_gains(self.values)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._cmd = JointState()
+        self._cmd_eff = array.array("d", [0.0, 0.0])
+        self._cmd_stamp = self._cmd.header.stamp
+        self._hip_index = 1
+        self.pub = self.create_publisher(JointState, "~/effort_command", stream_qos(COMMAND_QOS_DEPTH))
+        self.create_subscription(String, "model_description", self._on_model, latched_qos())
+        self.create_subscription(JointState, "joint_states", self._on_state, stream_qos())
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _check_gains(self, values: dict[str, float]) -> None:
+        """Validate gains without a model (the model only adds the feet check)."""
+        for name, v in values.items():
+            if isinstance(v, bool) or not isinstance(v, float) or not math.isfinite(v):
+                raise ControlError(f"{name}={v!r}: expected a finite double")
+        if "phi" in values and not abs(values["phi"]) < 0.5:
+            raise ControlError(f"phi={values['phi']!r}: expected a virtual slope in (-0.5, 0.5) rad")
+        if "mu" in values and not 0.0 <= values["mu"] <= 1e3:
+            raise ControlError(f"mu={values['mu']!r}: expected a torque ratio u1/u2 in [0, 1000]")
+        if not values["torque_limit"] > 0.0:
+            raise ControlError(f"torque_limit={values['torque_limit']!r}: expected a finite number > 0 N m")
+
+    def _build(self, values: dict[str, float]) -> ControlLaw:
+        assert self.model is not None
+        return make_law(
+            self.law_name,
+            self.model,
+            phi=values.get("phi", 0.01),
+            mu=values.get("mu", 2.5),
+            torque_limit=values["torque_limit"],
+        )
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = dict(self.values)
+        for p in params:
+            if p.name not in values:
+                continue  # use_sim_time and friends: not ours to judge
+            values[p.name] = p.value
+        try:
+            self._check_gains(values)
+            law = self._build(values) if self.model is not None else None
+        except ControlError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        changed = {k: v for k, v in values.items() if self.values.get(k) != v}
+        self.values = values
+        if law is not None:
+            self.law = law
+        if changed:
+            self.log.info(f"{self.law_name}: {', '.join(f'{k}={v:g}' for k, v in changed.items())}")
+        return SetParametersResult(successful=True)
+
+    # --- callbacks ---------------------------------------------------------------------------
+    def _on_model(self, msg: String) -> None:
+        try:
+            desc = json.loads(msg.data)
+            params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
+        except (ValueError, KeyError, TypeError, ParameterError) as exc:
+            self._die(f"unusable model_description: {exc}")
+            return
+        if desc == self.description:
+            return
+        self.description = desc
+        self.model = WalkerModel(params)
+        try:
+            self.law = self._build(self.values)
+        except ControlError as exc:
+            self.law = None
+            self._die(str(exc))
+            return
+        hip_only = not params.feet.has_ankle_actuator
+        names = [HIP] if hip_only else [ANKLE, HIP]
+        self._cmd.name = names
+        self._cmd.effort = array.array("d", [0.0] * len(names))
+        self._cmd_eff = self._cmd.effort  # the message's own array (the setter may copy)
+        self._hip_index = len(names) - 1
+        gains = ", ".join(f"{k}={v:g}" for k, v in self.values.items())
+        self.log.info(f"{self.law_name} law on {params.feet.value} feet (R={params.radius:g} m): {gains}")
+
+    def _die(self, message: str) -> None:
+        self.fatal = message
+        self.log.error(f"{self.get_name()}: {message}")
+
+    def _on_state(self, msg: JointState) -> None:
+        law = self.law
+        if law is None:
+            self.ignored += 1
+            return
+        pos, vel = msg.position, msg.velocity
+        if len(pos) < 2 or len(vel) < 2:
+            return
+        t1, d1 = pos[0], vel[0]
+        t2, d2 = t1 - pos[1], d1 - vel[1]  # theta2 = theta1 - theta_H
+        u1, u2 = law.torque(t1, t2, d1, d2)
+        eff = self._cmd_eff
+        if self._hip_index:
+            eff[0] = u1
+            eff[1] = u2
+        else:
+            eff[0] = u2
+        st = self._cmd_stamp
+        st.sec = msg.header.stamp.sec
+        st.nanosec = msg.header.stamp.nanosec
+        self.pub.publish(self._cmd)
+        self.answered += 1
+
+
+def controller_help(cls: type[ControllerNode]) -> str:
+    gains = ", ".join(f"{g} (double)" for g in cls.gains) or "none"
+    return (
+        f"usage: {cls.law_name}_controller [-h] "
+        "[--ros-args -r __ns:=/walker -r __node:=NAME -p NAME:=VALUE]\n\n"
+        f"{(cls.__doc__ or '').strip()}\n\n"
+        f"dynamic parameters: {gains}, torque_limit (double, N m)\n"
+        "subscribes joint_states and the latched model_description; publishes ~/effort_command\n"
+        "exit codes: 0 stopped normally, 1 law unusable for the simulator's model, 2 invalid parameters\n"
+    )
+
+
+def run_controller(cls: type[ControllerNode], argv: Sequence[str] | None = None) -> int:
+    """The body of every controller's main(): build, spin until Ctrl-C or a fatal error."""
+    args = list(sys.argv if argv is None else argv)
+    if help_requested(args):
+        print(controller_help(cls), end="")
+        return EXIT_OK
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:
+        print(f"{cls.law_name}_controller: error: invalid ROS arguments: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    node: ControllerNode | None = None
+    try:
+        try:
+            node = cls()
+        except ControlError as exc:
+            print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        spin_node(node, until=lambda: node is not None and node.fatal is not None)
+        return EXIT_FATAL if node.fatal is not None else EXIT_OK
+    finally:
+        if node is not None:
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()

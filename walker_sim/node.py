@@ -1,0 +1,1084 @@
+"""The simulator node (executable ``simulator``): parameters -> model -> tick loop -> topics.
+
+A wiring diagram around :class:`walker_sim.hybrid.TickSimulator` (zero-order hold). Every topic,
+parameter and QoS is documented in docs/topics.md. In short:
+
+* publishes ``joint_states``, ``com_pose``, ``/clock`` every tick, ``heel_strike`` and ``status``
+  (JSON events), latched ``model_description`` and ``active_controller``;
+* subscribes ``select_controller`` and ``<controller>/effort_command`` of every known controller;
+* serves ``reset`` (std_srvs/Trigger).
+
+lockstep: tick k -> k+1 runs as soon as the active controller's command stamped k arrives, so a run
+is a pure function of its parameters. realtime: a wall-clock pacer runs the ticks that are due and
+counts the late ones. Commands are validated (``validate_command``) before they touch the state.
+
+Run it as ``simulator --ros-args -p mode:=realtime ...`` (``python -m walker_sim.node`` works too).
+"""
+
+from __future__ import annotations
+
+import array
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import ok, try_shutdown
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from walker_sim.errors import ParameterError, StateError
+from walker_sim.hybrid import TickResult, TickSimulator
+from walker_sim.impact import ImpactResult, heel_strike_reset
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import SPECS, Feet, WalkerParameters
+from walker_sim.state import WalkerState
+
+# --- names and QoS shared by every node of the stack ---------------------------------------------
+JOINT_NAMES = ("stance_ankle", "hip")
+ANKLE, HIP = JOINT_NAMES
+NODE_NAME = "simulator"
+DEFAULT_QUEUE_DEPTH = 1000  # 2 s at 500 Hz: a reliable subscriber may lag that much and lose nothing
+
+
+def stream_qos(depth: int = DEFAULT_QUEUE_DEPTH) -> QoSProfile:
+    """Reliable, volatile, keep-last(depth): joint_states, com_pose, heel_strike, commands, status."""
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def latched_qos() -> QoSProfile:
+    """Reliable + transient_local, depth 1: model_description and active_controller."""
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+COMMAND_QOS_DEPTH = 10
+
+
+def help_requested(argv: Sequence[str]) -> bool:
+    """-h/--help before any --ros-args (ROS arguments are never help requests)."""
+    for arg in argv[1:]:
+        if arg == "--ros-args":
+            return False
+        if arg in ("-h", "--help"):
+            return True
+    return False
+
+
+def stamp_to_ns(sec: int, nanosec: int) -> int:
+    return sec * 1_000_000_000 + nanosec
+
+
+# --- command validation (pure, unit-tested) ----------------------------------------------------
+REJECT_REASONS = (
+    "non_finite",  # NaN or inf effort
+    "wrong_length",  # len(effort) != len(name)
+    "unknown_joint",  # a name other than stance_ankle / hip, or a repeated name
+    "ankle_torque",  # non-zero ankle torque for feet without an ankle actuator
+    "stale",  # stamp older than accepted (lockstep: not the current tick)
+    "future",  # stamp of a tick not published yet
+    "bad_stamp",  # stamp that is not on the tick grid
+    "flood",  # more than one command for the same stamp from the same controller
+)
+
+
+def validate_command(
+    names: Sequence[str], efforts: Sequence[float], has_ankle: bool
+) -> tuple[float, float] | str:
+    """(u1, u2) from a JointState command's name/effort, or the rejection reason.
+
+    Joints are matched by name; a joint that is not named gets zero torque. Zero ankle torque is
+    accepted for feet without an ankle actuator (a controller may always send both joints).
+    """
+    n = len(names)
+    if n == 0 or n > 2 or len(efforts) != n:
+        return "wrong_length"
+    u1 = u2 = 0.0
+    seen_ankle = seen_hip = False
+    for i in range(n):
+        name = names[i]
+        value = efforts[i]
+        if not math.isfinite(value):
+            return "non_finite"
+        if name == HIP and not seen_hip:
+            u2, seen_hip = value, True
+        elif name == ANKLE and not seen_ankle:
+            u1, seen_ankle = value, True
+        else:
+            return "unknown_joint"
+    if u1 != 0.0 and not has_ankle:
+        return "ankle_torque"
+    return (u1, u2)
+
+
+def saturate(u: tuple[float, float], limit: float) -> tuple[tuple[float, float], bool]:
+    u1, u2 = u
+    sat = False
+    if u1 > limit or u1 < -limit:
+        u1, sat = math.copysign(limit, u1), True
+    if u2 > limit or u2 < -limit:
+        u2, sat = math.copysign(limit, u2), True
+    return (u1, u2), sat
+
+
+# --- configuration -------------------------------------------------------------------------------
+class ConfigError(ValueError):
+    """An invalid parameter; the message is the one line shown to the user."""
+
+
+MODES = ("lockstep", "realtime")
+MODEL_PARAMS = ("feet", "radius", "slope", "mass_hip", "mass_leg", "a", "b", "gravity")
+# Parameters that may change while the node runs (validated in the on-set callback).
+DYNAMIC_PARAMS = (
+    "command_timeout",
+    "torque_limit",
+    "stale_ticks",
+    "fall_height",
+    "max_step_time",
+    "duration",
+    "stats_period",
+)
+
+
+@dataclass
+class SimConfig:
+    params: WalkerParameters
+    rate: float
+    mode: str
+    initial_state: WalkerState
+    initial_state_source: str  # "parameter" or a description of the limit cycle used
+    controller: str
+    controllers: list[str]
+    command_timeout: float
+    torque_limit: float
+    stale_ticks: int
+    fall_height: float
+    max_step_time: float
+    duration: float
+    wait_for_nodes: list[str]
+    startup_timeout: float
+    queue_depth: int
+    stats_period: float
+    gait: dict[str, Any] = field(default_factory=dict)
+
+
+def _check_range(name: str, value: float, low: float, high: float, unit: str, low_open: bool = False) -> None:
+    bad = (value <= low if low_open else value < low) or value > high or not math.isfinite(value)
+    if bad:
+        bracket = "(" if low_open else "["
+        raise ConfigError(
+            f"{name}={value!r} is invalid: expected {bracket}{low:g}, {high:g}] {unit}".rstrip()
+        )
+
+
+def check_dynamic(name: str, value: Any) -> None:
+    """Validate one of DYNAMIC_PARAMS (raises ConfigError with the reason)."""
+    if name == "stale_ticks":
+        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 10_000:
+            raise ConfigError(f"stale_ticks={value!r} is invalid: expected an integer in [0, 10000] ticks")
+        return
+    if isinstance(value, bool) or not isinstance(value, float):
+        raise ConfigError(f"{name}={value!r} is invalid: expected a double")
+    if name == "command_timeout":
+        _check_range(name, value, 0.0, 3600.0, "s (0 disables the watchdog)")
+    elif name == "torque_limit":
+        _check_range(name, value, 0.0, 1e6, "N m", low_open=True)
+    elif name == "fall_height":
+        _check_range(name, value, 0.0, 1.0, "(fraction of the leg length l)")
+    elif name == "max_step_time":
+        _check_range(name, value, 0.0, 3600.0, "s of sim time", low_open=True)
+    elif name == "duration":
+        _check_range(name, value, 0.0, 1e9, "s of sim time (0 = no limit)")
+    elif name == "stats_period":
+        _check_range(name, value, 0.0, 3600.0, "s", low_open=True)
+
+
+def default_initial_state(
+    params: WalkerParameters, law: str, phi: float, mu: float, limit: float
+) -> WalkerState:
+    """The post-impact state of the gait's limit cycle (raises ConfigError when there is none)."""
+    from walker_analysis.limit_cycle import find_limit_cycle
+    from walker_control.errors import ControlError
+    from walker_control.laws import make_law
+
+    model = WalkerModel(params)
+    try:
+        control = make_law(law, model, phi=phi, mu=mu, torque_limit=limit)
+    except ControlError as exc:
+        raise ConfigError(f"initial_gait: {exc}") from None
+    cycle = find_limit_cycle(model, control.torque_flagged)
+    if not cycle.converged or cycle.fixed_point is None:
+        raise ConfigError(
+            f"initial_gait: no limit cycle of {law} (phi={phi:g}, mu={mu:g}) on {params.feet.value} feet "
+            f"({cycle.reason}); set initial_state explicitly"
+        )
+    return cycle.fixed_point
+
+
+# --- the node ----------------------------------------------------------------------------------
+@dataclass
+class _Source:
+    """A controller whose effort_command the simulator listens to."""
+
+    name: str
+    topic: str
+    last_tick: int = -1  # stamp (as a tick index) of its last accepted command
+    u: tuple[float, float] = (0.0, 0.0)
+    rx_wall: float = -math.inf  # perf_counter of its last accepted command
+    sub: Any = None
+
+
+class _Ring:
+    """Fixed-size ring of floats (latencies, lateness) without per-sample allocation."""
+
+    def __init__(self, size: int = 8192) -> None:
+        self.data = array.array("d", bytes(8 * size))
+        self.size = size
+        self.n = 0
+
+    def add(self, v: float) -> None:
+        self.data[self.n % self.size] = v
+        self.n += 1
+
+    def percentiles(self, qs: Sequence[float]) -> list[float] | None:
+        count = min(self.n, self.size)
+        if count == 0:
+            return None
+        vals = sorted(self.data[:count])
+        return [vals[min(count - 1, int(q * count))] for q in qs]
+
+    def clear(self) -> None:
+        self.n = 0
+
+
+class SimulatorNode(Node):
+    """The tick loop. Construct, then spin; raises ConfigError for invalid startup parameters."""
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.log = self.get_logger()  # type: ignore[no-untyped-call]
+        self.cfg = self._declare_and_read()
+        cfg = self.cfg
+        self.model = WalkerModel(cfg.params)
+        self.has_ankle = cfg.params.feet.has_ankle_actuator
+        self.sim = TickSimulator(self.model, cfg.initial_state)
+        self.period_ns = round(1e9 / cfg.rate)
+        self.dt = self.period_ns * 1e-9
+        self.period_s = self.dt
+        self.k = 0  # index of the last published state
+        self.started = False
+        self.halted = False  # after a fall or at the end of `duration`
+        self.finished = False
+        self.episode = 0
+        self.u_applied = (0.0, 0.0)
+        self.counters: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)
+        self.stats: dict[str, int] = {
+            "ticks": 0,
+            "late_ticks": 0,
+            "overruns": 0,
+            "watchdog": 0,
+            "saturated_ticks": 0,
+            "swaps": 0,
+            "swaps_refused": 0,
+            "resets": 0,
+            "falls": 0,
+        }
+        self._warned_at: dict[str, float] = {}
+        self.latency = _Ring()
+        self.lateness = _Ring()
+        self.t_published = 0.0  # perf_counter when joint_states(k) went out
+        self.watchdog_active = False
+        self.degraded = False  # lockstep: the active controller timed out; paced zero-torque ticks
+        self._anchor_wall = 0.0
+        self._anchor_k = 0
+        self._start_wall = 0.0
+        self._stats_wall = 0.0
+        self._stats_ticks = 0
+        self._startup_wall = time.perf_counter()
+        self._reset_step_bookkeeping()
+
+        # Preallocated messages, reused every tick.
+        self._js = JointState()
+        self._js.name = list(JOINT_NAMES)
+        # The setters may copy (they do unless field checks are on): keep the message's own arrays.
+        self._js.position = array.array("d", [0.0, 0.0])
+        self._js.velocity = array.array("d", [0.0, 0.0])
+        self._js.effort = array.array("d", [0.0, 0.0])
+        self._js_pos, self._js_vel, self._js_eff = self._js.position, self._js.velocity, self._js.effort
+        self._js_stamp = self._js.header.stamp
+        self._pose = PoseStamped()
+        self._pose.header.frame_id = "world"
+        self._pose.pose.orientation.w = 1.0
+        self._pose_stamp = self._pose.header.stamp
+        self._pose_pos = self._pose.pose.position
+        self._clock_msg = Clock()
+        self._clock_stamp = self._clock_msg.clock
+        self._event = String()
+
+        depth = cfg.queue_depth
+        self.pub_js = self.create_publisher(JointState, "joint_states", stream_qos(depth))
+        self.pub_pose = self.create_publisher(PoseStamped, "com_pose", stream_qos(depth))
+        self.pub_clock = self.create_publisher(Clock, "/clock", stream_qos(100))
+        self.pub_heel = self.create_publisher(String, "heel_strike", stream_qos(100))
+        self.pub_status = self.create_publisher(String, "status", stream_qos(100))
+        self.pub_model = self.create_publisher(String, "model_description", latched_qos())
+        self.pub_active = self.create_publisher(String, "active_controller", latched_qos())
+        self.create_subscription(String, "select_controller", self._on_select, stream_qos(10))
+        self.create_service(Trigger, "reset", self._on_reset)
+
+        self.sources: dict[str, _Source] = {}
+        self.active: _Source | None = None
+        for name in [*cfg.controllers, cfg.controller]:
+            if name and name not in self.sources:
+                self._add_source(name)
+        if cfg.controller:
+            self.active = self.sources[cfg.controller]
+
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._publish_model()
+        self._publish_active()
+        self._startup_timer = self.create_timer(0.05, self._startup_check)
+        self._pacer: Any = None
+        self._watchdog_timer: Any = None
+        self._stats_timer = self.create_timer(cfg.stats_period, self._publish_stats)
+
+    # --- parameters --------------------------------------------------------------------------
+    def _declare_and_read(self) -> SimConfig:
+        def desc(text: str) -> ParameterDescriptor:
+            return ParameterDescriptor(description=text)
+
+        typed: list[tuple[str, Any, str]] = [
+            ("feet", "semicircular", "flat | semicircular | virtual_flat"),
+        ]
+        typed += [
+            (n, float(SPECS[n].default), f"{SPECS[n].description} [{SPECS[n].unit}]")
+            for n in MODEL_PARAMS[1:]
+        ]
+        typed += [
+            ("rate", 500.0, "tick rate [Hz]"),
+            ("mode", "lockstep", "lockstep | realtime"),
+            ("controller", "", "node name of the initially active controller ('' = none)"),
+            ("command_timeout", 0.5, "watchdog: zero torque after this long without a command [s, wall]"),
+            ("torque_limit", 20.0, "saturation of every applied torque [N m]"),
+            ("stale_ticks", 2, "realtime: oldest accepted command stamp, in ticks behind the current one"),
+            ("fall_height", 0.5, "fall when the hip drops below fall_height * l"),
+            ("max_step_time", 3.0, "fall when no heel strike for this long [s, sim]"),
+            ("duration", 0.0, "stop ticking at this sim time and report 'finished' (0 = never) [s]"),
+            ("startup_timeout", 30.0, "start anyway after waiting this long for wait_for_nodes [s]"),
+            ("queue_depth", DEFAULT_QUEUE_DEPTH, "history depth of the reliable state topics"),
+            ("stats_period", 1.0, "period of the 'stats' status event [s, wall]"),
+            ("initial_gait.law", "uvpdw", "gait whose limit cycle is the default initial_state"),
+            ("initial_gait.phi", 0.01, "virtual slope of initial_gait.law [rad]"),
+            ("initial_gait.mu", 2.5, "torque ratio of initial_gait.law (ctr)"),
+        ]
+        for name, default, text in typed:
+            try:
+                self.declare_parameter(name, default, desc(text))
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                raise ConfigError(_type_error_text(name, default, exc)) from None
+        for name, ptype, text in (
+            (
+                "initial_state",
+                Parameter.Type.DOUBLE_ARRAY,
+                "[theta1, theta2, dtheta1, dtheta2] (default: limit cycle)",
+            ),
+            ("controllers", Parameter.Type.STRING_ARRAY, "node names of swappable controllers"),
+            ("wait_for_nodes", Parameter.Type.STRING_ARRAY, "nodes to discover before the first tick"),
+        ):
+            try:
+                self.declare_parameter(name, ptype, desc(text))
+            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                raise ConfigError(_type_error_text(name, [], exc)) from None
+
+        def get(name: str) -> Any:
+            return self.get_parameter(name).value
+
+        def get_list(name: str) -> list[Any]:
+            try:
+                return list(self.get_parameter(name).value)
+            except ParameterUninitializedException:
+                return []
+
+        try:
+            feet = Feet.parse(str(get("feet")))
+            params = WalkerParameters(feet=feet, **{n: get(n) for n in MODEL_PARAMS[1:]})
+        except ParameterError as exc:
+            raise ConfigError(str(exc)) from None
+        rate = get("rate")
+        _check_range("rate", rate, 0.0, 10_000.0, "Hz", low_open=True)
+        mode = get("mode")
+        if mode not in MODES:
+            raise ConfigError(f"mode={mode!r} is invalid: expected one of {', '.join(MODES)}")
+        for name in DYNAMIC_PARAMS:
+            check_dynamic(name, get(name))
+        _check_range("startup_timeout", get("startup_timeout"), 0.0, 3600.0, "s")
+        depth = get("queue_depth")
+        if not 1 <= depth <= 100_000:
+            raise ConfigError(f"queue_depth={depth!r} is invalid: expected an integer in [1, 100000]")
+        gait = {"law": get("initial_gait.law"), "phi": get("initial_gait.phi"), "mu": get("initial_gait.mu")}
+        raw_state = get_list("initial_state")
+        if raw_state:
+            try:
+                initial = WalkerState.from_sequence(raw_state, "initial_state")
+            except StateError as exc:
+                raise ConfigError(str(exc)) from None
+            source = "parameter"
+        else:
+            initial = default_initial_state(params, gait["law"], gait["phi"], gait["mu"], get("torque_limit"))
+            source = f"limit cycle of {gait['law']} (phi={gait['phi']:g}, mu={gait['mu']:g})"
+        names = [str(get("controller")).strip(), *(str(s).strip() for s in get_list("controllers"))]
+        for n in names:
+            if n and not _valid_node_ref(n):
+                raise ConfigError(f"controller name {n!r} is invalid: expected a ROS node name")
+        return SimConfig(
+            params=params,
+            rate=rate,
+            mode=mode,
+            initial_state=initial,
+            initial_state_source=source,
+            controller=names[0],
+            controllers=[n for n in names[1:] if n],
+            command_timeout=get("command_timeout"),
+            torque_limit=get("torque_limit"),
+            stale_ticks=get("stale_ticks"),
+            fall_height=get("fall_height"),
+            max_step_time=get("max_step_time"),
+            duration=get("duration"),
+            wait_for_nodes=[str(s).strip() for s in get_list("wait_for_nodes") if str(s).strip()],
+            startup_timeout=get("startup_timeout"),
+            queue_depth=depth,
+            stats_period=get("stats_period"),
+            gait=gait,
+        )
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name not in DYNAMIC_PARAMS:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"{p.name} is fixed at startup (restart the simulator to change it); "
+                    f"settable at runtime: {', '.join(DYNAMIC_PARAMS)}",
+                )
+            try:
+                check_dynamic(p.name, p.value)
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        for p in params:
+            setattr(self.cfg, p.name, p.value)
+            if p.name == "duration" and self.finished and (p.value == 0.0 or p.value > self.sim_time()):
+                self.finished = False
+                self.halted = False
+                self._anchor_wall, self._anchor_k = time.perf_counter(), self.k
+        return SetParametersResult(successful=True)
+
+    # --- sources and swapping ----------------------------------------------------------------
+    def _add_source(self, name: str) -> _Source:
+        topic = f"{name}/effort_command"
+        src = _Source(name=name, topic=topic)
+
+        def on_command(msg: JointState) -> None:
+            self._on_command(src, msg)
+
+        src.sub = self.create_subscription(JointState, topic, on_command, stream_qos(COMMAND_QOS_DEPTH))
+        self.sources[name] = src
+        return src
+
+    def _on_select(self, msg: String) -> None:
+        name = msg.data.strip()
+        if self.active is not None and name == self.active.name:
+            return
+        src = self.sources.get(name)
+        if src is None:
+            known = (
+                bool(name)
+                and _valid_node_ref(name)
+                and self.count_publishers(self.resolve_topic_name(f"{name}/effort_command")) > 0
+            )
+            if not known:
+                self._refuse(name, "unknown controller: no node publishes its effort_command")
+                return
+            self._add_source(name)
+            self._refuse(name, "silent controller: just discovered, no command received yet (retry)")
+            return
+        silent_for = time.perf_counter() - src.rx_wall
+        limit = max(self.cfg.command_timeout, 20 * self.period_s)
+        if silent_for > limit or src.last_tick < self.k - max(2, self.cfg.stale_ticks + 1):
+            self._refuse(name, f"silent controller: no command for {min(silent_for, 1e9):.3g} s")
+            return
+        old = self.active.name if self.active else ""
+        self.active = src
+        self.stats["swaps"] += 1
+        self._publish_active()
+        self.log.info(f"controller swap {old or '(none)'} -> {name} at t={self.sim_time():.4f} s")
+        self._emit(
+            {"event": "controller_swap", "from": old, "to": name, "tick": self.k, "time": self.sim_time()}
+        )
+        if self.started and not self.halted and self.cfg.mode == "lockstep" and src.last_tick == self.k:
+            self._lockstep_step(src)
+
+    def _refuse(self, name: str, why: str) -> None:
+        self.stats["swaps_refused"] += 1
+        self.log.warning(f"select_controller {name!r} refused: {why}")
+        self._emit(
+            {
+                "event": "swap_refused",
+                "controller": name,
+                "reason": why,
+                "active": self.active.name if self.active else "",
+                "tick": self.k,
+            }
+        )
+
+    # --- commands ---------------------------------------------------------------------------
+    def _on_command(self, src: _Source, msg: JointState) -> None:
+        out = validate_command(msg.name, msg.effort, self.has_ankle)
+        if type(out) is str:
+            self._reject(out, src)
+            return
+        st = msg.header.stamp
+        ns = st.sec * 1_000_000_000 + st.nanosec
+        tick, rem = divmod(ns, self.period_ns)
+        if rem:
+            self._reject("bad_stamp", src)
+            return
+        k = self.k
+        if tick > k:
+            self._reject("future", src)
+            return
+        if tick == src.last_tick:
+            self._reject("flood", src)
+            return
+        if tick < src.last_tick or (
+            tick < k and (self.cfg.mode == "lockstep" or tick < k - self.cfg.stale_ticks)
+        ):
+            self._reject("stale", src)
+            return
+        now = time.perf_counter()
+        src.last_tick = tick
+        src.u = out  # type: ignore[assignment]
+        src.rx_wall = now
+        if src is self.active:
+            if tick == k:
+                self.latency.add(now - self.t_published)
+            if self.watchdog_active:
+                self._watchdog_clear()
+            if self.cfg.mode == "lockstep" and tick == k and self.started and not self.halted:
+                self._lockstep_step(src)
+
+    def _reject(self, reason: str, src: _Source) -> None:
+        self.counters[reason] += 1
+        now = time.perf_counter()
+        if now - self._warned_at.get(reason, -math.inf) >= 1.0:
+            self._warned_at[reason] = now
+            self.log.warning(f"rejected command from {src.name}: {reason} ({self.counters[reason]} so far)")
+            self._emit(
+                {"event": "rejected", "reason": reason, "controller": src.name, "counts": self.counters}
+            )
+
+    # --- ticking ------------------------------------------------------------------------------
+    def sim_time(self) -> float:
+        return self.k * self.dt
+
+    def _lockstep_step(self, src: _Source) -> None:
+        if self.degraded:
+            self.degraded = False
+        self._tick(src.u)
+
+    def _tick(self, u: tuple[float, float]) -> None:
+        """Integrate [t_k, t_k+1] with u held, then publish state k+1 (and heel strikes)."""
+        u, sat = saturate(u, self.cfg.torque_limit)
+        if sat:
+            self.stats["saturated_ticks"] += 1
+        sim = self.sim
+        k = self.k
+        t0 = k * self.dt
+        sim.time = t0
+        x_before = sim.x_offset
+        state_before = sim.state
+        try:
+            res = sim.advance(self.dt, u)
+        except FloatingPointError as exc:
+            self._fall(f"numerical failure: {exc}", state_before)
+            return
+        self.k = k + 1
+        self.stats["ticks"] += 1
+        if self.model.feet is Feet.VIRTUAL_FLAT:
+            self.u_applied = (self.model.virtual_ankle_torque(sim.state.theta1), u[1])
+        elif self.has_ankle:
+            self.u_applied = u
+        else:
+            self.u_applied = (0.0, u[1])
+        self._publish_state()
+        if res.heel_strikes:
+            self._on_heel_strikes(res, t0, x_before)
+        else:
+            self._e_abs += res.input_energy
+            self._e_net += res.input_work
+            self._e_virt += res.virtual_ankle_work
+        self._check_fall()
+        if (
+            self.cfg.duration > 0.0
+            and self.sim_time() >= self.cfg.duration - 0.5 * self.dt
+            and not self.halted
+        ):
+            self._finish()
+
+    def _publish_state(self) -> None:
+        ns = self.k * self.period_ns
+        sec, nsec = divmod(ns, 1_000_000_000)
+        s = self.sim.state
+        js = self._js
+        st = self._js_stamp
+        st.sec = sec
+        st.nanosec = nsec
+        pos, vel, eff = self._js_pos, self._js_vel, self._js_eff
+        pos[0] = s.theta1
+        pos[1] = s.theta1 - s.theta2
+        vel[0] = s.dtheta1
+        vel[1] = s.dtheta1 - s.dtheta2
+        eff[0], eff[1] = self.u_applied
+        self.t_published = time.perf_counter()
+        self.pub_js.publish(js)
+        c = self._clock_stamp
+        c.sec = sec
+        c.nanosec = nsec
+        self.pub_clock.publish(self._clock_msg)
+        x_g, z_g = self.model.com_position(s.theta1, s.theta2)
+        p = self._pose_stamp
+        p.sec = sec
+        p.nanosec = nsec
+        pp = self._pose_pos
+        pp.x = self.sim.x_offset + x_g
+        pp.z = z_g
+        self.pub_pose.publish(self._pose)
+
+    def _reset_step_bookkeeping(self) -> None:
+        self._e_abs = self._e_net = self._e_virt = 0.0
+        s = self.sim.state
+        self._last_strike_t = self.sim_time()
+        self._last_strike_x = self.sim.x_offset + self.model.com_position(s.theta1, s.theta2)[0]
+        self._first_step = True
+
+    def _on_heel_strikes(self, res: TickResult, t0: float, x_before: float) -> None:
+        t_end = t0 + self.dt
+        x_off = x_before
+        t_prev = t0
+        for t_strike, impact in res.heel_strikes:
+            # The tick's energies are split between the steps in proportion to time.
+            frac = (t_strike - t_prev) / self.dt
+            self._e_abs += frac * res.input_energy
+            self._e_net += frac * res.input_work
+            self._e_virt += frac * res.virtual_ankle_work
+            pre = impact_pre_state(self.model, impact)
+            com_x = x_off + self.model.com_position(pre.theta1, pre.theta2)[0]
+            period = t_strike - self._last_strike_t
+            length = com_x - self._last_strike_x
+            m, g = self.model.M, self.model.g
+            event = {
+                "event": "heel_strike",
+                "episode": self.episode,
+                "step": self.sim.steps if len(res.heel_strikes) == 1 else None,
+                "time": t_strike,
+                "tick": self.k,
+                "pre": list(pre),
+                "post": list(impact.state),
+                "x_offset": x_off + impact.x_offset_advance,
+                "com_x": com_x,
+                "impact_loss": impact.energy_loss,
+                "impulse": list(impact.impulse),
+                "period": period,
+                "step_length": length,
+                "speed": length / period if period > 0 else None,
+                "input_energy": self._e_abs,
+                "input_work": self._e_net,
+                "virtual_ankle_work": self._e_virt,
+                "specific_resistance": self._e_abs / (m * g * length) if length > 0 else None,
+                "first_step": self._first_step,
+                "controller": self.active.name if self.active else "",
+            }
+            self._event.data = json.dumps(event)
+            self.pub_heel.publish(self._event)
+            x_off += impact.x_offset_advance
+            self._last_strike_t, self._last_strike_x = t_strike, com_x
+            self._first_step = False
+            self._e_abs = self._e_net = self._e_virt = 0.0
+            t_prev = t_strike
+        frac = (t_end - t_prev) / self.dt
+        self._e_abs += frac * res.input_energy
+        self._e_net += frac * res.input_work
+        self._e_virt += frac * res.virtual_ankle_work
+
+    def _check_fall(self) -> None:
+        s = self.sim.state
+        hip_z = self.model.hip_position(s.theta1)[1]
+        if hip_z < self.cfg.fall_height * self.model.l or not abs(s.theta1) < math.pi / 2:
+            self._fall(f"the hip fell below {self.cfg.fall_height:g} l (z_hip={hip_z:.3f} m)", s)
+        elif self.sim_time() - self._last_strike_t > self.cfg.max_step_time:
+            self._fall(f"no heel strike for {self.cfg.max_step_time:g} s", s)
+
+    def _fall(self, reason: str, state: WalkerState) -> None:
+        self.halted = True
+        self.stats["falls"] += 1
+        self.log.error(f"FALL at t={self.sim_time():.4f} s: {reason}; call reset to restart")
+        self._emit(
+            {
+                "event": "fall",
+                "reason": reason,
+                "time": self.sim_time(),
+                "tick": self.k,
+                "state": list(state),
+                "steps": self.sim.steps,
+                "episode": self.episode,
+            }
+        )
+
+    def _finish(self) -> None:
+        self.halted = True
+        self.finished = True
+        wall = time.perf_counter() - self._start_wall
+        info = self._stats_dict()
+        info.update(
+            {"event": "finished", "wall_time": wall, "rtf": self.sim_time() / wall if wall > 0 else None}
+        )
+        self.log.info(
+            f"finished: {self.sim_time():.3f} s of sim time in {wall:.3f} s wall "
+            f"({info['rtf']:.2f}x real time)"
+        )
+        self._emit(info)
+
+    # --- startup, pacing, watchdog ------------------------------------------------------------
+    def _startup_check(self) -> None:
+        if self.started:
+            return
+        missing = self._missing_peers()
+        waited = time.perf_counter() - self._startup_wall
+        if missing and waited < self.cfg.startup_timeout:
+            return
+        if missing:
+            self.log.warning(f"starting without {', '.join(missing)} after {waited:.1f} s")
+        self._startup_timer.cancel()  # type: ignore[no-untyped-call]
+        self.destroy_timer(self._startup_timer)
+        self._start()
+
+    def _missing_peers(self) -> list[str]:
+        """Nodes of wait_for_nodes (and the active controller) not yet connected."""
+        subs = {
+            _full_name(i.node_namespace, i.node_name)
+            for topic in ("joint_states", "heel_strike", "status")
+            for i in self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic))
+        }
+        missing = []
+        for name in self.cfg.wait_for_nodes:
+            if self._qualify(name) not in subs:
+                missing.append(name)
+        if self.active is not None:
+            if self._qualify(self.active.name) not in subs:
+                missing.append(self.active.name)
+            elif self.active.sub.get_publisher_count() == 0:
+                missing.append(f"{self.active.name} (effort_command)")
+        # DDS-level matching must have caught up with the graph for reliable delivery.
+        if self.pub_js.get_subscription_count() < len(
+            self.get_subscriptions_info_by_topic(self.resolve_topic_name("joint_states"))
+        ):
+            missing.append("(joint_states matching)")
+        return missing
+
+    def _qualify(self, name: str) -> str:
+        if name.startswith("/"):
+            return name
+        ns = self.get_namespace().rstrip("/")
+        return f"{ns}/{name}"
+
+    def _start(self) -> None:
+        self.started = True
+        now = time.perf_counter()
+        self._start_wall = self._stats_wall = now
+        self._anchor_wall, self._anchor_k = now, self.k
+        cfg = self.cfg
+        self.log.info(
+            f"started: {cfg.mode} at {cfg.rate:g} Hz, {cfg.params.feet.value} feet R={cfg.params.radius:g}, "
+            f"initial state from {cfg.initial_state_source}, active controller {cfg.controller or '(none)'}"
+        )
+        self._emit(
+            {"event": "started", "mode": cfg.mode, "rate": cfg.rate, "tick": self.k, "time": self.sim_time()}
+        )
+        self._publish_state()
+        if cfg.mode == "realtime":
+            self._pacer = self.create_timer(self.period_s, self._pace)
+        else:
+            self._watchdog_timer = self.create_timer(0.02, self._lockstep_watchdog)
+
+    def _pace(self) -> None:
+        """Realtime: run every tick that is due by the wall clock (catching up at most 0.1 s)."""
+        if not self.started or self.halted:
+            return
+        now = time.perf_counter()
+        due = self._anchor_k + int((now - self._anchor_wall) / self.period_s)
+        if due - self.k > max(1, int(0.1 * self.cfg.rate)):
+            self.stats["overruns"] += 1
+            self._anchor_wall, self._anchor_k = now, self.k
+            due = self.k + 1
+        while self.k < due and not self.halted:
+            lateness = time.perf_counter() - (
+                self._anchor_wall + (self.k + 1 - self._anchor_k) * self.period_s
+            )
+            self.lateness.add(lateness)
+            if lateness > 0.5 * self.period_s:
+                self.stats["late_ticks"] += 1
+            self._tick(self._realtime_command())
+
+    def _realtime_command(self) -> tuple[float, float]:
+        src = self.active
+        timeout = self.cfg.command_timeout
+        if src is None:
+            return (0.0, 0.0)
+        if timeout > 0.0 and time.perf_counter() - src.rx_wall > timeout:
+            if not self.watchdog_active:
+                self._watchdog_fire(src)
+            return (0.0, 0.0)
+        return src.u
+
+    def _lockstep_watchdog(self) -> None:
+        if not self.started or self.halted or self.active is None:
+            return
+        timeout = self.cfg.command_timeout
+        now = time.perf_counter()
+        if not self.degraded:
+            if timeout > 0.0 and now - max(self.t_published, self.active.rx_wall) > timeout:
+                self._watchdog_fire(self.active)
+                self.degraded = True
+                self._anchor_wall, self._anchor_k = now, self.k
+            return
+        # Degraded: zero-torque ticks paced by the wall clock until the controller answers again.
+        due = self._anchor_k + int((now - self._anchor_wall) / self.period_s)
+        while self.k < due and self.degraded and not self.halted:
+            self._tick((0.0, 0.0))
+
+    def _watchdog_fire(self, src: _Source) -> None:
+        self.watchdog_active = True
+        self.stats["watchdog"] += 1
+        self.log.warning(
+            f"watchdog: no command from {src.name} for {self.cfg.command_timeout:g} s: applying zero torque"
+        )
+        self._emit({"event": "watchdog", "controller": src.name, "tick": self.k, "time": self.sim_time()})
+
+    def _watchdog_clear(self) -> None:
+        self.watchdog_active = False
+        name = self.active.name if self.active else ""
+        self.log.info(f"watchdog cleared: {name} is answering again")
+        self._emit({"event": "watchdog_cleared", "controller": name, "tick": self.k, "time": self.sim_time()})
+
+    # --- reset, events, latched topics --------------------------------------------------------
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.k += 1  # a fresh stamp: stamps stay unique and increasing across a reset
+        self.sim.reset(self.cfg.initial_state)
+        self.sim.time = self.sim_time()
+        self.u_applied = (0.0, 0.0)
+        self.halted = self.finished and self.cfg.duration > 0.0 and self.sim_time() >= self.cfg.duration
+        self.finished = self.halted
+        self.degraded = False
+        self.episode += 1
+        self.stats["resets"] += 1
+        self._reset_step_bookkeeping()
+        self._anchor_wall, self._anchor_k = time.perf_counter(), self.k
+        self.log.info(f"reset to the initial state at t={self.sim_time():.4f} s")
+        self._emit(
+            {
+                "event": "reset",
+                "tick": self.k,
+                "time": self.sim_time(),
+                "state": list(self.cfg.initial_state),
+                "episode": self.episode,
+            }
+        )
+        if self.started:
+            self._publish_state()
+        response.success = True
+        response.message = f"reset to {list(self.cfg.initial_state)} at tick {self.k}"
+        return response
+
+    def _emit(self, event: dict[str, Any]) -> None:
+        self._event.data = json.dumps(event)
+        self.pub_status.publish(self._event)
+
+    def _stats_dict(self) -> dict[str, Any]:
+        def ms(ring: _Ring) -> dict[str, float] | None:
+            p = ring.percentiles((0.5, 0.99, 1.0))
+            return None if p is None else {"p50": p[0] * 1e3, "p99": p[1] * 1e3, "max": p[2] * 1e3}
+
+        s = self.sim.state
+        return {
+            "event": "stats",
+            "mode": self.cfg.mode,
+            "tick": self.k,
+            "time": self.sim_time(),
+            "started": self.started,
+            "halted": self.halted,
+            "active_controller": self.active.name if self.active else "",
+            "steps": self.sim.steps,
+            "com_x": self.sim.x_offset + self.model.com_position(s.theta1, s.theta2)[0],
+            "rejected": dict(self.counters),
+            "lateness_ms": ms(self.lateness),
+            "command_latency_ms": ms(self.latency),
+            **self.stats,
+        }
+
+    def _publish_stats(self) -> None:
+        now = time.perf_counter()
+        info = self._stats_dict()
+        span = now - self._stats_wall
+        info["ticks_per_s"] = (self.stats["ticks"] - self._stats_ticks) / span if span > 0 else None
+        self._stats_wall, self._stats_ticks = now, self.stats["ticks"]
+        self._emit(info)
+
+    def model_description(self) -> dict[str, Any]:
+        cfg = self.cfg
+        return {
+            **cfg.params.to_dict(),
+            "rate": cfg.rate,
+            "dt": self.dt,
+            "mode": cfg.mode,
+            "torque_limit": cfg.torque_limit,
+            "initial_state": list(cfg.initial_state),
+            "initial_state_source": cfg.initial_state_source,
+            "joint_names": list(JOINT_NAMES),
+        }
+
+    def _publish_model(self) -> None:
+        self.pub_model.publish(String(data=json.dumps(self.model_description())))
+
+    def _publish_active(self) -> None:
+        self.pub_active.publish(String(data=self.active.name if self.active else ""))
+
+
+def impact_pre_state(model: WalkerModel, impact: ImpactResult) -> WalkerState:
+    """The state just before a heel strike, recovered from ImpactResult (which keeps the post state).
+
+    The impact keeps the angles and maps the velocities linearly, post = A(theta) pre; A is
+    obtained from the reset map itself applied to unit velocities, then inverted (2x2).
+    """
+    post = impact.state
+    t1, t2 = post.theta2, post.theta1  # the legs swap at impact
+    c1 = heel_strike_reset(model, WalkerState(t1, t2, 1.0, 0.0)).state
+    c2 = heel_strike_reset(model, WalkerState(t1, t2, 0.0, 1.0)).state
+    a11, a12, a21, a22 = c1.dtheta1, c2.dtheta1, c1.dtheta2, c2.dtheta2
+    det = a11 * a22 - a12 * a21
+    if det == 0.0:
+        return WalkerState(t1, t2, 0.0, 0.0)
+    d1 = (a22 * post.dtheta1 - a12 * post.dtheta2) / det
+    d2 = (a11 * post.dtheta2 - a21 * post.dtheta1) / det
+    return WalkerState(t1, t2, d1, d2)
+
+
+def _full_name(ns: str, name: str) -> str:
+    return f"{ns.rstrip('/')}/{name}"
+
+
+def _valid_node_ref(name: str) -> bool:
+    parts = name.lstrip("/").split("/")
+    return all(
+        p and (p[0].isalpha() or p[0] == "_") and all(c.isalnum() or c == "_" for c in p) for p in parts
+    )
+
+
+def _type_error_text(name: str, default: Any, exc: Exception) -> str:
+    kinds = {
+        bool: "a bool",
+        int: "an integer",
+        float: "a double (write 1.0, not 1)",
+        str: "a string",
+        list: "a list",
+    }
+    return (
+        f"{name}: wrong parameter type: expected {kinds.get(type(default), type(default).__name__)} ({exc})"
+    )
+
+
+HELP = f"""usage: simulator [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/walker]
+
+The compass_walker simulator node (see docs/topics.md for topics and QoS).
+
+parameters (all declared and typed):
+  model     : feet (flat|semicircular|virtual_flat), {", ".join(MODEL_PARAMS[1:])}
+  ticking   : rate [Hz]=500.0, mode (lockstep|realtime)=lockstep, duration [s sim]=0.0 (no limit)
+  initial   : initial_state [theta1, theta2, dtheta1, dtheta2] (default: limit cycle of
+              initial_gait.law=uvpdw with initial_gait.phi=0.01, initial_gait.mu=2.5)
+  control   : controller (active node name), controllers (swappable names), torque_limit=20.0,
+              command_timeout [s]=0.5, stale_ticks=2
+  falls     : fall_height [l]=0.5, max_step_time [s]=3.0
+  startup   : wait_for_nodes (names), startup_timeout [s]=30.0, queue_depth=1000, stats_period [s]=1.0
+runtime-settable: {", ".join(DYNAMIC_PARAMS)}
+exit codes: 0 stopped normally, 2 invalid parameters or arguments
+"""
+
+
+def spin_node(node: Node, until: Callable[[], bool] | None = None) -> None:
+    """Spin a single-threaded executor until Ctrl-C / shutdown (or until() becomes true)."""
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        if until is None:
+            executor.spin()
+        else:
+            while ok() and not until():
+                executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv if argv is None else argv)
+    if help_requested(args):
+        print(HELP, end="")
+        return 0
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # malformed --ros-args: rcl reports it
+        print(f"simulator: error: invalid ROS arguments: {exc}", file=sys.stderr)
+        return 2
+    node: SimulatorNode | None = None
+    try:
+        try:
+            node = SimulatorNode()
+        except ConfigError as exc:
+            print(f"simulator: error: {exc}", file=sys.stderr)
+            return 2
+        spin_node(node)
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -552,7 +552,7 @@ def run(args: argparse.Namespace) -> int:
 
     params = params_from_args(args) if getattr(args, "feet", None) is not None else None
     try:
-        run_ = load_bag(args.bag, args.namespace, params)
+        run_ = load_bag(args.bag, args.namespace, params, with_com=False)  # steps need joint states only
     except BagError as exc:
         print(f"walker analyze: {exc}", file=sys.stderr)
         return 1

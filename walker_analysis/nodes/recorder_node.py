@@ -1,0 +1,365 @@
+"""recorder: record topics byte for byte into a rosbag2 (MCAP) bag, like ``ros2 bag record``.
+
+Parameters (all read-only once started):
+  output            bag directory to create (required; an existing one is refused, exit 1)
+  topics            topics to record; empty = every topic discovered, also ones appearing later
+                    (except /rosout and /parameter_events unless listed)
+  discovery_period  s between graph polls for new topics/publishers (default 0.5)
+  flush_period      s between forced chunk flushes, bounding what a crash can lose (default 1.0;
+                    0 = only when a chunk is full)
+  chunk_size        MCAP chunk size in bytes (default 1 MiB)
+  fsync             fsync every chunk (default false)
+  executor          ``events`` (rclpy's C++ EventsExecutor, ~10x the message rate; default) or
+                    ``single`` (SingleThreadedExecutor)
+
+Subscriptions are raw (no deserialization), with QoS adapted to the publishers as rosbag2 does:
+reliable when every publisher is reliable, transient_local when every publisher is (so latched
+topics such as the model description are recorded), KEEP_ALL history so no tick is dropped. Log
+times come from the node's clock (``use_sim_time`` is honoured); the MCAP publish time equals the
+log time, as in rosbag2's MCAP storage (the EventsExecutor cannot deliver message info).
+SIGINT/SIGTERM finish the file and metadata.yaml, exit 0. Disk full: an error line, what was
+written is kept (``walker bag recover`` indexes it), exit 1.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import partial
+from types import FrameType
+from typing import Any, cast
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rclpy.utilities import ok
+
+from walker_analysis.bag.errors import BagError, BagWriteError, MessageDefinitionError
+from walker_analysis.bag.qos import (
+    DURABILITY_NAMES,
+    HISTORY_NAMES,
+    LIVELINESS_NAMES,
+    RELIABILITY_NAMES,
+    QosProfile,
+)
+from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+
+EXIT_OK = 0
+EXIT_BAG_ERROR = 1
+EXIT_BAD_PARAMETERS = 2
+DEFAULT_EXCLUDED = frozenset({"/rosout", "/parameter_events"})
+DRAIN_TIMEOUT_S = 2.0
+EXECUTORS = ("events", "single")
+
+
+@dataclass(frozen=True)
+class RecorderSettings:
+    output: str
+    topics: tuple[str, ...]
+    discovery_period: float
+    flush_period: float
+    chunk_size: int
+    fsync: bool
+    executor: str
+
+
+def normalize_topic(name: str) -> str:
+    return name if name.startswith("/") else "/" + name
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    return float(value)
+
+
+def validate_parameter(name: str, value: Any) -> str | None:
+    """The reason ``value`` is not acceptable for parameter ``name``, or None."""
+    if name == "output":
+        if not isinstance(value, str) or not value.strip():
+            return "output must be the path of the bag directory to create (e.g. -p output:=bags/run1)"
+    elif name == "topics":
+        if value is None:
+            return None
+        if not isinstance(value, list | tuple) or not all(isinstance(t, str) and t.strip("/") for t in value):
+            return "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\""
+    elif name in ("discovery_period", "flush_period"):
+        number = _number(value)
+        if number is None:
+            return f"{name} must be a number of seconds"
+        if name == "discovery_period" and number <= 0.0:
+            return "discovery_period must be > 0 s"
+        if number < 0.0:
+            return f"{name} must be >= 0 s"
+    elif name == "chunk_size":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1024:
+            return "chunk_size must be an integer >= 1024 bytes"
+    elif name == "fsync" and not isinstance(value, bool):
+        return "fsync must be true or false"
+    elif name == "executor" and value not in EXECUTORS:
+        return f"executor must be one of {', '.join(EXECUTORS)}"
+    return None
+
+
+def qos_from_rclpy(profile: QoSProfile) -> QosProfile:
+    """A publisher's offered rclpy profile as the bag layer's QosProfile."""
+
+    def name(value: Any, names: tuple[str, ...]) -> str:
+        index = int(value)
+        return names[index] if 0 <= index < len(names) else "unknown"
+
+    return QosProfile(
+        history=name(profile.history, HISTORY_NAMES),
+        depth=int(profile.depth),
+        reliability=name(profile.reliability, RELIABILITY_NAMES),
+        durability=name(profile.durability, DURABILITY_NAMES),
+        deadline_ns=int(profile.deadline.nanoseconds),
+        lifespan_ns=int(profile.lifespan.nanoseconds),
+        liveliness=name(profile.liveliness, LIVELINESS_NAMES),
+        liveliness_lease_duration_ns=int(profile.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def request_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
+    """The subscription QoS that matches every publisher (rosbag2's rule) and drops nothing."""
+    reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
+    latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+    profile: QoSProfile = cast(Any, QoSProfile)(
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+    return profile
+
+
+def import_message_type(type_name: str) -> Any:
+    """``pkg/msg/Type`` -> the generated Python class (ImportError/AttributeError when absent)."""
+    package, namespace, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+
+
+class RecorderNode(Node):
+    """Subscribes (raw) to the selected topics and appends every message to a BagWriter."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("recorder", **kwargs)
+        self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.settings = self._declare_parameters()
+        self.writer = BagWriter(
+            self.settings.output, chunk_size=self.settings.chunk_size, fsync=self.settings.fsync
+        )
+        self.failure: BagWriteError | None = None
+        self.received = 0
+        self._flushed_at = 0
+        self._recorded: dict[str, Subscription] = {}
+        self._skipped: set[str] = set()
+        self._wanted = {normalize_topic(t) for t in self.settings.topics}
+        self._discover()
+        self.create_timer(self.settings.discovery_period, self._discover)
+        if self.settings.flush_period > 0.0:
+            self.create_timer(self.settings.flush_period, self._flush)
+        what = ", ".join(sorted(self._wanted)) if self._wanted else "every topic"
+        self.log.info(f"recording {what} into {self.writer.directory}")
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            reason = validate_parameter(parameter.name, parameter.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _declare_parameters(self) -> RecorderSettings:
+        fixed = ParameterDescriptor(read_only=True)
+        number = ParameterDescriptor(read_only=True, dynamic_typing=True)
+        self.declare_parameter("output", "", fixed)
+        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, fixed)
+        self.declare_parameter("discovery_period", 0.5, number)
+        self.declare_parameter("flush_period", 1.0, number)
+        self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE, fixed)
+        self.declare_parameter("fsync", False, fixed)
+        self.declare_parameter("executor", EXECUTORS[0], fixed)
+        output = str(self.get_parameter("output").value)
+        reason = validate_parameter("output", output)
+        if reason is not None:
+            raise InvalidParameterValueException("output", output, reason)
+        try:
+            topics = tuple(self.get_parameter("topics").value or ())
+        except ParameterUninitializedException:
+            topics = ()
+        return RecorderSettings(
+            output=output,
+            topics=topics,
+            discovery_period=float(self.get_parameter("discovery_period").value),
+            flush_period=float(self.get_parameter("flush_period").value),
+            chunk_size=int(self.get_parameter("chunk_size").value),
+            fsync=bool(self.get_parameter("fsync").value),
+            executor=str(self.get_parameter("executor").value),
+        )
+
+    # -- discovery ------------------------------------------------------------------------------
+    def _discover(self) -> None:
+        if self.failure is not None:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._recorded or topic in self._skipped:
+                continue
+            if self._wanted and topic not in self._wanted:
+                continue
+            if not self._wanted and topic in DEFAULT_EXCLUDED:
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # only subscribers so far: wait for a publisher to know its QoS
+            self._subscribe(topic, types, publishers)
+
+    def _subscribe(self, topic: str, types: list[str], publishers: list[TopicEndpointInfo]) -> None:
+        type_name = types[0]
+        if len(types) > 1:
+            self.log.warning(f"{topic} has several types {types}; recording {type_name}")
+        try:
+            message_type = import_message_type(type_name)
+        except (ImportError, AttributeError, ValueError):
+            self.log.warning(f"not recording {topic}: type {type_name} is not installed")
+            self._skipped.add(topic)
+            return
+        offered = [qos_from_rclpy(p.qos_profile) for p in publishers if p.topic_type == type_name]
+        type_hash = str(publishers[0].topic_type_hash)
+        options: dict[str, Any] = {"type_description_hash": "" if type_hash == "INVALID" else type_hash}
+        try:
+            try:
+                self.writer.add_topic(topic, type_name, offered, **options)
+            except MessageDefinitionError as error:
+                self.log.warning(f"{topic}: {error}; recording it without message definition")
+                self.writer.add_topic(topic, type_name, offered, message_definition="", **options)
+        except BagWriteError as error:
+            self._fail(error)
+            return
+        self._recorded[topic] = self.create_subscription(
+            message_type, topic, partial(self._on_message, topic), request_qos(publishers), raw=True
+        )
+        self.log.info(f"subscribed to {topic} [{type_name}]")
+
+    # -- recording ------------------------------------------------------------------------------
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self.failure is not None:
+            return
+        try:
+            self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+        except BagWriteError as error:
+            self._fail(error)
+            return
+        self.received += 1
+
+    def _flush(self) -> None:
+        if self.failure is None and self.received != self._flushed_at:
+            self._flushed_at = self.received
+            try:
+                self.writer.flush()
+            except BagWriteError as error:
+                self._fail(error)
+
+    def _fail(self, error: BagWriteError) -> None:
+        if self.failure is None:
+            self.failure = error
+            self.log.error(str(error))
+            for subscription in self._recorded.values():
+                self.destroy_subscription(subscription)
+            self._recorded.clear()
+
+    def finish(self) -> int:
+        """Close the bag; returns the exit status."""
+        if self.failure is not None:
+            self.writer.close()
+            return EXIT_BAG_ERROR
+        try:
+            metadata = self.writer.close()
+        except BagError as error:
+            self.log.error(str(error))
+            return EXIT_BAG_ERROR
+        count = metadata.message_count if metadata is not None else self.received
+        topics = len(metadata.topics_with_message_count) if metadata is not None else 0
+        self.log.info(f"recorded {count} messages on {topics} topics into {self.writer.directory}")
+        return EXIT_OK
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the spin loop checks it between waits."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+def make_executor(kind: str) -> Executor:
+    """The executor named by the ``executor`` parameter."""
+    if kind == "events":
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+def _drain(executor: Executor, node: RecorderNode) -> None:
+    """Take what is still queued after the stop request, until nothing more arrives."""
+    deadline = time.monotonic() + DRAIN_TIMEOUT_S
+    idle_rounds = 0
+    while time.monotonic() < deadline and idle_rounds < 3 and node.failure is None:
+        before = node.received
+        executor.spin_once(timeout_sec=0.02)
+        idle_rounds = idle_rounds + 1 if node.received == before else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv if argv is None else argv)
+    stop = _StopFlag()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node: RecorderNode | None = None
+    executor: Executor | None = None
+    try:
+        try:
+            node = RecorderNode()
+        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+            print(f"recorder: error: {error}", file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        except BagError as error:
+            print(f"recorder: error: {error}", file=sys.stderr)
+            return EXIT_BAG_ERROR
+        executor = make_executor(node.settings.executor)
+        executor.add_node(node)
+        while not stop.requested and node.failure is None:
+            executor.spin_once(timeout_sec=0.1)
+        _drain(executor, node)
+        return node.finish()
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            cast(Any, node).destroy_node()
+        if ok():
+            rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -72,7 +72,7 @@ def parse_values(text: str) -> list[float]:
     count = math.floor((stop - start) / step + 1e-9) + 1
     if count > MAX_POINTS:
         raise UsageError(f"--values {text!r}: {count} points, at most {MAX_POINTS}; use a larger STEP")
-    return [start + i * step for i in range(count)]
+    return [round(start + i * step, 12) for i in range(count)]  # 0.3, not 0.30000000000000004
 
 
 def _args_for(args: argparse.Namespace, value: float) -> argparse.Namespace:

@@ -354,6 +354,7 @@ class SimulatorNode(Node):
 
         self.sources: dict[str, _Source] = {}
         self.active: _Source | None = None
+        self._swap_tick = 0
         for name in [*cfg.controllers, cfg.controller]:
             if name and name not in self.sources:
                 self._add_source(name)
@@ -533,6 +534,7 @@ class SimulatorNode(Node):
             return
         old = self.active.name if self.active else ""
         self.active = src
+        self._swap_tick = self.k
         self.stats["swaps"] += 1
         self._publish_active()
         self.log.info(f"controller swap {old or '(none)'} -> {name} at t={self.sim_time():.4f} s")
@@ -574,9 +576,15 @@ class SimulatorNode(Node):
         if tick == src.last_tick:
             self._reject("flood", src)
             return
+        if src is self.active and tick < self._swap_tick:
+            return  # a just-selected controller's answer to a tick before the swap: not its turn yet
         if tick < src.last_tick or (
-            tick < k and (self.cfg.mode == "lockstep" or tick < k - self.cfg.stale_ticks)
+            src is self.active
+            and tick < k
+            and (self.cfg.mode == "lockstep" or tick < k - self.cfg.stale_ticks)
         ):
+            # Only the active controller's late answers are stale: a standby controller answering
+            # the previous tick is just alive (it keeps itself selectable).
             self._reject("stale", src)
             return
         now = time.perf_counter()

@@ -31,7 +31,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from walker_analysis.model_args import UsageError, add_model_arguments, params_from_args
-from walker_analysis.steps import STEP_FIELDS, JointSamples, StepMetrics, analyze_steps, parse_heel_strike
+from walker_analysis.steps import (
+    STEP_FIELDS,
+    JointSamples,
+    StepMetrics,
+    analyze_steps,
+    params_from_description,
+    parse_heel_strike,
+)
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState
@@ -433,7 +440,7 @@ def load_bag(
                     description = None
     if description is not None:
         try:
-            params = WalkerParameters.from_dict(description)
+            params = params_from_description(description)
         except (ValueError, TypeError) as exc:
             raise UsageError(f"{path}: the recorded model_description is invalid: {exc}") from None
     if params is None:
@@ -466,14 +473,13 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
             ("heel_strike", STRING),
         ):
             w.add_topic(f"{ns}/{name}", type_name)
-        w.write(f"{ns}/model_description", encode_string(json.dumps(run.params.to_dict())), 0)
+        rate = 1.0 / float(s.t[1] - s.t[0]) if len(s) > 1 else 0.0
+        description = {**run.params.to_dict(), "rate": rate, "mode": "lockstep"}  # as the simulator's
+        w.write(f"{ns}/model_description", encode_string(json.dumps(description)), 0)
         strikes = list(run.strike_times)
         si = 0
         for k in range(len(s)):
             t_ns = round(float(s.t[k]) * 1e9)
-            while si < len(strikes) and strikes[si] <= s.t[k]:
-                w.write(f"{ns}/heel_strike", encode_string(json.dumps({"time": strikes[si]})), t_ns)
-                si += 1
             w.write(
                 f"{ns}/joint_states",
                 encode_joint_state(
@@ -484,6 +490,10 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
                 ),
                 t_ns,
             )
+            while si < len(strikes) and strikes[si] <= s.t[k]:  # after the tick's state, as the simulator
+                event = {"event": "heel_strike", "time": strikes[si]}
+                w.write(f"{ns}/heel_strike", encode_string(json.dumps(event)), t_ns)
+                si += 1
             if k < len(run.com_x):
                 w.write(
                     f"{ns}/com_pose",

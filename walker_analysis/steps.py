@@ -32,7 +32,7 @@ import itertools
 import json
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import Feet
+from walker_sim.parameters import Feet, WalkerParameters
 
 Array = NDArray[np.float64]
 
@@ -222,6 +222,19 @@ def parse_heel_strike(text: str) -> float | None:
         if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
             return float(value)
     return None
+
+
+def params_from_description(text_or_dict: str | dict[str, Any]) -> WalkerParameters:
+    """The model of the simulator's ``model_description`` JSON (its WalkerParameters fields).
+
+    The simulator adds run settings (rate, dt, mode, torque_limit, initial_state, ...) beside
+    the model's fields; only the model's fields are read. Raises ValueError/TypeError if invalid.
+    """
+    data = json.loads(text_or_dict) if isinstance(text_or_dict, str) else text_or_dict
+    if not isinstance(data, dict):
+        raise ValueError("model_description is not a JSON object")
+    known = {f.name for f in fields(WalkerParameters)}
+    return WalkerParameters.from_dict({k: v for k, v in data.items() if k in known})
 
 
 # --- extrapolation to the strike ------------------------------------------------------------------

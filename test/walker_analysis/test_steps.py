@@ -109,12 +109,13 @@ def test_tracker_online_equals_offline_bit_for_bit(uvpdw: SampledRun) -> None:
         online = []
         pending = list(strikes)
         for row in zip(s.t, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, s.u1, s.u2, strict=True):
-            while pending and pending[0] <= row[0]:  # the event arrives with the tick's joint state
-                tracker.add_heel_strike(pending.pop(0))
             online += tracker.add_sample(*(float(v) for v in row))
+            while pending and pending[0] <= row[0]:  # the simulator's event follows the tick's state
+                tracker.add_heel_strike(pending.pop(0))
         offline = analyze_steps(model, s, strikes)
         assert [x.record() for x in online] == [x.record() for x in offline]
         assert len(online) == 4
+        assert all(x.exact_times == bool(strikes) for x in online)
 
 
 def test_running_quantities_match_the_tracker(uvpdw: SampledRun) -> None:

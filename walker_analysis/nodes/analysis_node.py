@@ -5,11 +5,14 @@ A thin node around the pure functions of :mod:`walker_analysis.virtual_gravity` 
 numbers it publishes are those of the offline analysis of the same samples.
 
 Subscriptions (relative names; bringup puts them in ``/walker``):
-  model_description  std_msgs/String, reliable + transient_local: WalkerParameters.to_dict() JSON
-                     of the simulator. Samples before it arrives are counted and dropped.
+  model_description  std_msgs/String, reliable + transient_local: the simulator's JSON with the
+                     WalkerParameters.to_dict() fields (extra run settings are ignored).
+                     Samples before it arrives are counted and dropped.
   joint_states       sensor_msgs/JointState, reliable, depth 1000: names [stance_ankle, hip],
                      position [theta1, theta_H], velocity [theta1', theta_H'], effort [u1, u2].
-  heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]).
+  heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]);
+                     the simulator publishes it just after the joint state of the tick, so a
+                     detected strike waits up to ``strike_wait`` samples for it.
 
 Publications (every ``publish_every``-th joint state, stamped with its stamp):
   analysis/virtual_gravity        geometry_msgs/Vector3Stamped, frame world: f_g [N] (Eq. 4), x, z
@@ -65,9 +68,8 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from walker_analysis import virtual_gravity as vg
-from walker_analysis.steps import StepMetrics, StepTracker, parse_heel_strike
+from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import WalkerParameters
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -206,7 +208,7 @@ class AnalysisNode(Node):
     # -- inputs -------------------------------------------------------------------------------
     def _on_model(self, msg: String) -> None:
         try:
-            params = WalkerParameters.from_dict(json.loads(msg.data))
+            params = params_from_description(msg.data)
         except (ValueError, TypeError) as exc:
             self.log.error(f"model_description rejected: {exc}")
             return

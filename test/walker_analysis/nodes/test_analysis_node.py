@@ -92,7 +92,8 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         assert _spin_until(ex, lambda: pub_js.get_subscription_count() > 0 and len(got) > 0)
         assert _spin_until(ex, lambda: all(p.get_subscription_count() for p in (pub_js, pub_hs, pub_model)))
         time.sleep(0.2)
-        pub_model.publish(String(data=json.dumps(run.params.to_dict())))
+        description = {**run.params.to_dict(), "rate": 500.0, "mode": "lockstep", "initial_state": [0.0] * 4}
+        pub_model.publish(String(data=json.dumps(description)))  # with the simulator's extra settings
         assert _spin_until(ex, lambda: node.model is not None)
         # parameters are validated
         bad = node.set_parameters([Parameter("publish_every", value=0)])[0]
@@ -100,8 +101,6 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         s = run.samples
         strikes = list(run.strike_times)
         for k in range(len(s)):
-            while strikes and strikes[0] <= s.t[k]:
-                pub_hs.publish(String(data=json.dumps({"time": strikes.pop(0)})))
             msg = JointState()
             ns = round(float(s.t[k]) * 1e9)
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
@@ -111,6 +110,9 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
             msg.effort = [float(s.u1[k]), float(s.u2[k])]
             pub_js.publish(msg)
             assert _spin_until(ex, lambda k=k: node.samples == k + 1)  # lockstep: one sample at a time
+            while strikes and strikes[0] <= s.t[k]:  # the simulator's event follows the tick's state
+                event = {"event": "heel_strike", "time": strikes.pop(0), "step": 1}
+                pub_hs.publish(String(data=json.dumps(event)))
         n_pub = len(s) // PUBLISH_EVERY
         assert _spin_until(ex, lambda: len(got["scalars"]) == n_pub)
         # --- the offline functions on the same samples ---
@@ -147,6 +149,7 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         offline_steps = [x.record() for x in analyze_steps(model, s, run.strike_times)]
         assert len(offline_steps) >= 1
         assert [json.loads(m.data) for m in got["steps"]] == json.loads(json.dumps(offline_steps))
+        assert all(m["exact_times"] for m in offline_steps)  # the events arrived in time for the node
         assert got["markers"] and len(got["markers"][-1].markers) == 5
         assert got["markers"][-1].markers[0].header.frame_id == "world"
         com_x = run_q.x_offset + r.com_x

@@ -528,8 +528,10 @@ class SimulatorNode(Node):
             self._refuse(name, "silent controller: just discovered, no command received yet (retry)")
             return
         silent_for = time.perf_counter() - src.rx_wall
-        limit = max(self.cfg.command_timeout, 20 * self.period_s)
-        if silent_for > limit or src.last_tick < self.k - max(2, self.cfg.stale_ticks + 1):
+        # Silent = no command for the watchdog's timeout (wall time). A standby controller may lag
+        # the lockstep sim by many ticks (it is not waited for); that is not silence.
+        limit = max(self.cfg.command_timeout if self.cfg.command_timeout > 0.0 else 1.0, 0.25)
+        if silent_for > limit or src.last_tick < 0:
             self._refuse(name, f"silent controller: no command for {min(silent_for, 1e9):.3g} s")
             return
         old = self.active.name if self.active else ""
@@ -1058,6 +1060,11 @@ def spin_node(node: Node, until: Callable[[], bool] | None = None) -> None:
                 executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT shuts the context down under the executor's feet; a take() that was in flight
+        # then fails. That is a normal stop, anything else is a real error.
+        if ok():
+            raise
     finally:
         executor.remove_node(node)
         executor.shutdown()

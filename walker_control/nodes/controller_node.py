@@ -87,6 +87,7 @@ class ControllerNode(Node):
         self._cmd_eff = array.array("d", [0.0, 0.0])
         self._cmd_stamp = self._cmd.header.stamp
         self._hip_index = 1
+        self._pending: JointState | None = None
         self.pub = self.create_publisher(JointState, "~/effort_command", stream_qos(COMMAND_QOS_DEPTH))
         self.create_subscription(String, "model_description", self._on_model, latched_qos())
         self.create_subscription(JointState, "joint_states", self._on_state, stream_qos())
@@ -159,6 +160,9 @@ class ControllerNode(Node):
         self._hip_index = len(names) - 1
         gains = ", ".join(f"{k}={v:g}" for k, v in self.values.items())
         self.log.info(f"{self.law_name} law on {params.feet.value} feet (R={params.radius:g} m): {gains}")
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self._on_state(pending)
 
     def _die(self, message: str) -> None:
         self.fatal = message
@@ -167,7 +171,10 @@ class ControllerNode(Node):
     def _on_state(self, msg: JointState) -> None:
         law = self.law
         if law is None:
+            # Before the model: keep the latest state and answer it once the law exists (in
+            # lockstep the simulator is waiting for exactly that answer).
             self.ignored += 1
+            self._pending = msg
             return
         pos, vel = msg.position, msg.velocity
         if len(pos) < 2 or len(vel) < 2:

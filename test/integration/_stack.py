@@ -1,0 +1,191 @@
+"""Test helpers: start the stack's processes as a user would, and talk to them from a test node.
+
+Every process is started with ``executables.command`` (``python -m <module> --ros-args ...`` from a
+checkout, the installed script in an ament prefix), in its own session, with the test's
+ROS_DOMAIN_ID and localhost-only discovery. ``Stack.close()`` (called by the fixtures in a
+``finally``) SIGINTs, then kills, every child, whatever happened in the test.
+
+Loaded by path (``load_stack_helpers``) from the test modules, because ``test`` is not a package.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from walker_analysis import executables
+from walker_sim.node import latched_qos, stream_qos
+
+NAMESPACE = "/walker"
+TESTER = "tester"
+
+
+class Stack:
+    """Child processes plus one in-process rclpy node (``tester``) in the stack's namespace."""
+
+    def __init__(self, domain_id: int, namespace: str = NAMESPACE) -> None:
+        assert 1 <= domain_id <= 100
+        self.domain_id = domain_id
+        self.namespace = namespace
+        self.env = executables.child_env(dict(os.environ))
+        self.env["ROS_DOMAIN_ID"] = str(domain_id)
+        self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.env.pop("ROS_STATIC_PEERS", None)
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.logs: dict[str, Any] = {}
+        self.ctx = Context()
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = Node(TESTER, namespace=namespace, context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.status: list[dict[str, Any]] = []
+        self.strikes: list[dict[str, Any]] = []
+        self.states: list[tuple[int, tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = []
+        self.node.create_subscription(String, "status", self._on_status, stream_qos(1000))
+        self.node.create_subscription(String, "heel_strike", self._on_strike, stream_qos(1000))
+
+    # --- processes ------------------------------------------------------------------------------
+    def start(
+        self,
+        exe: str,
+        name: str | None = None,
+        params: dict[str, Any] | None = None,
+        extra: list[str] | None = None,
+        log_level: str = "warn",
+    ) -> subprocess.Popen[bytes]:
+        name = name or exe
+        ros = [
+            "--ros-args",
+            "-r",
+            f"__ns:={self.namespace}",
+            "-r",
+            f"__node:={name}",
+            "--log-level",
+            log_level,
+        ]
+        for k, v in (params or {}).items():
+            ros += ["-p", f"{k}:={ros_value(v)}"]
+        ros += extra or []
+        log_path = f"/tmp/compass_walker_test_{self.domain_id}_{name}.log"
+        log = open(log_path, "wb")  # noqa: SIM115 - closed in close()
+        self.logs[name] = (log, log_path)
+        proc = subprocess.Popen(
+            executables.command(exe, ros),
+            env=self.env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        self.procs[name] = proc
+        return proc
+
+    def log_text(self, name: str) -> str:
+        log, path = self.logs[name]
+        log.flush()
+        with open(path, encoding="utf-8", errors="replace") as f:
+            return f.read()
+
+    def stop(self, name: str, timeout: float = 10.0) -> int:
+        proc = self.procs[name]
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+        return proc.returncode
+
+    def close(self) -> None:
+        for name in list(self.procs):
+            try:
+                self.stop(name)
+            except Exception:  # pragma: no cover - best effort cleanup
+                self.procs[name].kill()
+        for log, _ in self.logs.values():
+            log.close()
+        try:
+            self.executor.shutdown()
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.ctx)
+
+    # --- the tester node --------------------------------------------------------------------------
+    def _on_status(self, msg: String) -> None:
+        self.status.append(json.loads(msg.data))
+
+    def _on_strike(self, msg: String) -> None:
+        self.strikes.append(json.loads(msg.data))
+
+    def record_states(self) -> None:
+        """Collect every joint_states (stamp_ns, position, velocity, effort)."""
+
+        def cb(msg: JointState) -> None:
+            st = msg.header.stamp
+            self.states.append(
+                (
+                    st.sec * 1_000_000_000 + st.nanosec,
+                    tuple(msg.position),
+                    tuple(msg.velocity),
+                    tuple(msg.effort),
+                )
+            )
+
+        self.node.create_subscription(JointState, "joint_states", cb, stream_qos(10000))
+
+    def latched(self, topic: str) -> list[str]:
+        out: list[str] = []
+        self.node.create_subscription(String, topic, lambda m: out.append(m.data), latched_qos())
+        return out
+
+    def spin_until(self, pred: Callable[[], bool], timeout: float, what: str = "") -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+            for name, proc in self.procs.items():
+                if proc.poll() is not None and not pred():
+                    code = proc.returncode
+                    if code != 0:
+                        raise AssertionError(
+                            f"{name} died (exit code {code}):\n{self.log_text(name)[-3000:]}"
+                        )
+        return pred()
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def events(self, kind: str) -> list[dict[str, Any]]:
+        return [e for e in self.status if e.get("event") == kind]
+
+    def wait_event(self, kind: str, timeout: float) -> dict[str, Any]:
+        assert self.spin_until(lambda: bool(self.events(kind)), timeout), (
+            f"no {kind!r} status event within {timeout} s; got {[e.get('event') for e in self.status]}"
+        )
+        return self.events(kind)[0]
+
+
+def ros_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(ros_value(x) for x in v) + "]"
+    return str(v)

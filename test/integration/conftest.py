@@ -1,0 +1,41 @@
+"""Fixtures of the rclpy integration tests: a Stack per test, always torn down."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pytest
+
+
+def load_stack_helpers() -> ModuleType:
+    name = "compass_walker_test_stack"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("_stack.py"))
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+@pytest.fixture
+def make_stack() -> Iterator[Callable[[int], Any]]:
+    """make_stack(domain_id) -> Stack; every stack made is closed (children killed) afterwards."""
+    helpers = load_stack_helpers()
+    made: list[Any] = []
+
+    def make(domain_id: int) -> Any:
+        stack = helpers.Stack(domain_id)
+        made.append(stack)
+        return stack
+
+    try:
+        yield make
+    finally:
+        for stack in made:
+            stack.close()

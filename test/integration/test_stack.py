@@ -1,0 +1,208 @@
+"""The whole stack as separate processes: pacing, lockstep gait and determinism, controller swaps,
+and `walker bringup` end to end.
+
+ROS_DOMAIN_IDs 31..38, one per test; localhost discovery only. Processes are started as a user
+starts them (``python -m walker_sim.node --ros-args ...`` from a checkout) and always stopped by
+the ``make_stack`` fixture.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from std_msgs.msg import String
+
+from walker_analysis.limit_cycle import find_limit_cycle
+from walker_control.laws import make_law
+from walker_sim.model import WalkerModel
+from walker_sim.node import stream_qos
+from walker_sim.parameters import Feet, WalkerParameters
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _cycle_speed(params: WalkerParameters, law: str, **gains: float) -> float:
+    model = WalkerModel(params)
+    cycle = find_limit_cycle(model, make_law(law, model, **gains).torque_flagged)
+    assert cycle.converged and cycle.step is not None
+    return cycle.step.speed
+
+
+def _lockstep(stack: Any, duration: float, controller: str = "uvpdw_controller", **sim: Any) -> None:
+    params = {
+        "mode": "lockstep",
+        "controller": controller,
+        "duration": duration,
+        "wait_for_nodes": ["tester"],
+        "stats_period": 0.5,
+        **sim,
+    }
+    stack.start("simulator", params=params)
+
+
+def test_realtime_rate_within_2_percent(make_stack: Any) -> None:
+    stack = make_stack(31)
+    stack.record_states()
+    stack.start("uvpdw_controller")
+    stack.start(
+        "simulator",
+        params={"mode": "realtime", "controller": "uvpdw_controller", "wait_for_nodes": ["tester"]},
+    )
+    stack.wait_event("started", 30.0)
+    stack.spin_for(0.5)  # let the first callbacks settle
+    n0, t0 = len(stack.states), stack.states[-1][0]
+    import time
+
+    w0 = time.monotonic()
+    stack.spin_for(3.0)
+    w1 = time.monotonic()
+    n1, t1 = len(stack.states), stack.states[-1][0]
+    rate = (n1 - n0) / (w1 - w0)
+    assert rate == pytest.approx(500.0, rel=0.02), f"measured {rate:.1f} Hz"
+    # sim time tracks wall time as well
+    assert (t1 - t0) * 1e-9 / (w1 - w0) == pytest.approx(1.0, rel=0.02)
+    stack.spin_until(lambda: bool(stack.events("stats")), 5.0)
+    stats = stack.events("stats")[-1]
+    assert stats["lateness_ms"] is not None and "late_ticks" in stats
+    assert stats["command_latency_ms"] is not None
+    assert not stack.events("fall")
+
+
+def test_lockstep_uvpdw_walks_at_the_limit_cycle_speed(make_stack: Any) -> None:
+    expected = _cycle_speed(WalkerParameters(), "uvpdw", phi=0.01)
+    stack = make_stack(32)
+    stack.start("uvpdw_controller", params={"phi": 0.01})
+    _lockstep(stack, 8.0)
+    stack.wait_event("finished", 90.0)
+    stack.spin_for(0.2)
+    steps = [s for s in stack.strikes if not s["first_step"]]
+    assert len(steps) >= 7
+    speed = (steps[-1]["com_x"] - steps[0]["com_x"]) / (steps[-1]["time"] - steps[0]["time"])
+    assert speed == pytest.approx(expected, rel=0.005)
+    for s in steps:
+        assert s["specific_resistance"] == pytest.approx(0.01, rel=0.01)  # tan(phi), Eq. 27
+    assert not stack.events("fall")
+    finished = stack.events("finished")[0]
+    assert finished["ticks"] == 4000 and finished["tick"] == 4000
+    assert sum(finished["rejected"].values()) == 0
+
+
+def _run_once(make_stack: Any, domain: int) -> list[Any]:
+    stack = make_stack(domain)
+    stack.record_states()
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 2.0)
+    stack.wait_event("finished", 60.0)
+    stack.spin_until(lambda: len(stack.states) >= 1001, 10.0)
+    stack.close()
+    return list(stack.states)
+
+
+def test_lockstep_runs_are_bit_identical(make_stack: Any) -> None:
+    first = _run_once(make_stack, 33)
+    second = _run_once(make_stack, 34)
+    assert len(first) == 1001  # ticks 0..1000, none lost
+    assert [s[0] for s in first] == [k * 2_000_000 for k in range(1001)]
+    assert first == second  # stamps, positions, velocities, efforts: bit for bit
+
+
+def _select_at(stack: Any, name: str, t_select: float) -> None:
+    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    stack.spin_until(lambda: bool(stack.states) and stack.states[-1][0] * 1e-9 >= t_select, 60.0)
+    pub.publish(String(data=name))
+
+
+def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> None:
+    fast = _cycle_speed(WalkerParameters(), "uvpdw", phi=0.02)
+    stack = make_stack(35)
+    stack.record_states()
+    stack.start("uvpdw_controller", params={"phi": 0.01})
+    stack.start("uvpdw_controller", name="uvpdw_fast", params={"phi": 0.02})
+    _lockstep(stack, 16.0, controllers=["uvpdw_fast"])
+    stack.wait_event("started", 30.0)
+    _select_at(stack, "uvpdw_fast", 2.0)  # t = 2.0 s is mid-stride (steps end at 1.65, 2.47 s)
+    swap = stack.wait_event("controller_swap", 10.0)
+    assert swap["to"] == "uvpdw_fast" and 2.0 <= swap["time"] < 2.4
+    stack.wait_event("finished", 120.0)
+    stack.spin_for(0.2)
+    assert not stack.events("fall")
+    last = stack.strikes[-1]
+    assert last["controller"] == "uvpdw_fast"
+    assert last["speed"] == pytest.approx(fast, rel=0.01)  # converged to the phi = 0.02 gait
+    assert last["specific_resistance"] == pytest.approx(0.02, rel=0.02)
+
+
+def test_abrupt_ctr_mu_swap_is_detected_as_a_fall(make_stack: Any) -> None:
+    stack = make_stack(36)
+    stack.record_states()
+    flat = {"feet": "flat", "radius": 0.0}
+    gait = {"initial_gait.law": "ctr", "initial_gait.phi": 0.02, "initial_gait.mu": 2.5}
+    stack.start("ctr_controller", params={"phi": 0.02, "mu": 2.5})
+    stack.start("ctr_controller", name="ctr_mu8", params={"phi": 0.02, "mu": 8.0})
+    _lockstep(stack, 30.0, controller="ctr_controller", controllers=["ctr_mu8"], **flat, **gait)
+    stack.wait_event("started", 30.0)
+    _select_at(stack, "ctr_mu8", 1.5)
+    stack.wait_event("controller_swap", 10.0)
+    fall = stack.wait_event("fall", 120.0)
+    assert fall["time"] < 12.0, "the fall comes within a few steps"
+    assert "hip" in fall["reason"] or "heel strike" in fall["reason"]
+    assert not stack.events("finished")
+
+
+def _bringup(args: list[str], domain: int, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(REPO))
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)  # bringup must set LOCALHOST itself
+    return subprocess.run(
+        [sys.executable, "-m", "walker_analysis.bringup", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=REPO,
+    )
+
+
+def test_bringup_runs_swaps_and_prints_the_step_table(tmp_path: Path) -> None:
+    out = _bringup(
+        [
+            "--duration",
+            "4",
+            "--swap-at",
+            "2",
+            "--swap-phi",
+            "0.02",
+            "--no-analysis",
+            "--startup-timeout",
+            "30",
+        ],
+        37,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "per-step table" in out.stdout
+    assert "controller_swap" in out.stdout
+    assert "uvpdw_controller_b" in out.stdout.split("per-step table")[1]
+    assert "Traceback" not in out.stderr
+
+
+def test_bringup_rejects_a_law_the_feet_cannot_use() -> None:
+    out = _bringup(["--controller", "ctr", "--feet", "semicircular"], 38, timeout=60)
+    assert out.returncode == 2
+    assert "ankle actuator" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_model_description_is_latched_and_complete(make_stack: Any) -> None:
+    stack = make_stack(39)
+    got = stack.latched("model_description")
+    stack.start("simulator", params={"mode": "realtime", "initial_state": [-0.3, 0.3, 1.1, 0.8]})
+    assert stack.spin_until(lambda: bool(got), 30.0)
+    desc = json.loads(got[0])
+    params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
+    assert params == WalkerParameters(feet=Feet.SEMICIRCULAR)
+    assert desc["rate"] == 500.0 and desc["mode"] == "realtime" and desc["torque_limit"] == 20.0

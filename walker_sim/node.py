@@ -583,7 +583,7 @@ class SimulatorNode(Node):
         if tick < src.last_tick or (
             src is self.active
             and tick < k
-            and (self.cfg.mode == "lockstep" or tick < k - self.cfg.stale_ticks)
+            and ((self.cfg.mode == "lockstep" and not self.degraded) or tick < k - self.cfg.stale_ticks)
         ):
             # Only the active controller's late answers are stale: a standby controller answering
             # the previous tick is just alive (it keeps itself selectable).
@@ -885,10 +885,11 @@ class SimulatorNode(Node):
                 self.degraded = True
                 self._anchor_wall, self._anchor_k = now, self.k
             return
-        # Degraded: zero-torque ticks paced by the wall clock until the controller answers again.
+        # Degraded: ticks paced by the wall clock (zero torque while the watchdog is active, the
+        # latest command once the controller answers again) until it answers the current tick.
         due = self._anchor_k + int((now - self._anchor_wall) / self.period_s)
         while self.k < due and self.degraded and not self.halted:
-            self._tick((0.0, 0.0))
+            self._tick((0.0, 0.0) if self.watchdog_active else self.active.u)
 
     def _watchdog_fire(self, src: _Source) -> None:
         self.watchdog_active = True

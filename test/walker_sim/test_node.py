@@ -1,0 +1,277 @@
+"""The simulator node: command validation, startup parameter errors, bad inputs rejected and counted
+with the state unharmed, the watchdog, swaps refused, reset, runtime parameter validation.
+
+The test process plays the active controller (node ``tester`` publishing ``tester/effort_command``)
+against a real ``python -m walker_sim.node`` process. ROS_DOMAIN_IDs 11..14, one per test.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from walker_sim.hybrid import TickSimulator
+from walker_sim.model import WalkerModel
+from walker_sim.node import saturate, stream_qos, validate_command
+from walker_sim.parameters import WalkerParameters
+from walker_sim.state import WalkerState
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _helpers() -> ModuleType:
+    name = "compass_walker_test_stack"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO / "test" / "integration" / "_stack.py")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+@pytest.fixture
+def make_stack() -> Iterator[Callable[[int], Any]]:
+    made: list[Any] = []
+
+    def make(domain_id: int) -> Any:
+        made.append(_helpers().Stack(domain_id))
+        return made[-1]
+
+    try:
+        yield make
+    finally:
+        for s in made:
+            s.close()
+
+
+# --- pure parts -----------------------------------------------------------------------------------
+def test_validate_command() -> None:
+    assert validate_command(["hip"], [1.5], has_ankle=False) == (0.0, 1.5)
+    assert validate_command(["stance_ankle", "hip"], [0.0, 1.5], has_ankle=False) == (0.0, 1.5)
+    assert validate_command(["hip", "stance_ankle"], [1.5, 0.5], has_ankle=True) == (0.5, 1.5)
+    assert validate_command(["stance_ankle", "hip"], [0.5, 1.5], has_ankle=False) == "ankle_torque"
+    assert validate_command(["hip"], [math.nan], has_ankle=True) == "non_finite"
+    assert validate_command(["hip"], [math.inf], has_ankle=True) == "non_finite"
+    assert validate_command(["hip"], [1.0, 2.0], has_ankle=True) == "wrong_length"
+    assert validate_command([], [], has_ankle=True) == "wrong_length"
+    assert validate_command(["knee"], [1.0], has_ankle=True) == "unknown_joint"
+    assert validate_command(["hip", "hip"], [1.0, 1.0], has_ankle=True) == "unknown_joint"
+    assert saturate((30.0, -25.0), 20.0) == ((20.0, -20.0), True)
+    assert saturate((3.0, -2.0), 20.0) == ((3.0, -2.0), False)
+
+
+def _sim(args: list[str], domain: int) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env["PYTHONPATH"] = str(REPO)
+    return subprocess.run(
+        [sys.executable, "-m", "walker_sim.node", "--ros-args", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["-p", "radius:=-0.1"], "radius=-0.1 is invalid"),
+        (["-p", "radius:=1"], "expected a double"),
+        (["-p", "mode:=fast"], "mode='fast' is invalid"),
+        (["-p", "feet:=flat"], "0 for flat feet"),
+        (["-p", "initial_state:=[0.1, 0.2]"], "expected 4"),
+        (["-p", "initial_gait.law:=ctr"], "ankle actuator"),
+        (["-p", "rate:=-5.0"], "rate=-5.0 is invalid"),
+        (["-p", "torque_limit:=0.0"], "torque_limit=0.0 is invalid"),
+    ],
+)
+def test_invalid_startup_parameters_give_one_line_and_exit_2(args: list[str], expected: str) -> None:
+    out = _sim(args, 11)
+    assert out.returncode == 2, out.stderr
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith("simulator: error: ") and expected in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+# --- the tester as controller ---------------------------------------------------------------------
+class FakeController:
+    """The test node answering joint_states on tester/effort_command by hand."""
+
+    def __init__(self, stack: Any) -> None:
+        self.stack = stack
+        self.pub = stack.node.create_publisher(JointState, "tester/effort_command", stream_qos(100))
+        stack.record_states()
+
+    def send(self, stamp_ns: int, names: list[str], efforts: list[float]) -> None:
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+        msg.name = names
+        msg.effort = efforts
+        self.pub.publish(msg)
+
+    def wait_tick(self, k: int, timeout: float = 20.0) -> tuple[Any, ...]:
+        assert self.stack.spin_until(
+            lambda: any(s[0] == k * 2_000_000 for s in self.stack.states), timeout
+        ), f"no joint_states for tick {k}; have {[s[0] for s in self.stack.states][-5:]}"
+        return next(s for s in self.stack.states if s[0] == k * 2_000_000)
+
+
+def _start_sim(stack: Any, **params: Any) -> None:
+    stack.start(
+        "simulator",
+        params={
+            "mode": "lockstep",
+            "controller": "tester",
+            "wait_for_nodes": ["tester"],
+            "stats_period": 0.2,
+            **params,
+        },
+    )
+
+
+def _latest_stats(stack: Any) -> dict[str, Any]:
+    n = len(stack.events("stats"))
+    assert stack.spin_until(lambda: len(stack.events("stats")) > n + 1, 10.0)
+    stats: dict[str, Any] = stack.events("stats")[-1]
+    return stats
+
+
+def test_bad_commands_are_rejected_counted_and_leave_the_state_unharmed(make_stack: Any) -> None:
+    stack = make_stack(12)
+    ctl = FakeController(stack)
+    model_msgs = stack.latched("model_description")
+    _start_sim(stack, command_timeout=10.0)
+    s0 = ctl.wait_tick(0)
+    assert stack.spin_until(lambda: bool(model_msgs), 10.0)
+    desc = json.loads(model_msgs[0])
+    P = 2_000_000
+    # Tick 0: every kind of bad input; none may advance the simulator.
+    ctl.send(0, ["hip"], [math.nan])
+    ctl.send(0, ["hip"], [math.inf])
+    ctl.send(0, ["hip"], [1.0, 2.0])
+    ctl.send(0, ["knee"], [1.0])
+    ctl.send(0, ["stance_ankle", "hip"], [0.7, 0.1])  # ankle torque on semicircular feet
+    ctl.send(5 * P, ["hip"], [0.1])  # a tick that does not exist yet
+    ctl.send(P // 2, ["hip"], [0.1])  # off the tick grid
+    stack.spin_for(0.5)
+    assert len(stack.states) == 1, "a bad command advanced the simulator"
+    # The valid answer for tick 0, then a flood of repeats for the same stamp.
+    ctl.send(0, ["hip"], [0.25])
+    for _ in range(30):
+        ctl.send(0, ["hip"], [5.0])
+    s1 = ctl.wait_tick(1)
+    ctl.send(P, ["stance_ankle", "hip"], [0.0, -0.125])
+    s2 = ctl.wait_tick(2)
+    ctl.send(P, ["hip"], [3.0])  # tick 1 again: flood
+    ctl.send(0, ["hip"], [3.0])  # older than accepted: stale
+    stack.spin_for(0.3)
+    stats = _latest_stats(stack)
+    rejected = stats["rejected"]
+    for reason in ("non_finite", "wrong_length", "unknown_joint", "ankle_torque", "future", "bad_stamp"):
+        assert rejected[reason] >= 1, (reason, rejected)
+    assert rejected["non_finite"] == 2
+    assert rejected["flood"] >= 2 and rejected["stale"] >= 1
+    assert stats["tick"] == 2 and len(stack.states) == 3
+    # The state is exactly what the same two valid commands give offline.
+    params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
+    sim = TickSimulator(WalkerModel(params), WalkerState(*desc["initial_state"]))
+    expect = []
+    for u in ((0.0, 0.25), (0.0, -0.125)):
+        sim.advance(desc["dt"], u)
+        st = sim.state
+        expect.append(((st.theta1, st.theta_h), (st.dtheta1, st.dtheta_h), u))
+    assert s0[1] == (desc["initial_state"][0], desc["initial_state"][0] - desc["initial_state"][1])
+    assert (s1[1], s1[2], s1[3]) == expect[0]
+    assert (s2[1], s2[2], s2[3]) == expect[1]
+    assert stack.events("rejected"), "rejections are reported on status (rate-limited)"
+
+
+def test_watchdog_zero_torque_then_recovers(make_stack: Any) -> None:
+    stack = make_stack(13)
+    ctl = FakeController(stack)
+    _start_sim(stack, command_timeout=0.3)
+    for k in range(5):
+        ctl.wait_tick(k)
+        ctl.send(k * 2_000_000, ["hip"], [0.5])
+    ctl.wait_tick(5)
+    # Silence: after command_timeout the simulator ticks on by itself with zero torque.
+    event = stack.wait_event("watchdog", 5.0)
+    assert event["controller"] == "tester"
+    assert stack.spin_until(lambda: len(stack.states) > 20, 5.0)
+    assert all(s[3] == (0.0, 0.0) for s in stack.states[7:20])
+    # The controller answers the current tick again: lockstep resumes, the warning clears.
+    k = len(stack.states) - 1
+    stack.spin_for(0.0)
+    latest = stack.states[-1][0] // 2_000_000
+    ctl.send(latest * 2_000_000, ["hip"], [0.5])
+    stack.wait_event("watchdog_cleared", 5.0)
+    assert k >= 20
+
+
+def _set_parameter(stack: Any, name: str, value: ParameterValue) -> tuple[bool, str]:
+    client = stack.node.create_client(SetParameters, "simulator/set_parameters")
+    assert client.wait_for_service(timeout_sec=10.0)
+    req = SetParameters.Request()
+    req.parameters = [ParameterMsg(name=name, value=value)]
+    future = client.call_async(req)
+    assert stack.spin_until(future.done, 10.0)
+    result = future.result().results[0]
+    return bool(result.successful), str(result.reason)
+
+
+def test_select_unknown_refused_reset_and_runtime_parameters(make_stack: Any) -> None:
+    stack = make_stack(14)
+    ctl = FakeController(stack)
+    active = stack.latched("active_controller")
+    _start_sim(stack)
+    for k in range(3):
+        ctl.wait_tick(k)
+        ctl.send(k * 2_000_000, ["hip"], [0.4])
+    ctl.wait_tick(3)
+    assert stack.spin_until(lambda: active == ["tester"], 5.0)
+    # Selecting a controller nobody runs is refused, and nothing changes.
+    select = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    select.publish(String(data="nobody_controller"))
+    refused = stack.wait_event("swap_refused", 5.0)
+    assert refused["controller"] == "nobody_controller" and refused["active"] == "tester"
+    stack.spin_for(0.2)
+    assert active == ["tester"] and not stack.events("controller_swap")
+    # reset restores the initial state under a fresh stamp.
+    client = stack.node.create_client(Trigger, "reset")
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(Trigger.Request())
+    assert stack.spin_until(future.done, 10.0) and future.result().success
+    after = ctl.wait_tick(4)
+    assert after[1] == stack.states[0][1] and after[2] == stack.states[0][2]
+    assert stack.wait_event("reset", 5.0)["tick"] == 4
+    # Runtime parameters: validated with a reason; model parameters are fixed.
+    ok, reason = _set_parameter(
+        stack, "torque_limit", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
+    )
+    assert not ok and "torque_limit=-1.0 is invalid" in reason
+    ok, reason = _set_parameter(
+        stack, "radius", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.3)
+    )
+    assert not ok and "fixed at startup" in reason
+    ok, reason = _set_parameter(
+        stack, "command_timeout", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=2.0)
+    )
+    assert ok, reason

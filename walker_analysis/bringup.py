@@ -39,6 +39,7 @@ BRINGUP_NODE = "walker_bringup"
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
+    # Flags left out are not passed on: the nodes' defaults (or the --params-file values) apply.
     g = p.add_argument_group("model")
     g.add_argument("--feet", choices=FEET, default=None, help="foot model (default semicircular)")
     g.add_argument("--radius", type=float, default=None, help="foot radius R [m] (default 0.5; 0 for flat)")
@@ -47,15 +48,13 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     )
     g = p.add_argument_group("control")
     g.add_argument("--controller", choices=LAWS, default="uvpdw", help="control law (default %(default)s)")
-    g.add_argument("--phi", type=float, default=0.01, help="virtual slope phi [rad] (default %(default)s)")
-    g.add_argument("--mu", type=float, default=2.5, help="CTR torque ratio mu (default %(default)s)")
+    g.add_argument("--phi", type=float, default=None, help="virtual slope phi [rad] (default 0.01)")
+    g.add_argument("--mu", type=float, default=None, help="CTR torque ratio mu (default 2.5)")
     g.add_argument("--swap-at", type=float, default=None, metavar="SECONDS", help="sim time of the swap")
     g.add_argument("--swap-phi", type=float, default=None, help="phi of the controller swapped in")
     g.add_argument("--swap-mu", type=float, default=None, help="mu of the controller swapped in")
     g = p.add_argument_group("run")
-    g.add_argument(
-        "--mode", choices=("lockstep", "realtime"), default="lockstep", help="(default %(default)s)"
-    )
+    g.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="(default lockstep)")
     g.add_argument("--rate", type=float, default=None, help="tick rate [Hz] (default 500)")
     g.add_argument(
         "--duration",
@@ -64,7 +63,12 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
         help="seconds of SIM time; 0 = until Ctrl-C (default %(default)s)",
     )
     g.add_argument("--record", default=None, metavar="DIR", help="record a bag into DIR (recorder node)")
-    g.add_argument("--params-file", default=None, metavar="YAML", help="ROS params file given to every node")
+    g.add_argument(
+        "--params-file",
+        default=None,
+        metavar="YAML",
+        help="ROS params file given to every node (e.g. config/walker.yaml); explicit flags win over it",
+    )
     g.add_argument("--namespace", default="/walker", help="namespace of the stack (default %(default)s)")
     g.add_argument("--no-analysis", action="store_true", help="do not start the analysis node")
     g.add_argument("--startup-timeout", type=float, default=60.0, help="wall seconds to wait for the nodes")
@@ -128,45 +132,54 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
     from walker_sim.model import WalkerModel
     from walker_sim.parameters import Feet, WalkerParameters
 
-    feet = args.feet or "semicircular"
-    radius = args.radius
-    if radius is None and feet == "flat":
-        radius = 0.0
-    sim: dict[str, Any] = {"feet": feet, "mode": args.mode}
-    if radius is not None:
-        sim["radius"] = float(radius)
-    if args.slope is not None:
-        sim["slope"] = float(args.slope)
-    if args.rate is not None:
-        sim["rate"] = float(args.rate)
     if args.duration < 0 or not math.isfinite(args.duration):
         raise UsageError(f"--duration={args.duration}: expected seconds of sim time >= 0")
     if args.params_file is not None and not os.path.isfile(args.params_file):
         raise UsageError(f"--params-file {args.params_file}: no such file")
-    try:
-        params = WalkerParameters(
-            feet=Feet.parse(feet), radius=0.5 if radius is None else radius, slope=args.slope or 0.0
-        )
-        model = WalkerModel(params)
-        make_law(args.controller, model, phi=args.phi, mu=args.mu)
-        if args.swap_phi is not None or args.swap_mu is not None:
-            make_law(
-                args.controller,
-                model,
-                phi=args.phi if args.swap_phi is None else args.swap_phi,
-                mu=args.mu if args.swap_mu is None else args.swap_mu,
-            )
-    except (ParameterError, ControlError) as exc:
-        raise UsageError(str(exc)) from None
-    sim["duration"] = float(args.duration)
-    sim["initial_gait.law"] = args.controller
-    sim["initial_gait.phi"] = float(args.phi)
-    sim["initial_gait.mu"] = float(args.mu)
+    sim: dict[str, Any] = {}
+    if args.feet is not None:
+        sim["feet"] = args.feet
+    radius = args.radius
+    if radius is None and args.feet == "flat":
+        radius = 0.0
+    for key, value in (("radius", radius), ("slope", args.slope), ("rate", args.rate)):
+        if value is not None:
+            sim[key] = float(value)
+    if args.mode is not None:
+        sim["mode"] = args.mode
     gains: dict[str, Any] = {}
-    if args.controller in ("vpdw", "ctr", "uvpdw"):
+    if args.phi is not None and args.controller in ("vpdw", "ctr", "uvpdw"):
         gains["phi"] = float(args.phi)
-    if args.controller == "ctr":
+    if args.mu is not None and args.controller == "ctr":
         gains["mu"] = float(args.mu)
+    # The simulator starts on the limit cycle of the controller's gait.
+    sim["initial_gait.law"] = args.controller
+    if args.phi is not None:
+        sim["initial_gait.phi"] = float(args.phi)
+    if args.mu is not None:
+        sim["initial_gait.mu"] = float(args.mu)
+    sim["duration"] = float(args.duration)
+    if args.params_file is None:
+        # Without a params file every value is known here: check them before starting anything.
+        try:
+            params = WalkerParameters(
+                feet=Feet.parse(args.feet or "semicircular"),
+                radius=0.5 if radius is None else radius,
+                slope=args.slope or 0.0,
+            )
+            model = WalkerModel(params)
+            phi = 0.01 if args.phi is None else args.phi
+            mu = 2.5 if args.mu is None else args.mu
+            make_law(args.controller, model, phi=phi, mu=mu)
+            if args.swap_phi is not None or args.swap_mu is not None:
+                make_law(
+                    args.controller,
+                    model,
+                    phi=phi if args.swap_phi is None else args.swap_phi,
+                    mu=mu if args.swap_mu is None else args.swap_mu,
+                )
+        except (ParameterError, ControlError) as exc:
+            raise UsageError(str(exc)) from None
     first = f"{args.controller}_controller"
     nodes = [NodeSpec(first, f"{args.controller}_controller", gains)]
     controllers = [first]

@@ -1,0 +1,168 @@
+"""Controller nodes as processes: one command per joint_states with its stamp and the law's torque,
+dynamic gains validated, and a law the feet cannot use is a clear, non-zero exit.
+
+The test node plays the simulator (latched model_description, joint_states). ROS_DOMAIN_IDs
+21..23, one per test.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from walker_control.laws import make_law
+from walker_sim.model import WalkerModel
+from walker_sim.node import latched_qos, stream_qos
+from walker_sim.parameters import Feet, WalkerParameters
+
+REPO = Path(__file__).resolve().parents[3]
+LAWS = ("passive", "vpdw", "ctr", "uvpdw")
+
+
+def _helpers() -> ModuleType:
+    name = "compass_walker_test_stack"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO / "test" / "integration" / "_stack.py")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+@pytest.fixture
+def make_stack() -> Iterator[Callable[[int], Any]]:
+    made: list[Any] = []
+
+    def make(domain_id: int) -> Any:
+        made.append(_helpers().Stack(domain_id))
+        return made[-1]
+
+    try:
+        yield make
+    finally:
+        for s in made:
+            s.close()
+
+
+class FakeSimulator:
+    def __init__(self, stack: Any, params: WalkerParameters, controller: str) -> None:
+        self.stack = stack
+        self.model_pub = stack.node.create_publisher(String, "model_description", latched_qos())
+        desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
+        self.model_pub.publish(String(data=json.dumps(desc)))
+        self.js_pub = stack.node.create_publisher(JointState, "joint_states", stream_qos())
+        self.commands: list[JointState] = []
+        stack.node.create_subscription(
+            JointState, f"{controller}/effort_command", self.commands.append, stream_qos(100)
+        )
+
+    def connected(self) -> bool:
+        return self.js_pub.get_subscription_count() > 0 and self.model_pub.get_subscription_count() > 0
+
+    def publish_state(self, k: int, t1: float, th: float, d1: float, dh: float) -> None:
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+        msg.name = ["stance_ankle", "hip"]
+        msg.position = [t1, th]
+        msg.velocity = [d1, dh]
+        msg.effort = [0.0, 0.0]
+        self.js_pub.publish(msg)
+
+
+STATES = [(-0.30, -0.60, 1.12, 0.28), (-0.1, -0.1, 0.9, 0.5), (0.05, 0.3, 0.8, 0.9)]
+
+
+def _expected(
+    params: WalkerParameters, law: str, state: tuple[float, ...], **gains: float
+) -> tuple[float, float]:
+    t1, th, d1, dh = state
+    return make_law(law, WalkerModel(params), **gains).torque(t1, t1 - th, d1, d1 - dh)
+
+
+def _set(stack: Any, node: str, name: str, value: float) -> tuple[bool, str]:
+    client = stack.node.create_client(SetParameters, f"{node}/set_parameters")
+    assert client.wait_for_service(timeout_sec=10.0)
+    req = SetParameters.Request()
+    req.parameters = [
+        ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+    ]
+    future = client.call_async(req)
+    assert stack.spin_until(future.done, 10.0)
+    res = future.result().results[0]
+    return bool(res.successful), str(res.reason)
+
+
+def test_uvpdw_answers_each_state_with_its_stamp_and_dynamic_phi(make_stack: Any) -> None:
+    stack = make_stack(21)
+    params = WalkerParameters()
+    sim = FakeSimulator(stack, params, "uvpdw_controller")
+    stack.start("uvpdw_controller", params={"phi": 0.01})
+    assert stack.spin_until(sim.connected, 30.0)
+    for k, st in enumerate(STATES):
+        sim.publish_state(k, *st)
+    assert stack.spin_until(lambda: len(sim.commands) == len(STATES), 10.0)
+    for k, (cmd, st) in enumerate(zip(sim.commands, STATES, strict=True)):
+        assert cmd.header.stamp.sec * 1_000_000_000 + cmd.header.stamp.nanosec == k * 2_000_000
+        assert list(cmd.name) == ["hip"]  # semicircular feet: hip only
+        assert cmd.effort[0] == _expected(params, "uvpdw", st, phi=0.01)[1]
+    # phi is dynamic; invalid values are refused with the reason and change nothing.
+    assert _set(stack, "uvpdw_controller", "phi", 0.02) == (True, "")
+    ok, reason = _set(stack, "uvpdw_controller", "phi", 0.7)
+    assert not ok and "phi=0.7" in reason
+    sim.publish_state(10, *STATES[0])
+    assert stack.spin_until(lambda: len(sim.commands) == len(STATES) + 1, 10.0)
+    assert sim.commands[-1].effort[0] == _expected(params, "uvpdw", STATES[0], phi=0.02)[1]
+
+
+def test_ctr_on_flat_feet_commands_both_joints_with_mu(make_stack: Any) -> None:
+    stack = make_stack(22)
+    params = WalkerParameters(feet=Feet.FLAT, radius=0.0)
+    sim = FakeSimulator(stack, params, "ctr_controller")
+    stack.start("ctr_controller", params={"phi": 0.02, "mu": 8.0})
+    assert stack.spin_until(sim.connected, 30.0)
+    sim.publish_state(0, *STATES[1])
+    assert stack.spin_until(lambda: len(sim.commands) == 1, 10.0)
+    cmd = sim.commands[0]
+    assert list(cmd.name) == ["stance_ankle", "hip"]
+    assert tuple(cmd.effort) == _expected(params, "ctr", STATES[1], phi=0.02, mu=8.0)
+    ok, reason = _set(stack, "ctr_controller", "mu", -1.0)
+    assert not ok and "mu=-1.0" in reason
+
+
+def test_law_unusable_for_the_feet_exits_nonzero_and_publishes_nothing(make_stack: Any) -> None:
+    stack = make_stack(23)
+    sim = FakeSimulator(stack, WalkerParameters(feet=Feet.SEMICIRCULAR), "ctr_controller")
+    proc = stack.start("ctr_controller")
+    assert stack.spin_until(lambda: proc.poll() is not None, 30.0) or proc.wait(timeout=10) is not None
+    assert proc.returncode == 1
+    log = stack.log_text("ctr_controller")
+    assert "needs an ankle actuator" in log and "Traceback" not in log
+    stack.spin_for(0.2)
+    assert sim.commands == []
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_help(law: str) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", f"walker_control.nodes.{law}_controller", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+    )
+    assert out.returncode == 0 and f"{law}_controller" in out.stdout

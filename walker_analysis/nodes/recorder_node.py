@@ -35,6 +35,8 @@ from typing import Any, cast
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -173,9 +175,11 @@ class RecorderNode(Node):
         self._skipped: set[str] = set()
         self._wanted = {normalize_topic(t) for t in self.settings.topics}
         self._discover()
-        self.create_timer(self.settings.discovery_period, self._discover)
+        # Wall-clock (steady) timers: with use_sim_time the ROS clock may stand still.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.settings.discovery_period, self._discover, clock=steady)
         if self.settings.flush_period > 0.0:
-            self.create_timer(self.settings.flush_period, self._flush)
+            self.create_timer(self.settings.flush_period, self._flush, clock=steady)
         what = ", ".join(sorted(self._wanted)) if self._wanted else "every topic"
         self.log.info(f"recording {what} into {self.writer.directory}")
 

@@ -1,0 +1,209 @@
+"""player node, started as a subprocess with --ros-args, replaying bags into a test subscriber.
+
+Every test runs rclpy on its own ROS_DOMAIN_ID (from its name and the pid) with localhost-only
+discovery, uses topics under a unique prefix, and kills its subprocesses whatever happens.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import uuid
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from walker_analysis.bag.qos import QosProfile
+from walker_analysis.bag.writer import BagWriter
+
+REPO = Path(__file__).resolve().parents[3]
+PLAYER = [sys.executable, "-m", "walker_analysis.nodes.player_node", "--ros-args"]
+T0 = 1_700_000_000_000_000_000
+STEP_NS = 10_000_000
+qos: Any = cast(Any, QoSProfile)
+
+
+@dataclass
+class Ros:
+    """An rclpy context on a private domain, a test node, and the subprocesses started."""
+
+    context: Context
+    node: Node
+    executor: Any
+    env: dict[str, str]
+    prefix: str
+    processes: list[subprocess.Popen[str]] = field(default_factory=list)
+
+    def start(self, command: list[str]) -> subprocess.Popen[str]:
+        process = subprocess.Popen(
+            command, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        self.processes.append(process)
+        return process
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+
+@pytest.fixture
+def ros(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[Ros]:
+    domain = 1 + zlib.crc32(f"{request.node.nodeid}:{os.getpid()}".encode()) % 100
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node(f"test_{uuid.uuid4().hex[:8]}", context=context)
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    harness = Ros(context, node, executor, env, f"/t{uuid.uuid4().hex[:10]}")
+    try:
+        yield harness
+    finally:
+        for process in harness.processes:
+            if process.poll() is None:
+                process.kill()
+            process.wait(timeout=10)
+            if process.stdout is not None:
+                process.stdout.close()
+            if process.stderr is not None:
+                process.stderr.close()
+        executor.shutdown()
+        cast(Any, node).destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def joint_state(k: int) -> JointState:
+    msg = JointState()
+    msg.name = ["theta1", "theta2"]
+    msg.position = [float(k), 0.5]
+    msg.velocity = [0.0, 0.0]
+    msg.effort = [0.0, 0.0]
+    return msg
+
+
+def make_bag(path: Path, prefix: str, n: int) -> list[bytes]:
+    """A bag with n JointStates 10 ms apart and one latched model message; returns the JointState bytes."""
+    data = [serialize_message(joint_state(k)) for k in range(n)]
+    with BagWriter(path) as writer:
+        writer.add_topic(f"{prefix}/joint_states", "sensor_msgs/msg/JointState", [QosProfile(depth=100)])
+        writer.add_topic(
+            f"{prefix}/walker/model",
+            "std_msgs/msg/String",
+            [QosProfile(depth=1, durability="transient_local")],
+        )
+        writer.write(f"{prefix}/walker/model", serialize_message(String(data="model")), T0)
+        for k, raw in enumerate(data):
+            writer.write(f"{prefix}/joint_states", raw, T0 + 1 + k * STEP_NS)
+    return data
+
+
+class Sink:
+    """Subscriptions counting what the player sends (clock values outside the bag are ignored)."""
+
+    def __init__(self, ros: Ros, clock: bool = True) -> None:
+        self.states: list[tuple[float, bytes]] = []
+        self.models: list[str] = []
+        self.clocks: list[int] = []
+        keep_all = qos(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        node = ros.node
+        node.create_subscription(JointState, f"{ros.prefix}/joint_states", self._on_state, keep_all, raw=True)
+        latched = qos(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(
+            String, f"{ros.prefix}/walker/model", lambda m: self.models.append(m.data), latched
+        )
+        if clock:
+            node.create_subscription(Clock, "/clock", self._on_clock, keep_all)
+
+    def _on_state(self, raw: bytes) -> None:
+        self.states.append((time.monotonic(), raw))
+
+    def _on_clock(self, msg: Clock) -> None:
+        ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if T0 <= ns <= T0 + 10**12:
+            self.clocks.append(ns)
+
+
+def test_replays_every_message_as_fast_as_the_subscriber_takes_them_with_clock(
+    ros: Ros, tmp_path: Path
+) -> None:
+    n = 3000
+    expected = make_bag(tmp_path / "bag", ros.prefix, n)
+    sink = Sink(ros)
+    player = ros.start(
+        [*PLAYER, "-p", f"bag:={tmp_path / 'bag'}", "-p", "rate:=0.0", "-p", "wait_for_subscribers:=20.0"]
+    )
+    assert ros.spin_until(lambda: player.poll() is not None and len(sink.states) >= n, 60.0)
+    ros.spin_until(lambda: False, 0.2)
+    _out, err = player.communicate(timeout=10)
+    assert player.returncode == 0, err
+    assert [raw for _t, raw in sink.states] == expected  # byte for byte, in order, none lost
+    assert sink.models == ["model"]
+    # One /clock per distinct log time, published before the message of that time.
+    assert sink.clocks == [T0] + [T0 + 1 + k * STEP_NS for k in range(n)]
+
+
+def test_rate_start_offset_topic_filter_and_no_clock(ros: Ros, tmp_path: Path) -> None:
+    n = 100  # 0.99 s of bag
+    make_bag(tmp_path / "bag", ros.prefix, n)
+    sink = Sink(ros)
+    player = ros.start(
+        [
+            *PLAYER,
+            "-p",
+            f"bag:={tmp_path / 'bag'}",
+            "-p",
+            "rate:=2",
+            "-p",
+            "start_offset:=0.5",
+            "-p",
+            f"topics:=['{ros.prefix}/joint_states']",
+            "-p",
+            "clock:=false",
+            "-p",
+            "wait_for_subscribers:=20.0",
+        ]
+    )
+    assert ros.spin_until(lambda: player.poll() is not None, 60.0)
+    ros.spin_until(lambda: False, 0.3)
+    _out, err = player.communicate(timeout=10)
+    assert player.returncode == 0, err
+    positions = [deserialize_message(raw, JointState).position[0] for _t, raw in sink.states]
+    assert positions == [float(k) for k in range(50, n)]  # from 0.5 s on
+    assert sink.models == [] and sink.clocks == []
+    # 49 steps of 10 ms at twice the speed: at least ~0.245 s between first and last.
+    assert sink.states[-1][0] - sink.states[0][0] >= 0.2
+
+
+def test_bad_bag_or_parameters_exit_with_one_line(ros: Ros, tmp_path: Path) -> None:
+    not_a_bag = tmp_path / "notes.mcap"
+    not_a_bag.write_text("hello")
+    for args, code, reason in (
+        (["-p", f"bag:={not_a_bag}"], 1, "not an MCAP file"),
+        (["-p", f"bag:={tmp_path / 'missing'}"], 1, "no such bag"),
+        (["-p", f"bag:={not_a_bag}", "-p", "rate:=-1.0"], 2, "rate must be >= 0"),
+        ([], 2, "bag must be the path"),
+    ):
+        done = subprocess.run([*PLAYER, *args], env=ros.env, capture_output=True, text=True, timeout=60)
+        lines = [line for line in done.stderr.splitlines() if line.strip()]
+        assert done.returncode == code and len(lines) == 1 and reason in lines[0], done.stderr

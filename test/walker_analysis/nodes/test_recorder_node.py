@@ -1,0 +1,255 @@
+"""recorder node, started as a user starts it (a subprocess with --ros-args), against a test node.
+
+Every test runs rclpy on its own ROS_DOMAIN_ID (from its name and the pid) with localhost-only
+discovery, uses topics under a unique prefix, and kills its subprocesses whatever happens.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from walker_analysis.bag.metadata import read_metadata
+from walker_analysis.bag.reader import BagReader
+from walker_analysis.bag.recover import recover
+
+REPO = Path(__file__).resolve().parents[3]
+RECORDER = [sys.executable, "-m", "walker_analysis.nodes.recorder_node", "--ros-args"]
+qos: Any = cast(Any, QoSProfile)
+
+
+@dataclass
+class Ros:
+    """An rclpy context on a private domain, a test node, and the subprocesses started."""
+
+    context: Context
+    node: Node
+    executor: Any
+    env: dict[str, str]
+    prefix: str
+    processes: list[subprocess.Popen[str]] = field(default_factory=list)
+
+    def start(self, command: list[str]) -> subprocess.Popen[str]:
+        process = subprocess.Popen(
+            command, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        self.processes.append(process)
+        return process
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return condition()
+
+
+@pytest.fixture
+def ros(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[Ros]:
+    domain = 1 + zlib.crc32(f"{request.node.nodeid}:{os.getpid()}".encode()) % 100
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = Node(f"test_{uuid.uuid4().hex[:8]}", context=context)
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    harness = Ros(context, node, executor, env, f"/t{uuid.uuid4().hex[:10]}")
+    try:
+        yield harness
+    finally:
+        for process in harness.processes:
+            if process.poll() is None:
+                process.kill()
+            process.wait(timeout=10)
+            if process.stdout is not None:
+                process.stdout.close()
+            if process.stderr is not None:
+                process.stderr.close()
+        executor.shutdown()
+        cast(Any, node).destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def joint_state(k: int) -> JointState:
+    msg = JointState()
+    msg.name = ["theta1", "theta2"]
+    msg.position = [float(k), -float(k)]
+    msg.velocity = [0.5, 0.25]
+    msg.effort = [0.0, 1.0]
+    return msg
+
+
+def reliable(depth: int) -> QoSProfile:
+    return cast(QoSProfile, qos(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
+
+
+def wait_matched(ros: Ros, publisher: Any, timeout: float = 20.0) -> None:
+    assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1, timeout), (
+        "recorder never subscribed"
+    )
+
+
+def stop(process: subprocess.Popen[str], sig: int = signal.SIGINT) -> tuple[int, str]:
+    process.send_signal(sig)
+    _out, err = process.communicate(timeout=20)
+    return process.returncode, err
+
+
+def test_records_every_message_and_the_latched_model_then_stops_cleanly_on_sigint(
+    ros: Ros, tmp_path: Path
+) -> None:
+    n = 2000
+    model_topic, js_topic = f"{ros.prefix}/walker/model", f"{ros.prefix}/joint_states"
+    latched = ros.node.create_publisher(
+        String, model_topic, qos(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    )
+    latched.publish(String(data='{"radius": 0.1}'))  # published before the recorder exists
+    states = ros.node.create_publisher(
+        JointState, js_topic, qos(depth=n, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    bag = tmp_path / "run1"
+    recorder = ros.start(
+        [
+            *RECORDER,
+            "-p",
+            f"output:={bag}",
+            "-p",
+            f"topics:=['{js_topic}', '{model_topic}']",
+            "-p",
+            "discovery_period:=0.1",
+        ]
+    )
+    wait_matched(ros, states)
+    wait_matched(ros, latched)
+    for k in range(n):
+        states.publish(joint_state(k))
+    assert states.wait_for_all_acked(Duration(seconds=15))
+    code, err = stop(recorder)
+    assert code == 0, err
+
+    with BagReader(bag) as reader:
+        topics = {t.name: t for t in reader.topics()}
+        assert set(topics) == {js_topic, model_topic}
+        assert topics[js_topic].count == n and topics[model_topic].count == 1
+        assert topics[model_topic].qos[0].durability == "transient_local"
+        assert topics[js_topic].qos[0].reliability == "reliable"
+        assert topics[js_topic].type_description_hash.startswith("RIHS01_")
+        received = list(reader.messages(topics=[js_topic]))
+        (model,) = reader.messages(topics=[model_topic])
+    assert [deserialize_message(m.data, JointState).position[0] for m in received] == [
+        float(k) for k in range(n)
+    ]
+    assert deserialize_message(model.data, String).data == '{"radius": 0.1}'
+    times = [m.log_time_ns for m in received]
+    assert times == sorted(times) and abs(times[0] - time.time_ns()) < 120e9
+    metadata = read_metadata(bag)
+    assert metadata.message_count == n + 1 and metadata.topic(js_topic) is not None
+
+
+def test_discovers_topics_that_appear_later_stamps_sim_time_and_stops_on_sigterm(
+    ros: Ros, tmp_path: Path
+) -> None:
+    sim_ns = 42_000_000_123
+    clock = ros.node.create_publisher(Clock, "/clock", 10)
+    clock_msg = Clock()
+    clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(sim_ns, 1_000_000_000)
+    ros.node.create_timer(0.02, lambda: clock.publish(clock_msg))
+    bag = tmp_path / "all"
+    recorder = ros.start(
+        [*RECORDER, "-p", f"output:={bag}", "-p", "discovery_period:=0.1", "-p", "use_sim_time:=true"]
+    )
+    assert ros.spin_until(lambda: "recorder" in ros.node.get_node_names(), 20.0)
+    ros.spin_until(lambda: False, 1.0)  # the recorder runs with no topic of ours for a while
+    late_topic = f"{ros.prefix}/late"
+    late = ros.node.create_publisher(
+        String, late_topic, qos(depth=500, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    wait_matched(ros, late)
+    ros.spin_until(lambda: False, 0.5)  # let the recorder's clock pick up /clock
+    for k in range(300):
+        late.publish(String(data=f"late {k}"))
+    assert late.wait_for_all_acked(Duration(seconds=15))
+    code, err = stop(recorder, signal.SIGTERM)
+    assert code == 0, err
+    with BagReader(bag) as reader:
+        topics = {t.name: t.count for t in reader.topics()}
+        messages = list(reader.messages(topics=[late_topic]))
+    assert topics[late_topic] == 300
+    assert "/rosout" not in topics and "/parameter_events" not in topics
+    assert [deserialize_message(m.data, String).data for m in messages] == [f"late {k}" for k in range(300)]
+    assert {m.log_time_ns for m in messages} == {sim_ns}  # log times from the ROS (sim) clock
+
+
+def test_refuses_an_existing_output_directory_and_bad_parameters(ros: Ros, tmp_path: Path) -> None:
+    existing = tmp_path / "exists"
+    existing.mkdir()
+    (existing / "keep.txt").write_text("precious")
+    refused = subprocess.run(
+        [*RECORDER, "-p", f"output:={existing}"], env=ros.env, capture_output=True, text=True, timeout=60
+    )
+    assert refused.returncode == 1
+    lines = [line for line in refused.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "already exists" in lines[0] and "Traceback" not in refused.stderr
+    assert sorted(os.listdir(existing)) == ["keep.txt"]
+    for bad, reason in (
+        (["-p", f"output:={tmp_path / 'x'}", "-p", "discovery_period:=-1.0"], "discovery_period must be > 0"),
+        (
+            ["-p", f"output:={tmp_path / 'y'}", "-p", "chunk_size:=12"],
+            "chunk_size must be an integer >= 1024",
+        ),
+        ([], "output must be the path"),
+    ):
+        done = subprocess.run([*RECORDER, *bad], env=ros.env, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and reason in done.stderr and "Traceback" not in done.stderr
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_sigkill_mid_run_then_recover_keeps_everything_flushed(ros: Ros, tmp_path: Path) -> None:
+    topic = f"{ros.prefix}/ticks"
+    publisher = ros.node.create_publisher(
+        JointState, topic, qos(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+    )
+    bag = tmp_path / "killed"
+    recorder = ros.start(
+        [*RECORDER, "-p", f"output:={bag}", "-p", f"topics:=['{topic}']", "-p", "flush_period:=0.2"]
+    )
+    wait_matched(ros, publisher)
+    for k in range(800):
+        publisher.publish(joint_state(k))
+    assert publisher.wait_for_all_acked(Duration(seconds=15))
+    ros.spin_until(lambda: False, 0.8)  # > flush_period: the first 800 are in complete chunks
+    for k in range(800, 1200):
+        publisher.publish(joint_state(k))  # still in flight or in the open chunk when killed
+    recorder.send_signal(signal.SIGKILL)
+    recorder.wait(timeout=10)
+    assert recorder.returncode == -signal.SIGKILL
+    assert not (bag / "metadata.yaml").exists()
+    report = recover(bag)
+    assert report.messages_recovered >= 800
+    with BagReader(bag) as reader:
+        positions = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()]
+    assert positions == [float(k) for k in range(len(positions))]

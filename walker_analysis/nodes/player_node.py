@@ -1,0 +1,348 @@
+"""player: replay a rosbag2 (MCAP) bag's raw messages, like ``ros2 bag play``.
+
+Parameters (read-only once started):
+  bag                   bag directory or .mcap file (required)
+  rate                  playback speed factor (default 1.0); 0 = as fast as the subscribers take
+                        the messages (reliable KEEP_ALL publishers, flow-controlled by acks)
+  topics                topics to play; empty = all
+  start_offset          s into the bag to start from (default 0)
+  loop                  play again from the start when done, until SIGINT (default false)
+  clock                 publish /clock from the bag's log times (default true; off when the bag's
+                        own /clock is played)
+  wait_for_subscribers  s to wait, before playing, for every topic to have a subscriber (default 5)
+
+Messages are published as the recorded bytes (no deserialization); each publisher offers the
+reliability and durability the recorded publishers offered (transient_local stays latched).
+Exits 0 when done (1 when the bag cannot be read, 2 on bad parameters); SIGINT/SIGTERM stop.
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import FrameType
+from typing import Any, cast
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.impl.implementation_singleton import rclpy_implementation
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import ok
+from rosgraph_msgs.msg import Clock
+
+from walker_analysis.bag.errors import BagError
+from walker_analysis.bag.qos import QosProfile
+from walker_analysis.bag.reader import BagReader, TopicSummary
+
+EXIT_OK = 0
+EXIT_BAG_ERROR = 1
+EXIT_BAD_PARAMETERS = 2
+CLOCK_TOPIC = "/clock"
+ACK_TIMEOUT_S = 5.0  # at the end: wait this long for the subscribers to acknowledge everything
+STALL_TIMEOUT_S = 10.0  # rate 0: give up a message when its subscribers take nothing for this long
+SLEEP_SLICE_S = 0.05
+SETTLE_S = 0.2  # after the subscribers matched, let the rest of discovery finish
+RCLError: type[Exception] = cast(Any, rclpy_implementation).RCLError
+
+
+@dataclass(frozen=True)
+class PlayerSettings:
+    bag: str
+    rate: float
+    topics: tuple[str, ...]
+    start_offset: float
+    loop: bool
+    clock: bool
+    wait_for_subscribers: float
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    return float(value)
+
+
+def validate_parameter(name: str, value: Any) -> str | None:
+    """The reason ``value`` is not acceptable for parameter ``name``, or None."""
+    if name == "bag":
+        if not isinstance(value, str) or not value.strip():
+            return "bag must be the path of a bag directory or .mcap file (e.g. -p bag:=bags/run1)"
+    elif name == "topics":
+        if value is not None and (
+            not isinstance(value, list | tuple) or not all(isinstance(t, str) and t.strip("/") for t in value)
+        ):
+            return "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\""
+    elif name in ("rate", "start_offset", "wait_for_subscribers"):
+        number = _number(value)
+        if number is None:
+            return f"{name} must be a number"
+        if number < 0.0 or number != number:
+            hint = " (0 = as fast as the subscribers take them)" if name == "rate" else ""
+            return f"{name} must be >= 0{hint}"
+    elif name in ("loop", "clock") and not isinstance(value, bool):
+        return f"{name} must be true or false"
+    return None
+
+
+def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> QoSProfile:
+    """The publisher QoS replaying a topic recorded with ``profiles``."""
+    reliable = not profiles or any(p.reliability != "best_effort" for p in profiles)
+    latched = bool(profiles) and all(p.durability == "transient_local" for p in profiles)
+    qos: Any = cast(Any, QoSProfile)
+    if as_fast_as_possible:
+        return cast(
+            QoSProfile,
+            qos(
+                history=HistoryPolicy.KEEP_ALL,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+            ),
+        )
+    depth = max([p.depth for p in profiles if p.history == "keep_last"] or [1]) if latched else 1000
+    return cast(
+        QoSProfile,
+        qos(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=max(depth, 1),
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        ),
+    )
+
+
+def import_message_type(type_name: str) -> Any:
+    """``pkg/msg/Type`` -> the generated Python class (ImportError/AttributeError when absent)."""
+    package, namespace, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+
+
+class _StopFlag:
+    """Set by SIGINT/SIGTERM; the playback loop checks it between messages and sleeps."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.requested = True
+
+
+class PlayerNode(Node):
+    """Publishes a bag's messages with their recorded timing (scaled by ``rate``)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("player", **kwargs)
+        self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.settings = self._declare_parameters()
+        self.reader = BagReader(self.settings.bag)
+        self.published = 0
+        self._players: dict[str, Publisher] = {}
+        self._setup_publishers()
+        played = {CLOCK_TOPIC} & set(self._players)
+        self._clock_publisher: Publisher | None = None
+        if self.settings.clock and not played:
+            self._clock_publisher = self.create_publisher(Clock, CLOCK_TOPIC, self._clock_qos())
+        self._last_clock_ns: int | None = None
+
+    # -- parameters -----------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            reason = validate_parameter(parameter.name, parameter.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _declare_parameters(self) -> PlayerSettings:
+        fixed = ParameterDescriptor(read_only=True)
+        number = ParameterDescriptor(read_only=True, dynamic_typing=True)
+        self.declare_parameter("bag", "", fixed)
+        self.declare_parameter("rate", 1.0, number)
+        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, fixed)
+        self.declare_parameter("start_offset", 0.0, number)
+        self.declare_parameter("loop", False, fixed)
+        self.declare_parameter("clock", True, fixed)
+        self.declare_parameter("wait_for_subscribers", 5.0, number)
+        bag = str(self.get_parameter("bag").value)
+        reason = validate_parameter("bag", bag)
+        if reason is not None:
+            raise InvalidParameterValueException("bag", bag, reason)
+        try:
+            topics = tuple(self.get_parameter("topics").value or ())
+        except ParameterUninitializedException:
+            topics = ()
+        return PlayerSettings(
+            bag=bag,
+            rate=float(self.get_parameter("rate").value),
+            topics=tuple(t if t.startswith("/") else "/" + t for t in topics),
+            start_offset=float(self.get_parameter("start_offset").value),
+            loop=bool(self.get_parameter("loop").value),
+            clock=bool(self.get_parameter("clock").value),
+            wait_for_subscribers=float(self.get_parameter("wait_for_subscribers").value),
+        )
+
+    # -- publishers -----------------------------------------------------------------------------
+    @property
+    def as_fast_as_possible(self) -> bool:
+        return self.settings.rate == 0.0
+
+    def _clock_qos(self) -> QoSProfile:
+        if self.as_fast_as_possible:
+            return offered_qos([], True)
+        return cast(QoSProfile, cast(Any, QoSProfile)(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+
+    def _setup_publishers(self) -> None:
+        available = {topic.name: topic for topic in self.reader.topics()}
+        wanted = self.settings.topics or tuple(available)
+        for name in wanted:
+            topic: TopicSummary | None = available.get(name)
+            if topic is None:
+                self.log.warning(f"{name} is not in {self.settings.bag}; skipped")
+                continue
+            try:
+                message_type = import_message_type(topic.type)
+            except (ImportError, AttributeError, ValueError):
+                self.log.warning(f"not playing {name}: type {topic.type!r} is not installed")
+                continue
+            qos = offered_qos(topic.qos, self.as_fast_as_possible)
+            self._players[name] = self.create_publisher(message_type, name, qos)
+
+    @property
+    def topics(self) -> list[str]:
+        return list(self._players)
+
+    # -- playback -------------------------------------------------------------------------------
+    def wait_for_subscribers(self, stop: _StopFlag) -> bool:
+        """Wait until every publisher has a subscriber (at most ``wait_for_subscribers`` s)."""
+        deadline = time.monotonic() + self.settings.wait_for_subscribers
+        while not stop.requested:
+            unmatched = [n for n, p in self._players.items() if p.get_subscription_count() == 0]
+            if not unmatched:
+                time.sleep(SETTLE_S)
+                return True
+            if time.monotonic() >= deadline:
+                if self.settings.wait_for_subscribers > 0.0:
+                    self.log.info(f"playing without subscribers on {', '.join(unmatched)}")
+                return False
+            time.sleep(0.01)
+        return False
+
+    def _sleep_until(self, deadline_ns: int, stop: _StopFlag) -> None:
+        while not stop.requested:
+            remaining = (deadline_ns - time.monotonic_ns()) / 1e9
+            if remaining <= 0.0:
+                return
+            time.sleep(min(remaining, SLEEP_SLICE_S))
+
+    def _publish(self, topic: str, publisher: Publisher, data: bytes, stop: _StopFlag) -> None:
+        """Publish ``data``; a full KEEP_ALL history (rate 0, subscriber behind) blocks and retries."""
+        deadline: float | None = None
+        while True:
+            try:
+                publisher.publish(data)
+                break
+            except RCLError:
+                # Each failed attempt already blocked for the writer's max_blocking_time.
+                now = time.monotonic()
+                deadline = deadline if deadline is not None else now + STALL_TIMEOUT_S
+                if stop.requested or now >= deadline:
+                    self.log.warning(
+                        f"dropped a message on {topic}: its subscribers took none for {STALL_TIMEOUT_S} s"
+                    )
+                    return
+        self.published += 1
+
+    def _wait_acked(self, topics: set[str] | None = None) -> None:
+        for name, publisher in self._players.items():
+            if topics is None or name in topics:
+                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        if self._clock_publisher is not None:
+            self._clock_publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+
+    def _publish_clock(self, log_time_ns: int) -> None:
+        if self._clock_publisher is None or log_time_ns == self._last_clock_ns:
+            return
+        self._last_clock_ns = log_time_ns
+        sec, nanosec = divmod(log_time_ns, 1_000_000_000)
+        self._clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+
+    def play_once(self, stop: _StopFlag) -> None:
+        """Publish every selected message from ``start_offset`` on, paced by ``rate``."""
+        start = self.reader.start_ns + int(self.settings.start_offset * 1e9)
+        wall_start: int | None = None
+        bag_start = 0
+        for message in self.reader.messages(topics=self.topics, start_ns=start):
+            if stop.requested:
+                return
+            if not self.as_fast_as_possible:
+                if wall_start is None:
+                    wall_start, bag_start = time.monotonic_ns(), message.log_time_ns
+                offset = (message.log_time_ns - bag_start) / self.settings.rate
+                self._sleep_until(wall_start + int(offset), stop)
+                if stop.requested:
+                    return
+            self._publish_clock(message.log_time_ns)
+            self._publish(message.topic, self._players[message.topic], message.data, stop)
+
+    def play(self, stop: _StopFlag) -> None:
+        """Wait for subscribers, play (again and again with ``loop``), wait for the last acks."""
+        self.wait_for_subscribers(stop)
+        while not stop.requested:
+            self.play_once(stop)
+            if not self.settings.loop:
+                break
+            self._last_clock_ns = None
+        self._wait_acked()
+        self.log.info(f"played {self.published} messages from {self.settings.bag}")
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv if argv is None else argv)
+    stop = _StopFlag()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    node: PlayerNode | None = None
+    try:
+        try:
+            node = PlayerNode()
+        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+            print(f"player: error: {error}", file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        except BagError as error:
+            print(f"player: error: {error}", file=sys.stderr)
+            return EXIT_BAG_ERROR
+        try:
+            node.play(stop)
+        except BagError as error:
+            print(f"player: error: {error}", file=sys.stderr)
+            return EXIT_BAG_ERROR
+        return EXIT_OK
+    finally:
+        if node is not None:
+            node.close()
+            cast(Any, node).destroy_node()
+        if ok():
+            rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -43,13 +43,14 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
 def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``bag`` command to ``subparsers`` (from ``ArgumentParser.add_subparsers()``).
 
-    The parsed namespace has ``bag_command`` (``info``/``recover``); pass it to :func:`run_bag`.
+    The parsed namespace has ``bag_command`` (``info``/``recover``) and ``func`` = :func:`run_bag`
+    (the ``walker`` CLI calls ``args.func(args)``).
     """
     parser: argparse.ArgumentParser = subparsers.add_parser(
         "bag", help="inspect and repair rosbag2 MCAP bags", description="Inspect and repair bags."
     )
     _add_commands(parser)
-    parser.set_defaults(handler=run_bag)
+    parser.set_defaults(func=run_bag)
     return parser
 
 

@@ -127,7 +127,7 @@ def test_add_bag_parser_plugs_into_a_main_parser(bag: Path, capsys: pytest.Captu
     subparsers = parser.add_subparsers(dest="command", required=True)
     add_bag_parser(subparsers)
     args = parser.parse_args(["bag", "info", str(bag)])
-    assert args.handler is run_bag and run_bag(args) == 0
+    assert args.func is run_bag and args.func(args) == 0
     assert "walk_0.mcap" in capsys.readouterr().out
 
 

@@ -21,14 +21,17 @@ import array
 import json
 import math
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from functools import wraps
+from typing import Any, TypeVar, cast
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -89,6 +92,55 @@ def help_requested(argv: Sequence[str]) -> bool:
         if arg in ("-h", "--help"):
             return True
     return False
+
+
+def lean_node(main: Node) -> Node:
+    """The per-tick twin of ``main``: same name and namespace (remaps apply to both), no parameter
+    or type-description services, no rosout, so its executor's wait set is a handful of entities.
+
+    rclpy's executor rebuilds the wait set from every entity at each wake-up; parameter services
+    and QoS event handlers alone cost a few hundred microseconds per tick on this machine.
+    """
+    return Node(
+        main.get_name(),
+        namespace=main.get_namespace(),
+        context=main.context,
+        start_parameter_services=False,
+        enable_rosout=False,
+        parameter_overrides=[Parameter("start_type_description_service", value=False)],  # type: ignore[no-untyped-call]
+    )
+
+
+def lean_pub(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
+    """A publisher without the default QoS event handlers (no per-wake-up cost)."""
+    return node.create_publisher(
+        msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)
+    )
+
+
+def lean_sub(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None], qos: QoSProfile) -> Any:
+    """A subscription without the default QoS event handlers."""
+    return node.create_subscription(
+        msg_type,
+        topic,
+        callback,
+        qos,
+        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+    )
+
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def locked(method: F) -> F:
+    """Run a callback under the node's lock: the two executors' threads share the tick state."""
+
+    @wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        with self.lock:
+            return method(self, *args, **kwargs)
+
+    return cast(F, wrapper)
 
 
 def stamp_to_ns(sec: int, nanosec: int) -> int:
@@ -283,6 +335,7 @@ class SimulatorNode(Node):
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
+        self.lock = threading.RLock()
         self.cfg = self._declare_and_read()
         cfg = self.cfg
         self.model = WalkerModel(cfg.params)
@@ -342,11 +395,15 @@ class SimulatorNode(Node):
         self._event = String()
 
         depth = cfg.queue_depth
-        self.pub_js = self.create_publisher(JointState, "joint_states", stream_qos(depth))
-        self.pub_pose = self.create_publisher(PoseStamped, "com_pose", stream_qos(depth))
-        self.pub_clock = self.create_publisher(Clock, "/clock", stream_qos(100))
-        self.pub_heel = self.create_publisher(String, "heel_strike", stream_qos(100))
-        self.pub_status = self.create_publisher(String, "status", stream_qos(100))
+        # Per-tick traffic lives on the lean twin node (spun in the main thread, see spin_split);
+        # parameters, services, latched topics and slow timers on this node (background thread).
+        self.io = lean_node(self)
+        io = self.io
+        self.pub_js = lean_pub(io, JointState, "joint_states", stream_qos(depth))
+        self.pub_pose = lean_pub(io, PoseStamped, "com_pose", stream_qos(depth))
+        self.pub_clock = lean_pub(io, Clock, "/clock", stream_qos(100))
+        self.pub_heel = lean_pub(io, String, "heel_strike", stream_qos(100))
+        self.pub_status = lean_pub(io, String, "status", stream_qos(100))
         self.pub_model = self.create_publisher(String, "model_description", latched_qos())
         self.pub_active = self.create_publisher(String, "active_controller", latched_qos())
         self.create_subscription(String, "select_controller", self._on_select, stream_qos(10))
@@ -478,6 +535,7 @@ class SimulatorNode(Node):
             gait=gait,
         )
 
+    @locked
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
             if p.name not in DYNAMIC_PARAMS:
@@ -506,10 +564,11 @@ class SimulatorNode(Node):
         def on_command(msg: JointState) -> None:
             self._on_command(src, msg)
 
-        src.sub = self.create_subscription(JointState, topic, on_command, stream_qos(COMMAND_QOS_DEPTH))
+        src.sub = lean_sub(self.io, JointState, topic, on_command, stream_qos(COMMAND_QOS_DEPTH))
         self.sources[name] = src
         return src
 
+    @locked
     def _on_select(self, msg: String) -> None:
         name = msg.data.strip()
         if self.active is not None and name == self.active.name:
@@ -560,6 +619,7 @@ class SimulatorNode(Node):
         )
 
     # --- commands ---------------------------------------------------------------------------
+    @locked
     def _on_command(self, src: _Source, msg: JointState) -> None:
         out = validate_command(msg.name, msg.effort, self.has_ankle)
         if type(out) is str:
@@ -583,7 +643,7 @@ class SimulatorNode(Node):
         if tick < src.last_tick or (
             src is self.active
             and tick < k
-            and ((self.cfg.mode == "lockstep" and not self.degraded) or tick < k - self.cfg.stale_ticks)
+            and ((self.cfg.mode == "lockstep" and not self.degraded) or tick < k - self._stale_window())
         ):
             # Only the active controller's late answers are stale: a standby controller answering
             # the previous tick is just alive (it keeps itself selectable).
@@ -600,6 +660,13 @@ class SimulatorNode(Node):
                 self._watchdog_clear()
             if self.cfg.mode == "lockstep" and tick == k and self.started and not self.halted:
                 self._lockstep_step(src)
+
+    def _stale_window(self) -> int:
+        """Oldest accepted stamp, in ticks behind: stale_ticks in realtime; while a lockstep run is
+        degraded (watchdog) the paced ticks run ahead of a recovering controller, allow 0.1 s."""
+        if self.degraded:
+            return max(self.cfg.stale_ticks, int(0.1 * self.cfg.rate))
+        return self.cfg.stale_ticks
 
     def _reject(self, reason: str, src: _Source) -> None:
         self.counters[reason] += 1
@@ -783,6 +850,7 @@ class SimulatorNode(Node):
         self._emit(info)
 
     # --- startup, pacing, watchdog ------------------------------------------------------------
+    @locked
     def _startup_check(self) -> None:
         if self.started:
             return
@@ -840,10 +908,11 @@ class SimulatorNode(Node):
         )
         self._publish_state()
         if cfg.mode == "realtime":
-            self._pacer = self.create_timer(self.period_s, self._pace)
+            self._pacer = self.io.create_timer(self.period_s, self._pace)
         else:
             self._watchdog_timer = self.create_timer(0.02, self._lockstep_watchdog)
 
+    @locked
     def _pace(self) -> None:
         """Realtime: run every tick that is due by the wall clock (catching up at most 0.1 s)."""
         if not self.started or self.halted:
@@ -874,6 +943,7 @@ class SimulatorNode(Node):
             return (0.0, 0.0)
         return src.u
 
+    @locked
     def _lockstep_watchdog(self) -> None:
         if not self.started or self.halted or self.active is None:
             return
@@ -906,6 +976,7 @@ class SimulatorNode(Node):
         self._emit({"event": "watchdog_cleared", "controller": name, "tick": self.k, "time": self.sim_time()})
 
     # --- reset, events, latched topics --------------------------------------------------------
+    @locked
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.k += 1  # a fresh stamp: stamps stay unique and increasing across a reset
         self.sim.reset(self.cfg.initial_state)
@@ -960,6 +1031,7 @@ class SimulatorNode(Node):
             **self.stats,
         }
 
+    @locked
     def _publish_stats(self) -> None:
         now = time.perf_counter()
         info = self._stats_dict()
@@ -1049,26 +1121,53 @@ exit codes: 0 stopped normally, 2 invalid parameters or arguments
 """
 
 
-def spin_node(node: Node, until: Callable[[], bool] | None = None) -> None:
-    """Spin a single-threaded executor until Ctrl-C / shutdown (or until() becomes true)."""
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
+def spin_split(node: Node, hot: Node | None = None, until: Callable[[], bool] | None = None) -> None:
+    """Spin ``hot`` (the per-tick twin) in this thread and ``node`` in a background thread, each with
+    its own single-threaded executor, until Ctrl-C / shutdown or until() becomes true.
+
+    Callbacks of the two that share state take the node's lock (see ``locked``).
+    """
+    bg_error: list[BaseException] = []
+    stop = threading.Event()
+    bg_exec = SingleThreadedExecutor(context=node.context)
+    bg_exec.add_node(node)
+
+    def background() -> None:
+        try:
+            while ok(context=node.context) and not stop.is_set():
+                bg_exec.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except Exception as exc:
+            if ok(context=node.context) and not stop.is_set():
+                bg_error.append(exc)
+
+    thread = None
+    if hot is not None:
+        thread = threading.Thread(target=background, name="ros-background", daemon=True)
+        thread.start()
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(hot)
+    else:
+        executor = bg_exec
     try:
-        if until is None:
-            executor.spin()
-        else:
-            while ok() and not until():
-                executor.spin_once(timeout_sec=0.1)
+        while ok(context=node.context) and not bg_error and not (until is not None and until()):
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
         # SIGINT shuts the context down under the executor's feet; a take() that was in flight
         # then fails. That is a normal stop, anything else is a real error.
-        if ok():
+        if ok(context=node.context):
             raise
     finally:
-        executor.remove_node(node)
         executor.shutdown()
+        if thread is not None:
+            stop.set()
+            thread.join(timeout=5.0)
+            bg_exec.shutdown()
+    if bg_error:
+        raise bg_error[0]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -1088,10 +1187,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"simulator: error: {exc}", file=sys.stderr)
             return 2
-        spin_node(node)
+        spin_split(node, node.io)
         return 0
     finally:
         if node is not None:
+            node.io.destroy_node()  # type: ignore[no-untyped-call]
             node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
 

@@ -41,6 +41,7 @@ def _lockstep(stack: Any, duration: float, controller: str = "uvpdw_controller",
         "duration": duration,
         "wait_for_nodes": ["tester"],
         "stats_period": 0.5,
+        "command_timeout": 5.0,  # a loaded 2-core machine may stall a process for a while
         **sim,
     }
     stack.start("simulator", params=params)
@@ -119,23 +120,38 @@ def _select_at(stack: Any, name: str, t_select: float) -> None:
 
 
 def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> None:
+    """Realtime mode, so that this test's clock is the sim's: the swap lands mid-stride."""
     fast = _cycle_speed(WalkerParameters(), "uvpdw", phi=0.02)
     stack = make_stack(35)
-    stack.record_states()
     stack.start("uvpdw_controller", params={"phi": 0.01})
     stack.start("uvpdw_controller", name="uvpdw_fast", params={"phi": 0.02})
-    _lockstep(stack, 16.0, controllers=["uvpdw_fast"])
+    stack.start(
+        "simulator",
+        params={
+            "mode": "realtime",
+            "controller": "uvpdw_controller",
+            "controllers": ["uvpdw_fast"],
+            "duration": 14.0,
+            "wait_for_nodes": ["tester"],
+        },
+    )
     stack.wait_event("started", 30.0)
-    _select_at(stack, "uvpdw_fast", 2.0)  # t = 2.0 s is mid-stride (steps end at 1.65, 2.47 s)
+    assert stack.spin_until(lambda: len(stack.strikes) >= 2, 30.0)
+    stack.spin_for(0.4)  # half a step after the second heel strike
+    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    pub.publish(String(data="uvpdw_fast"))
     swap = stack.wait_event("controller_swap", 10.0)
-    assert swap["to"] == "uvpdw_fast" and 2.0 <= swap["time"] < 2.4
-    stack.wait_event("finished", 120.0)
+    assert swap["to"] == "uvpdw_fast"
+    stack.wait_event("finished", 60.0)
     stack.spin_for(0.2)
+    # mid-stride: well away from both heel strikes around the swap
+    assert min(abs(s["time"] - swap["time"]) for s in stack.strikes) > 0.15
     assert not stack.events("fall")
     last = stack.strikes[-1]
     assert last["controller"] == "uvpdw_fast"
     assert last["speed"] == pytest.approx(fast, rel=0.01)  # converged to the phi = 0.02 gait
-    assert last["specific_resistance"] == pytest.approx(0.02, rel=0.02)
+    # realtime: a command may be applied a tick late (zero-order hold of the latest one)
+    assert last["specific_resistance"] == pytest.approx(0.02, rel=0.05)
 
 
 def test_abrupt_ctr_mu_swap_is_detected_as_a_fall(make_stack: Any) -> None:

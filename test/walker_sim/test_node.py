@@ -173,11 +173,13 @@ def test_bad_commands_are_rejected_counted_and_leave_the_state_unharmed(make_sta
     ctl.send(P // 2, ["hip"], [0.1])  # off the tick grid
     stack.spin_for(0.5)
     assert len(stack.states) == 1, "a bad command advanced the simulator"
-    # The valid answer for tick 0, then a flood of repeats for the same stamp.
+    # The valid answer for tick 0, then a flood of repeats for the same stamp (the reader's
+    # keep-last queue may drop some of them: whatever arrives is rejected and counted).
     ctl.send(0, ["hip"], [0.25])
+    s1 = ctl.wait_tick(1)
     for _ in range(30):
         ctl.send(0, ["hip"], [5.0])
-    s1 = ctl.wait_tick(1)
+    stack.spin_for(0.2)
     ctl.send(P, ["stance_ankle", "hip"], [0.0, -0.125])
     s2 = ctl.wait_tick(2)
     ctl.send(P, ["hip"], [3.0])  # tick 1 again: flood

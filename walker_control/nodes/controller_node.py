@@ -21,6 +21,7 @@ import array
 import json
 import math
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -43,7 +44,11 @@ from walker_sim.node import (
     HIP,
     help_requested,
     latched_qos,
-    spin_node,
+    lean_node,
+    lean_pub,
+    lean_sub,
+    locked,
+    spin_split,
     stream_qos,
 )
 from walker_sim.parameters import WalkerParameters
@@ -60,6 +65,7 @@ class ControllerNode(Node):
     def __init__(self, node_name: str | None = None, **kwargs: Any) -> None:
         super().__init__(node_name or f"{self.law_name}_controller", **kwargs)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
+        self.lock = threading.RLock()
         self.fatal: str | None = None
         self.model: WalkerModel | None = None
         self.law: ControlLaw | None = None
@@ -88,9 +94,11 @@ class ControllerNode(Node):
         self._cmd_stamp = self._cmd.header.stamp
         self._hip_index = 1
         self._pending: JointState | None = None
-        self.pub = self.create_publisher(JointState, "~/effort_command", stream_qos(COMMAND_QOS_DEPTH))
+        # joint_states in, effort_command out: on the lean twin node, spun in the main thread.
+        self.io = lean_node(self)
+        self.pub = lean_pub(self.io, JointState, "~/effort_command", stream_qos(COMMAND_QOS_DEPTH))
         self.create_subscription(String, "model_description", self._on_model, latched_qos())
-        self.create_subscription(JointState, "joint_states", self._on_state, stream_qos())
+        lean_sub(self.io, JointState, "joint_states", self._on_state, stream_qos())
 
     # --- parameters ---------------------------------------------------------------------------
     def _check_gains(self, values: dict[str, float]) -> None:
@@ -115,6 +123,7 @@ class ControllerNode(Node):
             torque_limit=values["torque_limit"],
         )
 
+    @locked
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         values = dict(self.values)
         for p in params:
@@ -135,6 +144,7 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # --- callbacks ---------------------------------------------------------------------------
+    @locked
     def _on_model(self, msg: String) -> None:
         try:
             desc = json.loads(msg.data)
@@ -168,6 +178,7 @@ class ControllerNode(Node):
         self.fatal = message
         self.log.error(f"{self.get_name()}: {message}")
 
+    @locked
     def _on_state(self, msg: JointState) -> None:
         law = self.law
         if law is None:
@@ -225,9 +236,10 @@ def run_controller(cls: type[ControllerNode], argv: Sequence[str] | None = None)
         except ControlError as exc:
             print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
-        spin_node(node, until=lambda: node is not None and node.fatal is not None)
+        spin_split(node, node.io, until=lambda: node is not None and node.fatal is not None)
         return EXIT_FATAL if node.fatal is not None else EXIT_OK
     finally:
         if node is not None:
+            node.io.destroy_node()  # type: ignore[no-untyped-call]
             node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()

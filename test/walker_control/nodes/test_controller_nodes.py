@@ -113,7 +113,10 @@ def test_uvpdw_answers_each_state_with_its_stamp_and_dynamic_phi(make_stack: Any
     sim = FakeSimulator(stack, params, "uvpdw_controller")
     stack.start("uvpdw_controller", params={"phi": 0.01})
     assert stack.spin_until(sim.connected, 30.0)
-    for k, st in enumerate(STATES):
+    # A state that arrives before the model is answered once the model is there (the latest one).
+    sim.publish_state(0, *STATES[0])
+    assert stack.spin_until(lambda: len(sim.commands) == 1, 10.0)
+    for k, st in enumerate(STATES[1:], start=1):
         sim.publish_state(k, *st)
     assert stack.spin_until(lambda: len(sim.commands) == len(STATES), 10.0)
     for k, (cmd, st) in enumerate(zip(sim.commands, STATES, strict=True)):

@@ -30,8 +30,17 @@ ROS2_PROFILE = "ros2"
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODINGS = frozenset({"ros2msg", "ros2idl", ""})
 
-# Failures of the MCAP library or of decompression while reading a damaged file.
-_DECODE_ERRORS: tuple[type[BaseException], ...] = (
+
+def _decompression_errors() -> tuple[type[BaseException], ...]:
+    try:
+        from zstandard import ZstdError
+    except ImportError:  # pragma: no cover - zstandard comes with the mcap requirements here
+        return ()
+    return (ZstdError,)
+
+
+# Failures of the MCAP library or of decompression (lz4 raises RuntimeError) on a damaged file.
+DECODE_ERRORS: tuple[type[BaseException], ...] = (
     McapError,
     struct.error,
     zlib.error,
@@ -40,6 +49,7 @@ _DECODE_ERRORS: tuple[type[BaseException], ...] = (
     EOFError,
     RuntimeError,
     UnicodeDecodeError,
+    *_decompression_errors(),
 )
 
 
@@ -171,7 +181,7 @@ class BagReader:
     def _read_header(self) -> Header:
         try:
             header = self._reader.get_header()
-        except _DECODE_ERRORS as error:
+        except DECODE_ERRORS as error:
             raise BagFormatError(
                 f"{self.mcap_path}: cannot read the MCAP header: {error}", self.mcap_path, 8
             ) from None
@@ -190,7 +200,7 @@ class BagReader:
     def _read_summary(self) -> Summary:
         try:
             summary: Summary | None = self._reader.get_summary()
-        except _DECODE_ERRORS as error:
+        except DECODE_ERRORS as error:
             raise BagFormatError(
                 f"{self.mcap_path}: the MCAP summary section is corrupt ({error}); {self._hint}",
                 self.mcap_path,
@@ -237,7 +247,7 @@ class BagReader:
                     stats.message_count += 1
                     counts = stats.channel_message_counts
                     counts[message.channel_id] = counts.get(message.channel_id, 0) + 1
-        except _DECODE_ERRORS as error:
+        except DECODE_ERRORS as error:
             raise BagFormatError(
                 f"{self.mcap_path}: corrupt MCAP data ({error}); {self._hint}", self.mcap_path
             ) from None
@@ -352,7 +362,7 @@ class BagReader:
             for record in self._reader.iter_metadata():
                 if isinstance(record, Metadata):
                     result[record.name] = dict(record.metadata)
-        except _DECODE_ERRORS:
+        except DECODE_ERRORS:
             return result
         return result
 
@@ -388,7 +398,7 @@ class BagReader:
                 item = next(iterator)
             except StopIteration:
                 return
-            except _DECODE_ERRORS as error:
+            except DECODE_ERRORS as error:
                 raise BagFormatError(
                     f"{self.mcap_path}: corrupt MCAP data while reading messages ({error}); {self._hint}",
                     self.mcap_path,

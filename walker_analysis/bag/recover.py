@@ -17,36 +17,25 @@ from __future__ import annotations
 import io
 import os
 import struct
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from walker_analysis.bag.errors import BagError, BagFormatError
 from walker_analysis.bag.metadata import METADATA_FILENAME
-from walker_analysis.bag.reader import MCAP_MAGIC, ROS2_PROFILE, BagReader, resolve_bag_path
+from walker_analysis.bag.reader import DECODE_ERRORS, MCAP_MAGIC, ROS2_PROFILE, BagReader, resolve_bag_path
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
 DAMAGED_SUFFIX = ".damaged"
 _RECORD_PREFIX = struct.Struct("<BQ")
 _VALID_OPCODES = frozenset(int(op) for op in Opcode)
-_PARSE_ERRORS: tuple[type[BaseException], ...] = (
-    McapError,
-    struct.error,
-    zlib.error,
-    ValueError,
-    KeyError,
-    EOFError,
-    UnicodeDecodeError,
-    RuntimeError,
-)
+_PARSE_ERRORS = DECODE_ERRORS
 
 
 @dataclass

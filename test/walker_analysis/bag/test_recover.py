@@ -212,3 +212,27 @@ def test_recover_refuses_non_mcap_and_foreign_profile(tmp_path: Path) -> None:
         recover(foreign)
     assert foreign.read_bytes() == content[: len(content) - 40]  # restored untouched
     assert not foreign.with_name("foreign.mcap.damaged").exists()
+
+
+def test_corrupt_compressed_chunk_reads_as_bag_format_error(tmp_path: Path) -> None:
+    bag = tmp_path / "zstd"
+    with BagWriter(bag, chunk_size=2048, compression="zstd") as writer:
+        writer.add_topic("/a", "std_msgs/msg/String")
+        for k in range(300):
+            writer.write("/a", payload(k), T0 + k)
+    with BagReader(bag) as reader:
+        index = reader.summary.chunk_indexes[3]
+    mcap = bag / "zstd_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    middle = index.chunk_start_offset + index.chunk_length - index.compressed_size // 2
+    data[middle : middle + 8] = bytes(8)
+    mcap.write_bytes(bytes(data))
+    with (
+        BagReader(bag, validate_crcs=True) as reader,
+        pytest.raises(BagFormatError, match="corrupt MCAP data"),
+    ):
+        list(reader.messages())
+    report = recover(bag, force=True)
+    assert "corrupt chunk record" in report.stop_reason
+    with BagReader(bag) as reader:
+        assert reader.message_count == report.messages_recovered > 0

@@ -7,6 +7,7 @@ discovery, uses topics under a unique prefix, and kills its subprocesses whateve
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -20,6 +21,7 @@ from typing import Any, cast
 import pytest
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -167,6 +169,24 @@ def test_rate_start_offset_topic_filter_and_no_clock(ros: Ros, tmp_path: Path) -
     n = 100  # 0.99 s of bag
     make_bag(tmp_path / "bag", ros.prefix, n)
     sink = Sink(ros)
+    # The publisher's send times (DDS source timestamps) show the pacing, whatever delays the
+    # test process has; message info needs the SingleThreadedExecutor.
+    sent: list[int] = []
+    pace = Node(f"pace_{uuid.uuid4().hex[:8]}", context=ros.context)
+    pace.create_subscription(
+        JointState,
+        f"{ros.prefix}/joint_states",
+        lambda _raw, info: sent.append(info["source_timestamp"]),
+        qos(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
+        raw=True,
+    )
+    pace_executor = SingleThreadedExecutor(context=ros.context)
+    pace_executor.add_node(pace)
+
+    def spin_both() -> bool:
+        pace_executor.spin_once(timeout_sec=0.0)
+        return False
+
     player = ros.start(
         [
             *PLAYER,
@@ -184,15 +204,18 @@ def test_rate_start_offset_topic_filter_and_no_clock(ros: Ros, tmp_path: Path) -
             "wait_for_subscribers:=20.0",
         ]
     )
-    assert ros.spin_until(lambda: player.poll() is not None, 60.0)
-    ros.spin_until(lambda: False, 0.3)
+    assert ros.spin_until(lambda: spin_both() or player.poll() is not None, 60.0)
+    ros.spin_until(lambda: spin_both() or len(sent) >= n - 50, 5.0)
+    pace_executor.shutdown()
+    cast(Any, pace).destroy_node()
     _out, err = player.communicate(timeout=10)
     assert player.returncode == 0, err
     positions = [deserialize_message(raw, JointState).position[0] for _t, raw in sink.states]
     assert positions == [float(k) for k in range(50, n)]  # from 0.5 s on
     assert sink.models == [] and sink.clocks == []
-    # 49 steps of 10 ms at twice the speed: at least ~0.245 s between first and last.
-    assert sink.states[-1][0] - sink.states[0][0] >= 0.2
+    # 49 steps of 10 ms at twice the speed: ~0.245 s between the first and the last send.
+    assert len(sent) == n - 50
+    assert (max(sent) - min(sent)) / 1e9 >= 0.22
 
 
 def test_bad_bag_or_parameters_exit_with_one_line(ros: Ros, tmp_path: Path) -> None:
@@ -207,3 +230,29 @@ def test_bad_bag_or_parameters_exit_with_one_line(ros: Ros, tmp_path: Path) -> N
         done = subprocess.run([*PLAYER, *args], env=ros.env, capture_output=True, text=True, timeout=60)
         lines = [line for line in done.stderr.splitlines() if line.strip()]
         assert done.returncode == code and len(lines) == 1 and reason in lines[0], done.stderr
+
+
+def test_loop_replays_until_sigint(ros: Ros, tmp_path: Path) -> None:
+    n = 20
+    expected = make_bag(tmp_path / "bag", ros.prefix, n)
+    sink = Sink(ros, clock=False)
+    player = ros.start(
+        [
+            *PLAYER,
+            "-p",
+            f"bag:={tmp_path / 'bag'}",
+            "-p",
+            "rate:=0.0",
+            "-p",
+            "loop:=true",
+            "-p",
+            "clock:=false",
+        ]
+    )
+    assert ros.spin_until(lambda: len(sink.states) >= 3 * n, 60.0)
+    assert player.poll() is None  # still looping
+    player.send_signal(signal.SIGINT)
+    _out, err = player.communicate(timeout=20)
+    assert player.returncode == 0, err
+    received = [raw for _t, raw in sink.states]
+    assert received[: 3 * n] == expected * 3

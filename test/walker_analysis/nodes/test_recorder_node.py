@@ -7,6 +7,7 @@ discovery, uses topics under a unique prefix, and kills its subprocesses whateve
 from __future__ import annotations
 
 import os
+import resource
 import signal
 import subprocess
 import sys
@@ -253,3 +254,40 @@ def test_sigkill_mid_run_then_recover_keeps_everything_flushed(ros: Ros, tmp_pat
     with BagReader(bag) as reader:
         positions = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()]
     assert positions == [float(k) for k in range(len(positions))]
+
+
+def _limit_file_size() -> None:
+    """In the recorder process: files may not grow past 150 kB (writes then fail like a full disk)."""
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
+
+
+def test_disk_full_stops_with_an_error_and_keeps_what_was_written(ros: Ros, tmp_path: Path) -> None:
+    topic = f"{ros.prefix}/flood"
+    publisher = ros.node.create_publisher(JointState, topic, reliable(5000))
+    bag = tmp_path / "full"
+    recorder = subprocess.Popen(
+        [*RECORDER, "-p", f"output:={bag}", "-p", f"topics:=['{topic}']", "-p", "chunk_size:=8192"],
+        env=ros.env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_limit_file_size,
+    )
+    ros.processes.append(recorder)
+    wait_matched(ros, publisher)
+    k = 0
+    while recorder.poll() is None and k < 20_000:
+        publisher.publish(joint_state(k))
+        k += 1
+        if k % 200 == 0:
+            ros.spin_until(lambda: False, 0.01)
+    _out, err = recorder.communicate(timeout=20)
+    assert recorder.returncode == 1, err
+    assert "disk full" in err and "walker bag recover" in err and "Traceback" not in err
+    assert (bag / "full_0.mcap").stat().st_size <= 150_000
+    report = recover(bag)
+    assert report.messages_recovered > 100
+    with BagReader(bag) as reader:
+        positions = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()]
+    assert positions == [float(i) for i in range(len(positions))]

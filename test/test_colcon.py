@@ -164,3 +164,15 @@ def test_installed_copy_is_the_one_imported(install: Path) -> None:
         cwd="/",
     )
     assert out.returncode == 0 and out.stdout.strip().startswith(str(install)), out.stdout + out.stderr
+
+
+def test_walker_run_without_an_ament_prefix_calls_the_entry_point(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
+    assert executables.ament_executable("simulator") is None
+    assert executables.command("simulator", ["--help"])[1:] == ["-m", "walker_sim.node", "--help"]
+    assert executables.main(["uvpdw_controller", "--help"]) == 0
+    assert "uvpdw_controller" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        executables.main(["no_such_exe"])

@@ -31,6 +31,8 @@ from typing import Any, TypeVar, cast
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock as RosClock
+from rclpy.clock_type import ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -374,6 +376,7 @@ class SimulatorNode(Node):
         self._stats_wall = 0.0
         self._stats_ticks = 0
         self._startup_wall = time.perf_counter()
+        self._anchor_pending = False
         self._reset_step_bookkeeping()
 
         # Preallocated messages, reused every tick.
@@ -908,7 +911,12 @@ class SimulatorNode(Node):
         )
         self._publish_state()
         if cfg.mode == "realtime":
-            self._pacer = self.io.create_timer(self.period_s, self._pace)
+            # A steady-clock timer (CLOCK_MONOTONIC, like perf_counter); the pacer anchors the tick
+            # schedule on its first call, so the timer's phase and the schedule agree.
+            self._anchor_pending = True
+            self._pacer = self.io.create_timer(
+                self.period_s, self._pace, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+            )
         else:
             self._watchdog_timer = self.create_timer(0.02, self._lockstep_watchdog)
 
@@ -918,7 +926,11 @@ class SimulatorNode(Node):
         if not self.started or self.halted:
             return
         now = time.perf_counter()
-        due = self._anchor_k + int((now - self._anchor_wall) / self.period_s)
+        if self._anchor_pending:
+            self._anchor_pending = False
+            self._anchor_wall, self._anchor_k = now, self.k
+        # A wake-up a little early (timer jitter) still counts for the tick that is due then.
+        due = self._anchor_k + int((now - self._anchor_wall) / self.period_s + 0.1)
         if due - self.k > max(1, int(0.1 * self.cfg.rate)):
             self.stats["overruns"] += 1
             self._anchor_wall, self._anchor_k = now, self.k
@@ -927,7 +939,7 @@ class SimulatorNode(Node):
             lateness = time.perf_counter() - (
                 self._anchor_wall + (self.k + 1 - self._anchor_k) * self.period_s
             )
-            self.lateness.add(lateness)
+            self.lateness.add(max(0.0, lateness))
             if lateness > 0.5 * self.period_s:
                 self.stats["late_ticks"] += 1
             self._tick(self._realtime_command())
@@ -937,7 +949,7 @@ class SimulatorNode(Node):
         timeout = self.cfg.command_timeout
         if src is None:
             return (0.0, 0.0)
-        if timeout > 0.0 and time.perf_counter() - src.rx_wall > timeout:
+        if timeout > 0.0 and time.perf_counter() - max(src.rx_wall, self._start_wall) > timeout:
             if not self.watchdog_active:
                 self._watchdog_fire(src)
             return (0.0, 0.0)

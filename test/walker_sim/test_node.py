@@ -277,3 +277,28 @@ def test_select_unknown_refused_reset_and_runtime_parameters(make_stack: Any) ->
         stack, "command_timeout", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=2.0)
     )
     assert ok, reason
+
+
+def test_realtime_watchdog_applies_zero_torque(make_stack: Any) -> None:
+    stack = make_stack(15)
+    ctl = FakeController(stack)
+    stack.start(
+        "simulator",
+        params={
+            "mode": "realtime",
+            "controller": "tester",
+            "wait_for_nodes": ["tester"],
+            "command_timeout": 0.3,
+            "stats_period": 0.2,
+        },
+    )
+    ctl.wait_tick(0)
+    for k in range(1, 4):  # a few answers, then silence
+        ctl.send(ctl.wait_tick(k)[0], ["hip"], [0.3])
+    event = stack.wait_event("watchdog", 5.0)
+    assert event["controller"] == "tester"
+    n = len(stack.states)
+    assert stack.spin_until(lambda: len(stack.states) > n + 50, 5.0)
+    assert all(s[3] == (0.0, 0.0) for s in stack.states[n + 5 : n + 50])
+    stats = _latest_stats(stack)
+    assert stats["watchdog"] == 1 and stats["mode"] == "realtime"

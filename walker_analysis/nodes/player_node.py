@@ -100,18 +100,20 @@ def validate_parameter(name: str, value: Any) -> str | None:
 
 
 def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> QoSProfile:
-    """The publisher QoS replaying a topic recorded with ``profiles``."""
-    reliable = not profiles or any(p.reliability != "best_effort" for p in profiles)
+    """The publisher QoS replaying a topic recorded with ``profiles``.
+
+    Latched (transient_local) topics keep their recorded depth (1 when unknown) so late joiners
+    get the last message(s), as from the original publisher. Otherwise rate 0 uses reliable
+    KEEP_ALL (publishing blocks while a subscriber is behind) and paced playback KEEP_LAST(1000).
+    """
+    reliable = as_fast_as_possible or not profiles or any(p.reliability != "best_effort" for p in profiles)
     latched = bool(profiles) and all(p.durability == "transient_local" for p in profiles)
     qos: Any = cast(Any, QoSProfile)
-    if as_fast_as_possible:
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+    reliability = ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT
+    if as_fast_as_possible and not latched:
         return cast(
-            QoSProfile,
-            qos(
-                history=HistoryPolicy.KEEP_ALL,
-                reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-            ),
+            QoSProfile, qos(history=HistoryPolicy.KEEP_ALL, reliability=reliability, durability=durability)
         )
     depth = max([p.depth for p in profiles if p.history == "keep_last"] or [1]) if latched else 1000
     return cast(
@@ -119,8 +121,8 @@ def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> Qo
         qos(
             history=HistoryPolicy.KEEP_LAST,
             depth=max(depth, 1),
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+            reliability=reliability,
+            durability=durability,
         ),
     )
 

@@ -553,6 +553,9 @@ class SimulatorNode(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
         for p in params:
             setattr(self.cfg, p.name, p.value)
+            if p.name == "stats_period":
+                self.destroy_timer(self._stats_timer)
+                self._stats_timer = self.create_timer(p.value, self._publish_stats)
             if p.name == "duration" and self.finished and (p.value == 0.0 or p.value > self.sim_time()):
                 self.finished = False
                 self.halted = False

@@ -222,3 +222,55 @@ def test_model_description_is_latched_and_complete(make_stack: Any) -> None:
     params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
     assert params == WalkerParameters(feet=Feet.SEMICIRCULAR)
     assert desc["rate"] == 500.0 and desc["mode"] == "realtime" and desc["torque_limit"] == 20.0
+
+
+def test_bringup_exits_1_when_a_node_dies(tmp_path: Path) -> None:
+    params = tmp_path / "bad.yaml"
+    params.write_text("/**/simulator:\n  ros__parameters:\n    mass_hip: -1.0\n")
+    out = _bringup(["--duration", "2", "--no-analysis", "--params-file", str(params)], 41)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "node simulator died (exit code 2)" in out.stdout
+    assert "mass_hip=-1.0 is invalid" in out.stderr
+
+
+def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    from walker_analysis import executables
+
+    record = executables.available("recorder")
+    bag = tmp_path / "bag"
+    env = dict(os.environ, ROS_DOMAIN_ID="42", PYTHONPATH=str(REPO))
+    args = ["--duration", "0", "--no-analysis"] + (["--record", str(bag)] if record else [])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "walker_analysis.bringup", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )
+    try:
+        assert proc.stdout is not None
+        seen = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            seen.append(line)
+            if "step    2" in line:
+                break
+        else:
+            raise AssertionError("".join(seen))
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal: the whole foreground group
+        rest, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    output = "".join(seen) + rest
+    assert proc.returncode == 0, output
+    assert "Ctrl-C" in output and "per-step table" in output
+    if record:
+        assert (bag / "metadata.yaml").is_file(), output

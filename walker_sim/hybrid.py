@@ -26,7 +26,7 @@ from walker_sim.state import WalkerState
 class FailureKind(enum.Enum):
     """The ways a gait fails."""
 
-    FALL = "fall"  # the hip dropped below fall_height (forward or backward)
+    FALL = "fall"  # the hip dropped below fall_height, or the stance leg lies beyond max_leg_angle
     BACKWARD = "backward"  # the stance leg rotates backwards: the walker will not pass midstance
     SINGULARITY = "singularity"  # the control law hit its torque limit (singular denominator)
     NO_HEEL_STRIKE = "no-heel-strike"  # no heel strike within max_step_time
@@ -76,11 +76,24 @@ class SimulationLimits:
     """When a step is declared failed."""
 
     fall_height: float = 0.5  # hip height below fall_height * l [-]
+    # |theta1| beyond this is a fall too: with round feet of R >= fall_height * l the hip never
+    # drops below fall_height * l (it stays at least R high), however far the walker rolls over.
+    max_leg_angle: float = 1.2  # rad
     max_step_time: float = 5.0  # s without heel strike
     fail_on_saturation: bool = True
 
 
 DEFAULT_TOLERANCES = Tolerances()
+
+
+def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_angle: float) -> str | None:
+    """Why the walker has fallen (hip too low, or stance leg lying down), or None if it stands."""
+    hip_z = model.hip_position(theta1)[1]
+    if hip_z < fall_height * model.l:
+        return f"the hip fell below {fall_height * model.l:.3g} m ({fall_height:g} l; z_hip = {hip_z:.3f} m)"
+    if abs(theta1) > max_leg_angle:
+        return f"the stance leg is {theta1:.3f} rad from the ground normal (limit {max_leg_angle:g} rad)"
+    return None
 
 
 def _flagged_torque(
@@ -111,7 +124,6 @@ def simulate_step(
     lim = limits or SimulationLimits()
     rhs = model.make_rhs(_flagged_torque(torque_flagged))
     integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
-    min_hip = lim.fall_height * model.l
     failure: list[Failure] = []
     saturated = [False]
 
@@ -128,12 +140,9 @@ def simulate_step(
                     )
                 )
                 return True
-        if model.hip_position(y[0])[1] < min_hip:
-            failure.append(
-                Failure(
-                    FailureKind.FALL, t, st, f"the hip fell below {min_hip:.3g} m ({lim.fall_height:g} l)"
-                )
-            )
+        fell = fall_reason(model, y[0], lim.fall_height, lim.max_leg_angle)
+        if fell is not None:
+            failure.append(Failure(FailureKind.FALL, t, st, fell))
             return True
         if y[2] <= 0.0:
             failure.append(

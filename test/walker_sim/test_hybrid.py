@@ -483,3 +483,14 @@ def test_tick_simulator_keeps_state_when_failing_after_a_strike(monkeypatch: pyt
     monkeypatch.setattr(hybrid, "heel_strike_reset", real_reset)
     res = sim.advance(0.02, (0.0, 0.0))
     assert len(res.heel_strikes) == 1 and sim.steps == 1
+
+
+def test_round_feet_fall_is_detected_by_the_stance_angle() -> None:
+    # With R = 0.5 l the hip is never below 0.5 l (it stays >= R), so a walker rolling over its
+    # foot must be caught by the stance-leg angle limit (SimulationLimits.max_leg_angle, 1.2 rad).
+    model = WalkerModel(WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5))
+    passive = make_law("passive", model).torque_flagged
+    out = simulate_step(model, passive, WalkerState(-0.2, 0.2, 4.0, 0.0))
+    assert isinstance(out, Failure) and out.kind is FailureKind.FALL
+    assert "stance leg" in out.message
+    assert abs(out.state.theta1) > 1.2 and model.hip_position(out.state.theta1)[1] >= 0.5

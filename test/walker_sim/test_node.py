@@ -77,6 +77,22 @@ def test_validate_command() -> None:
     assert saturate((3.0, -2.0), 20.0) == ((3.0, -2.0), False)
 
 
+def test_impact_pre_state_recovers_the_pre_impact_velocities() -> None:
+    from walker_analysis.limit_cycle import find_limit_cycle
+    from walker_control.laws import make_law
+    from walker_sim.hybrid import StepRecord, simulate_step
+    from walker_sim.node import impact_pre_state
+
+    model = WalkerModel(WalkerParameters())
+    law = make_law("uvpdw", model, phi=0.01)
+    cycle = find_limit_cycle(model, law.torque_flagged)
+    assert cycle.fixed_point is not None
+    record = simulate_step(model, law.torque_flagged, cycle.fixed_point)
+    assert isinstance(record, StepRecord)
+    pre = impact_pre_state(model, record.impact)
+    assert pre == pytest.approx(tuple(record.end), abs=1e-12)
+
+
 def _sim(args: list[str], domain: int) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env["PYTHONPATH"] = str(REPO)

@@ -94,7 +94,6 @@ class NodeSpec:
     name: str  # node name (inside the namespace)
     exe: str  # executable of the package
     params: dict[str, Any] = field(default_factory=dict)
-    required: bool = True  # a required node that dies ends the run with exit code 1
 
 
 @dataclass

@@ -274,3 +274,29 @@ def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path) -
     assert "Ctrl-C" in output and "per-step table" in output
     if record:
         assert (bag / "metadata.yaml").is_file(), output
+
+
+def test_bringup_reports_a_fall_with_exit_code_3() -> None:
+    out = _bringup(
+        [
+            "--feet",
+            "flat",
+            "--controller",
+            "ctr",
+            "--phi",
+            "0.02",
+            "--mu",
+            "2.5",
+            "--swap-at",
+            "1.2",
+            "--swap-mu",
+            "8.0",
+            "--duration",
+            "30",
+            "--no-analysis",
+            "--quiet",
+        ],
+        43,
+    )
+    assert out.returncode == 3, out.stdout + out.stderr
+    assert "the walker FELL" in out.stdout

@@ -22,6 +22,7 @@
     torque_limit: 20.0        # saturation of the applied torques [N m]
     stale_ticks: 2            # realtime: oldest accepted command stamp [ticks behind]
     fall_height: 0.5          # fall when the hip is below fall_height * l
+    max_leg_angle: 1.2        # ... or the stance leg is further than this from the normal [rad]
     max_step_time: 3.0        # fall when no heel strike for this long [s sim]
     queue_depth: 1000         # history depth of the reliable state topics
     stats_period: 1.0         # 'stats' status event period [s wall]

@@ -50,7 +50,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from walker_sim.errors import ParameterError, StateError
-from walker_sim.hybrid import TickResult, TickSimulator
+from walker_sim.hybrid import SimulationLimits, TickResult, TickSimulator, fall_reason
 from walker_sim.impact import ImpactResult, heel_strike_reset
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import SPECS, Feet, WalkerParameters
@@ -214,6 +214,7 @@ DYNAMIC_PARAMS = (
     "torque_limit",
     "stale_ticks",
     "fall_height",
+    "max_leg_angle",
     "max_step_time",
     "duration",
     "stats_period",
@@ -233,6 +234,7 @@ class SimConfig:
     torque_limit: float
     stale_ticks: int
     fall_height: float
+    max_leg_angle: float
     max_step_time: float
     duration: float
     wait_for_nodes: list[str]
@@ -265,6 +267,8 @@ def check_dynamic(name: str, value: Any) -> None:
         _check_range(name, value, 0.0, 1e6, "N m", low_open=True)
     elif name == "fall_height":
         _check_range(name, value, 0.0, 1.0, "(fraction of the leg length l)")
+    elif name == "max_leg_angle":
+        _check_range(name, value, 0.0, math.pi / 2, "rad", low_open=True)
     elif name == "max_step_time":
         _check_range(name, value, 0.0, 3600.0, "s of sim time", low_open=True)
     elif name == "duration":
@@ -448,7 +452,8 @@ class SimulatorNode(Node):
             ("command_timeout", 0.5, "watchdog: zero torque after this long without a command [s, wall]"),
             ("torque_limit", 20.0, "saturation of every applied torque [N m]"),
             ("stale_ticks", 2, "realtime: oldest accepted command stamp, in ticks behind the current one"),
-            ("fall_height", 0.5, "fall when the hip drops below fall_height * l"),
+            ("fall_height", SimulationLimits.fall_height, "fall when the hip drops below fall_height * l"),
+            ("max_leg_angle", SimulationLimits.max_leg_angle, "fall when |theta1| exceeds this [rad]"),
             ("max_step_time", 3.0, "fall when no heel strike for this long [s, sim]"),
             ("duration", 0.0, "stop ticking at this sim time and report 'finished' (0 = never) [s]"),
             ("startup_timeout", 30.0, "start anyway after waiting this long for wait_for_nodes [s]"),
@@ -529,6 +534,7 @@ class SimulatorNode(Node):
             torque_limit=get("torque_limit"),
             stale_ticks=get("stale_ticks"),
             fall_height=get("fall_height"),
+            max_leg_angle=get("max_leg_angle"),
             max_step_time=get("max_step_time"),
             duration=get("duration"),
             wait_for_nodes=[str(s).strip() for s in get_list("wait_for_nodes") if str(s).strip()],
@@ -819,9 +825,9 @@ class SimulatorNode(Node):
 
     def _check_fall(self) -> None:
         s = self.sim.state
-        hip_z = self.model.hip_position(s.theta1)[1]
-        if hip_z < self.cfg.fall_height * self.model.l or not abs(s.theta1) < math.pi / 2:
-            self._fall(f"the hip fell below {self.cfg.fall_height:g} l (z_hip={hip_z:.3f} m)", s)
+        reason = fall_reason(self.model, s.theta1, self.cfg.fall_height, self.cfg.max_leg_angle)
+        if reason is not None:
+            self._fall(reason, s)
         elif self.sim_time() - self._last_strike_t > self.cfg.max_step_time:
             self._fall(f"no heel strike for {self.cfg.max_step_time:g} s", s)
 
@@ -1129,7 +1135,7 @@ parameters (all declared and typed):
               initial_gait.law=uvpdw with initial_gait.phi=0.01, initial_gait.mu=2.5)
   control   : controller (active node name), controllers (swappable names), torque_limit=20.0,
               command_timeout [s]=0.5, stale_ticks=2
-  falls     : fall_height [l]=0.5, max_step_time [s]=3.0
+  falls     : fall_height [l]=0.5, max_leg_angle [rad]=1.2, max_step_time [s]=3.0
   startup   : wait_for_nodes (names), startup_timeout [s]=30.0, queue_depth=1000, stats_period [s]=1.0
 runtime-settable: {", ".join(DYNAMIC_PARAMS)}
 exit codes: 0 stopped normally, 2 invalid parameters or arguments

@@ -167,7 +167,7 @@ def test_abrupt_ctr_mu_swap_is_detected_as_a_fall(make_stack: Any) -> None:
     stack.wait_event("controller_swap", 10.0)
     fall = stack.wait_event("fall", 120.0)
     assert fall["time"] < 12.0, "the fall comes within a few steps"
-    assert "hip" in fall["reason"] or "heel strike" in fall["reason"]
+    assert any(w in fall["reason"] for w in ("hip", "stance leg", "heel strike"))
     assert not stack.events("finished")
 
 

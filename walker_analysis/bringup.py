@@ -194,6 +194,9 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
         if args.swap_mu is not None:
             swap_gains["mu"] = float(args.swap_mu)
         swap_to = f"{first}_b"
+        # bringup follows sim time through the status events: 10 per wall second make the swap
+        # land within a fraction of a step of --swap-at (mid-stride, not at the next heel strike).
+        sim["stats_period"] = 0.1
         nodes.append(NodeSpec(swap_to, f"{args.controller}_controller", swap_gains))
         controllers.append(swap_to)
     notes: list[str] = []

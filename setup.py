@@ -12,7 +12,11 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "bench"]),
-    package_data={"walker_sim": ["py.typed"], "walker_control": ["py.typed"], "walker_analysis": ["py.typed"]},
+    package_data={
+        "walker_sim": ["py.typed"],
+        "walker_control": ["py.typed"],
+        "walker_analysis": ["py.typed"],
+    },
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

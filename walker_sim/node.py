@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 from functools import wraps
 from typing import Any, TypeVar, cast
 
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
@@ -39,11 +38,9 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.utilities import ok, try_shutdown
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -54,6 +51,7 @@ from walker_sim.hybrid import SimulationLimits, TickResult, TickSimulator, fall_
 from walker_sim.impact import ImpactResult, heel_strike_reset
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import SPECS, Feet, WalkerParameters
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, help_requested, spin_split
 from walker_sim.state import WalkerState
 
 # --- names and QoS shared by every node of the stack ---------------------------------------------
@@ -84,16 +82,6 @@ def latched_qos() -> QoSProfile:
 
 
 COMMAND_QOS_DEPTH = 10
-
-
-def help_requested(argv: Sequence[str]) -> bool:
-    """-h/--help before any --ros-args (ROS arguments are never help requests)."""
-    for arg in argv[1:]:
-        if arg == "--ros-args":
-            return False
-        if arg in ("-h", "--help"):
-            return True
-    return False
 
 
 def lean_node(main: Node) -> Node:
@@ -1142,79 +1130,29 @@ exit codes: 0 stopped normally, 2 invalid parameters or arguments
 """
 
 
-def spin_split(node: Node, hot: Node | None = None, until: Callable[[], bool] | None = None) -> None:
-    """Spin ``hot`` (the per-tick twin) in this thread and ``node`` in a background thread, each with
-    its own single-threaded executor, until Ctrl-C / shutdown or until() becomes true.
-
-    Callbacks of the two that share state take the node's lock (see ``locked``).
-    """
-    bg_error: list[BaseException] = []
-    stop = threading.Event()
-    bg_exec = SingleThreadedExecutor(context=node.context)
-    bg_exec.add_node(node)
-
-    def background() -> None:
-        try:
-            while ok(context=node.context) and not stop.is_set():
-                bg_exec.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except Exception as exc:
-            if ok(context=node.context) and not stop.is_set():
-                bg_error.append(exc)
-
-    thread = None
-    if hot is not None:
-        thread = threading.Thread(target=background, name="ros-background", daemon=True)
-        thread.start()
-        executor = SingleThreadedExecutor(context=node.context)
-        executor.add_node(hot)
-    else:
-        executor = bg_exec
-    try:
-        while ok(context=node.context) and not bg_error and not (until is not None and until()):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGINT shuts the context down under the executor's feet; a take() that was in flight
-        # then fails. That is a normal stop, anything else is a real error.
-        if ok(context=node.context):
-            raise
-    finally:
-        executor.shutdown()
-        if thread is not None:
-            stop.set()
-            thread.join(timeout=5.0)
-            bg_exec.shutdown()
-    if bg_error:
-        raise bg_error[0]
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv if argv is None else argv)
     if help_requested(args):
         print(HELP, end="")
         return 0
     try:
-        rclpy.init(args=args)
-    except Exception as exc:  # malformed --ros-args: rcl reports it
-        print(f"simulator: error: invalid ROS arguments: {exc}", file=sys.stderr)
+        with RosSession(args) as stop:
+            node: SimulatorNode | None = None
+            try:
+                try:
+                    node = SimulatorNode()
+                except ConfigError as exc:
+                    print(f"simulator: error: {exc}", file=sys.stderr)
+                    return 2
+                spin_split(node, node.io, stop)
+                return 0
+            finally:
+                if node is not None:  # only after both executors stopped (ros_runtime)
+                    node.io.destroy_node()  # type: ignore[no-untyped-call]
+                    node.destroy_node()  # type: ignore[no-untyped-call]
+    except RosArgumentsError as exc:
+        print(f"simulator: error: {exc}", file=sys.stderr)
         return 2
-    node: SimulatorNode | None = None
-    try:
-        try:
-            node = SimulatorNode()
-        except ConfigError as exc:
-            print(f"simulator: error: {exc}", file=sys.stderr)
-            return 2
-        spin_split(node, node.io)
-        return 0
-    finally:
-        if node is not None:
-            node.io.destroy_node()  # type: ignore[no-untyped-call]
-            node.destroy_node()  # type: ignore[no-untyped-call]
-        try_shutdown()
 
 
 if __name__ == "__main__":

@@ -44,25 +44,19 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 from collections import deque
 from collections.abc import Sequence
-from types import FrameType
 from typing import Any, cast
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Point, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import ok
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -70,6 +64,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
 from walker_sim.model import WalkerModel
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -377,38 +372,25 @@ def stick_figure(
     return {"legs": legs, "masses": masses}
 
 
-class _StopFlag:
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv if argv is None else argv)
-    stop = _StopFlag()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node: AnalysisNode | None = None
     try:
-        try:
-            node = AnalysisNode()
-        except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            print(f"analysis: error: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.requested:
-            executor.spin_once(timeout_sec=0.1)
-        return 0
-    finally:
-        if node is not None:
-            cast(Any, node).destroy_node()
-        if ok():
-            rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        with RosSession(args) as stop:
+            node: AnalysisNode | None = None
+            try:
+                try:
+                    node = AnalysisNode()
+                except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+                    print(f"analysis: error: {exc}", file=sys.stderr)
+                    return 2
+                spin_split(node, None, stop)
+                return 0
+            finally:
+                if node is not None:
+                    cast(Any, node).destroy_node()
+    except RosArgumentsError as exc:
+        print(f"analysis: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

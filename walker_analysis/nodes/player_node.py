@@ -19,15 +19,12 @@ Exits 0 when done (1 when the bag cannot be read, 2 on bad parameters); SIGINT/S
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from types import FrameType
 from typing import Any, cast
 
-import rclpy
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
@@ -41,13 +38,12 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import ok
 from rosgraph_msgs.msg import Clock
 
 from walker_analysis.bag.errors import BagError
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.reader import BagReader, TopicSummary
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, StopRequest
 
 EXIT_OK = 0
 EXIT_BAG_ERROR = 1
@@ -131,16 +127,6 @@ def import_message_type(type_name: str) -> Any:
     """``pkg/msg/Type`` -> the generated Python class (ImportError/AttributeError when absent)."""
     package, namespace, name = type_name.split("/")
     return getattr(importlib.import_module(f"{package}.{namespace}"), name)
-
-
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; the playback loop checks it between messages and sleeps."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
 
 
 class PlayerNode(Node):
@@ -228,7 +214,7 @@ class PlayerNode(Node):
         return list(self._players)
 
     # -- playback -------------------------------------------------------------------------------
-    def wait_for_subscribers(self, stop: _StopFlag) -> bool:
+    def wait_for_subscribers(self, stop: StopRequest) -> bool:
         """Wait until every publisher has a subscriber (at most ``wait_for_subscribers`` s)."""
         deadline = time.monotonic() + self.settings.wait_for_subscribers
         while not stop.requested:
@@ -243,14 +229,14 @@ class PlayerNode(Node):
             time.sleep(0.01)
         return False
 
-    def _sleep_until(self, deadline_ns: int, stop: _StopFlag) -> None:
+    def _sleep_until(self, deadline_ns: int, stop: StopRequest) -> None:
         while not stop.requested:
             remaining = (deadline_ns - time.monotonic_ns()) / 1e9
             if remaining <= 0.0:
                 return
             time.sleep(min(remaining, SLEEP_SLICE_S))
 
-    def _publish(self, topic: str, publisher: Publisher, data: bytes, stop: _StopFlag) -> None:
+    def _publish(self, topic: str, publisher: Publisher, data: bytes, stop: StopRequest) -> None:
         """Publish ``data``; a full KEEP_ALL history (rate 0, subscriber behind) blocks and retries."""
         deadline: float | None = None
         while True:
@@ -282,7 +268,7 @@ class PlayerNode(Node):
         sec, nanosec = divmod(log_time_ns, 1_000_000_000)
         self._clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
-    def play_once(self, stop: _StopFlag) -> None:
+    def play_once(self, stop: StopRequest) -> None:
         """Publish every selected message from ``start_offset`` on, paced by ``rate``."""
         start = self.reader.start_ns + int(self.settings.start_offset * 1e9)
         wall_start: int | None = None
@@ -300,7 +286,7 @@ class PlayerNode(Node):
             self._publish_clock(message.log_time_ns)
             self._publish(message.topic, self._players[message.topic], message.data, stop)
 
-    def play(self, stop: _StopFlag) -> None:
+    def play(self, stop: StopRequest) -> None:
         """Wait for subscribers, play (again and again with ``loop``), wait for the last acks."""
         self.wait_for_subscribers(stop)
         while not stop.requested:
@@ -317,33 +303,31 @@ class PlayerNode(Node):
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv if argv is None else argv)
-    stop = _StopFlag()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node: PlayerNode | None = None
     try:
-        try:
-            node = PlayerNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
-            print(f"player: error: {error}", file=sys.stderr)
-            return EXIT_BAD_PARAMETERS
-        except BagError as error:
-            print(f"player: error: {error}", file=sys.stderr)
-            return EXIT_BAG_ERROR
-        try:
-            node.play(stop)
-        except BagError as error:
-            print(f"player: error: {error}", file=sys.stderr)
-            return EXIT_BAG_ERROR
-        return EXIT_OK
-    finally:
-        if node is not None:
-            node.close()
-            cast(Any, node).destroy_node()
-        if ok():
-            rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        with RosSession(args) as stop:
+            node: PlayerNode | None = None
+            try:
+                try:
+                    node = PlayerNode()
+                except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+                    print(f"player: error: {error}", file=sys.stderr)
+                    return EXIT_BAD_PARAMETERS
+                except BagError as error:
+                    print(f"player: error: {error}", file=sys.stderr)
+                    return EXIT_BAG_ERROR
+                try:
+                    node.play(stop)
+                except BagError as error:
+                    print(f"player: error: {error}", file=sys.stderr)
+                    return EXIT_BAG_ERROR
+                return EXIT_OK
+            finally:
+                if node is not None:
+                    node.close()
+                    cast(Any, node).destroy_node()
+    except RosArgumentsError as exc:
+        print(f"player: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
 
 
 if __name__ == "__main__":

@@ -24,16 +24,13 @@ written is kept (``walker bag recover`` indexes it), exit 1.
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
-from types import FrameType
 from typing import Any, cast
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
@@ -47,10 +44,8 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
-from rclpy.utilities import ok
 
 from walker_analysis.bag.errors import BagError, BagWriteError, MessageDefinitionError
 from walker_analysis.bag.qos import (
@@ -61,6 +56,7 @@ from walker_analysis.bag.qos import (
     QosProfile,
 )
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from walker_sim.ros_runtime import RosArgumentsError, RosSession
 
 EXIT_OK = 0
 EXIT_BAG_ERROR = 1
@@ -305,16 +301,6 @@ class RecorderNode(Node):
         return EXIT_OK
 
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; the spin loop checks it between waits."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self.requested = True
-
-
 def make_executor(kind: str) -> Executor:
     """The executor named by the ``executor`` parameter."""
     if kind == "events":
@@ -334,35 +320,33 @@ def _drain(executor: Executor, node: RecorderNode) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv if argv is None else argv)
-    stop = _StopFlag()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    node: RecorderNode | None = None
-    executor: Executor | None = None
     try:
-        try:
-            node = RecorderNode()
-        except (InvalidParameterValueException, InvalidParameterTypeException) as error:
-            print(f"recorder: error: {error}", file=sys.stderr)
-            return EXIT_BAD_PARAMETERS
-        except BagError as error:
-            print(f"recorder: error: {error}", file=sys.stderr)
-            return EXIT_BAG_ERROR
-        executor = make_executor(node.settings.executor)
-        executor.add_node(node)
-        while not stop.requested and node.failure is None:
-            executor.spin_once(timeout_sec=0.1)
-        _drain(executor, node)
-        return node.finish()
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            cast(Any, node).destroy_node()
-        if ok():
-            rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        with RosSession(args) as stop:
+            node: RecorderNode | None = None
+            executor: Executor | None = None
+            try:
+                try:
+                    node = RecorderNode()
+                except (InvalidParameterValueException, InvalidParameterTypeException) as error:
+                    print(f"recorder: error: {error}", file=sys.stderr)
+                    return EXIT_BAD_PARAMETERS
+                except BagError as error:
+                    print(f"recorder: error: {error}", file=sys.stderr)
+                    return EXIT_BAG_ERROR
+                executor = make_executor(node.settings.executor)
+                executor.add_node(node)
+                while not stop.requested and node.failure is None:
+                    executor.spin_once(timeout_sec=0.1)
+                _drain(executor, node)
+                return node.finish()
+            finally:
+                if executor is not None:
+                    executor.shutdown()
+                if node is not None:
+                    cast(Any, node).destroy_node()
+    except RosArgumentsError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
 
 
 if __name__ == "__main__":

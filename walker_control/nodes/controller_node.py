@@ -25,12 +25,10 @@ import threading
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -42,16 +40,15 @@ from walker_sim.node import (
     ANKLE,
     COMMAND_QOS_DEPTH,
     HIP,
-    help_requested,
     latched_qos,
     lean_node,
     lean_pub,
     lean_sub,
     locked,
-    spin_split,
     stream_qos,
 )
 from walker_sim.parameters import WalkerParameters
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, help_requested, spin_split
 
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 
@@ -225,21 +222,20 @@ def run_controller(cls: type[ControllerNode], argv: Sequence[str] | None = None)
         print(controller_help(cls), end="")
         return EXIT_OK
     try:
-        rclpy.init(args=args)
-    except Exception as exc:
-        print(f"{cls.law_name}_controller: error: invalid ROS arguments: {exc}", file=sys.stderr)
+        with RosSession(args) as stop:
+            node: ControllerNode | None = None
+            try:
+                try:
+                    node = cls()
+                except ControlError as exc:
+                    print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
+                    return EXIT_USAGE
+                spin_split(node, node.io, stop, until=lambda: node is not None and node.fatal is not None)
+                return EXIT_FATAL if node.fatal is not None else EXIT_OK
+            finally:
+                if node is not None:  # only after both executors stopped (ros_runtime)
+                    node.io.destroy_node()  # type: ignore[no-untyped-call]
+                    node.destroy_node()  # type: ignore[no-untyped-call]
+    except RosArgumentsError as exc:
+        print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    node: ControllerNode | None = None
-    try:
-        try:
-            node = cls()
-        except ControlError as exc:
-            print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-        spin_split(node, node.io, until=lambda: node is not None and node.fatal is not None)
-        return EXIT_FATAL if node.fatal is not None else EXIT_OK
-    finally:
-        if node is not None:
-            node.io.destroy_node()  # type: ignore[no-untyped-call]
-            node.destroy_node()  # type: ignore[no-untyped-call]
-        try_shutdown()

@@ -1,0 +1,137 @@
+"""What every node's main() shares: ROS start-up, a stop request from SIGINT/SIGTERM, spinning.
+
+Not physics: the one module of walker_sim besides node.py that imports rclpy.
+
+rclpy's default SIGINT handler shuts the context down under a running executor: a take() in
+flight fails, and with a second executor thread the teardown raced the spinning thread (one
+segfault in a bringup stop was seen that way). Here the signals only set a flag; the spin loops
+poll it (every 0.1 s at most), stop their executors and join the background thread, and only
+then does main() destroy its nodes and shut the context down.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Sequence
+from types import FrameType, TracebackType
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import ok, try_shutdown
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+POLL_PERIOD = 0.1  # s: how long a spin loop may take to notice a stop request
+
+
+class RosArgumentsError(ValueError):
+    """rcl refused the command line (a malformed --ros-args section)."""
+
+
+class StopRequest:
+    """Set by SIGINT/SIGTERM (or by code); spin and playback loops poll :attr:`requested`."""
+
+    def __init__(self) -> None:
+        self._event = threading.Event()
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self._event.set()
+
+    def set(self) -> None:
+        self._event.set()
+
+    @property
+    def requested(self) -> bool:
+        return self._event.is_set()
+
+    def wait(self, timeout: float) -> bool:
+        """Sleep up to ``timeout`` s, waking early on a stop request; True if one came."""
+        return self._event.wait(timeout)
+
+
+class RosSession:
+    """``with RosSession(argv) as stop:`` -- rclpy.init without rclpy's signal handlers,
+    SIGINT/SIGTERM -> ``stop``, and the previous handlers and a context shutdown on exit."""
+
+    def __init__(self, args: Sequence[str]) -> None:
+        self.args = list(args)
+        self.stop = StopRequest()
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> StopRequest:
+        try:
+            rclpy.init(args=self.args, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as exc:  # rcl's own message names the bad argument
+            raise RosArgumentsError(f"invalid ROS arguments: {exc}") from None
+        self._previous = {sig: signal.signal(sig, self.stop) for sig in STOP_SIGNALS}
+        return self.stop
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        try_shutdown()
+
+
+def help_requested(argv: Sequence[str]) -> bool:
+    """-h/--help before any --ros-args (ROS arguments are never help requests)."""
+    for arg in argv[1:]:
+        if arg == "--ros-args":
+            return False
+        if arg in ("-h", "--help"):
+            return True
+    return False
+
+
+def spin_split(
+    node: Node, hot: Node | None, stop: StopRequest, until: Callable[[], bool] | None = None
+) -> None:
+    """Spin ``hot`` (a per-tick twin) in this thread and ``node`` in a background thread, each with
+    its own single-threaded executor, until a stop request, until() or an error in either.
+
+    Without ``hot`` the node is spun in this thread alone. Callbacks of the two that share state
+    must take a lock (walker_sim.node.locked).
+    """
+    bg_error: list[BaseException] = []
+    bg_exec = SingleThreadedExecutor(context=node.context)
+    bg_exec.add_node(node)
+
+    def running() -> bool:
+        return ok(context=node.context) and not stop.requested
+
+    def background() -> None:
+        try:
+            while running():
+                bg_exec.spin_once(timeout_sec=POLL_PERIOD)
+        except ExternalShutdownException:
+            pass
+        except Exception as exc:
+            if running():
+                bg_error.append(exc)
+                stop.set()
+
+    thread = None
+    if hot is not None:
+        thread = threading.Thread(target=background, name="ros-background", daemon=True)
+        thread.start()
+        executor = SingleThreadedExecutor(context=node.context)
+        executor.add_node(hot)
+    else:
+        executor = bg_exec
+    try:
+        while running() and not (until is not None and until()):
+            executor.spin_once(timeout_sec=POLL_PERIOD)
+    except ExternalShutdownException:
+        pass
+    finally:
+        stop.set()  # the background loop ends within POLL_PERIOD
+        if thread is not None:
+            thread.join(timeout=5.0)
+            bg_exec.shutdown()
+        executor.shutdown()
+    if bg_error:
+        raise bg_error[0]

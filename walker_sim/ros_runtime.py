@@ -11,6 +11,7 @@ then does main() destroy its nodes and shut the context down.
 
 from __future__ import annotations
 
+import importlib
 import signal
 import threading
 from collections.abc import Callable, Sequence
@@ -18,8 +19,10 @@ from types import FrameType, TracebackType
 from typing import Any
 
 import rclpy
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
@@ -75,6 +78,28 @@ class RosSession:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         try_shutdown()
+
+
+def parameter_validator(
+    validate: Callable[[str, Any], str | None],
+) -> Callable[[list[Parameter]], SetParametersResult]:
+    """An on-set-parameters callback from ``validate(name, value) -> reason or None``: the first
+    rejected parameter refuses the whole set, with its reason."""
+
+    def on_set(parameters: list[Parameter]) -> SetParametersResult:
+        for parameter in parameters:
+            reason = validate(parameter.name, parameter.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    return on_set
+
+
+def import_message_type(type_name: str) -> Any:
+    """``pkg/msg/Type`` -> the generated Python class (ImportError/AttributeError when absent)."""
+    package, namespace, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
 
 
 def help_requested(argv: Sequence[str]) -> bool:

@@ -7,15 +7,12 @@ against a real ``python -m walker_sim.node`` process. ROS_DOMAIN_IDs 11..14, one
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
@@ -33,32 +30,6 @@ from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _helpers() -> ModuleType:
-    name = "compass_walker_test_stack"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "test" / "integration" / "_stack.py")
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-@pytest.fixture
-def make_stack() -> Iterator[Callable[[int], Any]]:
-    made: list[Any] = []
-
-    def make(domain_id: int) -> Any:
-        made.append(_helpers().Stack(domain_id))
-        return made[-1]
-
-    try:
-        yield make
-    finally:
-        for s in made:
-            s.close()
 
 
 # --- pure parts -----------------------------------------------------------------------------------

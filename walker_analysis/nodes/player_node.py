@@ -18,7 +18,6 @@ Exits 0 when done (1 when the bag cannot be read, 2 on bad parameters); SIGINT/S
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from collections.abc import Sequence
@@ -26,7 +25,7 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -43,7 +42,13 @@ from rosgraph_msgs.msg import Clock
 from walker_analysis.bag.errors import BagError
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.reader import BagReader, TopicSummary
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, StopRequest
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    StopRequest,
+    import_message_type,
+    parameter_validator,
+)
 
 EXIT_OK = 0
 EXIT_BAG_ERROR = 1
@@ -123,19 +128,13 @@ def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> Qo
     )
 
 
-def import_message_type(type_name: str) -> Any:
-    """``pkg/msg/Type`` -> the generated Python class (ImportError/AttributeError when absent)."""
-    package, namespace, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
-
-
 class PlayerNode(Node):
     """Publishes a bag's messages with their recorded timing (scaled by ``rate``)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("player", **kwargs)
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
         self.settings = self._declare_parameters()
         self.reader = BagReader(self.settings.bag)
         self.published = 0
@@ -148,12 +147,6 @@ class PlayerNode(Node):
         self._last_clock_ns: int | None = None
 
     # -- parameters -----------------------------------------------------------------------------
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            reason = validate_parameter(parameter.name, parameter.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
 
     def _declare_parameters(self) -> PlayerSettings:
         fixed = ParameterDescriptor(read_only=True)

@@ -23,7 +23,6 @@ written is kept (``walker bag recover`` indexes it), exit 1.
 
 from __future__ import annotations
 
-import importlib
 import sys
 import time
 from collections.abc import Sequence
@@ -31,7 +30,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any, cast
 
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import (
@@ -56,7 +55,7 @@ from walker_analysis.bag.qos import (
     QosProfile,
 )
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
-from walker_sim.ros_runtime import RosArgumentsError, RosSession
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, import_message_type, parameter_validator
 
 EXIT_OK = 0
 EXIT_BAG_ERROR = 1
@@ -147,19 +146,13 @@ def request_qos(publishers: Sequence[TopicEndpointInfo]) -> QoSProfile:
     return profile
 
 
-def import_message_type(type_name: str) -> Any:
-    """``pkg/msg/Type`` -> the generated Python class (ImportError/AttributeError when absent)."""
-    package, namespace, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
-
-
 class RecorderNode(Node):
     """Subscribes (raw) to the selected topics and appends every message to a BagWriter."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("recorder", **kwargs)
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
         self.settings = self._declare_parameters()
         self.writer = BagWriter(
             self.settings.output, chunk_size=self.settings.chunk_size, fsync=self.settings.fsync
@@ -180,12 +173,6 @@ class RecorderNode(Node):
         self.log.info(f"recording {what} into {self.writer.directory}")
 
     # -- parameters -----------------------------------------------------------------------------
-    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            reason = validate_parameter(parameter.name, parameter.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
 
     def _declare_parameters(self) -> RecorderSettings:
         fixed = ParameterDescriptor(read_only=True)

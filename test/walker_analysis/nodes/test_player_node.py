@@ -6,26 +6,19 @@ discovery, uses topics under a unique prefix, and kills its subprocesses whateve
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
 import time
 import uuid
-import zlib
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
-import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from ros_harness import joint_state
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -38,70 +31,6 @@ PLAYER = [sys.executable, "-m", "walker_analysis.nodes.player_node", "--ros-args
 T0 = 1_700_000_000_000_000_000
 STEP_NS = 10_000_000
 qos: Any = cast(Any, QoSProfile)
-
-
-@dataclass
-class Ros:
-    """An rclpy context on a private domain, a test node, and the subprocesses started."""
-
-    context: Context
-    node: Node
-    executor: Any
-    env: dict[str, str]
-    prefix: str
-    processes: list[subprocess.Popen[str]] = field(default_factory=list)
-
-    def start(self, command: list[str]) -> subprocess.Popen[str]:
-        process = subprocess.Popen(
-            command, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-        self.processes.append(process)
-        return process
-
-    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
-
-
-@pytest.fixture
-def ros(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[Ros]:
-    domain = 1 + zlib.crc32(f"{request.node.nodeid}:{os.getpid()}".encode()) % 100
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = Node(f"test_{uuid.uuid4().hex[:8]}", context=context)
-    executor = EventsExecutor(context=context)
-    executor.add_node(node)
-    harness = Ros(context, node, executor, env, f"/t{uuid.uuid4().hex[:10]}")
-    try:
-        yield harness
-    finally:
-        for process in harness.processes:
-            if process.poll() is None:
-                process.kill()
-            process.wait(timeout=10)
-            if process.stdout is not None:
-                process.stdout.close()
-            if process.stderr is not None:
-                process.stderr.close()
-        executor.shutdown()
-        cast(Any, node).destroy_node()
-        rclpy.shutdown(context=context)
-
-
-def joint_state(k: int) -> JointState:
-    msg = JointState()
-    msg.name = ["theta1", "theta2"]
-    msg.position = [float(k), 0.5]
-    msg.velocity = [0.0, 0.0]
-    msg.effort = [0.0, 0.0]
-    return msg
 
 
 def make_bag(path: Path, prefix: str, n: int) -> list[bytes]:
@@ -123,7 +52,7 @@ def make_bag(path: Path, prefix: str, n: int) -> list[bytes]:
 class Sink:
     """Subscriptions counting what the player sends (clock values outside the bag are ignored)."""
 
-    def __init__(self, ros: Ros, clock: bool = True) -> None:
+    def __init__(self, ros: Any, clock: bool = True) -> None:
         self.states: list[tuple[float, bytes]] = []
         self.models: list[str] = []
         self.clocks: list[int] = []
@@ -147,7 +76,7 @@ class Sink:
 
 
 def test_replays_every_message_as_fast_as_the_subscriber_takes_them_with_clock(
-    ros: Ros, tmp_path: Path
+    ros: Any, tmp_path: Path
 ) -> None:
     n = 3000
     expected = make_bag(tmp_path / "bag", ros.prefix, n)
@@ -165,7 +94,7 @@ def test_replays_every_message_as_fast_as_the_subscriber_takes_them_with_clock(
     assert sink.clocks == [T0] + [T0 + 1 + k * STEP_NS for k in range(n)]
 
 
-def test_rate_start_offset_topic_filter_and_no_clock(ros: Ros, tmp_path: Path) -> None:
+def test_rate_start_offset_topic_filter_and_no_clock(ros: Any, tmp_path: Path) -> None:
     n = 100  # 0.99 s of bag
     make_bag(tmp_path / "bag", ros.prefix, n)
     sink = Sink(ros)
@@ -218,7 +147,7 @@ def test_rate_start_offset_topic_filter_and_no_clock(ros: Ros, tmp_path: Path) -
     assert (max(sent) - min(sent)) / 1e9 >= 0.22
 
 
-def test_bad_bag_or_parameters_exit_with_one_line(ros: Ros, tmp_path: Path) -> None:
+def test_bad_bag_or_parameters_exit_with_one_line(ros: Any, tmp_path: Path) -> None:
     not_a_bag = tmp_path / "notes.mcap"
     not_a_bag.write_text("hello")
     for args, code, reason in (
@@ -232,7 +161,7 @@ def test_bad_bag_or_parameters_exit_with_one_line(ros: Ros, tmp_path: Path) -> N
         assert done.returncode == code and len(lines) == 1 and reason in lines[0], done.stderr
 
 
-def test_loop_replays_until_sigint(ros: Ros, tmp_path: Path) -> None:
+def test_loop_replays_until_sigint(ros: Any, tmp_path: Path) -> None:
     n = 20
     expected = make_bag(tmp_path / "bag", ros.prefix, n)
     sink = Sink(ros, clock=False)

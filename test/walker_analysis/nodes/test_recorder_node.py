@@ -12,21 +12,13 @@ import signal
 import subprocess
 import sys
 import time
-import uuid
-import zlib
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
 
-import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.experimental.events_executor import EventsExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from ros_harness import joint_state
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -40,75 +32,11 @@ RECORDER = [sys.executable, "-m", "walker_analysis.nodes.recorder_node", "--ros-
 qos: Any = cast(Any, QoSProfile)
 
 
-@dataclass
-class Ros:
-    """An rclpy context on a private domain, a test node, and the subprocesses started."""
-
-    context: Context
-    node: Node
-    executor: Any
-    env: dict[str, str]
-    prefix: str
-    processes: list[subprocess.Popen[str]] = field(default_factory=list)
-
-    def start(self, command: list[str]) -> subprocess.Popen[str]:
-        process = subprocess.Popen(
-            command, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-        self.processes.append(process)
-        return process
-
-    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return condition()
-
-
-@pytest.fixture
-def ros(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[Ros]:
-    domain = 1 + zlib.crc32(f"{request.node.nodeid}:{os.getpid()}".encode()) % 100
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = Node(f"test_{uuid.uuid4().hex[:8]}", context=context)
-    executor = EventsExecutor(context=context)
-    executor.add_node(node)
-    harness = Ros(context, node, executor, env, f"/t{uuid.uuid4().hex[:10]}")
-    try:
-        yield harness
-    finally:
-        for process in harness.processes:
-            if process.poll() is None:
-                process.kill()
-            process.wait(timeout=10)
-            if process.stdout is not None:
-                process.stdout.close()
-            if process.stderr is not None:
-                process.stderr.close()
-        executor.shutdown()
-        cast(Any, node).destroy_node()
-        rclpy.shutdown(context=context)
-
-
-def joint_state(k: int) -> JointState:
-    msg = JointState()
-    msg.name = ["theta1", "theta2"]
-    msg.position = [float(k), -float(k)]
-    msg.velocity = [0.5, 0.25]
-    msg.effort = [0.0, 1.0]
-    return msg
-
-
 def reliable(depth: int) -> QoSProfile:
     return cast(QoSProfile, qos(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
 
 
-def wait_matched(ros: Ros, publisher: Any, timeout: float = 20.0) -> None:
+def wait_matched(ros: Any, publisher: Any, timeout: float = 20.0) -> None:
     assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1, timeout), (
         "recorder never subscribed"
     )
@@ -121,7 +49,7 @@ def stop(process: subprocess.Popen[str], sig: int = signal.SIGINT) -> tuple[int,
 
 
 def test_records_every_message_and_the_latched_model_then_stops_cleanly_on_sigint(
-    ros: Ros, tmp_path: Path
+    ros: Any, tmp_path: Path
 ) -> None:
     n = 2000
     model_topic, js_topic = f"{ros.prefix}/walker/model", f"{ros.prefix}/joint_states"
@@ -172,7 +100,7 @@ def test_records_every_message_and_the_latched_model_then_stops_cleanly_on_sigin
 
 
 def test_discovers_topics_that_appear_later_stamps_sim_time_and_stops_on_sigterm(
-    ros: Ros, tmp_path: Path
+    ros: Any, tmp_path: Path
 ) -> None:
     sim_ns = 42_000_000_123
     clock = ros.node.create_publisher(Clock, "/clock", 10)
@@ -205,7 +133,7 @@ def test_discovers_topics_that_appear_later_stamps_sim_time_and_stops_on_sigterm
     assert {m.log_time_ns for m in messages} == {sim_ns}  # log times from the ROS (sim) clock
 
 
-def test_refuses_an_existing_output_directory_and_bad_parameters(ros: Ros, tmp_path: Path) -> None:
+def test_refuses_an_existing_output_directory_and_bad_parameters(ros: Any, tmp_path: Path) -> None:
     existing = tmp_path / "exists"
     existing.mkdir()
     (existing / "keep.txt").write_text("precious")
@@ -229,7 +157,7 @@ def test_refuses_an_existing_output_directory_and_bad_parameters(ros: Ros, tmp_p
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_sigkill_mid_run_then_recover_keeps_everything_flushed(ros: Ros, tmp_path: Path) -> None:
+def test_sigkill_mid_run_then_recover_keeps_everything_flushed(ros: Any, tmp_path: Path) -> None:
     topic = f"{ros.prefix}/ticks"
     publisher = ros.node.create_publisher(
         JointState, topic, qos(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
@@ -262,7 +190,7 @@ def _limit_file_size() -> None:
     resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
 
 
-def test_disk_full_stops_with_an_error_and_keeps_what_was_written(ros: Ros, tmp_path: Path) -> None:
+def test_disk_full_stops_with_an_error_and_keeps_what_was_written(ros: Any, tmp_path: Path) -> None:
     topic = f"{ros.prefix}/flood"
     publisher = ros.node.create_publisher(JointState, topic, reliable(5000))
     bag = tmp_path / "full"

@@ -7,14 +7,11 @@ The test node plays the simulator (latched model_description, joint_states). ROS
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import pytest
@@ -31,32 +28,6 @@ from walker_sim.parameters import Feet, WalkerParameters
 
 REPO = Path(__file__).resolve().parents[3]
 LAWS = ("passive", "vpdw", "ctr", "uvpdw")
-
-
-def _helpers() -> ModuleType:
-    name = "compass_walker_test_stack"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO / "test" / "integration" / "_stack.py")
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-@pytest.fixture
-def make_stack() -> Iterator[Callable[[int], Any]]:
-    made: list[Any] = []
-
-    def make(domain_id: int) -> Any:
-        made.append(_helpers().Stack(domain_id))
-        return made[-1]
-
-    try:
-        yield make
-    finally:
-        for s in made:
-            s.close()
 
 
 class FakeSimulator:

@@ -1,4 +1,4 @@
-"""Fixtures of the rclpy integration tests: a Stack per test, always torn down."""
+"""Fixtures shared by every rclpy test: a Stack per test (integration/_stack.py), always torn down."""
 
 from __future__ import annotations
 
@@ -15,7 +15,9 @@ import pytest
 def load_stack_helpers() -> ModuleType:
     name = "compass_walker_test_stack"
     if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("_stack.py"))
+        spec = importlib.util.spec_from_file_location(
+            name, Path(__file__).parent / "integration" / "_stack.py"
+        )
         assert spec is not None and spec.loader is not None
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module

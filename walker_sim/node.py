@@ -59,6 +59,9 @@ JOINT_NAMES = ("stance_ankle", "hip")
 ANKLE, HIP = JOINT_NAMES
 NODE_NAME = "simulator"
 DEFAULT_QUEUE_DEPTH = 1000  # 2 s at 500 Hz: a reliable subscriber may lag that much and lose nothing
+# With wait_for_nodes, tick 0 waits until the per-tick topics' subscriber sets stood still this long [s]:
+# longer than the recorder's discovery period (0.5 s), so a topic it picks up a round later is in.
+STARTUP_SETTLE = 0.75
 
 
 def stream_qos(depth: int = DEFAULT_QUEUE_DEPTH) -> QoSProfile:
@@ -368,6 +371,8 @@ class SimulatorNode(Node):
         self._stats_wall = 0.0
         self._stats_ticks = 0
         self._startup_wall = time.perf_counter()
+        self._startup_graph: list[tuple[str, tuple[str, ...]]] = []
+        self._startup_graph_since = self._startup_wall
         self._anchor_pending = False
         self._reset_step_bookkeeping()
 
@@ -880,11 +885,25 @@ class SimulatorNode(Node):
                 missing.append(self.active.name)
             elif self.active.sub.get_publisher_count() == 0:
                 missing.append(f"{self.active.name} (effort_command)")
-        # DDS-level matching must have caught up with the graph for reliable delivery.
-        if self.pub_js.get_subscription_count() < len(
-            self.get_subscriptions_info_by_topic(self.resolve_topic_name("joint_states"))
+        # DDS-level matching must have caught up with the graph for reliable delivery, on every
+        # per-tick topic: a recorder that matched joint_states but not yet com_pose would miss ticks.
+        graph = []
+        for topic, pub in (
+            ("joint_states", self.pub_js),
+            ("com_pose", self.pub_pose),
+            ("/clock", self.pub_clock),
         ):
-            missing.append("(joint_states matching)")
+            infos = self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic))
+            graph.append((topic, tuple(sorted(_full_name(i.node_namespace, i.node_name) for i in infos))))
+            if pub.get_subscription_count() < len(infos):
+                missing.append(f"({topic} matching)")
+        # Subscribers that discover topics by polling the graph (the recorder) pick them up one
+        # discovery round after another: start only once the subscriber sets stood still a while.
+        now = time.perf_counter()
+        if graph != self._startup_graph:
+            self._startup_graph, self._startup_graph_since = graph, now
+        if self.cfg.wait_for_nodes and now - self._startup_graph_since < STARTUP_SETTLE:
+            missing.append("(subscriptions settling)")
         return missing
 
     def _qualify(self, name: str) -> str:

@@ -1,0 +1,104 @@
+"""Record a lockstep run with bringup, then check the bag against itself, offline and on replay.
+
+Issue 5's end-to-end claims: the bag of a lockstep run holds every tick with no gap; `walker
+analyze` of the bag's raw joint states gives the steps the analysis node published live; and
+replaying the bag's simulator topics into a fresh analysis node reproduces those live records.
+ROS_DOMAIN_ID 47 (bringup) and 48 (replay); localhost discovery only.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from std_msgs.msg import String
+
+from walker_analysis.bag.reader import BagReader
+from walker_analysis.offline import decode_joint_state, decode_string
+from walker_sim.node import stream_qos
+
+REPO = Path(__file__).resolve().parents[2]
+NS = "/walker"
+RATE = 500.0
+# Fields the live node and the offline analysis both compute from the same samples.
+COMPARED = ("t_start", "period", "step_length", "speed", "input_work", "impact_loss", "specific_resistance")
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    bag = tmp_path_factory.mktemp("rec") / "run"
+    env = dict(os.environ, ROS_DOMAIN_ID="47", PYTHONPATH=str(REPO))
+    out = subprocess.run(
+        [sys.executable, "-m", "walker_analysis.bringup", "--duration", "6", "--record", str(bag), "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=REPO,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    return bag
+
+
+def _live_steps(bag: Path) -> list[dict[str, Any]]:
+    reader = BagReader(bag)
+    return [json.loads(decode_string(m.data)) for m in reader.messages(topics=[f"{NS}/analysis/steps"])]
+
+
+def _same_steps(a: list[dict[str, Any]], b: list[dict[str, Any]], rel: float) -> None:
+    assert len(a) == len(b) and a, (len(a), len(b))
+    for x, y in zip(a, b, strict=True):
+        for key in COMPARED:
+            assert x[key] == pytest.approx(y[key], rel=rel, abs=1e-12), (key, x, y)
+
+
+def test_lockstep_bag_holds_every_tick_without_gaps(recorded: Path) -> None:
+    reader = BagReader(recorded)
+    stamps = [decode_joint_state(m.data).stamp_ns for m in reader.messages(topics=[f"{NS}/joint_states"])]
+    # Tick k is stamped k / rate exactly (integer ns): the recorded stamps must be 0, 1, 2, ... ticks.
+    ticks = [round(s * RATE / 1e9) for s in stamps]
+    assert ticks == list(range(len(ticks)))
+    assert len(ticks) == int(6 * RATE) + 1
+    counts = {t.name: t.count for t in reader.topics()}
+    assert counts[f"{NS}/com_pose"] == len(ticks)
+    assert counts["/clock"] == len(ticks)
+
+
+def test_walker_analyze_of_the_bag_equals_the_live_analysis(recorded: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "walker_analysis.cli", "analyze", str(recorded), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=dict(os.environ, PYTHONPATH=str(REPO)),
+    )
+    assert out.returncode == 0, out.stderr
+    offline = json.loads(out.stdout)["steps"]
+    live = _live_steps(recorded)
+    # Same functions on the same samples: equal to rounding (JSON round trip of floats is exact).
+    offline = [s for s in offline if any(abs(s["t_start"] - x["t_start"]) < 1e-6 for x in live)]
+    _same_steps(offline, live, rel=1e-12)
+
+
+def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
+    recorded: Path, make_stack: Any
+) -> None:
+    stack = make_stack(48)
+    replayed: list[dict[str, Any]] = []
+    stack.node.create_subscription(
+        String, "analysis/steps", lambda m: replayed.append(json.loads(m.data)), stream_qos(100)
+    )
+    stack.start("analysis")
+    topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike")]
+    stack.start(
+        "player",
+        params={"bag": str(recorded), "rate": 1.0, "topics": topics, "wait_for_subscribers": 20.0},
+    )
+    live = _live_steps(recorded)
+    assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (len(replayed), len(live))
+    _same_steps(replayed[: len(live)], live, rel=1e-9)

@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from walker_analysis import executables
+from walker_analysis.model_args import finite_float
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
 LAWS = ("passive", "vpdw", "ctr", "uvpdw")
@@ -42,23 +43,27 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     # Flags left out are not passed on: the nodes' defaults (or the --params-file values) apply.
     g = p.add_argument_group("model")
     g.add_argument("--feet", choices=FEET, default=None, help="foot model (default semicircular)")
-    g.add_argument("--radius", type=float, default=None, help="foot radius R [m] (default 0.5; 0 for flat)")
     g.add_argument(
-        "--slope", type=float, default=None, help="ground slope [rad], positive downhill (default 0)"
+        "--radius", type=finite_float, default=None, help="foot radius R [m] (default 0.5; 0 for flat)"
+    )
+    g.add_argument(
+        "--slope", type=finite_float, default=None, help="ground slope [rad], positive downhill (default 0)"
     )
     g = p.add_argument_group("control")
     g.add_argument("--controller", choices=LAWS, default="uvpdw", help="control law (default %(default)s)")
-    g.add_argument("--phi", type=float, default=None, help="virtual slope phi [rad] (default 0.01)")
-    g.add_argument("--mu", type=float, default=None, help="CTR torque ratio mu (default 2.5)")
-    g.add_argument("--swap-at", type=float, default=None, metavar="SECONDS", help="sim time of the swap")
-    g.add_argument("--swap-phi", type=float, default=None, help="phi of the controller swapped in")
-    g.add_argument("--swap-mu", type=float, default=None, help="mu of the controller swapped in")
+    g.add_argument("--phi", type=finite_float, default=None, help="virtual slope phi [rad] (default 0.01)")
+    g.add_argument("--mu", type=finite_float, default=None, help="CTR torque ratio mu (default 2.5)")
+    g.add_argument(
+        "--swap-at", type=finite_float, default=None, metavar="SECONDS", help="sim time of the swap"
+    )
+    g.add_argument("--swap-phi", type=finite_float, default=None, help="phi of the controller swapped in")
+    g.add_argument("--swap-mu", type=finite_float, default=None, help="mu of the controller swapped in")
     g = p.add_argument_group("run")
     g.add_argument("--mode", choices=("lockstep", "realtime"), default=None, help="(default lockstep)")
-    g.add_argument("--rate", type=float, default=None, help="tick rate [Hz] (default 500)")
+    g.add_argument("--rate", type=finite_float, default=None, help="tick rate [Hz] (default 500)")
     g.add_argument(
         "--duration",
-        type=float,
+        type=finite_float,
         default=20.0,
         help="seconds of SIM time; 0 = until Ctrl-C (default %(default)s)",
     )
@@ -71,7 +76,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--namespace", default="/walker", help="namespace of the stack (default %(default)s)")
     g.add_argument("--no-analysis", action="store_true", help="do not start the analysis node")
-    g.add_argument("--startup-timeout", type=float, default=60.0, help="wall seconds to wait for the nodes")
+    g.add_argument(
+        "--startup-timeout", type=finite_float, default=60.0, help="wall seconds to wait for the nodes"
+    )
     g.add_argument("--verbose", action="store_true", help="show the nodes' INFO logs")
     g.add_argument("--quiet", action="store_true", help="no per-step progress lines")
     p.set_defaults(func=run)
@@ -133,6 +140,8 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
 
     if args.duration < 0 or not math.isfinite(args.duration):
         raise UsageError(f"--duration={args.duration}: expected seconds of sim time >= 0")
+    if args.rate is not None and not 0.0 < args.rate <= 10000.0:
+        raise UsageError(f"--rate={args.rate}: expected a tick rate in (0, 10000] Hz")
     if args.params_file is not None and not os.path.isfile(args.params_file):
         raise UsageError(f"--params-file {args.params_file}: no such file")
     sim: dict[str, Any] = {}

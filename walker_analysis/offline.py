@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from walker_analysis.model_args import UsageError, add_model_arguments, params_from_args
+from walker_analysis.model_args import UsageError, add_model_arguments, finite_float, params_from_args
 from walker_analysis.steps import (
     STEP_FIELDS,
     JointSamples,
@@ -540,7 +540,9 @@ def _configure(p: argparse.ArgumentParser) -> None:
     fmt.add_argument("--json", action="store_true", help='print {"steps": [...]}')
     fmt.add_argument("--csv", action="store_true", help="print CSV")
     p.add_argument("--namespace", default=None, help="the simulator's namespace when the bag has several")
-    p.add_argument("--phi", type=float, default=None, help="virtual slope phi [rad] for the VPDW check")
+    p.add_argument(
+        "--phi", type=finite_float, default=None, help="virtual slope phi [rad] for the VPDW check"
+    )
     add_model_arguments_optional(p)
     p.set_defaults(func=run)
 

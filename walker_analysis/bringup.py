@@ -32,6 +32,7 @@ from typing import Any, TextIO
 
 from walker_analysis import executables
 from walker_analysis.model_args import finite_float
+from walker_sim.ros_runtime import FLUSH_TIMEOUT
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
 LAWS = ("passive", "vpdw", "ctr", "uvpdw")
@@ -264,13 +265,18 @@ class RunState:
 
 def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
     """SIGINT in order (simulator first, recorder last); escalate to SIGTERM/SIGKILL if needed."""
-    order = sorted(children, key=lambda c: {"simulator": 0, "recorder": 2}.get(c.spec.exe, 1))
-    for c in order:
+    rank = {"simulator": 0, "recorder": 2}
+    order = sorted(children, key=lambda c: rank.get(c.spec.exe, 1))
+    for i, c in enumerate(order):
         if c.proc.poll() is None:
             c.stopping = True
             c.proc.send_signal(signal.SIGINT)
-            if c.spec.exe == "simulator":
-                _wait(c, 5.0)
+        # Each rank flushes its last messages (ros_runtime.flush_publishers) while the ranks after
+        # it, the recorder last, still take them.
+        nxt = order[i + 1] if i + 1 < len(order) else None
+        if nxt is not None and rank.get(nxt.spec.exe, 1) != rank.get(c.spec.exe, 1):
+            for d in order[: i + 1]:
+                _wait(d, FLUSH_TIMEOUT + 2.0)
     for c in order:
         if not _wait(c, timeout):
             print(f"bringup: {c.spec.name} ignored SIGINT for {timeout:g} s: terminating", file=out)

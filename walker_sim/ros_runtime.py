@@ -14,12 +14,14 @@ from __future__ import annotations
 import importlib
 import signal
 import threading
+import time
 from collections.abc import Callable, Sequence
 from types import FrameType, TracebackType
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -28,6 +30,7 @@ from rclpy.utilities import ok, try_shutdown
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 POLL_PERIOD = 0.1  # s: how long a spin loop may take to notice a stop request
+FLUSH_TIMEOUT = 8.0  # s: how long a stopping node waits for its reliable data to be acknowledged
 
 
 class RosArgumentsError(ValueError):
@@ -102,6 +105,23 @@ def import_message_type(type_name: str) -> Any:
     return getattr(importlib.import_module(f"{package}.{namespace}"), name)
 
 
+def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait (bounded) until every reliable publisher of ``nodes`` has all its data acknowledged.
+
+    A process that exits with samples still unacknowledged takes them with it: a recorder that
+    lags a few hundred ticks behind a fast lockstep run would lose the end of the run.
+    """
+    deadline = time.monotonic() + timeout
+    acked = True
+    for node in nodes:
+        for publisher in node.publishers:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0:
+                return False
+            acked = publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))) and acked
+    return acked
+
+
 def help_requested(argv: Sequence[str]) -> bool:
     """-h/--help before any --ros-args (ROS arguments are never help requests)."""
     for arg in argv[1:]:
@@ -116,7 +136,8 @@ def spin_split(
     node: Node, hot: Node | None, stop: StopRequest, until: Callable[[], bool] | None = None
 ) -> None:
     """Spin ``hot`` (a per-tick twin) in this thread and ``node`` in a background thread, each with
-    its own single-threaded executor, until a stop request, until() or an error in either.
+    its own single-threaded executor, until a stop request, until() or an error in either; then
+    wait for the nodes' published data to be acknowledged (flush_publishers).
 
     Without ``hot`` the node is spun in this thread alone. Callbacks of the two that share state
     must take a lock (walker_sim.node.locked).
@@ -160,3 +181,5 @@ def spin_split(
         executor.shutdown()
     if bg_error:
         raise bg_error[0]
+    if ok(context=node.context):
+        flush_publishers([node] if hot is None else [hot, node])

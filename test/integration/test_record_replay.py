@@ -16,10 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from geometry_msgs.msg import Vector3Stamped
 from std_msgs.msg import String
 
 from walker_analysis.bag.reader import BagReader
-from walker_analysis.offline import decode_joint_state, decode_string
+from walker_analysis.offline import decode_joint_state, decode_string, decode_vector3_stamped
 from walker_sim.node import stream_qos
 
 REPO = Path(__file__).resolve().parents[2]
@@ -93,6 +94,16 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
     stack.node.create_subscription(
         String, "analysis/steps", lambda m: replayed.append(json.loads(m.data)), stream_qos(100)
     )
+    vectors: dict[int, tuple[float, float, float]] = {}
+
+    def on_vector(m: Vector3Stamped) -> None:
+        vectors[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec] = (
+            m.vector.x,
+            m.vector.y,
+            m.vector.z,
+        )
+
+    stack.node.create_subscription(Vector3Stamped, "analysis/virtual_gravity", on_vector, stream_qos(1000))
     stack.start("analysis")
     topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike")]
     stack.start(
@@ -101,4 +112,19 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
     )
     live = _live_steps(recorded)
     assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (len(replayed), len(live))
-    _same_steps(replayed[: len(live)], live, rel=1e-9)
+    # Replayed at the recorded timing. A heel_strike event that reaches the node more than
+    # strike_wait samples late is timed from the samples instead (to ~1e-9 s,
+    # steps.guard_strike_time): 1e-6 relative.
+    _same_steps(replayed[: len(live)], live, rel=1e-6)
+    # f_g as published live, sample by sample: the same samples give the very same numbers.
+    recorded_fg = {
+        stamp: vec
+        for stamp, _, vec in (
+            decode_vector3_stamped(m.data)
+            for m in BagReader(recorded).messages(topics=[f"{NS}/analysis/virtual_gravity"])
+        )
+    }
+    stack.spin_until(lambda: len(vectors) >= len(recorded_fg), timeout=30.0)
+    common = set(vectors) & set(recorded_fg)
+    assert len(common) >= 0.95 * len(recorded_fg) > 0
+    assert all(vectors[k] == pytest.approx(recorded_fg[k], rel=1e-12, abs=1e-12) for k in common)

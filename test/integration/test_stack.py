@@ -171,6 +171,35 @@ def test_abrupt_ctr_mu_swap_is_detected_as_a_fall(make_stack: Any) -> None:
     assert not stack.events("finished")
 
 
+def test_ctr_mu_swap_2_5_to_5_keeps_walking_and_speeds_up(make_stack: Any) -> None:
+    # The compatible CTR swap of issue 3: mu 2.5 -> 5 on flat feet (phi = 0.02) mid-run keeps
+    # walking and settles on the mu = 5 limit cycle (1 % on the speed: lockstep zero-order hold
+    # at 500 Hz is ~0.1 % off the continuous-feedback cycle, the rest is the tail of the transient).
+    flat_params = WalkerParameters(feet=Feet.FLAT, radius=0.0)
+    slow = _cycle_speed(flat_params, "ctr", phi=0.02, mu=2.5)
+    fast = _cycle_speed(flat_params, "ctr", phi=0.02, mu=5.0)
+    assert fast > slow * 1.02
+    stack = make_stack(49)
+    flat = {"feet": "flat", "radius": 0.0}
+    gait = {"initial_gait.law": "ctr", "initial_gait.phi": 0.02, "initial_gait.mu": 2.5}
+    stack.start("ctr_controller", params={"phi": 0.02, "mu": 2.5})
+    stack.start("ctr_controller", name="ctr_mu5", params={"phi": 0.02, "mu": 5.0})
+    stack.record_states()
+    _lockstep(stack, 14.0, controller="ctr_controller", controllers=["ctr_mu5"], **flat, **gait)
+    stack.wait_event("started", 30.0)
+    _select_at(stack, "ctr_mu5", 1.9)
+    swap = stack.wait_event("controller_swap", 10.0)
+    assert swap["to"] == "ctr_mu5"
+    stack.wait_event("finished", 120.0)
+    stack.spin_for(0.2)
+    assert not stack.events("fall")
+    before = [s for s in stack.strikes if s["time"] < swap["time"] and not s.get("first_step")]
+    assert before and before[-1]["speed"] == pytest.approx(slow, rel=0.01)
+    last = stack.strikes[-1]
+    assert last["controller"] == "ctr_mu5" and last["time"] > 13.0
+    assert last["speed"] == pytest.approx(fast, rel=0.01)
+
+
 def _bringup(args: list[str], domain: int, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(REPO))
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)  # bringup must set LOCALHOST itself

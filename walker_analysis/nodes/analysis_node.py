@@ -7,8 +7,9 @@ numbers it publishes are those of the offline analysis of the same samples.
 Subscriptions (relative names; bringup puts them in ``/walker``):
   model_description  std_msgs/String, reliable + transient_local: the simulator's JSON with the
                      WalkerParameters.to_dict() fields (extra run settings are ignored).
-                     Samples before it arrives are counted and dropped.
-  joint_states       sensor_msgs/JointState, reliable, depth 1000: names [stance_ankle, hip],
+                     Samples and events that arrive before it (topics race at start-up and on
+                     replay) are kept, up to EARLY_LIMIT, and analysed once it is there.
+  joint_states       sensor_msgs/JointState, reliable, KEEP_ALL: names [stance_ankle, hip],
                      position [theta1, theta_H], velocity [theta1', theta_H'], effort [u1, u2].
   heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]);
                      the simulator publishes it just after the joint state of the tick, so a
@@ -67,6 +68,9 @@ from walker_sim.model import WalkerModel
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
+
+# Joint states and heel strikes kept while the model_description has not arrived (4 s at 500 Hz).
+EARLY_LIMIT = 2000
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -142,6 +146,8 @@ class AnalysisNode(Node):
         self.tracker: StepTracker | None = None
         self.samples = 0
         self.dropped = 0
+        # joint states and heel strikes that came before the model, in arrival order
+        self._early: deque[JointState | String] = deque(maxlen=EARLY_LIMIT)
         self.steps: list[StepMetrics] = []
         self._count = 0
         self._next_marker = -math.inf
@@ -152,7 +158,9 @@ class AnalysisNode(Node):
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
-        reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        # KEEP_ALL: a lagging analysis never drops a sample on its side (the simulator's publisher
+        # keeps the last queue_depth ticks for it), as the recorder does.
+        reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(String, "model_description", self._on_model, latched)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, reliable)
@@ -214,18 +222,29 @@ class AnalysisNode(Node):
         self._count = 0
         self._orbit.clear()
         self.log.info(f"model: {params.to_dict()}")
+        early, self._early = list(self._early), deque(maxlen=EARLY_LIMIT)
+        for item in early:
+            if isinstance(item, JointState):
+                self._on_joint_state(item)
+            else:
+                self._on_heel_strike(item)
 
     def _on_heel_strike(self, msg: String) -> None:
+        if self.tracker is None:
+            self._early.append(msg)
+            return
         t = parse_heel_strike(msg.data)
-        if t is not None and self.tracker is not None:
+        if t is not None:
             self.tracker.add_heel_strike(t)
 
     def _on_joint_state(self, msg: JointState) -> None:
         tracker, model = self.tracker, self.model
         if tracker is None or model is None:
-            self.dropped += 1
-            if self.dropped in (1, 100, 10_000):
-                self.log.warning(f"{self.dropped} joint states before the model_description: dropped")
+            if len(self._early) == EARLY_LIMIT:
+                self.dropped += 1
+                if self.dropped in (1, 100, 10_000):
+                    self.log.warning(f"{self.dropped} joint states before the model_description: dropped")
+            self._early.append(msg)
             return
         p, v, e = msg.position, msg.velocity, msg.effort
         if len(p) != 2 or len(v) != 2 or len(e) != 2:

@@ -78,5 +78,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
+def run_subcommand(command: str, argv: Sequence[str] | None = None) -> int:
+    """``python -m walker_analysis.<module> ARGS`` = ``walker <command> ARGS``: one parser and one
+    error path (UsageError -> exit 2) for both."""
+    return main([command, *(sys.argv[1:] if argv is None else argv)])
+
+
 if __name__ == "__main__":
     sys.exit(main())

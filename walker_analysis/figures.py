@@ -498,16 +498,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from walker_analysis.model_args import UsageError
+    from walker_analysis.cli import run_subcommand
 
-    p = argparse.ArgumentParser(prog="walker figures", description="PNG figures reproducing the paper's")
-    _configure(p)
-    args = p.parse_args(list(argv) if argv is not None else None)
-    try:
-        return run(args)
-    except UsageError as exc:
-        print(f"walker figures: error: {exc}", file=sys.stderr)
-        return 2
+    return run_subcommand("figures", argv)
 
 
 if __name__ == "__main__":

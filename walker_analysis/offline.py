@@ -22,7 +22,7 @@ import json
 import math
 import struct
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -587,15 +587,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Iterable[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="walker analyze", description="per-step table of a recorded bag")
-    _configure(p)
-    args = p.parse_args(list(argv) if argv is not None else None)
-    try:
-        return run(args)
-    except UsageError as exc:
-        print(f"walker analyze: error: {exc}", file=sys.stderr)
-        return 2
+def main(argv: Sequence[str] | None = None) -> int:
+    from walker_analysis.cli import run_subcommand
+
+    return run_subcommand("analyze", argv)
 
 
 def finite_or_none(x: float) -> float | None:

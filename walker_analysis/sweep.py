@@ -371,14 +371,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="walker sweep", description="limit cycles along a parameter")
-    _configure(p)
-    args = p.parse_args(list(argv) if argv is not None else None)
-    try:
-        return run(args)
-    except UsageError as exc:
-        print(f"walker sweep: error: {exc}", file=sys.stderr)
-        return 2
+    from walker_analysis.cli import run_subcommand
+
+    return run_subcommand("sweep", argv)
 
 
 if __name__ == "__main__":

@@ -153,7 +153,6 @@ def simulate_step(
 
     if trajectory is not None:
         trajectory.append((t_start, start))
-    e_start = model.mechanical_energy(start, x_offset)
     res = integrator.integrate(
         rhs,
         t_start,
@@ -176,8 +175,6 @@ def simulate_step(
         return Failure(FailureKind.NO_LIFT_OFF, res.t, end, "the trailing foot does not leave the ground")
     x_g0 = model.com_position(start.theta1, start.theta2)[0] + x_offset
     x_g1 = model.com_position(end.theta1, end.theta2)[0] + x_offset
-    e_end = model.mechanical_energy(end, x_offset)
-    del e_start, e_end  # the net input work is integrated directly; E is the tests' cross-check
     return StepRecord(
         t_start=t_start,
         period=res.t - t_start,

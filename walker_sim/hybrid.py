@@ -13,12 +13,24 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
+from walker_sim.disturbances import (
+    Push,
+    PushResult,
+    Terrain,
+    apply_push,
+    hit_riser,
+    midstance_event,
+    midstance_event_rate,
+    step_guard,
+    step_guard_rate,
+    step_up_armed,
+)
 from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
 from walker_sim.impact import ImpactResult, heel_strike_reset
-from walker_sim.integrator import Deriv, Integrator, State4, Tolerances
+from walker_sim.integrator import Deriv, EventArmed, EventRate, EventValue, Integrator, State4, Tolerances
 from walker_sim.model import TorqueFn, WalkerModel
 from walker_sim.state import WalkerState
 
@@ -58,6 +70,9 @@ class StepRecord:
     impact_loss: float  # kinetic energy lost at the heel strike [J]
     saturated: bool  # the torque limit was hit during the step
     impact: ImpactResult = field(repr=False)
+    z_offset: float = 0.0  # world z of the ground under this step's stance foot [m]
+    ground_step: float = 0.0  # h: the ground beyond this step's heel strike is h lower [m]
+    push: PushResult | None = None  # the push that acted during this step
 
     @property
     def speed(self) -> float:
@@ -106,6 +121,30 @@ def _flagged_torque(
     return torque
 
 
+def _as_tuple(state: WalkerState) -> State4:
+    return (state.theta1, state.theta2, state.dtheta1, state.dtheta2)
+
+
+def _segment_event(
+    lR: float, ground_step: float, level_passed: bool
+) -> tuple[EventValue, EventRate, EventArmed | None, bool]:
+    """The heel-strike event for the ground step ahead: (value, rate, armed, final).
+
+    ``final`` is False for the first stage of a step down (the level strike point is passed)."""
+    if ground_step == 0.0:
+        return heel_strike_guard, heel_strike_guard_rate, heel_strike_armed, True
+    if ground_step > 0.0 and not level_passed:
+        return heel_strike_guard, heel_strike_guard_rate, heel_strike_armed, False
+
+    def value(y: State4) -> float:
+        return step_guard(lR, ground_step, y)
+
+    def rate(y: State4, dy: Deriv) -> float:
+        return step_guard_rate(lR, y, dy)
+
+    return value, rate, (None if ground_step > 0.0 else step_up_armed), True
+
+
 def simulate_step(
     model: WalkerModel,
     torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
@@ -115,17 +154,24 @@ def simulate_step(
     limits: SimulationLimits | None = None,
     tolerances: Tolerances | None = None,
     trajectory: list[tuple[float, WalkerState]] | None = None,
+    push: Push | None = None,
+    ground_step: float = 0.0,
+    z_offset: float = 0.0,
 ) -> StepRecord | Failure:
     """Integrate one step from just after a heel strike (``start``) to the next heel strike.
 
     ``torque_flagged`` is a law's :meth:`~walker_control.laws.ControlLaw.torque_flagged`.
-    If ``trajectory`` is a list, the accepted integration points are appended to it.
+    If ``trajectory`` is a list, the accepted integration points are appended to it. ``push``
+    acts during the step (a zero push is no push at all); the ground beyond the heel strike is
+    ``ground_step`` lower (see :mod:`walker_sim.disturbances`); ``z_offset`` is the world z of the
+    current ground, for the record.
     """
     lim = limits or SimulationLimits()
     rhs = model.make_rhs(_flagged_torque(torque_flagged))
     integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
     failure: list[Failure] = []
     saturated = [False]
+    step_up = ground_step < 0.0
 
     def watch(t: float, y: State4, dy: Deriv) -> bool:
         st = WalkerState(*y)
@@ -149,46 +195,94 @@ def simulate_step(
                 Failure(FailureKind.BACKWARD, t, st, "the stance leg rotates backwards (theta1' <= 0)")
             )
             return True
+        if step_up and hit_riser(y):
+            failure.append(
+                Failure(
+                    FailureKind.FALL,
+                    t,
+                    st,
+                    f"the swing foot hit the riser of the {-ground_step:.4g} m step up (it did not clear it)",
+                )
+            )
+            return True
         return False
 
     if trajectory is not None:
         trajectory.append((t_start, start))
-    res = integrator.integrate(
-        rhs,
-        t_start,
-        tuple(start),  # type: ignore[arg-type]
-        t_start + lim.max_step_time,
-        event=heel_strike_guard,
-        event_rate=heel_strike_guard_rate,
-        armed=heel_strike_armed,
-        on_step=watch,
-    )
-    if failure:
-        return failure[0]
-    end = WalkerState(*res.y)
-    if not res.event:
-        return Failure(
-            FailureKind.NO_HEEL_STRIKE, res.t, end, f"no heel strike within {lim.max_step_time:g} s"
+    pending = push if push is not None and not push.is_zero else None
+    pushed: PushResult | None = None
+    lR = model.l - model.R
+    t_limit = t_start + lim.max_step_time
+    t, y = t_start, _as_tuple(start)
+    quad: tuple[float, float, float] | None = None  # summed over the segments
+    level_passed = False
+    event: EventValue
+    rate: EventRate
+    armed: EventArmed | None
+    while True:
+        if pending is not None and pending.at is None:  # run to midstance, where the push acts
+            event, rate, armed, final = midstance_event, midstance_event_rate, None, False
+            t_stop = t_limit
+        else:
+            event, rate, armed, final = _segment_event(lR, ground_step, level_passed)
+            t_stop = t_limit if pending is None or pending.at is None else min(t_limit, t_start + pending.at)
+        res = integrator.integrate(
+            rhs,
+            t,
+            y,
+            t_stop,
+            event=event,
+            event_rate=rate,
+            armed=armed,
+            on_step=watch,
         )
+        q = res.quad
+        quad = q if quad is None else (quad[0] + q[0], quad[1] + q[1], quad[2] + q[2])
+        if failure:
+            return failure[0]
+        t, y = res.t, res.y
+        if pending is not None and (res.event if pending.at is None else not res.event and t < t_limit):
+            pushed = apply_push(model, WalkerState(*y), pending.px, pending.pz, t)
+            y = _as_tuple(pushed.after)
+            pending = None
+            if trajectory is not None:
+                trajectory.append((t, pushed.after))
+            continue
+        if not res.event:
+            return Failure(
+                FailureKind.NO_HEEL_STRIKE,
+                res.t,
+                WalkerState(*res.y),
+                f"no heel strike within {lim.max_step_time:g} s",
+            )
+        if not final:
+            level_passed = True
+            continue
+        break
+    end = WalkerState(*y)
+    assert quad is not None
     impact = heel_strike_reset(model, end)
     if not impact.trailing_foot_lifts:
-        return Failure(FailureKind.NO_LIFT_OFF, res.t, end, "the trailing foot does not leave the ground")
+        return Failure(FailureKind.NO_LIFT_OFF, t, end, "the trailing foot does not leave the ground")
     x_g0 = model.com_position(start.theta1, start.theta2)[0] + x_offset
     x_g1 = model.com_position(end.theta1, end.theta2)[0] + x_offset
     return StepRecord(
         t_start=t_start,
-        period=res.t - t_start,
+        period=t - t_start,
         start=start,
         end=end,
         next_start=impact.state,
         x_offset=x_offset,
         step_length=x_g1 - x_g0,
-        input_energy=res.quad[0],
-        input_work=res.quad[1],
-        virtual_ankle_work=res.quad[2],
+        input_energy=quad[0],
+        input_work=quad[1],
+        virtual_ankle_work=quad[2],
         impact_loss=impact.energy_loss,
         saturated=saturated[0],
         impact=impact,
+        z_offset=z_offset,
+        ground_step=ground_step,
+        push=pushed,
     )
 
 
@@ -199,17 +293,37 @@ def simulate(
     steps: int,
     limits: SimulationLimits | None = None,
     tolerances: Tolerances | None = None,
+    pushes: Mapping[int, Push] | None = None,
+    terrain: Terrain | None = None,
 ) -> tuple[list[StepRecord], Failure | None]:
-    """Walk ``steps`` steps from ``start``; stops at the first failure."""
+    """Walk ``steps`` steps from ``start``; stops at the first failure.
+
+    ``pushes[i]`` acts during step i; ``terrain.height(i)`` is the ground step at the heel strike
+    ending step i. The stance frame's world origin (x_offset, z_offset) follows the heel strikes.
+    """
     records: list[StepRecord] = []
-    t, x_offset, state = 0.0, 0.0, start
-    for _ in range(steps):
-        out = simulate_step(model, torque_flagged, state, t, x_offset, limits, tolerances)
+    t, x_offset, z_offset, state = 0.0, 0.0, 0.0, start
+    for i in range(steps):
+        h = terrain.height(i) if terrain is not None else 0.0
+        push = pushes.get(i) if pushes else None
+        out = simulate_step(
+            model,
+            torque_flagged,
+            state,
+            t,
+            x_offset,
+            limits,
+            tolerances,
+            push=push,
+            ground_step=h,
+            z_offset=z_offset,
+        )
         if isinstance(out, Failure):
             return records, out
         records.append(out)
         t += out.period
         x_offset += out.impact.x_offset_advance
+        z_offset -= h
         state = out.next_start
     return records, None
 

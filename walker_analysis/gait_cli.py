@@ -9,6 +9,7 @@ import math
 import sys
 from typing import TYPE_CHECKING, Any
 
+from walker_analysis.disturbance_args import add_disturbance_arguments, pushes_from_args, terrain_from_args
 from walker_analysis.model_args import UsageError, add_model_arguments, finite_float, model_and_law
 from walker_sim.errors import StateError
 from walker_sim.hybrid import StepRecord, simulate
@@ -60,7 +61,24 @@ def step_row(model: WalkerModel, index: int, rec: StepRecord) -> dict[str, Any]:
         "dtheta1": rec.start.dtheta1,
         "dtheta2": rec.start.dtheta2,
         "saturated": rec.saturated,
+        "z_offset": rec.z_offset,
+        "ground_step": rec.ground_step,
+        "push_time": rec.push.time if rec.push else None,
+        "push_px": rec.push.impulse[0] if rec.push else None,
+        "push_pz": rec.push.impulse[1] if rec.push else None,
+        "push_energy": rec.push.energy_change if rec.push else None,
+        "disturbance": disturbance_label(rec),
     }
+
+
+def disturbance_label(rec: StepRecord) -> str:
+    """Where a disturbance acted in this step: 'push', 'step' (at its heel strike), both, or ''."""
+    parts = []
+    if rec.push is not None:
+        parts.append(f"push {rec.push.impulse[0]:+g},{rec.push.impulse[1]:+g} N s")
+    if rec.ground_step != 0.0:
+        parts.append(f"step {'down' if rec.ground_step > 0 else 'up'} {abs(rec.ground_step):g} m")
+    return "; ".join(parts)
 
 
 def add_gait_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -81,6 +99,7 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
         help="state just after a heel strike [rad, rad, rad/s, rad/s] (default: the limit cycle)",
     )
     add_model_arguments(p)
+    add_disturbance_arguments(p)
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="JSON Lines, one object per step")
     out.add_argument("--csv", action="store_true", help="CSV with a header row")
@@ -129,6 +148,8 @@ def run_simulate(args: argparse.Namespace) -> int:
     if not 1 <= args.steps <= 100_000:
         raise UsageError(f"--steps={args.steps}: expected an integer in [1, 100000]")
     model, law = model_and_law(args)
+    pushes = pushes_from_args(args, args.steps)
+    terrain = terrain_from_args(args, args.steps, model.l)
     if args.initial is not None:
         try:
             start = WalkerState.from_sequence(args.initial, "--initial")
@@ -145,7 +166,7 @@ def run_simulate(args: argparse.Namespace) -> int:
             )
             return 1
         start = cycle.fixed_point
-    records, failure = simulate(model, law.torque_flagged, start, args.steps)
+    records, failure = simulate(model, law.torque_flagged, start, args.steps, pushes=pushes, terrain=terrain)
     rows = [step_row(model, i, r) for i, r in enumerate(records)]
     if args.json:
         for row in rows:
@@ -156,12 +177,13 @@ def run_simulate(args: argparse.Namespace) -> int:
         writer.writerows(rows)
     else:
         heads = ("t_start", "period", "length", "speed", "spec.res", "impact")
-        print(f"{'step':>5} " + " ".join(f"{h:>9}" for h in heads))
+        print(f"{'step':>5} " + " ".join(f"{h:>9}" for h in heads) + "  disturbance")
         for r in rows:
             sr = r["specific_resistance"]
             print(
                 f"{r['step']:5d} {r['t_start']:9.4f} {r['period']:9.6f} {r['step_length']:9.6f} "
                 f"{r['speed']:9.6f} {(sr if sr is not None else math.nan):9.6f} {r['impact_loss']:9.5f}"
+                + (f"  {r['disturbance']}" if r["disturbance"] else "")
             )
     if failure is not None:
         print(
@@ -187,4 +209,11 @@ _FIELDS = [
     "dtheta1",
     "dtheta2",
     "saturated",
+    "z_offset",
+    "ground_step",
+    "push_time",
+    "push_px",
+    "push_pz",
+    "push_energy",
+    "disturbance",
 ]

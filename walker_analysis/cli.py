@@ -19,6 +19,12 @@ from walker_analysis.model_args import UsageError
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "gait": ("walker_analysis.gait_cli", "add_gait_parser", "find the limit cycle and its stability"),
     "simulate": ("walker_analysis.gait_cli", "add_simulate_parser", "walk N steps, one record per step"),
+    "robustness": (
+        "walker_analysis.robustness_cli",
+        "add_parser",
+        "largest survivable pushes and ground steps, gait sensitivity norm",
+    ),
+    "basin": ("walker_analysis.basin", "add_parser", "basin of attraction on the post-impact section"),
     "run": ("walker_analysis.executables", "add_parser", "run a node like `ros2 run compass_walker <exe>`"),
     "bringup": (
         "walker_analysis.bringup",

@@ -50,6 +50,14 @@ CSV_FIELDS = (
     "start",
     "reason",
 )
+ROBUSTNESS_FIELDS = (  # --metrics robustness (walker_analysis.robustness, --after 20)
+    "max_push_forward",
+    "max_push_backward",
+    "max_step_down",
+    "max_step_up",
+    "gait_sensitivity_norm",
+    "recovery_steps",
+)
 
 
 def parse_values(text: str) -> list[float]:
@@ -142,6 +150,11 @@ def solve_point(
         residual=cycle.residual,
         reason="" if cycle.stable else "converged to an unstable cycle",
     )
+    if getattr(args, "metrics", None) == "robustness":
+        from walker_analysis.robustness import Gait, robustness
+
+        rob = robustness(Gait(model, law.torque_flagged, cycle), 20)
+        row.update({k: rob[k] for k in ROBUSTNESS_FIELDS})
     return row
 
 
@@ -253,12 +266,12 @@ def run_sweep(
     return sorted(rows, key=lambda r: r["index"])
 
 
-def write_csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
+def write_csv(rows: Sequence[dict[str, Any]], path: Path, fields: Sequence[str] = CSV_FIELDS) -> None:
     with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS, lineterminator="\n", extrasaction="ignore")
+        w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n", extrasaction="ignore")
         w.writeheader()
         for r in rows:
-            w.writerow({k: r.get(k, "") for k in CSV_FIELDS})
+            w.writerow({k: r.get(k, "") for k in fields})
 
 
 PARAM_LABEL = {
@@ -322,6 +335,35 @@ def plot(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> 
     plt.close(fig)
 
 
+def plot_robustness(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> None:
+    """Max pushes, max steps and the gait sensitivity norm along the sweep (--metrics robustness)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r["converged"] and r.get("max_push_forward") is not None]
+    xs = [r["value"] for r in ok]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    axes[0].plot(xs, [r["max_push_forward"] for r in ok], "o-", label="forward")
+    axes[0].plot(xs, [r["max_push_backward"] for r in ok], "s-", label="backward")
+    axes[0].set_ylabel("max hip push at midstance [N s]")
+    axes[1].plot(xs, [r["max_step_down"] for r in ok], "o-", label="down")
+    axes[1].plot(xs, [r["max_step_up"] for r in ok], "s-", label="up")
+    axes[1].set_ylabel("max ground step [m]")
+    axes[2].plot(xs, [r["gait_sensitivity_norm"] for r in ok], "o-", color="C2")
+    axes[2].set_ylabel("gait sensitivity norm [1/m]")
+    axes[2].set_xlabel(PARAM_LABEL[param])
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8)
+    axes[1].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sweep", help="limit cycles along a parameter (CSV + PNG)")
     _configure(p)
@@ -335,6 +377,12 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output directory (sweep_<param>.csv, sweep_<param>.png)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the CPU count)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument(
+        "--metrics",
+        choices=("gait", "robustness"),
+        default="gait",
+        help="robustness: also the columns of `walker robustness` (max pushes and steps, GSN, recovery)",
+    )
     add_model_arguments(p)
     p.set_defaults(func=run)
 
@@ -354,7 +402,8 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(len(values), not args.no_progress)
     rows = run_sweep(args, values, jobs, progress)
     csv_path, png_path = out / f"sweep_{args.param}.csv", out / f"sweep_{args.param}.png"
-    write_csv(rows, csv_path)
+    robust = args.metrics == "robustness"
+    write_csv(rows, csv_path, (*CSV_FIELDS, *ROBUSTNESS_FIELDS) if robust else CSV_FIELDS)
     ctrl = controller_name(args, Feet.parse(args.feet))
     fixed = {
         "mu": f"phi={args.phi:g}",
@@ -365,8 +414,13 @@ def run(args: argparse.Namespace) -> int:
         ",  :", ":"
     )
     plot(rows, args.param, png_path, title)
+    written = f"{csv_path} and {png_path}"
+    if robust:
+        robustness_path = out / f"sweep_{args.param}_robustness.png"
+        plot_robustness(rows, args.param, robustness_path, title.replace("limit cycles", "robustness"))
+        written = f"{csv_path}, {png_path} and {robustness_path}"
     n_ok = sum(1 for r in rows if r["converged"])
-    print(f"{n_ok}/{len(rows)} limit cycles found; wrote {csv_path} and {png_path}")
+    print(f"{n_ok}/{len(rows)} limit cycles found; wrote {written}")
     return 0 if n_ok else 1
 
 

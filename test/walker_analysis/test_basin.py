@@ -1,0 +1,169 @@
+"""`walker basin` (walker_analysis.basin): grid, cell outcomes, chunked execution in order, the
+files it writes, bad input."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import walker_analysis.basin as basin
+from walker_analysis.cli import main
+from walker_control.laws import make_law
+from walker_sim.hybrid import StepRecord, simulate_step
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import WalkerParameters
+from walker_sim.state import WalkerState
+
+FP = (-0.3001310130093143, 1.1185826004828414, 0.8408012079056443)  # default UVPDW gait, post-impact
+
+
+def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    try:
+        code = main(list(args))
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_axis_points_include_both_ends_and_the_grid_fixes_the_third_coordinate() -> None:
+    a = basin.parse_axis("--x", "dtheta1:0.8:1.4:7")
+    assert a.values[0] == 0.8 and a.values[-1] == 1.4 and len(a.values) == 7
+    b = basin.parse_axis("--y", " theta1 : -0.4 : -0.2 : 3")
+    cells = basin.grid(a, b, FP)
+    assert len(cells) == 21
+    assert cells[0] == (0, 0, (-0.4, 0.8, FP[2]))
+    assert cells[-1] == (6, 2, (-0.2, 1.4, FP[2]))
+    assert [c[:2] for c in cells[:8]] == [(i, 0) for i in range(7)] + [(0, 1)]
+
+
+def test_cell_outcomes_are_what_walking_gives() -> None:
+    model = WalkerModel(WalkerParameters())
+    law = make_law("uvpdw", model, phi=0.01).torque_flagged
+    assert basin.walk_cell(model, law, FP, FP, 40, 1e-3) == ("converged", 0, "")
+    z = (FP[0], FP[1] + 0.05, FP[2] - 0.1)
+    outcome, steps, reason = basin.walk_cell(model, law, z, FP, 40, 1e-3)
+    assert outcome == "converged" and steps > 3 and reason == ""
+    # replay: within tol after `steps` heel strikes, not after one fewer
+    state, devs = WalkerState(z[0], -z[0], z[1], z[2]), []
+    for _ in range(steps):
+        rec = simulate_step(model, law, state)
+        assert isinstance(rec, StepRecord)
+        state = rec.next_start
+        devs.append(basin.deviation((state.theta1, state.dtheta1, state.dtheta2), FP))
+    assert devs[-1] < 1e-3 <= devs[-2]
+    assert basin.walk_cell(model, law, z, FP, steps - 1, 1e-3) == ("undecided", steps - 1, "")
+    outcome, steps, reason = basin.walk_cell(model, law, (FP[0], 0.5, FP[2]), FP, 40, 1e-3)
+    assert outcome == "fell" and steps == 0 and reason.startswith("backward: ")
+
+
+class ReversedExecutor(cf.Executor):
+    """Completes the submitted work in reverse order (what a real pool may do)."""
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[cf.Future[Any], Callable[..., Any], tuple[Any, ...]]] = []
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
+        fut: cf.Future[Any] = cf.Future()
+        self.pending.append((fut, fn, args))
+        if len(self.pending) == 4:
+            for f, g, a in reversed(self.pending):
+                f.set_result(g(*a))
+        return fut
+
+
+def test_run_chunks_keeps_the_order_and_reports_each_chunk() -> None:
+    seen: list[int] = []
+    chunks = [[1, 2], [3], [4, 5, 6], [7]]
+    out = basin.run_chunks(sum, chunks, ReversedExecutor(), lambda i, r: seen.append(i))
+    assert out == [3, 3, 15, 7]
+    assert sorted(seen) == [0, 1, 2, 3]
+    assert basin.run_chunks(sum, chunks, None) == [3, 3, 15, 7]
+    with cf.ThreadPoolExecutor(2) as pool:
+        assert basin.run_chunks(sum, chunks, pool) == [3, 3, 15, 7]
+
+
+def test_chunks_are_coarse_and_cover_every_cell() -> None:
+    cells = [(i, 0, (0.0, 0.0, 0.0)) for i in range(10_000)]
+    chunks = basin.split(cells, 2)
+    assert all(len(c) == 250 for c in chunks) and sum(len(c) for c in chunks) == 10_000
+    assert [c for ch in basin.split(cells[:7], 2) for c in ch] == cells[:7]
+
+
+def test_basin_end_to_end_same_with_one_or_two_workers(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    args = ["basin", "--x", "dtheta1:0.9:1.3:3", "--y", "dtheta2:0.6:1.0:3", "--json", "--no-progress"]
+    code, out1, _ = run(capsys, *args, "--workers", "1", "--out", str(tmp_path / "a"))
+    assert code == 0
+    code, out2, _ = run(capsys, *args, "--workers", "2", "--out", str(tmp_path / "b"))
+    assert code == 0
+    s1, s2 = json.loads(out1), json.loads(out2)
+    assert s1["cells"] == 9 == s1["converged"] + s1["fell"] + s1["undecided"]
+    assert s1["fixed_point"] == dict(zip(basin.AXES, FP, strict=True))
+    for key in ("cells", "converged", "fell", "undecided", "heel_strikes"):
+        assert s1[key] == s2[key]
+    assert (tmp_path / "a" / "basin.csv").read_text() == (tmp_path / "b" / "basin.csv").read_text()
+    rows = basin.read_csv(tmp_path / "a" / "basin.csv")
+    assert [r[:2] for r in rows] == [(ix, iy) for iy in range(3) for ix in range(3)]
+    assert rows[4][2] == (FP[0], 1.1, 0.8) and rows[4][3] == "converged"  # full precision round trip
+    cells = basin.grid(
+        basin.parse_axis("--x", "dtheta1:0.9:1.3:3"), basin.parse_axis("--y", "dtheta2:0.6:1.0:3"), FP
+    )
+    assert [r[2] for r in rows] == [c[2] for c in cells]
+    assert (tmp_path / "a" / "basin.png").stat().st_size > 10_000
+    assert not list((tmp_path / "a").glob("*.tmp"))
+
+
+def test_basin_text_summary_and_progress(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, out, err = run(
+        capsys, "basin", "--x", "theta1:-0.32:-0.28:2", "--y", "dtheta1:1.1:1.15:2", "--steps", "3",
+        "--workers", "1", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert code == 0 and out.startswith("4 cells: ") and "basin.csv" in out
+    assert "basin [" in err and "4/4 cells" in err
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--x", "theta3:0:1:5"], "axis 'theta3' does not exist: expected one of theta1, dtheta1, dtheta2"),
+        (["--x", "dtheta1:nan:1:5"], "LO and HI must be finite: expected LO < HI within [-20, 20] rad/s"),
+        (["--x", "dtheta1:1:1:5"], "an empty grid"),
+        (["--x", "dtheta1:1.2:1.0:5"], "an empty grid"),
+        (["--x", "dtheta1:0.8:1.2:1"], "N=1: expected 2 <= N <= 2000"),
+        (["--x", "dtheta1:0.8:1.2:0"], "N=0: expected 2 <= N <= 2000"),
+        (["--x", "dtheta1:0.8:1.2:2.5"], "N='2.5' is not an integer"),
+        (["--x", "dtheta1:0.8:1.2:99999"], "N=99999"),
+        (["--x", "dtheta1:-50:1.2:5"], "out of range: expected LO < HI within [-20, 20] rad/s"),
+        (["--x", "theta1:-0.3:0.1:5"], "expected LO < HI within (-1.2, 0) rad"),
+        (["--x", "dtheta1:0.8:1.2"], "expected NAME:LO:HI:N"),
+        (["--x", "dtheta1:a:1.2:5"], "LO and HI must be numbers"),
+        (["--y", "dtheta1:0.8:1.2:5"], "--x and --y are both dtheta1"),
+        (["--x", "dtheta1:0.8:1.2:2000", "--y", "dtheta2:0:1:2000"], "at most 1000000"),
+        (["--steps", "0"], "--steps 0: expected an integer in [1, 10000]"),
+        (["--steps", "nan"], "--steps 'nan': expected an integer"),
+        (["--tol", "nan"], "--tol 'nan': expected a finite number with 0 < TOL < 1"),
+        (["--tol", "0"], "--tol '0'"),
+        (["--tol", "2"], "--tol '2'"),
+        (["--workers", "0"], "--workers 0: expected an integer in [1, 256]"),
+        (["--phi", "inf"], "--phi"),
+    ],
+)
+def test_basin_bad_input(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str], needle: str
+) -> None:
+    base = {"--x": "dtheta1:0.8:1.2:5", "--y": "dtheta2:0.5:1.0:5"}
+    for flag, value in zip(args[::2], args[1::2], strict=True):
+        base[flag] = value
+    flat = [s for kv in base.items() for s in kv]
+    code, out, err = run(capsys, "basin", *flat, "--out", str(tmp_path / "o"))
+    assert code == 2 and out == ""
+    last = err.strip().splitlines()[-1]
+    assert needle in last, last
+    assert not (tmp_path / "o").exists()

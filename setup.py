@@ -32,7 +32,7 @@ setup(
     entry_points={
         "console_scripts": [
             "walker = walker_analysis.cli:main",
-            "simulator = walker_sim.node:main",
+            "simulator = walker_sim.nodes.simulator_node:main",
             "passive_controller = walker_control.nodes.passive_controller:main",
             "vpdw_controller = walker_control.nodes.vpdw_controller:main",
             "ctr_controller = walker_control.nodes.ctr_controller:main",

@@ -156,7 +156,7 @@ def test_installed_simulator_short_start_via_walker_run(install: Path) -> None:
 
 def test_installed_copy_is_the_one_imported(install: Path) -> None:
     out = subprocess.run(
-        [sys.executable, "-c", "import walker_sim.node as m; print(m.__file__)"],
+        [sys.executable, "-c", "import walker_sim.nodes.simulator_node as m; print(m.__file__)"],
         env=_env(install),
         capture_output=True,
         text=True,
@@ -171,7 +171,8 @@ def test_walker_run_without_an_ament_prefix_calls_the_entry_point(
 ) -> None:
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
     assert executables.ament_executable("simulator") is None
-    assert executables.command("simulator", ["--help"])[1:] == ["-m", "walker_sim.node", "--help"]
+    module = "walker_sim.nodes.simulator_node"
+    assert executables.command("simulator", ["--help"])[1:] == ["-m", module, "--help"]
     assert executables.main(["uvpdw_controller", "--help"]) == 0
     assert "uvpdw_controller" in capsys.readouterr().out
     with pytest.raises(SystemExit):

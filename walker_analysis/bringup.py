@@ -300,7 +300,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from walker_sim.node import latched_qos, stream_qos
+    from walker_sim.ros_contract import latched_qos, stream_qos
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = executables.child_env()

@@ -92,3 +92,22 @@ def heel_strike_reset(model: WalkerModel, state: WalkerState) -> ImpactResult:
     advance = R * (t1 - t2) + (model.l - R) * (math.sin(t1) - math.sin(t2))
     loss = model.kinetic_energy(state) - model.kinetic_energy(post)
     return ImpactResult(post, advance, impulse, loss, vz_trailing >= 0.0)
+
+
+def impact_pre_state(model: WalkerModel, impact: ImpactResult) -> WalkerState:
+    """The state just before a heel strike, recovered from ImpactResult (which keeps the post state).
+
+    The impact keeps the angles and maps the velocities linearly, post = A(theta) pre; A is
+    obtained from the reset map itself applied to unit velocities, then inverted (2x2).
+    """
+    post = impact.state
+    t1, t2 = post.theta2, post.theta1  # the legs swap at impact
+    c1 = heel_strike_reset(model, WalkerState(t1, t2, 1.0, 0.0)).state
+    c2 = heel_strike_reset(model, WalkerState(t1, t2, 0.0, 1.0)).state
+    a11, a12, a21, a22 = c1.dtheta1, c2.dtheta1, c1.dtheta2, c2.dtheta2
+    det = a11 * a22 - a12 * a21
+    if det == 0.0:
+        return WalkerState(t1, t2, 0.0, 0.0)
+    d1 = (a22 * post.dtheta1 - a12 * post.dtheta2) / det
+    d2 = (a11 * post.dtheta2 - a21 * post.dtheta1) / det
+    return WalkerState(t1, t2, d1, d2)

@@ -1,6 +1,6 @@
 """What every node's main() shares: ROS start-up, a stop request from SIGINT/SIGTERM, spinning.
 
-Not physics: the one module of walker_sim besides node.py that imports rclpy.
+Not physics: with ros_contract.py and nodes/, the only part of walker_sim that imports rclpy.
 
 rclpy's default SIGINT handler shuts the context down under a running executor: a take() in
 flight fails, and with a second executor thread the teardown raced the spinning thread (one
@@ -16,8 +16,9 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
+from functools import wraps
 from types import FrameType, TracebackType
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
@@ -122,6 +123,34 @@ def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> b
     return acked
 
 
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def locked(method: F) -> F:
+    """Run a callback under the node's lock: the two executors' threads share the tick state."""
+
+    @wraps(method)
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+        with self.lock:
+            return method(self, *args, **kwargs)
+
+    return cast(F, wrapper)
+
+
+def lean_node(main: Node) -> Node:
+    """The per-tick twin of ``main``: same name and namespace (remaps apply to both), no parameter
+    or type-description services, no rosout, so its executor's wait set is a handful of entities.
+    """
+    return Node(
+        main.get_name(),
+        namespace=main.get_namespace(),
+        context=main.context,
+        start_parameter_services=False,
+        enable_rosout=False,
+        parameter_overrides=[Parameter("start_type_description_service", value=False)],  # type: ignore[no-untyped-call]
+    )
+
+
 def help_requested(argv: Sequence[str]) -> bool:
     """-h/--help before any --ros-args (ROS arguments are never help requests)."""
     for arg in argv[1:]:
@@ -140,7 +169,7 @@ def spin_split(
     wait for the nodes' published data to be acknowledged (flush_publishers).
 
     Without ``hot`` the node is spun in this thread alone. Callbacks of the two that share state
-    must take a lock (walker_sim.node.locked).
+    must take a lock (:func:`locked`).
     """
     bg_error: list[BaseException] = []
     bg_exec = SingleThreadedExecutor(context=node.context)

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from walker_analysis import executables
-from walker_sim.node import latched_qos, stream_qos
+from walker_sim.ros_contract import latched_qos, stream_qos
 
 NAMESPACE = "/walker"
 TESTER = "tester"

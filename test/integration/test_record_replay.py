@@ -21,7 +21,7 @@ from std_msgs.msg import String
 
 from walker_analysis.bag.reader import BagReader
 from walker_analysis.offline import decode_joint_state, decode_string, decode_vector3_stamped
-from walker_sim.node import stream_qos
+from walker_sim.ros_contract import stream_qos
 
 REPO = Path(__file__).resolve().parents[2]
 NS = "/walker"

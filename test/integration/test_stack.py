@@ -2,8 +2,8 @@
 and `walker bringup` end to end.
 
 ROS_DOMAIN_IDs 31..38, one per test; localhost discovery only. Processes are started as a user
-starts them (``python -m walker_sim.node --ros-args ...`` from a checkout) and always stopped by
-the ``make_stack`` fixture.
+starts them (``python -m walker_sim.nodes.simulator_node --ros-args ...`` from a checkout) and always
+stopped by the ``make_stack`` fixture.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from std_msgs.msg import String
 from walker_analysis.limit_cycle import find_limit_cycle
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
-from walker_sim.node import stream_qos
 from walker_sim.parameters import Feet, WalkerParameters
+from walker_sim.ros_contract import stream_qos
 
 REPO = Path(__file__).resolve().parents[2]
 

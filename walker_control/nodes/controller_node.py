@@ -36,19 +36,16 @@ from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
 from walker_sim.errors import ParameterError
 from walker_sim.model import WalkerModel
-from walker_sim.node import (
-    ANKLE,
-    COMMAND_QOS_DEPTH,
-    HIP,
-    latched_qos,
-    lean_node,
-    lean_pub,
-    lean_sub,
-    locked,
-    stream_qos,
-)
 from walker_sim.parameters import WalkerParameters
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, help_requested, spin_split
+from walker_sim.ros_contract import ANKLE, HIP, latched_qos, lean_pub, lean_sub, stream_qos
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    help_requested,
+    lean_node,
+    locked,
+    spin_split,
+)
 
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 
@@ -93,7 +90,7 @@ class ControllerNode(Node):
         self._pending: JointState | None = None
         # joint_states in, effort_command out: on the lean twin node, spun in the main thread.
         self.io = lean_node(self)
-        self.pub = lean_pub(self.io, JointState, "~/effort_command", stream_qos(COMMAND_QOS_DEPTH))
+        self.pub = lean_pub(self.io, JointState, "~/effort_command", stream_qos())
         self.create_subscription(String, "model_description", self._on_model, latched_qos())
         lean_sub(self.io, JointState, "joint_states", self._on_state, stream_qos())
 

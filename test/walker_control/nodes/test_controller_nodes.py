@@ -23,8 +23,8 @@ from std_msgs.msg import String
 
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
-from walker_sim.node import latched_qos, stream_qos
 from walker_sim.parameters import Feet, WalkerParameters
+from walker_sim.ros_contract import latched_qos, stream_qos
 
 REPO = Path(__file__).resolve().parents[3]
 LAWS = ("passive", "vpdw", "ctr", "uvpdw")

@@ -12,7 +12,8 @@ lockstep: tick k -> k+1 runs as soon as the active controller's command stamped 
 is a pure function of its parameters. realtime: a wall-clock pacer runs the ticks that are due and
 counts the late ones. Commands are validated (``validate_command``) before they touch the state.
 
-Run it as ``simulator --ros-args -p mode:=realtime ...`` (``python -m walker_sim.node`` works too).
+Run it as ``simulator --ros-args -p mode:=realtime ...``
+(``python -m walker_sim.nodes.simulator_node`` works too).
 """
 
 from __future__ import annotations
@@ -23,16 +24,14 @@ import math
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from functools import wraps
-from typing import Any, TypeVar, cast
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
 
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -40,7 +39,6 @@ from rclpy.exceptions import (
 )
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -48,224 +46,48 @@ from std_srvs.srv import Trigger
 
 from walker_sim.errors import ParameterError, StateError
 from walker_sim.hybrid import SimulationLimits, TickResult, TickSimulator, fall_reason
-from walker_sim.impact import ImpactResult, heel_strike_reset
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import SPECS, Feet, WalkerParameters
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, help_requested, spin_split
+from walker_sim.ring import Ring
+from walker_sim.ros_contract import (
+    JOINT_NAMES,
+    QUEUE_DEPTH,
+    REJECT_REASONS,
+    SIMULATOR_NODE,
+    controller_name_error,
+    latched_qos,
+    lean_pub,
+    lean_sub,
+    saturate,
+    shorten,
+    stream_qos,
+    validate_command,
+)
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    help_requested,
+    lean_node,
+    locked,
+    spin_split,
+)
+from walker_sim.sim_config import (
+    DYNAMIC_PARAMS,
+    MODEL_PARAMS,
+    MODES,
+    ConfigError,
+    SimConfig,
+    check_dynamic,
+    check_range,
+    type_error_text,
+)
 from walker_sim.state import WalkerState
+from walker_sim.step_log import StepLog
 
-# --- names and QoS shared by every node of the stack ---------------------------------------------
-JOINT_NAMES = ("stance_ankle", "hip")
-ANKLE, HIP = JOINT_NAMES
-NODE_NAME = "simulator"
-DEFAULT_QUEUE_DEPTH = 1000  # 2 s at 500 Hz: a reliable subscriber may lag that much and lose nothing
+NODE_NAME = SIMULATOR_NODE
 # With wait_for_nodes, tick 0 waits until the per-tick topics' subscriber sets stood still this long [s]:
 # longer than the recorder's discovery period (0.5 s), so a topic it picks up a round later is in.
 STARTUP_SETTLE = 0.75
-
-
-def stream_qos(depth: int = DEFAULT_QUEUE_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last(depth): joint_states, com_pose, heel_strike, commands, status."""
-    return QoSProfile(  # type: ignore[no-untyped-call]
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
-
-
-def latched_qos() -> QoSProfile:
-    """Reliable + transient_local, depth 1: model_description and active_controller."""
-    return QoSProfile(  # type: ignore[no-untyped-call]
-        history=HistoryPolicy.KEEP_LAST,
-        depth=1,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-
-
-COMMAND_QOS_DEPTH = 10
-
-
-def lean_node(main: Node) -> Node:
-    """The per-tick twin of ``main``: same name and namespace (remaps apply to both), no parameter
-    or type-description services, no rosout, so its executor's wait set is a handful of entities.
-
-    rclpy's executor rebuilds the wait set from every entity at each wake-up; parameter services
-    and QoS event handlers alone cost a few hundred microseconds per tick on this machine.
-    """
-    return Node(
-        main.get_name(),
-        namespace=main.get_namespace(),
-        context=main.context,
-        start_parameter_services=False,
-        enable_rosout=False,
-        parameter_overrides=[Parameter("start_type_description_service", value=False)],  # type: ignore[no-untyped-call]
-    )
-
-
-def lean_pub(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
-    """A publisher without the default QoS event handlers (no per-wake-up cost)."""
-    return node.create_publisher(
-        msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)
-    )
-
-
-def lean_sub(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None], qos: QoSProfile) -> Any:
-    """A subscription without the default QoS event handlers."""
-    return node.create_subscription(
-        msg_type,
-        topic,
-        callback,
-        qos,
-        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
-    )
-
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-
-def locked(method: F) -> F:
-    """Run a callback under the node's lock: the two executors' threads share the tick state."""
-
-    @wraps(method)
-    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
-        with self.lock:
-            return method(self, *args, **kwargs)
-
-    return cast(F, wrapper)
-
-
-def stamp_to_ns(sec: int, nanosec: int) -> int:
-    return sec * 1_000_000_000 + nanosec
-
-
-# --- command validation (pure, unit-tested) ----------------------------------------------------
-REJECT_REASONS = (
-    "non_finite",  # NaN or inf effort
-    "wrong_length",  # len(effort) != len(name)
-    "unknown_joint",  # a name other than stance_ankle / hip, or a repeated name
-    "ankle_torque",  # non-zero ankle torque for feet without an ankle actuator
-    "stale",  # stamp older than accepted (lockstep: not the current tick)
-    "future",  # stamp of a tick not published yet
-    "bad_stamp",  # stamp that is not on the tick grid
-    "flood",  # more than one command for the same stamp from the same controller
-)
-
-
-def validate_command(
-    names: Sequence[str], efforts: Sequence[float], has_ankle: bool
-) -> tuple[float, float] | str:
-    """(u1, u2) from a JointState command's name/effort, or the rejection reason.
-
-    Joints are matched by name; a joint that is not named gets zero torque. Zero ankle torque is
-    accepted for feet without an ankle actuator (a controller may always send both joints).
-    """
-    n = len(names)
-    if n == 0 or n > 2 or len(efforts) != n:
-        return "wrong_length"
-    u1 = u2 = 0.0
-    seen_ankle = seen_hip = False
-    for i in range(n):
-        name = names[i]
-        value = efforts[i]
-        if not math.isfinite(value):
-            return "non_finite"
-        if name == HIP and not seen_hip:
-            u2, seen_hip = value, True
-        elif name == ANKLE and not seen_ankle:
-            u1, seen_ankle = value, True
-        else:
-            return "unknown_joint"
-    if u1 != 0.0 and not has_ankle:
-        return "ankle_torque"
-    return (u1, u2)
-
-
-def saturate(u: tuple[float, float], limit: float) -> tuple[tuple[float, float], bool]:
-    u1, u2 = u
-    sat = False
-    if u1 > limit or u1 < -limit:
-        u1, sat = math.copysign(limit, u1), True
-    if u2 > limit or u2 < -limit:
-        u2, sat = math.copysign(limit, u2), True
-    return (u1, u2), sat
-
-
-# --- configuration -------------------------------------------------------------------------------
-class ConfigError(ValueError):
-    """An invalid parameter; the message is the one line shown to the user."""
-
-
-MODES = ("lockstep", "realtime")
-MODEL_PARAMS = ("feet", "radius", "slope", "mass_hip", "mass_leg", "a", "b", "gravity")
-# Parameters that may change while the node runs (validated in the on-set callback).
-DYNAMIC_PARAMS = (
-    "command_timeout",
-    "torque_limit",
-    "stale_ticks",
-    "fall_height",
-    "max_leg_angle",
-    "max_step_time",
-    "duration",
-    "stats_period",
-)
-
-
-@dataclass
-class SimConfig:
-    params: WalkerParameters
-    rate: float
-    mode: str
-    initial_state: WalkerState
-    initial_state_source: str  # "parameter" or a description of the limit cycle used
-    controller: str
-    controllers: list[str]
-    command_timeout: float
-    torque_limit: float
-    stale_ticks: int
-    fall_height: float
-    max_leg_angle: float
-    max_step_time: float
-    duration: float
-    wait_for_nodes: list[str]
-    startup_timeout: float
-    queue_depth: int
-    stats_period: float
-    gait: dict[str, Any] = field(default_factory=dict)
-
-
-def _check_range(name: str, value: float, low: float, high: float, unit: str, low_open: bool = False) -> None:
-    bad = (value <= low if low_open else value < low) or value > high or not math.isfinite(value)
-    if bad:
-        bracket = "(" if low_open else "["
-        raise ConfigError(
-            f"{name}={value!r} is invalid: expected {bracket}{low:g}, {high:g}] {unit}".rstrip()
-        )
-
-
-def check_dynamic(name: str, value: Any) -> None:
-    """Validate one of DYNAMIC_PARAMS (raises ConfigError with the reason)."""
-    if name == "stale_ticks":
-        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 10_000:
-            raise ConfigError(f"stale_ticks={value!r} is invalid: expected an integer in [0, 10000] ticks")
-        return
-    if isinstance(value, bool) or not isinstance(value, float):
-        raise ConfigError(f"{name}={value!r} is invalid: expected a double")
-    if name == "command_timeout":
-        _check_range(name, value, 0.0, 3600.0, "s (0 disables the watchdog)")
-    elif name == "torque_limit":
-        _check_range(name, value, 0.0, 1e6, "N m", low_open=True)
-    elif name == "fall_height":
-        _check_range(name, value, 0.0, 1.0, "(fraction of the leg length l)")
-    elif name == "max_leg_angle":
-        _check_range(name, value, 0.0, math.pi / 2, "rad", low_open=True)
-    elif name == "max_step_time":
-        _check_range(name, value, 0.0, 3600.0, "s of sim time", low_open=True)
-    elif name == "duration":
-        _check_range(name, value, 0.0, 1e9, "s of sim time (0 = no limit)")
-    elif name == "stats_period":
-        _check_range(name, value, 0.0, 3600.0, "s", low_open=True)
 
 
 def default_initial_state(
@@ -303,29 +125,6 @@ class _Source:
     sub: Any = None
 
 
-class _Ring:
-    """Fixed-size ring of floats (latencies, lateness) without per-sample allocation."""
-
-    def __init__(self, size: int = 8192) -> None:
-        self.data = array.array("d", bytes(8 * size))
-        self.size = size
-        self.n = 0
-
-    def add(self, v: float) -> None:
-        self.data[self.n % self.size] = v
-        self.n += 1
-
-    def percentiles(self, qs: Sequence[float]) -> list[float] | None:
-        count = min(self.n, self.size)
-        if count == 0:
-            return None
-        vals = sorted(self.data[:count])
-        return [vals[min(count - 1, int(q * count))] for q in qs]
-
-    def clear(self) -> None:
-        self.n = 0
-
-
 class SimulatorNode(Node):
     """The tick loop. Construct, then spin; raises ConfigError for invalid startup parameters."""
 
@@ -360,8 +159,8 @@ class SimulatorNode(Node):
             "falls": 0,
         }
         self._warned_at: dict[str, float] = {}
-        self.latency = _Ring()
-        self.lateness = _Ring()
+        self.latency = Ring()
+        self.lateness = Ring()
         self.t_published = 0.0  # perf_counter when joint_states(k) went out
         self.watchdog_active = False
         self.degraded = False  # lockstep: the active controller timed out; paced zero-torque ticks
@@ -374,6 +173,7 @@ class SimulatorNode(Node):
         self._startup_graph: list[tuple[str, tuple[str, ...]]] = []
         self._startup_graph_since = self._startup_wall
         self._anchor_pending = False
+        self.step_log = StepLog(self.model)
         self._reset_step_bookkeeping()
 
         # Preallocated messages, reused every tick.
@@ -401,7 +201,7 @@ class SimulatorNode(Node):
         io = self.io
         self.pub_js = lean_pub(io, JointState, "joint_states", stream_qos(depth))
         self.pub_pose = lean_pub(io, PoseStamped, "com_pose", stream_qos(depth))
-        self.pub_clock = lean_pub(io, Clock, "/clock", stream_qos(100))
+        self.pub_clock = lean_pub(io, Clock, "/clock", stream_qos(depth))
         self.pub_heel = lean_pub(io, String, "heel_strike", stream_qos(100))
         self.pub_status = lean_pub(io, String, "status", stream_qos(100))
         self.pub_model = self.create_publisher(String, "model_description", latched_qos())
@@ -450,7 +250,7 @@ class SimulatorNode(Node):
             ("max_step_time", 3.0, "fall when no heel strike for this long [s, sim]"),
             ("duration", 0.0, "stop ticking at this sim time and report 'finished' (0 = never) [s]"),
             ("startup_timeout", 30.0, "start anyway after waiting this long for wait_for_nodes [s]"),
-            ("queue_depth", DEFAULT_QUEUE_DEPTH, "history depth of the reliable state topics"),
+            ("queue_depth", QUEUE_DEPTH, "history depth of the reliable state topics"),
             ("stats_period", 1.0, "period of the 'stats' status event [s, wall]"),
             ("initial_gait.law", "uvpdw", "gait whose limit cycle is the default initial_state"),
             ("initial_gait.phi", 0.01, "virtual slope of initial_gait.law [rad]"),
@@ -460,7 +260,7 @@ class SimulatorNode(Node):
             try:
                 self.declare_parameter(name, default, desc(text))
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                raise ConfigError(_type_error_text(name, default, exc)) from None
+                raise ConfigError(type_error_text(name, default, exc)) from None
         for name, ptype, text in (
             (
                 "initial_state",
@@ -473,7 +273,7 @@ class SimulatorNode(Node):
             try:
                 self.declare_parameter(name, ptype, desc(text))
             except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                raise ConfigError(_type_error_text(name, [], exc)) from None
+                raise ConfigError(type_error_text(name, [], exc)) from None
 
         def get(name: str) -> Any:
             return self.get_parameter(name).value
@@ -490,13 +290,13 @@ class SimulatorNode(Node):
         except ParameterError as exc:
             raise ConfigError(str(exc)) from None
         rate = get("rate")
-        _check_range("rate", rate, 0.0, 10_000.0, "Hz", low_open=True)
+        check_range("rate", rate, 0.0, 10_000.0, "Hz", low_open=True)
         mode = get("mode")
         if mode not in MODES:
             raise ConfigError(f"mode={mode!r} is invalid: expected one of {', '.join(MODES)}")
         for name in DYNAMIC_PARAMS:
             check_dynamic(name, get(name))
-        _check_range("startup_timeout", get("startup_timeout"), 0.0, 3600.0, "s")
+        check_range("startup_timeout", get("startup_timeout"), 0.0, 3600.0, "s")
         depth = get("queue_depth")
         if not 1 <= depth <= 100_000:
             raise ConfigError(f"queue_depth={depth!r} is invalid: expected an integer in [1, 100000]")
@@ -513,8 +313,12 @@ class SimulatorNode(Node):
             source = f"limit cycle of {gait['law']} (phi={gait['phi']:g}, mu={gait['mu']:g})"
         names = [str(get("controller")).strip(), *(str(s).strip() for s in get_list("controllers"))]
         for n in names:
-            if n and not _valid_node_ref(n):
-                raise ConfigError(f"controller name {n!r} is invalid: expected a ROS node name")
+            why = controller_name_error(n, self.get_namespace()) if n else None
+            if why is not None:
+                raise ConfigError(
+                    f"controller name {shorten(n)!r} is invalid ({why}): expected a ROS node name "
+                    "(ASCII letters, digits and '_', not starting with a digit)"
+                )
         return SimConfig(
             params=params,
             rate=rate,
@@ -569,7 +373,7 @@ class SimulatorNode(Node):
         def on_command(msg: JointState) -> None:
             self._on_command(src, msg)
 
-        src.sub = lean_sub(self.io, JointState, topic, on_command, stream_qos(COMMAND_QOS_DEPTH))
+        src.sub = lean_sub(self.io, JointState, topic, on_command, stream_qos(self.cfg.queue_depth))
         self.sources[name] = src
         return src
 
@@ -580,12 +384,11 @@ class SimulatorNode(Node):
             return
         src = self.sources.get(name)
         if src is None:
-            known = (
-                bool(name)
-                and _valid_node_ref(name)
-                and self.count_publishers(self.resolve_topic_name(f"{name}/effort_command")) > 0
-            )
-            if not known:
+            why = controller_name_error(name, self.get_namespace())
+            if why is not None:
+                self._refuse(name, f"invalid controller name: {why}")
+                return
+            if self.count_publishers(self.resolve_topic_name(f"{name}/effort_command")) == 0:
                 self._refuse(name, "unknown controller: no node publishes its effort_command")
                 return
             self._add_source(name)
@@ -612,11 +415,11 @@ class SimulatorNode(Node):
 
     def _refuse(self, name: str, why: str) -> None:
         self.stats["swaps_refused"] += 1
-        self.log.warning(f"select_controller {name!r} refused: {why}")
+        self.log.warning(f"select_controller {shorten(name)!r} refused: {why}")
         self._emit(
             {
                 "event": "swap_refused",
-                "controller": name,
+                "controller": shorten(name),
                 "reason": why,
                 "active": self.active.name if self.active else "",
                 "tick": self.k,
@@ -720,9 +523,7 @@ class SimulatorNode(Node):
         if res.heel_strikes:
             self._on_heel_strikes(res, t0, x_before)
         else:
-            self._e_abs += res.input_energy
-            self._e_net += res.input_work
-            self._e_virt += res.virtual_ankle_work
+            self.step_log.tick(res, t0, self.dt, x_before, self.sim.steps, {})
         self._check_fall()
         if (
             self.cfg.duration > 0.0
@@ -761,67 +562,21 @@ class SimulatorNode(Node):
         self.pub_pose.publish(self._pose)
 
     def _reset_step_bookkeeping(self) -> None:
-        self._e_abs = self._e_net = self._e_virt = 0.0
-        s = self.sim.state
-        self._last_strike_t = self.sim_time()
-        self._last_strike_x = self.sim.x_offset + self.model.com_position(s.theta1, s.theta2)[0]
-        self._first_step = True
+        self.step_log.restart(self.sim_time(), self.sim.x_offset, self.sim.state)
 
     def _on_heel_strikes(self, res: TickResult, t0: float, x_before: float) -> None:
-        t_end = t0 + self.dt
-        x_off = x_before
-        t_prev = t0
-        for t_strike, impact in res.heel_strikes:
-            # The tick's energies are split between the steps in proportion to time.
-            frac = (t_strike - t_prev) / self.dt
-            self._e_abs += frac * res.input_energy
-            self._e_net += frac * res.input_work
-            self._e_virt += frac * res.virtual_ankle_work
-            pre = impact_pre_state(self.model, impact)
-            com_x = x_off + self.model.com_position(pre.theta1, pre.theta2)[0]
-            period = t_strike - self._last_strike_t
-            length = com_x - self._last_strike_x
-            m, g = self.model.M, self.model.g
-            event = {
-                "event": "heel_strike",
-                "episode": self.episode,
-                "step": self.sim.steps if len(res.heel_strikes) == 1 else None,
-                "time": t_strike,
-                "tick": self.k,
-                "pre": list(pre),
-                "post": list(impact.state),
-                "x_offset": x_off + impact.x_offset_advance,
-                "com_x": com_x,
-                "impact_loss": impact.energy_loss,
-                "impulse": list(impact.impulse),
-                "period": period,
-                "step_length": length,
-                "speed": length / period if period > 0 else None,
-                "input_energy": self._e_abs,
-                "input_work": self._e_net,
-                "virtual_ankle_work": self._e_virt,
-                "specific_resistance": self._e_abs / (m * g * length) if length > 0 else None,
-                "first_step": self._first_step,
-                "controller": self.active.name if self.active else "",
-            }
+        active = self.active.name if self.active else ""
+        extra = {"episode": self.episode, "tick": self.k, "controller": active}
+        for event in self.step_log.tick(res, t0, self.dt, x_before, self.sim.steps, extra):
             self._event.data = json.dumps(event)
             self.pub_heel.publish(self._event)
-            x_off += impact.x_offset_advance
-            self._last_strike_t, self._last_strike_x = t_strike, com_x
-            self._first_step = False
-            self._e_abs = self._e_net = self._e_virt = 0.0
-            t_prev = t_strike
-        frac = (t_end - t_prev) / self.dt
-        self._e_abs += frac * res.input_energy
-        self._e_net += frac * res.input_work
-        self._e_virt += frac * res.virtual_ankle_work
 
     def _check_fall(self) -> None:
         s = self.sim.state
         reason = fall_reason(self.model, s.theta1, self.cfg.fall_height, self.cfg.max_leg_angle)
         if reason is not None:
             self._fall(reason, s)
-        elif self.sim_time() - self._last_strike_t > self.cfg.max_step_time:
+        elif self.sim_time() - self.step_log.last_strike_t > self.cfg.max_step_time:
             self._fall(f"no heel strike for {self.cfg.max_step_time:g} s", s)
 
     def _fall(self, reason: str, state: WalkerState) -> None:
@@ -1038,7 +793,7 @@ class SimulatorNode(Node):
         self.pub_status.publish(self._event)
 
     def _stats_dict(self) -> dict[str, Any]:
-        def ms(ring: _Ring) -> dict[str, float] | None:
+        def ms(ring: Ring) -> dict[str, float] | None:
             p = ring.percentiles((0.5, 0.99, 1.0))
             return None if p is None else {"p50": p[0] * 1e3, "p99": p[1] * 1e3, "max": p[2] * 1e3}
 
@@ -1088,47 +843,8 @@ class SimulatorNode(Node):
         self.pub_active.publish(String(data=self.active.name if self.active else ""))
 
 
-def impact_pre_state(model: WalkerModel, impact: ImpactResult) -> WalkerState:
-    """The state just before a heel strike, recovered from ImpactResult (which keeps the post state).
-
-    The impact keeps the angles and maps the velocities linearly, post = A(theta) pre; A is
-    obtained from the reset map itself applied to unit velocities, then inverted (2x2).
-    """
-    post = impact.state
-    t1, t2 = post.theta2, post.theta1  # the legs swap at impact
-    c1 = heel_strike_reset(model, WalkerState(t1, t2, 1.0, 0.0)).state
-    c2 = heel_strike_reset(model, WalkerState(t1, t2, 0.0, 1.0)).state
-    a11, a12, a21, a22 = c1.dtheta1, c2.dtheta1, c1.dtheta2, c2.dtheta2
-    det = a11 * a22 - a12 * a21
-    if det == 0.0:
-        return WalkerState(t1, t2, 0.0, 0.0)
-    d1 = (a22 * post.dtheta1 - a12 * post.dtheta2) / det
-    d2 = (a11 * post.dtheta2 - a21 * post.dtheta1) / det
-    return WalkerState(t1, t2, d1, d2)
-
-
 def _full_name(ns: str, name: str) -> str:
     return f"{ns.rstrip('/')}/{name}"
-
-
-def _valid_node_ref(name: str) -> bool:
-    parts = name.lstrip("/").split("/")
-    return all(
-        p and (p[0].isalpha() or p[0] == "_") and all(c.isalnum() or c == "_" for c in p) for p in parts
-    )
-
-
-def _type_error_text(name: str, default: Any, exc: Exception) -> str:
-    kinds = {
-        bool: "a bool",
-        int: "an integer",
-        float: "a double (write 1.0, not 1)",
-        str: "a string",
-        list: "a list",
-    }
-    return (
-        f"{name}: wrong parameter type: expected {kinds.get(type(default), type(default).__name__)} ({exc})"
-    )
 
 
 HELP = f"""usage: simulator [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/walker]

@@ -2,7 +2,7 @@
 with the state unharmed, the watchdog, swaps refused, reset, runtime parameter validation.
 
 The test process plays the active controller (node ``tester`` publishing ``tester/effort_command``)
-against a real ``python -m walker_sim.node`` process. ROS_DOMAIN_IDs 11..14, one per test.
+against a real ``python -m walker_sim.nodes.simulator_node`` process. ROS_DOMAIN_IDs 11..14, one per test.
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ from std_srvs.srv import Trigger
 
 from walker_sim.hybrid import TickSimulator
 from walker_sim.model import WalkerModel
-from walker_sim.node import saturate, stream_qos, validate_command
 from walker_sim.parameters import WalkerParameters
+from walker_sim.ros_contract import saturate, stream_qos, validate_command
 from walker_sim.state import WalkerState
 
 REPO = Path(__file__).resolve().parents[2]
@@ -52,7 +52,7 @@ def test_impact_pre_state_recovers_the_pre_impact_velocities() -> None:
     from walker_analysis.limit_cycle import find_limit_cycle
     from walker_control.laws import make_law
     from walker_sim.hybrid import StepRecord, simulate_step
-    from walker_sim.node import impact_pre_state
+    from walker_sim.impact import impact_pre_state
 
     model = WalkerModel(WalkerParameters())
     law = make_law("uvpdw", model, phi=0.01)
@@ -68,7 +68,7 @@ def _sim(args: list[str], domain: int) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env["PYTHONPATH"] = str(REPO)
     return subprocess.run(
-        [sys.executable, "-m", "walker_sim.node", "--ros-args", *args],
+        [sys.executable, "-m", "walker_sim.nodes.simulator_node", "--ros-args", *args],
         env=env,
         capture_output=True,
         text=True,

@@ -1,0 +1,1 @@
+"""The simulator node (thin rclpy wrapper over walker_sim's hybrid engine)."""

@@ -1,0 +1,285 @@
+"""The ROS contract of the stack: the one module every node imports for names, QoS and messages.
+
+What a node of this package (or a user's own controller) has to agree on with the others:
+
+* joint and topic names (:data:`JOINT_NAMES`, ``TOPIC_*``);
+* QoS profiles (:func:`stream_qos`, :func:`latched_qos`, :func:`keep_all_qos`): every per-tick
+  topic has the same depth, :data:`QUEUE_DEPTH`;
+* command validation (:func:`validate_command`, :func:`saturate`, :data:`REJECT_REASONS`);
+* controller names (:func:`controller_name_error`): ROS's own name rules and lengths, since a name
+  arrives from anyone on ``select_controller``;
+* the latched model description (:func:`parse_model_description`);
+* /diagnostics (:class:`Diagnostics`).
+
+It imports rclpy message and QoS types but no node; the pure layers never import it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidNodeNameException, InvalidTopicNameException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_full_topic_name import validate_full_topic_name
+from rclpy.validate_node_name import validate_node_name
+
+from walker_sim.errors import ParameterError
+from walker_sim.parameters import WalkerParameters
+
+# --- names ---------------------------------------------------------------------------------------
+JOINT_NAMES = ("stance_ankle", "hip")
+ANKLE, HIP = JOINT_NAMES
+SIMULATOR_NODE = "simulator"
+TOPIC_JOINT_STATES = "joint_states"
+TOPIC_COM_POSE = "com_pose"
+TOPIC_CLOCK = "/clock"
+TOPIC_HEEL_STRIKE = "heel_strike"
+TOPIC_STATUS = "status"
+TOPIC_MODEL = "model_description"
+TOPIC_ACTIVE = "active_controller"
+TOPIC_SELECT = "select_controller"
+TOPIC_DIAGNOSTICS = "/diagnostics"
+COMMAND_SUFFIX = "effort_command"  # a controller publishes <node name>/effort_command (~/effort_command)
+SERVICE_RESET = "reset"
+
+# --- QoS -----------------------------------------------------------------------------------------
+# 2 s at 500 Hz. Every per-tick publisher (joint_states, com_pose, /clock, effort_command, the
+# analysis outputs) has this depth; in lockstep the simulator never runs more than
+# LOCKSTEP_AHEAD_LIMIT ticks ahead of a reliable subscriber, so this queue cannot overflow.
+QUEUE_DEPTH = 1000
+
+
+def stream_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:
+    """Reliable, volatile, keep-last(depth): every per-tick and event topic."""
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def latched_qos() -> QoSProfile:
+    """Reliable + transient_local, depth 1: model_description and active_controller.
+
+    A subscriber must ask for transient_local too, or it never gets the message once published.
+    """
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def keep_all_qos() -> QoSProfile:
+    """Reliable, volatile, KEEP_ALL: what a subscriber that must lose nothing uses."""
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def lean_pub(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
+    """A publisher without the default QoS event handlers (nothing for the executor to wait on)."""
+    return node.create_publisher(
+        msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(use_default_callbacks=False)
+    )
+
+
+def lean_sub(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None], qos: QoSProfile) -> Any:
+    """A subscription without the default QoS event handlers."""
+    return node.create_subscription(
+        msg_type,
+        topic,
+        callback,
+        qos,
+        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+    )
+
+
+# --- stamps --------------------------------------------------------------------------------------
+def stamp_to_ns(sec: int, nanosec: int) -> int:
+    return sec * 1_000_000_000 + nanosec
+
+
+def format_stamp(ns: int) -> str:
+    """A stamp as ``sec.nanosec`` (exact, for messages that compare stamps)."""
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return f"{sec}.{nsec:09d}"
+
+
+# --- command validation --------------------------------------------------------------------------
+REJECT_REASONS = (
+    "non_finite",  # NaN or inf effort
+    "wrong_length",  # len(effort) != len(name)
+    "unknown_joint",  # a name other than stance_ankle / hip, or a repeated name
+    "ankle_torque",  # non-zero ankle torque for feet without an ankle actuator
+    "stale",  # stamp older than accepted (lockstep: not the current tick)
+    "future",  # stamp of a tick not published yet
+    "bad_stamp",  # stamp that is not on the tick grid
+    "flood",  # more than one command for the same stamp from the same controller
+)
+
+
+def validate_command(
+    names: Sequence[str], efforts: Sequence[float], has_ankle: bool
+) -> tuple[float, float] | str:
+    """(u1, u2) from a JointState command's name/effort, or the rejection reason.
+
+    Joints are matched by name; a joint that is not named gets zero torque. Zero ankle torque is
+    accepted for feet without an ankle actuator (a controller may always send both joints).
+    """
+    n = len(names)
+    if n == 0 or n > 2 or len(efforts) != n:
+        return "wrong_length"
+    u1 = u2 = 0.0
+    seen_ankle = seen_hip = False
+    for i in range(n):
+        name = names[i]
+        value = efforts[i]
+        if not math.isfinite(value):
+            return "non_finite"
+        if name == HIP and not seen_hip:
+            u2, seen_hip = value, True
+        elif name == ANKLE and not seen_ankle:
+            u1, seen_ankle = value, True
+        else:
+            return "unknown_joint"
+    if u1 != 0.0 and not has_ankle:
+        return "ankle_torque"
+    return (u1, u2)
+
+
+def saturate(u: tuple[float, float], limit: float) -> tuple[tuple[float, float], bool]:
+    """Clip both torques to [-limit, limit]; the flag says whether either was clipped."""
+    u1, u2 = u
+    sat = False
+    if u1 > limit or u1 < -limit:
+        u1, sat = math.copysign(limit, u1), True
+    if u2 > limit or u2 < -limit:
+        u2, sat = math.copysign(limit, u2), True
+    return (u1, u2), sat
+
+
+# --- controller names ----------------------------------------------------------------------------
+MAX_NAME_SHOWN = 60  # characters of an invalid name echoed in a message
+
+
+def shorten(text: str, limit: int = MAX_NAME_SHOWN) -> str:
+    """``text`` cut for a log line (a name from the graph may be of any length)."""
+    return text if len(text) <= limit else f"{text[:limit]}...({len(text)} characters)"
+
+
+def command_topic(controller: str, namespace: str) -> str:
+    """The fully qualified effort_command topic of ``controller`` seen from ``namespace``."""
+    if controller.startswith("/"):
+        return f"{controller}/{COMMAND_SUFFIX}"
+    return f"{namespace.rstrip('/')}/{controller}/{COMMAND_SUFFIX}"
+
+
+def controller_name_error(name: str, namespace: str = "/") -> str | None:
+    """Why ``name`` cannot be a controller node reference (None if it can).
+
+    Checked with ROS's own rules (rcl's validators: ASCII letters, digits and '_', not starting
+    with a digit, node name <= 255 characters, the resolved ``<name>/effort_command`` topic within
+    the RMW's length limit), never by resolving it through rcl, which raises on a bad name.
+    """
+    if not name:
+        return "empty name"
+    if not name.isascii():
+        return "only ASCII letters, digits, '_' and '/' are allowed in a ROS name"
+    basename = name.rstrip("/").rsplit("/", 1)[-1]
+    try:
+        validate_node_name(basename)
+        validate_full_topic_name(command_topic(name, namespace))
+    except (InvalidNodeNameException, InvalidTopicNameException) as exc:
+        first = str(exc).splitlines()[0].rstrip(":")
+        return first.replace("Invalid node name: ", "").replace("Invalid topic name: ", "")
+    return None
+
+
+# --- model description ---------------------------------------------------------------------------
+class ModelDescriptionError(ValueError):
+    """A model_description message that does not describe a model."""
+
+
+def parse_model_description(text: str) -> tuple[WalkerParameters, dict[str, Any]]:
+    """(WalkerParameters, the whole JSON object) from the simulator's latched description."""
+    try:
+        desc = json.loads(text)
+    except ValueError as exc:
+        raise ModelDescriptionError(f"model_description is not JSON: {exc}") from None
+    if not isinstance(desc, dict):
+        raise ModelDescriptionError(f"model_description is a JSON {type(desc).__name__}, expected an object")
+    missing = [k for k in WalkerParameters.__dataclass_fields__ if k not in desc]
+    if missing:
+        raise ModelDescriptionError(f"model_description lacks {', '.join(missing)}")
+    try:
+        params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
+    except (ParameterError, TypeError, ValueError) as exc:
+        raise ModelDescriptionError(f"model_description: {exc}") from None
+    return params, desc
+
+
+# --- /diagnostics --------------------------------------------------------------------------------
+OK: bytes = DiagnosticStatus.OK
+WARN: bytes = DiagnosticStatus.WARN
+ERROR: bytes = DiagnosticStatus.ERROR
+STALE: bytes = DiagnosticStatus.STALE
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
+DIAGNOSTICS_PERIOD = 1.0  # s: the rate ROS tools (rqt_robot_monitor, Foxglove) expect
+
+
+def _kv(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (dict, list)):
+        return json.dumps(value)
+    return str(value)
+
+
+def diagnostic_status(
+    name: str, hardware_id: str, level: bytes, message: str, values: Mapping[str, Any]
+) -> DiagnosticStatus:
+    status = DiagnosticStatus()
+    status.name = name
+    status.hardware_id = hardware_id
+    status.level = level
+    status.message = message
+    status.values = [KeyValue(key=str(k), value=_kv(v)) for k, v in values.items()]
+    return status
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus for ``node`` on /diagnostics every second.
+
+    ``report()`` returns (level, message, key values); it runs in the node's executor, like any
+    timer callback. Name: ``<fully qualified node name>``; hardware_id: ``compass_walker``.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        report: Callable[[], tuple[bytes, str, Mapping[str, Any]]],
+        period: float = DIAGNOSTICS_PERIOD,
+    ) -> None:
+        self._node = node
+        self._report = report
+        self._pub = lean_pub(node, DiagnosticArray, TOPIC_DIAGNOSTICS, stream_qos(10))
+        self._name = node.get_fully_qualified_name()
+        self._timer = node.create_timer(period, self.publish)
+
+    def publish(self) -> None:
+        level, message, values = self._report()
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [diagnostic_status(self._name, "compass_walker", level, message, values)]
+        self._pub.publish(msg)

@@ -1,0 +1,102 @@
+"""The simulator's configuration: which parameters exist, which may change at runtime, their ranges.
+
+Pure (no rclpy): the simulator node declares the ROS parameters and hands their values here, so
+the same checks serve the node's start-up and its on-set-parameters callback.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from walker_sim.parameters import WalkerParameters
+from walker_sim.state import WalkerState
+
+
+class ConfigError(ValueError):
+    """An invalid parameter; the message is the one line shown to the user."""
+
+
+MODES = ("lockstep", "realtime")
+MODEL_PARAMS = ("feet", "radius", "slope", "mass_hip", "mass_leg", "a", "b", "gravity")
+# Parameters that may change while the node runs (validated in the on-set callback).
+DYNAMIC_PARAMS = (
+    "command_timeout",
+    "torque_limit",
+    "stale_ticks",
+    "fall_height",
+    "max_leg_angle",
+    "max_step_time",
+    "duration",
+    "stats_period",
+)
+
+
+@dataclass
+class SimConfig:
+    params: WalkerParameters
+    rate: float
+    mode: str
+    initial_state: WalkerState
+    initial_state_source: str  # "parameter" or a description of the limit cycle used
+    controller: str
+    controllers: list[str]
+    command_timeout: float
+    torque_limit: float
+    stale_ticks: int
+    fall_height: float
+    max_leg_angle: float
+    max_step_time: float
+    duration: float
+    wait_for_nodes: list[str]
+    startup_timeout: float
+    queue_depth: int
+    stats_period: float
+    gait: dict[str, Any] = field(default_factory=dict)
+
+
+def check_range(name: str, value: float, low: float, high: float, unit: str, low_open: bool = False) -> None:
+    bad = (value <= low if low_open else value < low) or value > high or not math.isfinite(value)
+    if bad:
+        bracket = "(" if low_open else "["
+        raise ConfigError(
+            f"{name}={value!r} is invalid: expected {bracket}{low:g}, {high:g}] {unit}".rstrip()
+        )
+
+
+def check_dynamic(name: str, value: Any) -> None:
+    """Validate one of DYNAMIC_PARAMS (raises ConfigError with the reason)."""
+    if name == "stale_ticks":
+        if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 10_000:
+            raise ConfigError(f"stale_ticks={value!r} is invalid: expected an integer in [0, 10000] ticks")
+        return
+    if isinstance(value, bool) or not isinstance(value, float):
+        raise ConfigError(f"{name}={value!r} is invalid: expected a double")
+    if name == "command_timeout":
+        check_range(name, value, 0.0, 3600.0, "s (0 disables the watchdog)")
+    elif name == "torque_limit":
+        check_range(name, value, 0.0, 1e6, "N m", low_open=True)
+    elif name == "fall_height":
+        check_range(name, value, 0.0, 1.0, "(fraction of the leg length l)")
+    elif name == "max_leg_angle":
+        check_range(name, value, 0.0, math.pi / 2, "rad", low_open=True)
+    elif name == "max_step_time":
+        check_range(name, value, 0.0, 3600.0, "s of sim time", low_open=True)
+    elif name == "duration":
+        check_range(name, value, 0.0, 1e9, "s of sim time (0 = no limit)")
+    elif name == "stats_period":
+        check_range(name, value, 0.0, 3600.0, "s", low_open=True)
+
+
+def type_error_text(name: str, default: Any, exc: Exception) -> str:
+    kinds = {
+        bool: "a bool",
+        int: "an integer",
+        float: "a double (write 1.0, not 1)",
+        str: "a string",
+        list: "a list",
+    }
+    return (
+        f"{name}: wrong parameter type: expected {kinds.get(type(default), type(default).__name__)} ({exc})"
+    )

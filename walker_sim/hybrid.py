@@ -336,13 +336,16 @@ class TickResult:
     input_energy: float
     input_work: float
     virtual_ankle_work: float
+    ground_steps: list[float] = field(default_factory=list)  # h at each heel strike [m]
 
 
 class TickSimulator:
     """Fixed-tick hybrid integration under zero-order-hold torques (the simulator node's core).
 
-    The state (theta, x_offset, time) is only replaced when a tick completes without error, so a
-    bad command or a numerical failure never corrupts it.
+    The state (theta, x_offset, z_offset, time) is only replaced when a tick completes without
+    error, so a bad command or a numerical failure never corrupts it. Disturbances: a push
+    (:meth:`apply_push`, between ticks) and ground steps at the heel strikes (``terrain``, and
+    ``ground_steps`` for single heel strikes by index, which take precedence).
     """
 
     def __init__(self, model: WalkerModel, state: WalkerState, tolerances: Tolerances | None = None) -> None:
@@ -350,7 +353,12 @@ class TickSimulator:
         self.state = state
         self.time = 0.0
         self.x_offset = 0.0
+        self.z_offset = 0.0  # world z of the stance ground [m]
         self.steps = 0
+        self.terrain: Terrain | None = None
+        self.ground_steps: dict[int, float] = {}
+        self.tripped: str | None = None  # the swing foot hit a step up's riser
+        self._level_passed = False  # a step down's first stage is behind (see disturbances)
         self._integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
         self._u = (0.0, 0.0)
 
@@ -363,28 +371,44 @@ class TickSimulator:
         self.state = state
         self.time = 0.0
         self.x_offset = 0.0
+        self.z_offset = 0.0
         self.steps = 0
+        self.ground_steps.clear()
+        self.tripped = None
+        self._level_passed = False
 
     def applied_torque(self, command: tuple[float, float]) -> tuple[float, float]:
         return self.model.applied_torque(self.state, command)
+
+    def next_ground_step(self, index: int | None = None) -> float:
+        """h at heel strike ``index`` (default: the next one)."""
+        i = self.steps if index is None else index
+        if i in self.ground_steps:
+            return self.ground_steps[i]
+        return self.terrain.height(i) if self.terrain is not None else 0.0
+
+    def apply_push(self, px: float, pz: float) -> PushResult:
+        """An impulse at the hip now (validate it first: :func:`walker_sim.disturbances.check_push`)."""
+        res = apply_push(self.model, self.state, px, pz, self.time)
+        self.state = res.after
+        return res
 
     def advance(self, dt: float, command: tuple[float, float]) -> TickResult:
         """Advance by dt with the command held; locate, reset and continue at heel strikes."""
         self._u = command
         t, t_end = self.time, self.time + dt
         y: State4 = tuple(self.state)  # type: ignore[assignment]
-        x_offset, steps = self.x_offset, self.steps
+        x_offset, z_offset, steps = self.x_offset, self.z_offset, self.steps
+        level_passed = self._level_passed
+        lR = self.model.l - self.model.R
         strikes: list[tuple[float, ImpactResult]] = []
+        heights: list[float] = []
         w = [0.0, 0.0, 0.0]
         while True:
+            h = self.next_ground_step(steps)
+            event, rate, armed, final = _segment_event(lR, h, level_passed)
             res = self._integrator.integrate(
-                self._rhs,
-                t,
-                y,
-                t_end,
-                event=heel_strike_guard,
-                event_rate=heel_strike_guard_rate,
-                armed=heel_strike_armed,
+                self._rhs, t, y, t_end, event=event, event_rate=rate, armed=armed
             )
             w = [w[i] + res.quad[i] for i in range(3)]
             if not all(math.isfinite(v) for v in res.y):
@@ -392,13 +416,27 @@ class TickSimulator:
             if not res.event:
                 y = res.y
                 break
+            if not final:  # a step down: past the level strike point, now down to -h
+                level_passed = True
+                t, y = res.t, res.y
+                if t_end - t <= 1e-12:
+                    break
+                continue
             impact = heel_strike_reset(self.model, WalkerState(*res.y))
             strikes.append((res.t, impact))
+            heights.append(h)
             x_offset += impact.x_offset_advance
+            z_offset -= h
             steps += 1
+            level_passed = False
             t, y = res.t, tuple(impact.state)  # type: ignore[assignment]
             if t_end - t <= 1e-12:
                 break
+        if self.next_ground_step(steps) < 0.0 and hit_riser(y):
+            self.tripped = f"the swing foot hit the riser of a {-self.next_ground_step(steps):.4g} m step up"
         self.state = WalkerState(*y)
-        self.time, self.x_offset, self.steps = t_end, x_offset, steps
-        return TickResult(strikes, w[0], w[1], w[2])
+        self.time, self.x_offset, self.z_offset, self.steps = t_end, x_offset, z_offset, steps
+        self._level_passed = level_passed
+        for i in [i for i in self.ground_steps if i < steps]:
+            del self.ground_steps[i]
+        return TickResult(strikes, w[0], w[1], w[2], heights)

@@ -30,7 +30,7 @@ from walker_sim.disturbances import (
     terrain_from_steps,
     world_com,
 )
-from walker_sim.hybrid import Failure, StepRecord, simulate, simulate_step
+from walker_sim.hybrid import Failure, StepRecord, TickResult, TickSimulator, simulate, simulate_step
 from walker_sim.impact import heel_strike_reset
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
@@ -389,3 +389,61 @@ def test_walk_on_random_terrain_is_reproducible() -> None:
 def test_bad_disturbances_are_rejected(call: Callable[[], object], match: str) -> None:
     with pytest.raises(DisturbanceError, match=match):
         call()
+
+
+# --- the ticked simulator (the simulator node's core) -------------------------------------------
+def _ticked(
+    model: WalkerModel, start: WalkerState, ticks: int, dt: float, sim: TickSimulator
+) -> list[TickResult]:
+    return [sim.advance(dt, (0.0, 0.0)) for _ in range(ticks)]
+
+
+def test_ticked_walk_on_terrain_matches_simulate() -> None:
+    # passive gait: the held zero torque is the law itself, so the ticked run is the same ODE
+    model, law, start = _setup(CASES[2])
+    terrain = terrain_from_steps([0.003, -0.002, 0.0, 0.001], model.l)
+    recs, failure = simulate(model, law, start, 4, terrain=terrain)
+    assert failure is None
+    sim = TickSimulator(model, start)
+    sim.terrain = terrain
+    results = _ticked(model, start, int(sum(r.period for r in recs) / 0.002) + 5, 0.002, sim)
+    strikes = [s for r in results for s in r.heel_strikes]
+    heights = [h for r in results for h in r.ground_steps]
+    assert len(strikes) == 4 and heights == list(terrain.steps)
+    for rec, (t, impact) in zip(recs, strikes, strict=True):
+        assert t == pytest.approx(rec.t_start + rec.period, abs=1e-9)
+        assert impact.state == pytest.approx(rec.next_start, abs=1e-8)
+    assert sim.z_offset == pytest.approx(-0.002, abs=1e-15)
+    assert sim.x_offset == pytest.approx(sum(r.impact.x_offset_advance for r in recs), abs=1e-8)
+
+
+def test_ticked_push_and_ground_step_override() -> None:
+    model, law, start = _setup(CASES[2])
+    dt = 0.002
+    sim = TickSimulator(model, start)
+    for _ in range(50):
+        sim.advance(dt, (0.0, 0.0))
+    t_push = sim.time
+    res = sim.apply_push(1.5, 0.0)
+    assert res.time == t_push and sim.state == res.after and res.energy_change > 0.0
+    sim.ground_steps[0] = 0.004  # the ground_step topic: the next heel strike only
+    while sim.steps == 0:
+        out = sim.advance(dt, (0.0, 0.0))
+    assert out.ground_steps == [0.004] and sim.z_offset == -0.004 and sim.ground_steps == {}
+    ref = simulate_step(model, law, start, push=Push(1.5, 0.0, at=t_push), ground_step=0.004)
+    assert isinstance(ref, StepRecord)
+    assert out.heel_strikes[0][0] == pytest.approx(ref.period, abs=1e-9)
+    assert out.heel_strikes[0][1].state == pytest.approx(ref.next_start, abs=1e-8)
+    sim.reset(start)
+    assert (sim.z_offset, sim.steps, sim.tripped) == (0.0, 0, None)
+
+
+def test_ticked_step_up_too_high_trips() -> None:
+    model, _, start = _setup(CASES[2])
+    sim = TickSimulator(model, start)
+    sim.ground_steps[0] = -0.3
+    for _ in range(1000):
+        sim.advance(0.002, (0.0, 0.0))
+        if sim.tripped:
+            break
+    assert sim.tripped is not None and "riser" in sim.tripped and sim.steps == 0

@@ -94,6 +94,22 @@ def check_push(px: float, pz: float, max_push: float = MAX_PUSH) -> None:
         )
 
 
+def validate_push(frame_id: str, x: float, y: float, z: float, max_push: float) -> Vec2 | str:
+    """A push message (geometry_msgs/Vector3Stamped): (P_x, P_z), or the reason to reject it.
+
+    Frame ``world`` (or empty), finite components, y = 0 (the model is planar), |P| <= max_push.
+    """
+    if frame_id not in ("world", ""):
+        return f"frame_id {frame_id[:40]!r}: expected 'world' (x forward, z along the ground normal)"
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return f"impulse ({x!r}, {y!r}, {z!r}) N s: expected finite components"
+    if y != 0.0:
+        return f"impulse y = {y!r} N s: expected 0 (the walker is planar: x forward, z normal)"
+    if math.hypot(x, z) > max_push:
+        return f"impulse |P| = {math.hypot(x, z):g} N s: expected at most max_push = {max_push:g} N s"
+    return (x, z)
+
+
 def check_step_height(h: float, leg_length: float) -> None:
     """A finite ground step with |h| < 0.5 l, else DisturbanceError."""
     limit = MAX_STEP_HEIGHT_FRACTION * leg_length

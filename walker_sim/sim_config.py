@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from walker_sim.disturbances import MAX_PUSH, DisturbanceError, Terrain, random_terrain, terrain_from_steps
 from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState
 
@@ -30,6 +31,7 @@ DYNAMIC_PARAMS = (
     "max_step_time",
     "duration",
     "stats_period",
+    "max_push",
 )
 
 
@@ -54,6 +56,8 @@ class SimConfig:
     queue_depth: int
     stats_period: float
     gait: dict[str, Any] = field(default_factory=dict)
+    max_push: float = 50.0  # largest accepted push impulse [N s] (issue 11)
+    terrain: Terrain | None = None  # ground steps at the heel strikes
 
 
 def check_range(name: str, value: float, low: float, high: float, unit: str, low_open: bool = False) -> None:
@@ -87,6 +91,29 @@ def check_dynamic(name: str, value: Any) -> None:
         check_range(name, value, 0.0, 1e9, "s of sim time (0 = no limit)")
     elif name == "stats_period":
         check_range(name, value, 0.0, 3600.0, "s", low_open=True)
+    elif name == "max_push":
+        check_range(name, value, 0.0, MAX_PUSH, "N s")
+
+
+def read_terrain(steps: list[Any], sigma: Any, seed: Any, count: Any, leg_length: float) -> Terrain | None:
+    """The terrain parameters: ``terrain`` (a list of step heights, m) or ``terrain_sigma`` [m] with
+    ``terrain_seed`` and ``terrain_steps`` (how many random steps); not both."""
+    if isinstance(sigma, bool) or not isinstance(sigma, float):
+        raise ConfigError(f"terrain_sigma={sigma!r} is invalid: expected a double")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63:
+        raise ConfigError(f"terrain_seed={seed!r} is invalid: expected an integer in [0, 2**63)")
+    if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= 1_000_000:
+        raise ConfigError(f"terrain_steps={count!r} is invalid: expected an integer in [1, 1000000]")
+    if steps and sigma != 0.0:
+        raise ConfigError("terrain and terrain_sigma are both set: expected one of them (a list, or random)")
+    try:
+        if steps:
+            return terrain_from_steps([float(h) for h in steps], leg_length)
+        if sigma != 0.0:
+            return random_terrain(sigma, seed, count, leg_length)
+    except DisturbanceError as exc:
+        raise ConfigError(f"terrain: {exc}") from None
+    return None
 
 
 def type_error_text(name: str, default: Any, exc: Exception) -> str:

@@ -25,6 +25,11 @@ class StepLog:
         self.last_strike_t = 0.0
         self.last_strike_x = 0.0
         self.first_step = True
+        self.pushes: list[dict[str, Any]] = []  # pushes during the current step (push events)
+
+    def mark_push(self, event: dict[str, Any]) -> None:
+        """A push acted during the current step: its event goes into the step's heel_strike event."""
+        self.pushes.append(event)
 
     def restart(self, t: float, x_offset: float, state: WalkerState) -> None:
         """A new episode (start or reset) begins at time ``t`` in ``state``."""
@@ -32,6 +37,7 @@ class StepLog:
         self.last_strike_t = t
         self.last_strike_x = x_offset + self.model.com_position(state.theta1, state.theta2)[0]
         self.first_step = True
+        self.pushes = []
 
     def _add(self, res: TickResult, frac: float) -> None:
         self.e_abs += frac * res.input_energy
@@ -80,8 +86,12 @@ class StepLog:
                     "virtual_ankle_work": self.e_virt,
                     "specific_resistance": self.e_abs / (model.M * model.g * length) if length > 0 else None,
                     "first_step": self.first_step,
+                    # disturbances: the ground step at this heel strike, the pushes during the step
+                    "ground_step": res.ground_steps[i] if i < len(res.ground_steps) else 0.0,
+                    "pushes": self.pushes,
                 }
             )
+            self.pushes = []
             x_off += impact.x_offset_advance
             self.last_strike_t, self.last_strike_x = t_strike, com_x
             self.first_step = False

@@ -28,7 +28,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
@@ -41,9 +41,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
+from walker_sim.disturbances import check_step_height, validate_push
 from walker_sim.errors import ParameterError, StateError
 from walker_sim.hybrid import SimulationLimits, TickResult, TickSimulator, fall_reason
 from walker_sim.model import WalkerModel
@@ -79,6 +80,7 @@ from walker_sim.sim_config import (
     SimConfig,
     check_dynamic,
     check_range,
+    read_terrain,
     type_error_text,
 )
 from walker_sim.state import WalkerState
@@ -137,6 +139,8 @@ class SimulatorNode(Node):
         self.model = WalkerModel(cfg.params)
         self.has_ankle = cfg.params.feet.has_ankle_actuator
         self.sim = TickSimulator(self.model, cfg.initial_state)
+        self.sim.terrain = cfg.terrain
+        self._pushes: list[tuple[int, float, float]] = []  # accepted pushes: (stamp ns, P_x, P_z)
         self.period_ns = round(1e9 / cfg.rate)
         self.dt = self.period_ns * 1e-9
         self.period_s = self.dt
@@ -208,6 +212,8 @@ class SimulatorNode(Node):
         self.pub_active = self.create_publisher(String, "active_controller", latched_qos())
         self.create_subscription(String, "select_controller", self._on_select, stream_qos(10))
         self.create_service(Trigger, "reset", self._on_reset)
+        self.create_subscription(Vector3Stamped, "push", self._on_push, stream_qos(10))
+        self.create_subscription(Float64, "ground_step", self._on_ground_step, stream_qos(10))
 
         self.sources: dict[str, _Source] = {}
         self.active: _Source | None = None
@@ -255,6 +261,10 @@ class SimulatorNode(Node):
             ("initial_gait.law", "uvpdw", "gait whose limit cycle is the default initial_state"),
             ("initial_gait.phi", 0.01, "virtual slope of initial_gait.law [rad]"),
             ("initial_gait.mu", 2.5, "torque ratio of initial_gait.law (ctr)"),
+            ("max_push", 50.0, "largest accepted push impulse |P| on the push topic [N s]"),
+            ("terrain_sigma", 0.0, "random ground steps ~ N(0, sigma^2) at the heel strikes [m] (0 = none)"),
+            ("terrain_seed", 0, "seed of the random terrain"),
+            ("terrain_steps", 10000, "number of random ground steps (heel strikes 0..N-1)"),
         ]
         for name, default, text in typed:
             try:
@@ -269,6 +279,7 @@ class SimulatorNode(Node):
             ),
             ("controllers", Parameter.Type.STRING_ARRAY, "node names of swappable controllers"),
             ("wait_for_nodes", Parameter.Type.STRING_ARRAY, "nodes to discover before the first tick"),
+            ("terrain", Parameter.Type.DOUBLE_ARRAY, "ground step h at heel strike i [m] (h > 0 down)"),
         ):
             try:
                 self.declare_parameter(name, ptype, desc(text))
@@ -319,6 +330,9 @@ class SimulatorNode(Node):
                     f"controller name {shorten(n)!r} is invalid ({why}): expected a ROS node name "
                     "(ASCII letters, digits and '_', not starting with a digit)"
                 )
+        terrain = read_terrain(
+            get_list("terrain"), get("terrain_sigma"), get("terrain_seed"), get("terrain_steps"), params.l
+        )
         return SimConfig(
             params=params,
             rate=rate,
@@ -339,6 +353,8 @@ class SimulatorNode(Node):
             queue_depth=depth,
             stats_period=get("stats_period"),
             gait=gait,
+            max_push=get("max_push"),
+            terrain=terrain,
         )
 
     @locked
@@ -486,6 +502,51 @@ class SimulatorNode(Node):
                 {"event": "rejected", "reason": reason, "controller": src.name, "counts": self.counters}
             )
 
+    # --- disturbances (issue 11) -------------------------------------------------------------
+    @locked
+    def _on_push(self, msg: Vector3Stamped) -> None:
+        """Validate, then queue for the first tick whose stamp is at or after the message's."""
+        v = msg.vector
+        out = validate_push(msg.header.frame_id, v.x, v.y, v.z, self.cfg.max_push)
+        if isinstance(out, str):
+            self.log.warning(f"push rejected: {out}")
+            self._emit({"event": "push_rejected", "reason": out, "tick": self.k, "time": self.sim_time()})
+            return
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        self._pushes.append((stamp, out[0], out[1]))
+        self._pushes.sort(key=lambda p: p[0])
+        self._emit({"event": "push_queued", "stamp": stamp * 1e-9, "impulse": list(out), "tick": self.k})
+
+    def _apply_push(self, stamp: int, px: float, pz: float) -> None:
+        res = self.sim.apply_push(px, pz)
+        event = {
+            "event": "push",
+            "time": self.sim_time(),
+            "tick": self.k,
+            "stamp": stamp * 1e-9,
+            "impulse": [px, pz],
+            "energy_change": res.energy_change,
+            "contact_impulse": list(res.contact_impulse),
+            "step": self.sim.steps,
+            "episode": self.episode,
+        }
+        self.step_log.mark_push(event)
+        self.log.info(f"push ({px:g}, {pz:g}) N s at t={self.sim_time():.4f} s: {res.energy_change:+.4g} J")
+        self._emit(event)
+
+    @locked
+    def _on_ground_step(self, msg: Float64) -> None:
+        """The ground beyond the next heel strike is msg.data lower (then stays there)."""
+        h = msg.data
+        try:
+            check_step_height(h, self.model.l)
+        except ValueError as exc:
+            self._emit({"event": "ground_step_rejected", "reason": str(exc), "tick": self.k})
+            self.log.warning(f"ground_step rejected: {exc}")
+            return
+        self.sim.ground_steps[self.sim.steps] = h
+        self._emit({"event": "ground_step", "height": h, "heel_strike": self.sim.steps, "tick": self.k})
+
     # --- ticking ------------------------------------------------------------------------------
     def sim_time(self) -> float:
         return self.k * self.dt
@@ -505,6 +566,8 @@ class SimulatorNode(Node):
         t0 = k * self.dt
         sim.time = t0
         x_before = sim.x_offset
+        while self._pushes and self._pushes[0][0] <= k * self.period_ns:
+            self._apply_push(*self._pushes.pop(0))
         state_before = sim.state
         try:
             res = sim.advance(self.dt, u)
@@ -558,7 +621,7 @@ class SimulatorNode(Node):
         p.nanosec = nsec
         pp = self._pose_pos
         pp.x = self.sim.x_offset + x_g
-        pp.z = z_g
+        pp.z = self.sim.z_offset + z_g
         self.pub_pose.publish(self._pose)
 
     def _reset_step_bookkeeping(self) -> None:
@@ -574,6 +637,7 @@ class SimulatorNode(Node):
     def _check_fall(self) -> None:
         s = self.sim.state
         reason = fall_reason(self.model, s.theta1, self.cfg.fall_height, self.cfg.max_leg_angle)
+        reason = reason or self.sim.tripped
         if reason is not None:
             self._fall(reason, s)
         elif self.sim_time() - self.step_log.last_strike_t > self.cfg.max_step_time:
@@ -834,6 +898,8 @@ class SimulatorNode(Node):
             "initial_state": list(cfg.initial_state),
             "initial_state_source": cfg.initial_state_source,
             "joint_names": list(JOINT_NAMES),
+            "terrain": cfg.terrain.describe() if cfg.terrain is not None else {"kind": "level"},
+            "max_push": cfg.max_push,
         }
 
     def _publish_model(self) -> None:
@@ -860,6 +926,8 @@ parameters (all declared and typed):
               command_timeout [s]=0.5, stale_ticks=2
   falls     : fall_height [l]=0.5, max_leg_angle [rad]=1.2, max_step_time [s]=3.0
   startup   : wait_for_nodes (names), startup_timeout [s]=30.0, queue_depth=1000, stats_period [s]=1.0
+  disturb   : max_push [N s]=50.0 (push topic), terrain [m per heel strike] or terrain_sigma [m]=0.0,
+              terrain_seed=0, terrain_steps=10000 (ground_step topic: the next heel strike)
 runtime-settable: {", ".join(DYNAMIC_PARAMS)}
 exit codes: 0 stopped normally, 2 invalid parameters or arguments
 """

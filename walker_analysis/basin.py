@@ -7,7 +7,8 @@ its fixed-point value. Each cell is walked from its state for up to ``--steps`` 
 
 * ``converged``: the post-impact state came within ``--tol`` (max norm over the three coordinates)
   of the fixed point; ``steps`` = heel strikes completed until then (0: the cell starts there);
-* ``fell``: a step failed (:func:`walker_sim.hybrid.simulate_step`), with the reason;
+* ``fell``: the walker fell as the simulator node defines it (:data:`walker_sim.hybrid.SIMULATOR_LIMITS`:
+  hip below 0.5 l, stance leg beyond 1.2 rad, no heel strike for 3 s), with the reason;
 * ``undecided``: neither within ``--steps``.
 
 The cells run in coarse chunks (:func:`run_chunks`) on any ``concurrent.futures.Executor``
@@ -31,7 +32,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
-from walker_sim.hybrid import Failure, simulate_step
+from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, simulate_step
 from walker_sim.state import WalkerState
 
 AXES = ("theta1", "dtheta1", "dtheta2")
@@ -128,7 +129,7 @@ def walk_cell(
     state = WalkerState(z[0], -z[0], z[1], z[2])
     t = 0.0
     for k in range(steps):
-        out = simulate_step(model, law, state, t)
+        out = simulate_step(model, law, state, t, limits=SIMULATOR_LIMITS)
         if isinstance(out, Failure):
             return "fell", k, f"{out.kind.value}: {out.message}"
         state, t = out.next_start, t + out.period

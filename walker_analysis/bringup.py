@@ -82,6 +82,35 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--verbose", action="store_true", help="show the nodes' INFO logs")
     g.add_argument("--quiet", action="store_true", help="no per-step progress lines")
+    g = p.add_argument_group("disturbances (issue 11)")
+    g.add_argument(
+        "--push-at",
+        type=finite_float,
+        default=None,
+        metavar="SIM_SECONDS",
+        help="sim time of a push at the hip",
+    )
+    g.add_argument(
+        "--push-impulse", type=finite_float, default=None, metavar="NS", help="its x component [N s]"
+    )
+    g.add_argument(
+        "--push-normal",
+        type=finite_float,
+        default=0.0,
+        metavar="NS",
+        help="its z component [N s] (default 0)",
+    )
+    g.add_argument(
+        "--terrain-sigma", type=finite_float, default=None, metavar="M", help="random ground steps [m]"
+    )
+    g.add_argument("--terrain-seed", type=int, default=None, metavar="N", help="seed of the random terrain")
+    g.add_argument(
+        "--step-down",
+        action="append",
+        default=[],
+        metavar="STEP:H",
+        help="the ground beyond heel strike STEP (from 0) is H lower [m] (repeatable)",
+    )
     p.set_defaults(func=run)
 
 
@@ -112,6 +141,7 @@ class Plan:
     namespace: str
     params_file: str | None
     notes: list[str] = field(default_factory=list)
+    push: tuple[float, float, float] | None = None  # (sim time, P_x, P_z)
 
     def simulator(self) -> NodeSpec:
         return next(n for n in self.nodes if n.exe == "simulator")
@@ -226,8 +256,61 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
     sim["controllers"] = controllers
     sim["wait_for_nodes"] = waits
     sim["startup_timeout"] = float(args.startup_timeout)
+    push = _disturbance_plan(args, sim)
     nodes.append(NodeSpec("simulator", "simulator", sim))
-    return Plan(nodes, controllers, swap_to, args.namespace, args.params_file, notes)
+    return Plan(nodes, controllers, swap_to, args.namespace, args.params_file, notes, push)
+
+
+def _disturbance_plan(args: argparse.Namespace, sim: dict[str, Any]) -> tuple[float, float, float] | None:
+    """Checks the disturbance flags; puts the terrain and max_push into the simulator's parameters."""
+    from walker_sim.disturbances import MAX_PUSH
+
+    push = None
+    if (args.push_at is None) != (args.push_impulse is None):
+        raise UsageError("--push-at SIM_SECONDS and --push-impulse NS go together (the push's time and size)")
+    if args.push_at is None and args.push_normal != 0.0:
+        raise UsageError("--push-normal needs --push-at and --push-impulse")
+    if args.push_at is not None:
+        if args.push_at < 0.0 or (args.duration > 0.0 and args.push_at >= args.duration):
+            end = f"{args.duration:g}" if args.duration > 0.0 else "inf"
+            raise UsageError(f"--push-at={args.push_at:g}: expected sim seconds in [0, {end}) (--duration)")
+        size = math.hypot(args.push_impulse, args.push_normal)
+        if size > MAX_PUSH:
+            raise UsageError(
+                f"--push-impulse/--push-normal: |P| = {size:g} N s: expected at most {MAX_PUSH:g} N s"
+            )
+        sim["max_push"] = max(50.0, float(size))
+        push = (float(args.push_at), float(args.push_impulse), float(args.push_normal))
+    leg = 1.0  # the default model's l = a + b (bringup has no --a/--b)
+    if args.terrain_sigma is not None:
+        if args.step_down:
+            raise UsageError("--terrain-sigma and --step-down: expected one of them (random, or given steps)")
+        if not 0.0 < args.terrain_sigma < leg / 6.0:
+            raise UsageError(
+                f"--terrain-sigma={args.terrain_sigma:g}: expected a number in (0, {leg / 6:g}) m"
+            )
+        sim["terrain_sigma"] = float(args.terrain_sigma)
+    if args.terrain_seed is not None:
+        if args.terrain_sigma is None:
+            raise UsageError("--terrain-seed needs --terrain-sigma M")
+        if not 0 <= args.terrain_seed < 2**63:
+            raise UsageError(f"--terrain-seed={args.terrain_seed}: expected an integer in [0, 2**63)")
+        sim["terrain_seed"] = int(args.terrain_seed)
+    if args.step_down:
+        from walker_analysis.disturbance_args import parse_step
+        from walker_analysis.model_args import UsageError as ArgsError
+
+        heights: dict[int, float] = {}
+        for text in args.step_down:
+            try:
+                index, h = parse_step(text, 100_000, leg)
+            except ArgsError as exc:
+                raise UsageError(str(exc).replace("--steps 100000", "heel strikes 0..99999")) from None
+            if index in heights:
+                raise UsageError(f"--step-down: heel strike {index} is given twice")
+            heights[index] = h
+        sim["terrain"] = [heights.get(i, 0.0) for i in range(max(heights) + 1)]
+    return push
 
 
 def node_argv(spec: NodeSpec, plan: Plan, log_level: str | None) -> list[str]:
@@ -261,6 +344,7 @@ class RunState:
     model: dict[str, Any] | None = None
     events: list[dict[str, Any]] = field(default_factory=list)
     analysis_steps: list[dict[str, Any]] = field(default_factory=list)  # analysis/steps records
+    push_sent: bool = False
 
 
 def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
@@ -311,6 +395,9 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     node = Node(BRINGUP_NODE, namespace=plan.namespace, context=context)
     select_pub = node.create_publisher(String, "select_controller", stream_qos(10))
+    from geometry_msgs.msg import Vector3Stamped
+
+    push_pub = node.create_publisher(Vector3Stamped, "push", stream_qos(10))
 
     def on_status(msg: String) -> None:
         try:
@@ -327,6 +414,16 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
             state.finished = ev
         elif kind == "fall":
             state.fall = ev
+        elif kind == "push":
+            state.events.append(ev)
+            imp = ev.get("impulse", [0.0, 0.0])
+            print(
+                f"bringup: push ({imp[0]:g}, {imp[1]:g}) N s at t = {ev.get('time', 0.0):.3f} s (tick "
+                f"{ev.get('tick')}): {ev.get('energy_change', 0.0):+.4g} J",
+                file=out,
+            )
+        elif kind in ("push_rejected", "ground_step_rejected"):
+            print(f"bringup: {kind}: {ev.get('reason')}", file=out)
         elif kind in ("controller_swap", "swap_refused", "watchdog", "watchdog_cleared", "reset"):
             state.events.append(ev)
             print(f"bringup: {kind}: {_brief(ev)}", file=out)
@@ -407,6 +504,16 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 print("bringup: the simulator did not start in time", file=out)
                 rc = EXIT_DIED
                 break
+            if plan.push is not None and not state.push_sent and push_pub.get_subscription_count() > 0:
+                # sent as soon as the simulator subscribes (before its first tick, in lockstep):
+                # it waits in the simulator's queue for the first tick stamped at or after it
+                msg = Vector3Stamped()
+                ns = round(plan.push[0] * 1e9)
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+                msg.header.frame_id = "world"
+                msg.vector.x, msg.vector.z = plan.push[1], plan.push[2]
+                push_pub.publish(msg)
+                state.push_sent = True
             if (
                 plan.swap_to is not None
                 and args.swap_at is not None
@@ -504,6 +611,27 @@ def analysis_rows(
     return rows
 
 
+def mark_disturbed(rows: list[dict[str, Any]], strikes: Sequence[dict[str, Any]]) -> list[str]:
+    """Label the rows of disturbed steps (from the heel_strike events) and say when each recovered."""
+    from walker_analysis.disturbed import disturbance_label, label_for, recovered_after
+
+    marks = [
+        (float(ev["time"]), disturbance_label(ev)) for ev in strikes if isinstance(ev.get("time"), float)
+    ]
+    marks = [m for m in marks if m[1]]
+    speeds = [r.get("speed") for r in rows]
+    lines, start = [], 0
+    for i, row in enumerate(rows):
+        row["disturbance"] = label_for(float(row["t_end"]), marks) if marks else ""
+        if row["disturbance"]:
+            j = recovered_after(speeds, i, start)
+            row["recovered_after"] = j
+            start = i + 1
+            after = f"{j} steps" if j is not None else "not within the run"
+            lines.append(f"step {row['step']} ({row['disturbance']}): recovered_after {after}")
+    return lines
+
+
 def format_table(rows: Sequence[dict[str, Any]]) -> str:
     def num(v: Any, fmt: str) -> str:
         return format(v, fmt) if isinstance(v, float) else "-"
@@ -516,6 +644,7 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
             f"{r['step']:5d} {num(r['t_end'], '10.3f')} {num(r['period'], '8.4f')} "
             f"{num(r['step_length'], '8.4f')} {num(r['speed'], '8.4f')} "
             f"{num(r['specific_resistance'], '8.5f')}  {r['controller']}"
+            + (f"  <- {r['disturbance']}" if r.get("disturbance") else "")
         )
     return "\n".join(lines)
 
@@ -532,9 +661,12 @@ def run(args: argparse.Namespace) -> int:
     if not rows:
         rows = step_rows(state.strikes)
         source = "the simulator's heel_strike events"
+    recoveries = mark_disturbed(rows, state.strikes)
     if rows:
         print(f"\nper-step table (from {source}; SR = specific resistance, Eq. 24):")
         print(format_table(rows))
+        for line in recoveries:
+            print(line)
     else:
         print("bringup: no complete step")
     if args.record:

@@ -41,6 +41,13 @@ def add_disturbance_arguments(parser: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--terrain-sigma", default=None, metavar="M", help="random ground steps ~ N(0, M^2) [m]")
     g.add_argument("--terrain-seed", default=None, metavar="N", help="seed of the random terrain (default 0)")
+    g.add_argument(
+        "--falls",
+        choices=("strict", "simulator"),
+        default="strict",
+        help="strict: any failure ends the walk (backward stance leg, torque limit, ...); simulator: "
+        "only the simulator node's falls, as `walker robustness` counts them",
+    )
 
 
 def _number(flag: str, text: str, what: str, valid: str) -> float:

@@ -166,7 +166,12 @@ def run_simulate(args: argparse.Namespace) -> int:
             )
             return 1
         start = cycle.fixed_point
-    records, failure = simulate(model, law.torque_flagged, start, args.steps, pushes=pushes, terrain=terrain)
+    from walker_sim.hybrid import SIMULATOR_LIMITS
+
+    limits = SIMULATOR_LIMITS if args.falls == "simulator" else None
+    records, failure = simulate(
+        model, law.torque_flagged, start, args.steps, limits, pushes=pushes, terrain=terrain
+    )
     rows = [step_row(model, i, r) for i, r in enumerate(records)]
     if args.json:
         for row in rows:

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from walker_analysis.disturbed import annotate, parse_disturbance
 from walker_analysis.model_args import UsageError, add_model_arguments, finite_float, params_from_args
 from walker_analysis.steps import (
     STEP_FIELDS,
@@ -520,10 +521,12 @@ def write_table(steps: Sequence[StepMetrics], out: Any) -> None:
         out.write("  ".join(f"{_fmt(v):>19}" for v in (i, *(rec[c] for c in STEP_FIELDS))) + "\n")
 
 
-def write_csv(steps: Sequence[StepMetrics], out: Any) -> None:
-    rows = [s.record() for s in steps]
+def write_csv(steps: Sequence[StepMetrics], out: Any, records: list[dict[str, Any]] | None = None) -> None:
+    rows = records if records is not None else [s.record() for s in steps]
     names = list(STEP_FIELDS) + [k for k in (rows[0] if rows else {}) if k not in STEP_FIELDS]
-    w = csv.DictWriter(out, fieldnames=names, lineterminator="\n")
+    if records is not None:  # disturbance columns
+        names += [k for k in ("disturbance", "recovered_after") if k not in names]
+    w = csv.DictWriter(out, fieldnames=names, lineterminator="\n", restval="")
     w.writeheader()
     for r in rows:
         w.writerow({k: ("" if v is None else v) for k, v in r.items()})
@@ -570,8 +573,9 @@ def run(args: argparse.Namespace) -> int:
         return 1
     steps = run_.steps()
     phi = getattr(args, "phi", None)
+    marks = load_disturbances(args.bag, args.namespace)
+    recs = annotate([s.record() for s in steps], marks) if marks else [s.record() for s in steps]
     if args.json:
-        recs = [s.record() for s in steps]
         if phi is not None:
             model = run_.model
             for r, s in zip(recs, steps, strict=True):
@@ -579,12 +583,32 @@ def run(args: argparse.Namespace) -> int:
         json.dump({"steps": recs}, sys.stdout)
         sys.stdout.write("\n")
     elif args.csv:
-        write_csv(steps, sys.stdout)
+        write_csv(steps, sys.stdout, recs if marks else None)
     else:
         write_table(steps, sys.stdout)
         if not steps:
             print(f"(no complete step among {len(run_.samples)} joint-state samples)")
+        for i, r in enumerate(recs):
+            if r.get("disturbance"):
+                print(f"step {i}: {r['disturbance']}; recovered_after {_fmt(r.get('recovered_after'))} steps")
     return 0
+
+
+def load_disturbances(path: str, namespace: str | None) -> list[tuple[float, str]]:
+    """(heel-strike time, label) of the disturbed steps, from the bag's heel_strike events."""
+    from walker_analysis.bag.reader import BagReader
+
+    with BagReader(path) as reader:
+        topics = {t.name: t.type for t in reader.topics()}
+        hs = _pick_topic(topics, "heel_strike", STRING, namespace)
+        if hs is None:
+            return []
+        out = []
+        for msg in reader.messages(topics=[hs]):
+            marked = parse_disturbance(decode_string(msg.data))
+            if marked is not None:
+                out.append(marked)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -4,12 +4,14 @@ From the limit cycle's post-impact fixed point:
 
 * ``max_push_forward`` / ``max_push_backward`` [N s]: the largest horizontal hip impulse at
   midstance (theta1 crossing 0) of step 0 that the walker survives. Survived = step 0 and
-  ``after`` more heel strikes with no failure of :func:`walker_sim.hybrid.simulate_step` (a fall as
-  the simulator defines it, :func:`walker_sim.hybrid.fall_reason`, or the stance leg turning
-  back, a singular law, no heel strike, no lift-off). Bisection between the largest survived and
-  the smallest failed impulse until they are within 0.1 % of each other (survival need not be
-  monotonic in the impulse: the bisection finds one such boundary, the first above 0 that the
-  doubling bracket meets).
+  ``after`` more heel strikes with no fall as the simulator node defines it
+  (:data:`walker_sim.hybrid.SIMULATOR_LIMITS`: :func:`walker_sim.hybrid.fall_reason`, the hip
+  below 0.5 l or the stance leg beyond 1.2 rad, or no heel strike for 3 s; torques saturate at
+  the law's limit, and a stance leg turning back rolls on until it falls; a step whose integration
+  stalls, torques chattering at their limit, counts as a fall). Bisection between the largest
+  survived and the smallest failed impulse until they are within 0.1 % of each other (survival
+  need not be monotonic in the impulse: the bisection finds one such boundary, the first above 0
+  that the doubling bracket meets).
 * ``max_step_down`` / ``max_step_up`` [m]: the same for a ground step at the heel strike ending
   step 0.
 * ``gait_sensitivity_norm`` [per m] (Hobbelen & Wisse 2007): the 2-norm of the response of the
@@ -29,7 +31,7 @@ from typing import Any
 
 from walker_analysis.limit_cycle import LimitCycle, to_section
 from walker_sim.disturbances import MAX_PUSH, MAX_STEP_HEIGHT_FRACTION, Push, Terrain
-from walker_sim.hybrid import Failure, StepRecord, simulate, simulate_step
+from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, StepRecord, simulate, simulate_step
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
 
@@ -89,6 +91,7 @@ def walk(
         gait.law,
         gait.start,
         1 + after if steps is None else steps,
+        limits=SIMULATOR_LIMITS,
         pushes={0: push} if push is not None else None,
         terrain=Terrain((ground_step,)) if ground_step else None,
     )
@@ -179,7 +182,9 @@ def recovery(
     records: list[StepRecord] = []
     t, x, state = 0.0, 0.0, gait.start
     for k in range(max_steps):
-        out = simulate_step(gait.model, gait.law, state, t, x, push=Push(impulse) if k == 0 else None)
+        out = simulate_step(
+            gait.model, gait.law, state, t, x, SIMULATOR_LIMITS, push=Push(impulse) if k == 0 else None
+        )
         if isinstance(out, Failure):
             return None, records
         records.append(out)
@@ -216,7 +221,7 @@ def robustness(gait: Gait, after: int) -> dict[str, Any]:
             "after": after,
             "push": "horizontal impulse at the hip at midstance of step 0 (theta1 crossing 0) [N s]",
             "step": "ground step at the heel strike ending step 0 [m]",
-            "survived": f"step 0 and {after} more heel strikes without a failure",
+            "survived": f"step 0 and {after} more heel strikes without a fall (the simulator node's)",
             "bisection_tolerance": BISECTION_TOLERANCE,
             "gait_sensitivity": {
                 "indicators": list(GSN_INDICATORS),

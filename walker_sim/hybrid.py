@@ -96,9 +96,27 @@ class SimulationLimits:
     max_leg_angle: float = 1.2  # rad
     max_step_time: float = 5.0  # s without heel strike
     fail_on_saturation: bool = True
+    # The simulator node falls only by fall_reason and max_step_time (SIMULATOR_LIMITS): a stance
+    # leg turning back, or an impact that would not lift the trailing foot, do not stop it.
+    fail_on_backward: bool = True
+    fail_on_no_lift_off: bool = True
+    # Accepted integration steps per walking step (a few dozen normally): a law saturating on and
+    # off (fail_on_saturation False) can make the adaptive step crawl; then the step fails.
+    max_integration_steps: int = 20_000
 
 
 DEFAULT_TOLERANCES = Tolerances()
+# Falls exactly as the simulator node defines them (its default fall_height, max_leg_angle and
+# max_step_time; torques saturate rather than fail), for the robustness measures.
+# A step whose integration stalls (saturation chattering, see max_integration_steps) counts as
+# fallen too: in such states (stance leg rolling back, law at its limit) the walker is going down.
+SIMULATOR_LIMITS = SimulationLimits(
+    max_step_time=3.0,
+    fail_on_saturation=False,
+    fail_on_backward=False,
+    fail_on_no_lift_off=False,
+    max_integration_steps=3000,
+)
 
 
 def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_angle: float) -> str | None:
@@ -173,10 +191,24 @@ def simulate_step(
     saturated = [False]
     step_up = ground_step < 0.0
 
+    accepted = [0]
+
     def watch(t: float, y: State4, dy: Deriv) -> bool:
         st = WalkerState(*y)
         if trajectory is not None:
             trajectory.append((t, st))
+        accepted[0] += 1
+        if accepted[0] > lim.max_integration_steps:
+            failure.append(
+                Failure(
+                    FailureKind.SINGULARITY,
+                    t,
+                    st,
+                    f"the integration stalled ({lim.max_integration_steps} steps: torques chattering at "
+                    "their limit)",
+                )
+            )
+            return True
         if torque_flagged(*y)[2]:
             saturated[0] = True
             if lim.fail_on_saturation:
@@ -190,7 +222,7 @@ def simulate_step(
         if fell is not None:
             failure.append(Failure(FailureKind.FALL, t, st, fell))
             return True
-        if y[2] <= 0.0:
+        if y[2] <= 0.0 and lim.fail_on_backward:
             failure.append(
                 Failure(FailureKind.BACKWARD, t, st, "the stance leg rotates backwards (theta1' <= 0)")
             )
@@ -262,7 +294,7 @@ def simulate_step(
     end = WalkerState(*y)
     assert quad is not None
     impact = heel_strike_reset(model, end)
-    if not impact.trailing_foot_lifts:
+    if not impact.trailing_foot_lifts and lim.fail_on_no_lift_off:
         return Failure(FailureKind.NO_LIFT_OFF, t, end, "the trailing foot does not leave the ground")
     x_g0 = model.com_position(start.theta1, start.theta2)[0] + x_offset
     x_g1 = model.com_position(end.theta1, end.theta2)[0] + x_offset

@@ -59,7 +59,9 @@ def test_cell_outcomes_are_what_walking_gives() -> None:
     assert devs[-1] < 1e-3 <= devs[-2]
     assert basin.walk_cell(model, law, z, FP, steps - 1, 1e-3) == ("undecided", steps - 1, "")
     outcome, steps, reason = basin.walk_cell(model, law, (FP[0], 0.5, FP[2]), FP, 40, 1e-3)
-    assert outcome == "fell" and steps == 0 and reason.startswith("backward: ")
+    assert (
+        outcome == "fell" and steps == 0 and reason.split(":")[0] in ("fall", "singularity", "no-heel-strike")
+    )
 
 
 class ReversedExecutor(cf.Executor):

@@ -87,11 +87,10 @@ def test_walker_simulate_agrees_with_the_max_push(
     fp = default_gait().start
     initial = ["--initial", *(repr(v) for v in fp)]
     b = report["boundaries"]["max_push_forward"]
-    code, _, _ = run(
-        capsys, "simulate", "--steps", "21", *initial, "--json", "--push", f"0:{b['survived']!r}"
-    )
+    falls = ["--falls", "simulator"]  # the falls walker robustness counts
+    code, _, _ = run(capsys, "simulate", "--steps", "21", *initial, *falls, "--push", f"0:{b['survived']!r}")
     assert code == 0
-    code, _, err = run(capsys, "simulate", "--steps", "21", *initial, "--json", "--push", f"0:{b['fell']!r}")
+    code, _, err = run(capsys, "simulate", "--steps", "21", *initial, *falls, "--push", f"0:{b['fell']!r}")
     assert code == 1 and "failed" in err
 
 

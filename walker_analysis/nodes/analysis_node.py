@@ -63,6 +63,7 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from walker_analysis import virtual_gravity as vg
+from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
 from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
 from walker_sim.model import WalkerModel
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
@@ -149,6 +150,11 @@ class AnalysisNode(Node):
         # joint states and heel strikes that came before the model, in arrival order
         self._early: deque[JointState | String] = deque(maxlen=EARLY_LIMIT)
         self.steps: list[StepMetrics] = []
+        # disturbances (issue 11): labels from heel_strike events; steps fed to the recovery
+        # tracker one step late, when their heel_strike event has surely arrived
+        self._disturbances: list[tuple[float, str]] = []
+        self._ended: list[tuple[float, float | None]] = []  # (t_end, speed) of the steps published
+        self._recovery = RecoveryTracker()
         self._count = 0
         self._next_marker = -math.inf
         self._orbit: deque[tuple[float, float]] = deque(maxlen=self.orbit_length)
@@ -236,6 +242,9 @@ class AnalysisNode(Node):
         t = parse_heel_strike(msg.data)
         if t is not None:
             self.tracker.add_heel_strike(t)
+        marked = parse_disturbance(msg.data)
+        if marked is not None:
+            self._disturbances.append(marked)
 
     def _on_joint_state(self, msg: JointState) -> None:
         tracker, model = self.tracker, self.model
@@ -258,11 +267,27 @@ class AnalysisNode(Node):
         self.samples += 1
         for step in tracker.add_sample(t, t1, th, d1, dh, u1, u2):
             self.steps.append(step)
-            self.pub_steps.publish(String(data=json.dumps(step.record())))
+            self.pub_steps.publish(String(data=json.dumps(self._step_record(step))))
         self._count += 1
         if self._count >= self.publish_every:
             self._count = 0
             self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+
+    def _step_record(self, step: StepMetrics) -> dict[str, Any]:
+        """The step's record, plus its disturbance label and the recoveries that the previous step
+        concluded (``recovered``: disturbed_step, disturbance, recovered_after), when there are any."""
+        rec = step.record()
+        t_end = step.t_start + step.period
+        label = label_for(t_end, self._disturbances)
+        if label:  # undisturbed steps keep the plain record (online == offline analysis)
+            rec["disturbance"] = label
+        recovered = []
+        for prev_end, speed in self._ended[len(self._recovery.speeds) :]:
+            recovered += self._recovery.add_step(speed, label_for(prev_end, self._disturbances))
+        if recovered:
+            rec["recovered"] = recovered
+        self._ended.append((t_end, rec.get("speed")))
+        return rec
 
     # -- outputs ------------------------------------------------------------------------------
     def _publish(

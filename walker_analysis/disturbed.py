@@ -1,0 +1,124 @@
+"""Steps that a disturbance acted on, and how many steps the walker took to recover.
+
+The simulator's ``heel_strike`` events say what happened in the step they end: ``pushes`` (the
+push events during it) and ``ground_step`` (h at this heel strike). A step so marked is
+*disturbed*; ``recovered_after`` counts the steps from it until the step speed is back within 1 %
+of its mean over the undisturbed steps before, three steps in a row (0: the disturbed step itself
+starts such a run; None: not within the record). Pure: the analysis node, ``walker analyze`` and
+``walker bringup`` share it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+RECOVERY_TOLERANCE = 0.01  # relative, on the step speed
+RECOVERY_RUN = 3  # steps in a row
+MATCH_TOLERANCE = 1e-6  # s: a step's end and its heel strike event
+
+
+def disturbance_label(event: dict[str, Any]) -> str:
+    """'push +2,+0 N s', 'step down 0.01 m', both ('; '), or '' for an undisturbed step."""
+    parts = []
+    pushes = event.get("pushes")
+    if isinstance(pushes, list):
+        for p in pushes:
+            imp = p.get("impulse") if isinstance(p, dict) else None
+            if isinstance(imp, list) and len(imp) == 2 and all(isinstance(v, int | float) for v in imp):
+                parts.append(f"push {imp[0]:+g},{imp[1]:+g} N s")
+    h = event.get("ground_step")
+    if isinstance(h, int | float) and not isinstance(h, bool) and math.isfinite(h) and h != 0.0:
+        parts.append(f"step {'down' if h > 0 else 'up'} {abs(h):g} m")
+    return "; ".join(parts)
+
+
+def parse_disturbance(text: str) -> tuple[float, str] | None:
+    """(heel-strike time, label) of a disturbed step's heel_strike JSON, else None."""
+    try:
+        data = json.loads(text)
+    except (ValueError, TypeError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    t = data.get("time")
+    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+        return None
+    label = disturbance_label(data)
+    return (float(t), label) if label else None
+
+
+def recovered_after(
+    speeds: Sequence[float | None], disturbed: int, baseline_from: int = 0, tol: float = RECOVERY_TOLERANCE
+) -> int | None:
+    """Steps from ``speeds[disturbed]`` to the first of RECOVERY_RUN in a row within ``tol`` of
+    the mean of speeds[baseline_from:disturbed]; None without a baseline or a recovery."""
+    before = [s for s in speeds[baseline_from:disturbed] if s is not None and math.isfinite(s)]
+    if not before:
+        return None
+    mean = sum(before) / len(before)
+
+    def ok(s: float | None) -> bool:
+        return s is not None and math.isfinite(s) and abs(s - mean) <= tol * abs(mean)
+
+    for j in range(len(speeds) - disturbed - RECOVERY_RUN + 1):
+        if all(ok(speeds[disturbed + j + r]) for r in range(RECOVERY_RUN)):
+            return j
+    return None
+
+
+def label_for(t_end: float, disturbances: Sequence[tuple[float, str]]) -> str:
+    return next((lab for t, lab in disturbances if abs(t - t_end) <= MATCH_TOLERANCE), "")
+
+
+def annotate(
+    records: list[dict[str, Any]], disturbances: Sequence[tuple[float, str]]
+) -> list[dict[str, Any]]:
+    """Adds ``disturbance`` (label or '') and ``recovered_after`` (on disturbed steps) to step
+    records with ``t_start``, ``period`` and ``speed``; returns them."""
+    speeds: list[float | None] = []
+    for rec in records:
+        s = rec.get("speed")
+        speeds.append(float(s) if isinstance(s, int | float) and not isinstance(s, bool) else None)
+    marked = []
+    for i, rec in enumerate(records):
+        try:
+            t_end = float(rec["t_start"]) + float(rec["period"])
+        except (KeyError, TypeError, ValueError):
+            rec["disturbance"] = ""
+            continue
+        rec["disturbance"] = label_for(t_end, disturbances)
+        if rec["disturbance"]:
+            marked.append(i)
+    for n, i in enumerate(marked):
+        start = marked[n - 1] + 1 if n > 0 else 0
+        records[i]["recovered_after"] = recovered_after(speeds, i, start)
+    return records
+
+
+@dataclass
+class RecoveryTracker:
+    """Online: fed the steps as they complete, reports each disturbed step's recovery once known."""
+
+    speeds: list[float | None] = field(default_factory=list)
+    pending: list[tuple[int, int, str]] = field(default_factory=list)  # (step, baseline start, label)
+    last_disturbed: int = -1
+
+    def add_step(self, speed: float | None, label: str) -> list[dict[str, Any]]:
+        """The next step's speed and disturbance label -> the recoveries it concludes."""
+        i = len(self.speeds)
+        self.speeds.append(speed)
+        if label:
+            self.pending.append((i, self.last_disturbed + 1, label))
+            self.last_disturbed = i
+        done = []
+        for item in list(self.pending):
+            step, start, lab = item
+            j = recovered_after(self.speeds, step, start)
+            if j is not None:
+                done.append({"disturbed_step": step, "disturbance": lab, "recovered_after": j})
+                self.pending.remove(item)
+        return done

@@ -388,6 +388,17 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         while True:
             executor.spin_once(timeout_sec=0.05)
             dead = [c for c in children if c.proc.poll() is not None and not c.stopping]
+            sim_done = [c for c in dead if c.spec.exe == "simulator" and c.proc.returncode == 0]
+            if sim_done and state.finished is None:
+                # At --duration the simulator flushes and exits 0 on its own: its 'finished' event
+                # was acknowledged before it exited, so it is here or arrives within a spin.
+                end = time.monotonic() + 2.0
+                while state.finished is None and time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.05)
+            if state.finished is not None:
+                for c in sim_done:
+                    c.stopping = True
+                dead = [c for c in dead if c not in sim_done]
             if dead:
                 for c in dead:
                     print(f"bringup: node {c.spec.name} died (exit code {c.proc.returncode})", file=out)

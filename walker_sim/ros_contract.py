@@ -45,6 +45,7 @@ TOPIC_MODEL = "model_description"
 TOPIC_ACTIVE = "active_controller"
 TOPIC_SELECT = "select_controller"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 COMMAND_SUFFIX = "effort_command"  # a controller publishes <node name>/effort_command (~/effort_command)
 SERVICE_RESET = "reset"
 
@@ -62,6 +63,34 @@ def stream_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:
         depth=depth,
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def state_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:
+    """joint_states as the simulator offers it: reliable, keep-last(depth), transient_local.
+
+    transient_local lets a controller that (re)starts while a lockstep run waits for it get the
+    state it has to answer (:func:`controller_state_qos`); volatile subscribers match it too.
+    """
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def controller_state_qos() -> QoSProfile:
+    """A controller's joint_states subscription: reliable, transient_local, keep-last(1).
+
+    On (re)start it receives the latest state at once (the one a lockstep run waits on); in a run
+    it never has more than one state to answer, since each tick waits for its command.
+    """
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
 
 
@@ -126,6 +155,7 @@ REJECT_REASONS = (
     "future",  # stamp of a tick not published yet
     "bad_stamp",  # stamp that is not on the tick grid
     "flood",  # more than one command for the same stamp from the same controller
+    "foreign_publisher",  # published on a controller's topic by another node than the controller
 )
 
 

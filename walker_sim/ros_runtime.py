@@ -23,7 +23,8 @@ from typing import Any, TypeVar, cast
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -127,7 +128,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def locked(method: F) -> F:
-    """Run a callback under the node's lock: the two executors' threads share the tick state."""
+    """Run a callback under the node's lock (``self.lock``): a service or timer callback that a
+    second thread may call (tests drive nodes from their own executors) sees a consistent state."""
 
     @wraps(method)
     def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
@@ -135,20 +137,6 @@ def locked(method: F) -> F:
             return method(self, *args, **kwargs)
 
     return cast(F, wrapper)
-
-
-def lean_node(main: Node) -> Node:
-    """The per-tick twin of ``main``: same name and namespace (remaps apply to both), no parameter
-    or type-description services, no rosout, so its executor's wait set is a handful of entities.
-    """
-    return Node(
-        main.get_name(),
-        namespace=main.get_namespace(),
-        context=main.context,
-        start_parameter_services=False,
-        enable_rosout=False,
-        parameter_overrides=[Parameter("start_type_description_service", value=False)],  # type: ignore[no-untyped-call]
-    )
 
 
 def help_requested(argv: Sequence[str]) -> bool:
@@ -161,54 +149,40 @@ def help_requested(argv: Sequence[str]) -> bool:
     return False
 
 
-def spin_split(
-    node: Node, hot: Node | None, stop: StopRequest, until: Callable[[], bool] | None = None
+def spin(
+    node: Node,
+    stop: StopRequest,
+    until: Callable[[], bool] | None = None,
+    on_stop: Callable[[], None] | None = None,
 ) -> None:
-    """Spin ``hot`` (a per-tick twin) in this thread and ``node`` in a background thread, each with
-    its own single-threaded executor, until a stop request, until() or an error in either; then
-    wait for the nodes' published data to be acknowledged (flush_publishers).
+    """Spin ``node`` in this thread with rclpy's EventsExecutor until a stop request or until();
+    then run ``on_stop`` (a node's own threads end there) and wait for its published data to be
+    acknowledged (flush_publishers).
 
-    Without ``hot`` the node is spun in this thread alone. Callbacks of the two that share state
-    must take a lock (:func:`locked`).
+    The EventsExecutor reacts to each event instead of rebuilding a wait set of every entity at
+    each wake-up (parameter services and QoS event handlers made that cost a few hundred us per
+    tick with the default executor): one node per process, one thread, no per-tick twin node.
     """
-    bg_error: list[BaseException] = []
-    bg_exec = SingleThreadedExecutor(context=node.context)
-    bg_exec.add_node(node)
-
-    def running() -> bool:
-        return ok(context=node.context) and not stop.requested
-
-    def background() -> None:
-        try:
-            while running():
-                bg_exec.spin_once(timeout_sec=POLL_PERIOD)
-        except ExternalShutdownException:
-            pass
-        except Exception as exc:
-            if running():
-                bg_error.append(exc)
-                stop.set()
-
-    thread = None
-    if hot is not None:
-        thread = threading.Thread(target=background, name="ros-background", daemon=True)
-        thread.start()
-        executor = SingleThreadedExecutor(context=node.context)
-        executor.add_node(hot)
-    else:
-        executor = bg_exec
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
     try:
-        while running() and not (until is not None and until()):
+        while ok(context=node.context) and not stop.requested and not (until is not None and until()):
             executor.spin_once(timeout_sec=POLL_PERIOD)
     except ExternalShutdownException:
         pass
     finally:
-        stop.set()  # the background loop ends within POLL_PERIOD
-        if thread is not None:
-            thread.join(timeout=5.0)
-            bg_exec.shutdown()
+        stop.set()
         executor.shutdown()
-    if bg_error:
-        raise bg_error[0]
+        if on_stop is not None:
+            on_stop()
     if ok(context=node.context):
-        flush_publishers([node] if hot is None else [hot, node])
+        flush_publishers([node])
+
+
+def spin_split(
+    node: Node, hot: Node | None, stop: StopRequest, until: Callable[[], bool] | None = None
+) -> None:
+    """Former two-executor spin; every node now runs on one EventsExecutor (:func:`spin`)."""
+    if hot is not None and hot is not node:
+        raise ValueError("spin_split: per-tick twin nodes are gone; spin one node with spin()")
+    spin(node, stop, until)

@@ -30,6 +30,7 @@ DYNAMIC_PARAMS = (
     "max_step_time",
     "duration",
     "stats_period",
+    "hold_at_end",
 )
 
 
@@ -53,6 +54,7 @@ class SimConfig:
     startup_timeout: float
     queue_depth: int
     stats_period: float
+    hold_at_end: bool = False
     gait: dict[str, Any] = field(default_factory=dict)
 
 
@@ -67,6 +69,10 @@ def check_range(name: str, value: float, low: float, high: float, unit: str, low
 
 def check_dynamic(name: str, value: Any) -> None:
     """Validate one of DYNAMIC_PARAMS (raises ConfigError with the reason)."""
+    if name == "hold_at_end":
+        if not isinstance(value, bool):
+            raise ConfigError(f"hold_at_end={value!r} is invalid: expected a bool (true or false)")
+        return
     if name == "stale_ticks":
         if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 10_000:
             raise ConfigError(f"stale_ticks={value!r} is invalid: expected an integer in [0, 10000] ticks")

@@ -22,6 +22,7 @@ import json
 import math
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -37,17 +38,28 @@ from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
 from walker_sim.errors import ParameterError
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
-from walker_sim.ros_contract import ANKLE, HIP, latched_qos, lean_pub, lean_sub, stream_qos
+from walker_sim.ros_contract import (
+    ANKLE,
+    COMMAND_SUFFIX,
+    HIP,
+    TOPIC_JOINT_STATES,
+    TOPIC_MODEL,
+    controller_state_qos,
+    latched_qos,
+    lean_pub,
+    lean_sub,
+    stream_qos,
+)
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
     help_requested,
-    lean_node,
     locked,
-    spin_split,
+    spin,
 )
 
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
+BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
 
 
 class ControllerNode(Node):
@@ -88,11 +100,20 @@ class ControllerNode(Node):
         self._cmd_stamp = self._cmd.header.stamp
         self._hip_index = 1
         self._pending: JointState | None = None
-        # joint_states in, effort_command out: on the lean twin node, spun in the main thread.
-        self.io = lean_node(self)
-        self.pub = lean_pub(self.io, JointState, "~/effort_command", stream_qos())
-        self.create_subscription(String, "model_description", self._on_model, latched_qos())
-        lean_sub(self.io, JointState, "joint_states", self._on_state, stream_qos())
+        # joint_states in (volatile: any publisher matches), effort_command out.
+        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
+        self.create_subscription(String, TOPIC_MODEL, self._on_model, latched_qos())
+        lean_sub(self, JointState, TOPIC_JOINT_STATES, self._on_state, stream_qos())
+        # A controller that (re)starts while a lockstep run waits for it needs the state already
+        # published: a transient_local keep-last(1) subscription gets it from the simulator's
+        # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
+        self._last_stamp = -1
+        self._bootstrap: Any = lean_sub(
+            self, JointState, TOPIC_JOINT_STATES, self._on_bootstrap, controller_state_qos()
+        )
+        self._bootstrap_done = False
+        self._bootstrap_until = time.monotonic() + BOOTSTRAP_S
+        self._bootstrap_timer = self.create_timer(0.1, self._end_bootstrap)
 
     # --- parameters ---------------------------------------------------------------------------
     def _check_gains(self, values: dict[str, float]) -> None:
@@ -168,6 +189,18 @@ class ControllerNode(Node):
         if pending is not None:
             self._on_state(pending)
 
+    def _on_bootstrap(self, msg: JointState) -> None:
+        self._bootstrap_done = True  # the timer drops the subscription (not inside its own callback)
+        self._on_state(msg)
+
+    def _end_bootstrap(self) -> None:
+        if not self._bootstrap_done and time.monotonic() < self._bootstrap_until:
+            return
+        if self._bootstrap is not None:
+            self.destroy_subscription(self._bootstrap)
+            self._bootstrap = None
+        self.destroy_timer(self._bootstrap_timer)
+
     def _die(self, message: str) -> None:
         self.fatal = message
         self.log.error(f"{self.get_name()}: {message}")
@@ -181,9 +214,14 @@ class ControllerNode(Node):
             self.ignored += 1
             self._pending = msg
             return
+        stamp = msg.header.stamp
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if ns == self._last_stamp:
+            return  # the same state from both subscriptions (bootstrap overlap): answered once
         pos, vel = msg.position, msg.velocity
         if len(pos) < 2 or len(vel) < 2:
             return
+        self._last_stamp = ns
         t1, d1 = pos[0], vel[0]
         t2, d2 = t1 - pos[1], d1 - vel[1]  # theta2 = theta1 - theta_H
         u1, u2 = law.torque(t1, t2, d1, d2)
@@ -227,11 +265,10 @@ def run_controller(cls: type[ControllerNode], argv: Sequence[str] | None = None)
                 except ControlError as exc:
                     print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
                     return EXIT_USAGE
-                spin_split(node, node.io, stop, until=lambda: node is not None and node.fatal is not None)
+                spin(node, stop, until=lambda: node is not None and node.fatal is not None)
                 return EXIT_FATAL if node.fatal is not None else EXIT_OK
             finally:
-                if node is not None:  # only after both executors stopped (ros_runtime)
-                    node.io.destroy_node()  # type: ignore[no-untyped-call]
+                if node is not None:  # only after the executor stopped (ros_runtime)
                     node.destroy_node()  # type: ignore[no-untyped-call]
     except RosArgumentsError as exc:
         print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)

@@ -25,18 +25,13 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock_type import ClockType
-from rclpy.exceptions import (
-    InvalidParameterTypeException,
-    InvalidParameterValueException,
-    ParameterUninitializedException,
-)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -44,22 +39,35 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from walker_sim.errors import ParameterError, StateError
-from walker_sim.hybrid import SimulationLimits, TickResult, TickSimulator, fall_reason
+from walker_sim.hybrid import TickResult, TickSimulator, fall_reason
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import SPECS, Feet, WalkerParameters
+from walker_sim.nodes.ack_gate import ACK_EVERY, AckGate
+from walker_sim.nodes.command_port import CommandPort
+from walker_sim.nodes.simulator_params import HELP, declare_and_read
+from walker_sim.parameters import Feet
 from walker_sim.ring import Ring
 from walker_sim.ros_contract import (
+    COMMAND_SUFFIX,
+    ERROR,
     JOINT_NAMES,
-    QUEUE_DEPTH,
+    JOINT_STATE_TYPE,
+    OK,
     REJECT_REASONS,
     SIMULATOR_NODE,
+    TOPIC_CLOCK,
+    TOPIC_COM_POSE,
+    TOPIC_HEEL_STRIKE,
+    TOPIC_JOINT_STATES,
+    TOPIC_STATUS,
+    WARN,
+    Diagnostics,
     controller_name_error,
+    format_stamp,
     latched_qos,
     lean_pub,
-    lean_sub,
     saturate,
     shorten,
+    state_qos,
     stream_qos,
     validate_command,
 )
@@ -67,19 +75,13 @@ from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
     help_requested,
-    lean_node,
     locked,
-    spin_split,
+    spin,
 )
 from walker_sim.sim_config import (
     DYNAMIC_PARAMS,
-    MODEL_PARAMS,
-    MODES,
     ConfigError,
-    SimConfig,
     check_dynamic,
-    check_range,
-    type_error_text,
 )
 from walker_sim.state import WalkerState
 from walker_sim.step_log import StepLog
@@ -88,28 +90,10 @@ NODE_NAME = SIMULATOR_NODE
 # With wait_for_nodes, tick 0 waits until the per-tick topics' subscriber sets stood still this long [s]:
 # longer than the recorder's discovery period (0.5 s), so a topic it picks up a round later is in.
 STARTUP_SETTLE = 0.75
-
-
-def default_initial_state(
-    params: WalkerParameters, law: str, phi: float, mu: float, limit: float
-) -> WalkerState:
-    """The post-impact state of the gait's limit cycle (raises ConfigError when there is none)."""
-    from walker_analysis.limit_cycle import find_limit_cycle
-    from walker_control.errors import ControlError
-    from walker_control.laws import make_law
-
-    model = WalkerModel(params)
-    try:
-        control = make_law(law, model, phi=phi, mu=mu, torque_limit=limit)
-    except ControlError as exc:
-        raise ConfigError(f"initial_gait: {exc}") from None
-    cycle = find_limit_cycle(model, control.torque_flagged)
-    if not cycle.converged or cycle.fixed_point is None:
-        raise ConfigError(
-            f"initial_gait: no limit cycle of {law} (phi={phi:g}, mu={mu:g}) on {params.feet.value} feet "
-            f"({cycle.reason}); set initial_state explicitly"
-        )
-    return cycle.fixed_point
+STARTUP_REPORT_PERIOD = 2.0  # s: how often the start-up wait says what it waits for
+DISCOVERY_PERIOD = 0.5  # s: graph scan for controllers publishing <name>/effort_command
+GRAPH_REFRESH = 0.05  # s: shortest interval between two graph look-ups of a source's publishers
+MAX_SOURCES = 64  # controllers tracked at most (each costs a subscription)
 
 
 # --- the node ----------------------------------------------------------------------------------
@@ -123,6 +107,9 @@ class _Source:
     u: tuple[float, float] = (0.0, 0.0)
     rx_wall: float = -math.inf  # perf_counter of its last accepted command
     sub: Any = None
+    node: str = ""  # fully qualified name of the controller node whose commands are applied
+    gids: set[bytes] = field(default_factory=set)  # its publishers' GIDs (from the graph)
+    gids_at: float = -math.inf  # perf_counter of the last graph look-up
 
 
 class SimulatorNode(Node):
@@ -132,7 +119,7 @@ class SimulatorNode(Node):
         super().__init__(node_name, **kwargs)
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
         self.lock = threading.RLock()
-        self.cfg = self._declare_and_read()
+        self.cfg = declare_and_read(self)
         cfg = self.cfg
         self.model = WalkerModel(cfg.params)
         self.has_ankle = cfg.params.feet.has_ankle_actuator
@@ -195,20 +182,20 @@ class SimulatorNode(Node):
         self._event = String()
 
         depth = cfg.queue_depth
-        # Per-tick traffic lives on the lean twin node (spun in the main thread, see spin_split);
-        # parameters, services, latched topics and slow timers on this node (background thread).
-        self.io = lean_node(self)
-        io = self.io
-        self.pub_js = lean_pub(io, JointState, "joint_states", stream_qos(depth))
-        self.pub_pose = lean_pub(io, PoseStamped, "com_pose", stream_qos(depth))
-        self.pub_clock = lean_pub(io, Clock, "/clock", stream_qos(depth))
-        self.pub_heel = lean_pub(io, String, "heel_strike", stream_qos(100))
-        self.pub_status = lean_pub(io, String, "status", stream_qos(100))
+        # One node on one EventsExecutor (ros_runtime.spin): no per-tick twin, one name in the graph.
+        self.pub_js = lean_pub(self, JointState, TOPIC_JOINT_STATES, state_qos(depth))
+        self.pub_pose = lean_pub(self, PoseStamped, TOPIC_COM_POSE, stream_qos(depth))
+        self.pub_clock = lean_pub(self, Clock, TOPIC_CLOCK, stream_qos(depth))
+        self.pub_heel = lean_pub(self, String, TOPIC_HEEL_STRIKE, stream_qos(depth))
+        self.pub_status = lean_pub(self, String, TOPIC_STATUS, stream_qos(depth))
+        # Lockstep never runs more than ack_every ticks ahead of its slowest reliable subscriber.
+        self.ack_gate = AckGate((self.pub_js, self.pub_pose, self.pub_clock), every=ACK_EVERY)
         self.pub_model = self.create_publisher(String, "model_description", latched_qos())
         self.pub_active = self.create_publisher(String, "active_controller", latched_qos())
         self.create_subscription(String, "select_controller", self._on_select, stream_qos(10))
         self.create_service(Trigger, "reset", self._on_reset)
 
+        self.port = CommandPort(self)  # effort_command subscriptions: own thread, publisher GIDs
         self.sources: dict[str, _Source] = {}
         self.active: _Source | None = None
         self._swap_tick = 0
@@ -225,122 +212,21 @@ class SimulatorNode(Node):
         self._pacer: Any = None
         self._watchdog_timer: Any = None
         self._stats_timer = self.create_timer(cfg.stats_period, self._publish_stats)
+        self._ack_timer: Any = None
+        self.exit_requested = False
+        self.fall_reason: str | None = None
+        self._missing: list[str] = []  # duration reached (not hold_at_end): main() flushes and exits
+        self._startup_reported = self._startup_wall
+        self._diag_ticks, self._diag_wall, self._diag_rejected = 0, time.perf_counter(), 0
+        self._discovery_timer = self.create_timer(DISCOVERY_PERIOD, self._discover_controllers)
+        self.diagnostics = Diagnostics(self, self._diagnostics)
+        self.port.start()
+
+    def should_exit(self) -> bool:
+        """main()'s loop condition: duration reached (not hold_at_end), or the command thread died."""
+        return self.exit_requested or self.port.error is not None
 
     # --- parameters --------------------------------------------------------------------------
-    def _declare_and_read(self) -> SimConfig:
-        def desc(text: str) -> ParameterDescriptor:
-            return ParameterDescriptor(description=text)
-
-        typed: list[tuple[str, Any, str]] = [
-            ("feet", "semicircular", "flat | semicircular | virtual_flat"),
-        ]
-        typed += [
-            (n, float(SPECS[n].default), f"{SPECS[n].description} [{SPECS[n].unit}]")
-            for n in MODEL_PARAMS[1:]
-        ]
-        typed += [
-            ("rate", 500.0, "tick rate [Hz]"),
-            ("mode", "lockstep", "lockstep | realtime"),
-            ("controller", "", "node name of the initially active controller ('' = none)"),
-            ("command_timeout", 0.5, "watchdog: zero torque after this long without a command [s, wall]"),
-            ("torque_limit", 20.0, "saturation of every applied torque [N m]"),
-            ("stale_ticks", 2, "realtime: oldest accepted command stamp, in ticks behind the current one"),
-            ("fall_height", SimulationLimits.fall_height, "fall when the hip drops below fall_height * l"),
-            ("max_leg_angle", SimulationLimits.max_leg_angle, "fall when |theta1| exceeds this [rad]"),
-            ("max_step_time", 3.0, "fall when no heel strike for this long [s, sim]"),
-            ("duration", 0.0, "stop ticking at this sim time and report 'finished' (0 = never) [s]"),
-            ("startup_timeout", 30.0, "start anyway after waiting this long for wait_for_nodes [s]"),
-            ("queue_depth", QUEUE_DEPTH, "history depth of the reliable state topics"),
-            ("stats_period", 1.0, "period of the 'stats' status event [s, wall]"),
-            ("initial_gait.law", "uvpdw", "gait whose limit cycle is the default initial_state"),
-            ("initial_gait.phi", 0.01, "virtual slope of initial_gait.law [rad]"),
-            ("initial_gait.mu", 2.5, "torque ratio of initial_gait.law (ctr)"),
-        ]
-        for name, default, text in typed:
-            try:
-                self.declare_parameter(name, default, desc(text))
-            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                raise ConfigError(type_error_text(name, default, exc)) from None
-        for name, ptype, text in (
-            (
-                "initial_state",
-                Parameter.Type.DOUBLE_ARRAY,
-                "[theta1, theta2, dtheta1, dtheta2] (default: limit cycle)",
-            ),
-            ("controllers", Parameter.Type.STRING_ARRAY, "node names of swappable controllers"),
-            ("wait_for_nodes", Parameter.Type.STRING_ARRAY, "nodes to discover before the first tick"),
-        ):
-            try:
-                self.declare_parameter(name, ptype, desc(text))
-            except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-                raise ConfigError(type_error_text(name, [], exc)) from None
-
-        def get(name: str) -> Any:
-            return self.get_parameter(name).value
-
-        def get_list(name: str) -> list[Any]:
-            try:
-                return list(self.get_parameter(name).value)
-            except ParameterUninitializedException:
-                return []
-
-        try:
-            feet = Feet.parse(str(get("feet")))
-            params = WalkerParameters(feet=feet, **{n: get(n) for n in MODEL_PARAMS[1:]})
-        except ParameterError as exc:
-            raise ConfigError(str(exc)) from None
-        rate = get("rate")
-        check_range("rate", rate, 0.0, 10_000.0, "Hz", low_open=True)
-        mode = get("mode")
-        if mode not in MODES:
-            raise ConfigError(f"mode={mode!r} is invalid: expected one of {', '.join(MODES)}")
-        for name in DYNAMIC_PARAMS:
-            check_dynamic(name, get(name))
-        check_range("startup_timeout", get("startup_timeout"), 0.0, 3600.0, "s")
-        depth = get("queue_depth")
-        if not 1 <= depth <= 100_000:
-            raise ConfigError(f"queue_depth={depth!r} is invalid: expected an integer in [1, 100000]")
-        gait = {"law": get("initial_gait.law"), "phi": get("initial_gait.phi"), "mu": get("initial_gait.mu")}
-        raw_state = get_list("initial_state")
-        if raw_state:
-            try:
-                initial = WalkerState.from_sequence(raw_state, "initial_state")
-            except StateError as exc:
-                raise ConfigError(str(exc)) from None
-            source = "parameter"
-        else:
-            initial = default_initial_state(params, gait["law"], gait["phi"], gait["mu"], get("torque_limit"))
-            source = f"limit cycle of {gait['law']} (phi={gait['phi']:g}, mu={gait['mu']:g})"
-        names = [str(get("controller")).strip(), *(str(s).strip() for s in get_list("controllers"))]
-        for n in names:
-            why = controller_name_error(n, self.get_namespace()) if n else None
-            if why is not None:
-                raise ConfigError(
-                    f"controller name {shorten(n)!r} is invalid ({why}): expected a ROS node name "
-                    "(ASCII letters, digits and '_', not starting with a digit)"
-                )
-        return SimConfig(
-            params=params,
-            rate=rate,
-            mode=mode,
-            initial_state=initial,
-            initial_state_source=source,
-            controller=names[0],
-            controllers=[n for n in names[1:] if n],
-            command_timeout=get("command_timeout"),
-            torque_limit=get("torque_limit"),
-            stale_ticks=get("stale_ticks"),
-            fall_height=get("fall_height"),
-            max_leg_angle=get("max_leg_angle"),
-            max_step_time=get("max_step_time"),
-            duration=get("duration"),
-            wait_for_nodes=[str(s).strip() for s in get_list("wait_for_nodes") if str(s).strip()],
-            startup_timeout=get("startup_timeout"),
-            queue_depth=depth,
-            stats_period=get("stats_period"),
-            gait=gait,
-        )
-
     @locked
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
@@ -367,15 +253,49 @@ class SimulatorNode(Node):
 
     # --- sources and swapping ----------------------------------------------------------------
     def _add_source(self, name: str) -> _Source:
-        topic = f"{name}/effort_command"
-        src = _Source(name=name, topic=topic)
+        topic = f"{name}/{COMMAND_SUFFIX}"
+        src = _Source(name=name, topic=topic, node=self._qualify(name))
 
-        def on_command(msg: JointState) -> None:
-            self._on_command(src, msg)
+        def on_command(msg: JointState, gid: bytes) -> None:
+            self._on_command(src, msg, gid)
 
-        src.sub = lean_sub(self.io, JointState, topic, on_command, stream_qos(self.cfg.queue_depth))
+        src.sub = self.port.add(topic, JointState, stream_qos(self.cfg.queue_depth), on_command)
         self.sources[name] = src
         return src
+
+    def _refresh_publishers(self, src: _Source) -> None:
+        """The GIDs of src's own publishers, from the graph (a node publishes its ~/effort_command)."""
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(src.topic))
+        src.gids = {
+            bytes(i.endpoint_gid) for i in infos if _full_name(i.node_namespace, i.node_name) == src.node
+        }
+        src.gids_at = time.perf_counter()
+
+    def _is_own(self, src: _Source, gid: bytes) -> bool:
+        """Does ``gid`` belong to a publisher of the controller node itself (not a stranger)?"""
+        if gid in src.gids:
+            return True
+        # A new or restarted publisher of the controller: the graph may know it already. Look it
+        # up at most every GRAPH_REFRESH s, so a stranger's flood does not cost a graph query each.
+        if time.perf_counter() - src.gids_at >= GRAPH_REFRESH:
+            self._refresh_publishers(src)
+        return gid in src.gids
+
+    def _discover_controllers(self) -> None:
+        """Track every node that publishes ``<name>/effort_command`` in this namespace, so one
+        select_controller message swaps to any live standby (no need to name it in advance)."""
+        ns = self.get_namespace().rstrip("/") + "/"
+        for topic, types in self.get_topic_names_and_types():
+            if len(self.sources) >= MAX_SOURCES:
+                return
+            if not topic.startswith(ns) or not topic.endswith(f"/{COMMAND_SUFFIX}"):
+                continue
+            name = topic[len(ns) : -len(COMMAND_SUFFIX) - 1]
+            if not name or "/" in name or name in self.sources or JOINT_STATE_TYPE not in types:
+                continue
+            if controller_name_error(name, self.get_namespace()) is None:
+                self._add_source(name)
+                self.log.info(f"discovered controller {name} (publishes {topic})")
 
     @locked
     def _on_select(self, msg: String) -> None:
@@ -428,7 +348,10 @@ class SimulatorNode(Node):
 
     # --- commands ---------------------------------------------------------------------------
     @locked
-    def _on_command(self, src: _Source, msg: JointState) -> None:
+    def _on_command(self, src: _Source, msg: JointState, gid: bytes) -> None:
+        if not self._is_own(src, gid):
+            self._reject("foreign_publisher", src, f"publisher {gid.hex()} is not a publisher of {src.node}")
+            return
         out = validate_command(msg.name, msg.effort, self.has_ankle)
         if type(out) is str:
             self._reject(out, src)
@@ -437,11 +360,11 @@ class SimulatorNode(Node):
         ns = st.sec * 1_000_000_000 + st.nanosec
         tick, rem = divmod(ns, self.period_ns)
         if rem:
-            self._reject("bad_stamp", src)
+            self._reject("bad_stamp", src, self._stamp_detail(ns, tick * self.period_ns))
             return
         k = self.k
         if tick > k:
-            self._reject("future", src)
+            self._reject("future", src, self._stamp_detail(ns, k * self.period_ns))
             return
         if tick == src.last_tick:
             self._reject("flood", src)
@@ -455,7 +378,7 @@ class SimulatorNode(Node):
         ):
             # Only the active controller's late answers are stale: a standby controller answering
             # the previous tick is just alive (it keeps itself selectable).
-            self._reject("stale", src)
+            self._reject("stale", src, self._stamp_detail(ns, k * self.period_ns))
             return
         now = time.perf_counter()
         src.last_tick = tick
@@ -476,15 +399,20 @@ class SimulatorNode(Node):
             return max(self.cfg.stale_ticks, int(0.1 * self.cfg.rate))
         return self.cfg.stale_ticks
 
-    def _reject(self, reason: str, src: _Source) -> None:
+    def _stamp_detail(self, received_ns: int, expected_ns: int) -> str:
+        return f"stamp {format_stamp(received_ns)} received, {format_stamp(expected_ns)} expected"
+
+    def _reject(self, reason: str, src: _Source, detail: str = "") -> None:
         self.counters[reason] += 1
         now = time.perf_counter()
         if now - self._warned_at.get(reason, -math.inf) >= 1.0:
             self._warned_at[reason] = now
-            self.log.warning(f"rejected command from {src.name}: {reason} ({self.counters[reason]} so far)")
-            self._emit(
-                {"event": "rejected", "reason": reason, "controller": src.name, "counts": self.counters}
-            )
+            why = f"{reason}: {detail}" if detail else reason
+            self.log.warning(f"rejected command from {src.name}: {why} ({self.counters[reason]} so far)")
+            event = {"event": "rejected", "reason": reason, "controller": src.name, "counts": self.counters}
+            if detail:
+                event["detail"] = detail
+            self._emit(event)
 
     # --- ticking ------------------------------------------------------------------------------
     def sim_time(self) -> float:
@@ -493,7 +421,40 @@ class SimulatorNode(Node):
     def _lockstep_step(self, src: _Source) -> None:
         if self.degraded:
             self.degraded = False
+        if not self.ack_gate.ready(self.k):
+            # A reliable subscriber is behind: poll until it has acknowledged every tick sent.
+            if self._ack_timer is None:
+                self._ack_timer = self.create_timer(0.002, self._ack_poll)
+            return
         self._tick(src.u)
+
+    @locked
+    def _ack_poll(self) -> None:
+        waited = self.ack_gate.waiting_for()
+        if not self.ack_gate.ready(self.k):
+            if waited >= 1.0 and time.perf_counter() - self._warned_at.get("ack", -math.inf) >= 2.0:
+                self._warned_at["ack"] = time.perf_counter()
+                self.log.warning(
+                    f"lockstep waits at tick {self.k} ({waited:.1f} s) for reliable subscribers to "
+                    f"acknowledge: {', '.join(self._tick_subscribers()) or '(none listed)'}"
+                )
+            return
+        if self._ack_timer is not None:
+            self.destroy_timer(self._ack_timer)
+            self._ack_timer = None
+        self.t_published = time.perf_counter()  # the controller is not late: the watchdog restarts
+        src = self.active
+        if src is not None and src.last_tick == self.k and self.started and not self.halted:
+            self._tick(src.u)
+
+    def _tick_subscribers(self) -> list[str]:
+        return sorted(
+            {
+                _full_name(i.node_namespace, i.node_name)
+                for topic in (TOPIC_JOINT_STATES, TOPIC_COM_POSE, TOPIC_CLOCK)
+                for i in self.get_subscriptions_info_by_topic(self.resolve_topic_name(topic))
+            }
+        )
 
     def _tick(self, u: tuple[float, float]) -> None:
         """Integrate [t_k, t_k+1] with u held, then publish state k+1 (and heel strikes)."""
@@ -581,6 +542,7 @@ class SimulatorNode(Node):
 
     def _fall(self, reason: str, state: WalkerState) -> None:
         self.halted = True
+        self.fall_reason = reason
         self.stats["falls"] += 1
         self.log.error(f"FALL at t={self.sim_time():.4f} s: {reason}; call reset to restart")
         self._emit(
@@ -608,15 +570,21 @@ class SimulatorNode(Node):
             f"({info['rtf']:.2f}x real time)"
         )
         self._emit(info)
+        if not self.cfg.hold_at_end:
+            self.exit_requested = True  # main() flushes every publisher, then exits 0
 
     # --- startup, pacing, watchdog ------------------------------------------------------------
     @locked
     def _startup_check(self) -> None:
         if self.started:
             return
-        missing = self._missing_peers()
-        waited = time.perf_counter() - self._startup_wall
+        missing = self._missing = self._missing_peers()
+        now = time.perf_counter()
+        waited = now - self._startup_wall
         if missing and waited < self.cfg.startup_timeout:
+            if now - self._startup_reported >= STARTUP_REPORT_PERIOD:
+                self._startup_reported = now
+                self.log.info(f"waiting {waited:.0f} s for: {', '.join(missing)}")
             return
         if missing:
             self.log.warning(f"starting without {', '.join(missing)} after {waited:.1f} s")
@@ -638,7 +606,7 @@ class SimulatorNode(Node):
         if self.active is not None:
             if self._qualify(self.active.name) not in subs:
                 missing.append(self.active.name)
-            elif self.active.sub.get_publisher_count() == 0:
+            elif self.port.publisher_count(self.active.sub) == 0:
                 missing.append(f"{self.active.name} (effort_command)")
         # DDS-level matching must have caught up with the graph for reliable delivery, on every
         # per-tick topic: a recorder that matched joint_states but not yet com_pose would miss ticks.
@@ -685,7 +653,7 @@ class SimulatorNode(Node):
             # A steady-clock timer (CLOCK_MONOTONIC, like perf_counter); the pacer anchors the tick
             # schedule on its first call, so the timer's phase and the schedule agree.
             self._anchor_pending = True
-            self._pacer = self.io.create_timer(
+            self._pacer = self.create_timer(
                 self.period_s, self._pace, clock=RosClock(clock_type=ClockType.STEADY_TIME)
             )
         else:
@@ -728,7 +696,7 @@ class SimulatorNode(Node):
 
     @locked
     def _lockstep_watchdog(self) -> None:
-        if not self.started or self.halted or self.active is None:
+        if not self.started or self.halted or self.active is None or self._ack_timer is not None:
             return
         timeout = self.cfg.command_timeout
         now = time.perf_counter()
@@ -768,6 +736,7 @@ class SimulatorNode(Node):
         self.halted = self.finished and self.cfg.duration > 0.0 and self.sim_time() >= self.cfg.duration
         self.finished = self.halted
         self.degraded = False
+        self.fall_reason = None
         self.episode += 1
         self.stats["resets"] += 1
         self._reset_step_bookkeeping()
@@ -823,6 +792,55 @@ class SimulatorNode(Node):
         self._stats_wall, self._stats_ticks = now, self.stats["ticks"]
         self._emit(info)
 
+    @locked
+    def _diagnostics(self) -> tuple[bytes, str, dict[str, Any]]:
+        """/diagnostics: ERROR on a fall, WARN on a watchdog, stale commands, rejections or a wait."""
+        now = time.perf_counter()
+        span = now - self._diag_wall
+        ticks = self.stats["ticks"]
+        rate = (ticks - self._diag_ticks) / span if span > 0 else 0.0
+        rejected = sum(self.counters.values())
+        fresh_rejects = rejected - self._diag_rejected
+        self._diag_ticks, self._diag_wall, self._diag_rejected = ticks, now, rejected
+        lateness = self.lateness.percentiles((0.99,))
+        active = self.active.name if self.active else ""
+        values: dict[str, Any] = {
+            "mode": self.cfg.mode,
+            "tick": self.k,
+            "sim_time_s": self.sim_time(),
+            "tick_rate_hz": rate,
+            "real_time_factor": rate / self.cfg.rate,
+            "active_controller": active or "(none)",
+            "controllers_known": len(self.sources),
+            "steps": self.sim.steps,
+            "rejected": rejected,
+            "rejected_by_reason": {k: v for k, v in self.counters.items() if v},
+            "watchdog_events": self.stats["watchdog"],
+            "watchdog_active": self.watchdog_active,
+            "lateness_p99_ms": None if lateness is None else lateness[0] * 1e3,
+            "late_ticks": self.stats["late_ticks"],
+            "ack_waits": self.ack_gate.waits,
+            "ack_wait_total_s": self.ack_gate.waited,
+            "falls": self.stats["falls"],
+        }
+        waited = self.ack_gate.waiting_for()
+        silent = now - self.t_published
+        if self.fall_reason is not None:
+            return ERROR, f"fell at t={self.sim_time():.3f} s: {self.fall_reason} (call reset)", values
+        if self.finished:
+            return OK, f"finished at t={self.sim_time():.3f} s", values
+        if not self.started:
+            return WARN, f"waiting to start for: {', '.join(self._missing) or '(nothing)'}", values
+        if self.watchdog_active:
+            return WARN, f"watchdog: no command from {active}: applying zero torque", values
+        if waited >= 1.0:
+            return WARN, f"lockstep waits {waited:.1f} s for a reliable subscriber to acknowledge", values
+        if self.cfg.mode == "lockstep" and self.active is not None and silent >= 1.0:
+            return WARN, f"no command from {active} for tick {self.k} for {silent:.1f} s", values
+        if fresh_rejects:
+            return WARN, f"{fresh_rejects} commands rejected in the last second", values
+        return OK, f"{self.cfg.mode} at {rate:.0f} ticks/s ({rate / self.cfg.rate:.2f}x real time)", values
+
     def model_description(self) -> dict[str, Any]:
         cfg = self.cfg
         return {
@@ -847,24 +865,6 @@ def _full_name(ns: str, name: str) -> str:
     return f"{ns.rstrip('/')}/{name}"
 
 
-HELP = f"""usage: simulator [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/walker]
-
-The compass_walker simulator node (see docs/topics.md for topics and QoS).
-
-parameters (all declared and typed):
-  model     : feet (flat|semicircular|virtual_flat), {", ".join(MODEL_PARAMS[1:])}
-  ticking   : rate [Hz]=500.0, mode (lockstep|realtime)=lockstep, duration [s sim]=0.0 (no limit)
-  initial   : initial_state [theta1, theta2, dtheta1, dtheta2] (default: limit cycle of
-              initial_gait.law=uvpdw with initial_gait.phi=0.01, initial_gait.mu=2.5)
-  control   : controller (active node name), controllers (swappable names), torque_limit=20.0,
-              command_timeout [s]=0.5, stale_ticks=2
-  falls     : fall_height [l]=0.5, max_leg_angle [rad]=1.2, max_step_time [s]=3.0
-  startup   : wait_for_nodes (names), startup_timeout [s]=30.0, queue_depth=1000, stats_period [s]=1.0
-runtime-settable: {", ".join(DYNAMIC_PARAMS)}
-exit codes: 0 stopped normally, 2 invalid parameters or arguments
-"""
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv if argv is None else argv)
     if help_requested(args):
@@ -879,11 +879,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except ConfigError as exc:
                     print(f"simulator: error: {exc}", file=sys.stderr)
                     return 2
-                spin_split(node, node.io, stop)
+                spin(node, stop, until=node.should_exit, on_stop=node.port.close)
+                if node.port.error is not None:
+                    raise node.port.error
                 return 0
             finally:
-                if node is not None:  # only after both executors stopped (ros_runtime)
-                    node.io.destroy_node()  # type: ignore[no-untyped-call]
+                if node is not None:  # only after the executor stopped (ros_runtime)
+                    node.port.close()
                     node.destroy_node()  # type: ignore[no-untyped-call]
     except RosArgumentsError as exc:
         print(f"simulator: error: {exc}", file=sys.stderr)

@@ -1,0 +1,63 @@
+"""Lockstep flow control: never run further ahead of a reliable subscriber than its queue holds.
+
+A reliable KEEP_LAST(depth) writer drops its oldest sample once ``depth`` samples wait for a
+subscriber's acknowledgement; a subscriber that is stopped (SIGSTOP) or starved for seconds would
+lose ticks. Every ``every`` ticks the simulator therefore waits until all its per-tick samples are
+acknowledged (``Publisher.wait_for_all_acked``); between two such points at most ``every`` ticks
+are in flight, so with ``every`` < depth / 2 no queue can overflow. The wait is a round trip plus
+one heartbeat period (5 ms: walker_sim/data/fastdds_profile.xml) when everyone keeps up.
+
+A subscriber's own history is its own choice: KEEP_ALL (or a depth that holds a stall) loses
+nothing; DDS acknowledges a KEEP_LAST(10) reader's samples on receipt, even those it overwrites.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from rclpy.duration import Duration
+
+ACK_EVERY = 250  # ticks between two acknowledgement points (0.5 s at 500 Hz; QUEUE_DEPTH = 1000)
+FIRST_WAIT = 0.02  # s: blocking wait at an acknowledgement point before the tick is deferred
+_ZERO = Duration(nanoseconds=0)
+
+
+class AckGate:
+    """``ready(k)`` says whether tick k may run; when it may not, poll ``ready`` again later."""
+
+    def __init__(self, publishers: Sequence[Any], every: int = ACK_EVERY) -> None:
+        self.publishers = tuple(publishers)
+        self.every = every
+        self.waiting_since: float | None = None  # perf_counter when the current wait began
+        self.waits = 0  # acknowledgement points that had to defer a tick
+        self.waited = 0.0  # s, total time spent deferred
+        self.longest = 0.0  # s, longest single deferral
+        self._first = Duration(nanoseconds=int(FIRST_WAIT * 1e9))
+
+    def _acked(self, timeout: Duration) -> bool:
+        return all(p.wait_for_all_acked(timeout) for p in self.publishers)
+
+    def ready(self, k: int) -> bool:
+        """True if tick k -> k+1 may run now. At an acknowledgement point the first call blocks up
+        to FIRST_WAIT; later calls (from a poll timer) only look."""
+        if k % self.every != 0:
+            return True
+        if self.waiting_since is None:
+            if self._acked(self._first):
+                return True
+            self.waiting_since = time.perf_counter()
+            self.waits += 1
+            return False
+        if not self._acked(_ZERO):
+            return False
+        span = time.perf_counter() - self.waiting_since
+        self.waited += span
+        self.longest = max(self.longest, span)
+        self.waiting_since = None
+        return True
+
+    def waiting_for(self) -> float:
+        """Seconds the current deferral has lasted (0 when not deferred)."""
+        return 0.0 if self.waiting_since is None else time.perf_counter() - self.waiting_since

@@ -1,0 +1,121 @@
+"""The simulator's command inputs: raw subscriptions on their own wait set and thread.
+
+Why not ordinary subscriptions on the node's executor:
+
+* rclpy's EventsExecutor (the node's executor: one node, no wait-set rebuild per wake-up) does not
+  deliver a message's MessageInfo, so a callback could not tell which publisher sent a command;
+  the simulator must apply only commands from the selected controller's own publisher (GID);
+* the tick is driven by the command that answers it: a wait set of just these subscriptions and
+  one guard condition is the shortest path from a command to the next tick (rclpy's default
+  executor rebuilds its wait set from every entity of the node at each wake-up).
+
+The subscriptions are real rcl subscriptions of the simulator node (they appear in the graph and
+obey remapping); the executor does not know them. Callbacks run in this port's thread under the
+node's lock (``walker_sim.ros_runtime.locked``).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.type_support import check_is_valid_msg_type
+
+from walker_sim.nodes.take_with_gid import GidTaker
+
+WAIT_TIMEOUT_NS = 100_000_000  # the thread notices a stop request within 0.1 s
+
+# callback(message, publisher GID as bytes)
+CommandCallback = Callable[[Any, bytes], None]
+
+
+@dataclass
+class _Port:
+    handle: Any
+    msg_type: Any
+    callback: CommandCallback
+
+
+class CommandPort:
+    """Raw subscriptions served by one thread: ``add(topic, type, qos, callback)``, ``start()``,
+    ``close()``. ``callback(msg, gid)`` gets the publisher's GID with every message."""
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._ports: list[_Port] = []
+        self._changed = True
+        self._lock = threading.Lock()
+        self._wake = _rclpy.GuardCondition(node.context.handle)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.error: BaseException | None = None  # what ended the thread, if anything did
+
+    def add(self, topic: str, msg_type: Any, qos: QoSProfile, callback: CommandCallback) -> Any:
+        """Subscribe ``topic`` (relative names resolve against the node's namespace)."""
+        check_is_valid_msg_type(msg_type)  # type: ignore[no-untyped-call]
+        with self._node.handle:
+            handle = _rclpy.Subscription(self._node.handle, msg_type, topic, qos.get_c_qos_profile())  # type: ignore[no-untyped-call]
+        with self._lock:
+            self._ports.append(_Port(handle, msg_type, callback))
+            self._changed = True
+        self._wake.trigger_guard_condition()
+        return handle
+
+    def publisher_count(self, handle: Any) -> int:
+        return int(handle.get_publisher_count())
+
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._run, name="simulator-commands", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        context = self._node.context
+        taker = GidTaker()
+        wait_set: Any = None
+        ports: list[_Port] = []
+        try:
+            while not self._stop.is_set() and context.ok():
+                with self._lock:
+                    if self._changed or wait_set is None:
+                        ports = list(self._ports)
+                        wait_set = _rclpy.WaitSet(len(ports), 1, 0, 0, 0, 0, context.handle)
+                        self._changed = False
+                wait_set.clear_entities()
+                for port in ports:
+                    wait_set.add_subscription(port.handle)
+                wait_set.add_guard_condition(self._wake)
+                wait_set.wait(WAIT_TIMEOUT_NS)
+                ready = wait_set.get_ready_entities("subscription")
+                if not ready:
+                    continue
+                for port in ports:
+                    if port.handle.pointer not in ready:
+                        continue
+                    # Drain: a ready subscription may hold several messages (a flood); each take
+                    # is one message and its info.
+                    while not self._stop.is_set():
+                        taken = taker.take(port.handle, port.msg_type)
+                        if taken is None:
+                            break
+                        port.callback(*taken)
+        except BaseException as exc:  # the node's main loop polls .error
+            if context.ok() and not self._stop.is_set():
+                self.error = exc
+        finally:
+            taker.close()
+
+    def close(self) -> None:
+        """Stop the thread (within WAIT_TIMEOUT_NS) and release the subscriptions."""
+        self._stop.set()
+        self._wake.trigger_guard_condition()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        with self._lock:
+            for port in self._ports:
+                port.handle.destroy_when_not_in_use()
+            self._ports.clear()

@@ -31,6 +31,7 @@ DYNAMIC_PARAMS = (
     "max_step_time",
     "duration",
     "stats_period",
+    "hold_at_end",
     "max_push",
 )
 
@@ -55,6 +56,7 @@ class SimConfig:
     startup_timeout: float
     queue_depth: int
     stats_period: float
+    hold_at_end: bool = False
     gait: dict[str, Any] = field(default_factory=dict)
     max_push: float = 50.0  # largest accepted push impulse [N s] (issue 11)
     terrain: Terrain | None = None  # ground steps at the heel strikes
@@ -71,6 +73,10 @@ def check_range(name: str, value: float, low: float, high: float, unit: str, low
 
 def check_dynamic(name: str, value: Any) -> None:
     """Validate one of DYNAMIC_PARAMS (raises ConfigError with the reason)."""
+    if name == "hold_at_end":
+        if not isinstance(value, bool):
+            raise ConfigError(f"hold_at_end={value!r} is invalid: expected a bool (true or false)")
+        return
     if name == "stale_ticks":
         if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= 10_000:
             raise ConfigError(f"stale_ticks={value!r} is invalid: expected an integer in [0, 10000] ticks")

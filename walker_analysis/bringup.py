@@ -637,7 +637,7 @@ def mark_disturbed(rows: list[dict[str, Any]], strikes: Sequence[dict[str, Any]]
         if row["disturbance"]:
             j = recovered_after(speeds, i, start)
             row["recovered_after"] = j
-            start = i + 1
+            start = i + j if j is not None else i + 1  # the next baseline (walker_analysis.disturbed)
             after = f"{j} steps" if j is not None else "not within the run"
             lines.append(f"step {row['step']} ({row['disturbance']}): recovered_after {after}")
     return lines

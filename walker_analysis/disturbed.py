@@ -3,9 +3,10 @@
 The simulator's ``heel_strike`` events say what happened in the step they end: ``pushes`` (the
 push events during it) and ``ground_step`` (h at this heel strike). A step so marked is
 *disturbed*; ``recovered_after`` counts the steps from it until the step speed is back within 1 %
-of its mean over the undisturbed steps before, three steps in a row (0: the disturbed step itself
-starts such a run; None: not within the record). Pure: the analysis node, ``walker analyze`` and
-``walker bringup`` share it.
+of its mean over the steps before, three steps in a row (0: the disturbed step itself starts such a
+run; None: not within the record). "The steps before" start where the walker recovered from the
+previous disturbance (or just after it, if it never did), so one recovery does not bias the next.
+Pure: the analysis node, ``walker analyze`` and ``walker bringup`` share it.
 """
 
 from __future__ import annotations
@@ -93,9 +94,11 @@ def annotate(
         rec["disturbance"] = label_for(t_end, disturbances)
         if rec["disturbance"]:
             marked.append(i)
-    for n, i in enumerate(marked):
-        start = marked[n - 1] + 1 if n > 0 else 0
-        records[i]["recovered_after"] = recovered_after(speeds, i, start)
+    start = 0
+    for i in marked:
+        j = recovered_after(speeds, i, start)
+        records[i]["recovered_after"] = j
+        start = i + j if j is not None else i + 1
     return records
 
 
@@ -105,15 +108,17 @@ class RecoveryTracker:
 
     speeds: list[float | None] = field(default_factory=list)
     pending: list[tuple[int, int, str]] = field(default_factory=list)  # (step, baseline start, label)
-    last_disturbed: int = -1
+    baseline_from: int = 0  # where the next disturbed step's baseline starts
 
     def add_step(self, speed: float | None, label: str) -> list[dict[str, Any]]:
         """The next step's speed and disturbance label -> the recoveries it concludes."""
         i = len(self.speeds)
         self.speeds.append(speed)
         if label:
-            self.pending.append((i, self.last_disturbed + 1, label))
-            self.last_disturbed = i
+            # a previous disturbance still unrecovered: the baseline starts after it (as annotate)
+            if self.pending:
+                self.baseline_from = self.pending[-1][0] + 1
+            self.pending.append((i, self.baseline_from, label))
         done = []
         for item in list(self.pending):
             step, start, lab = item
@@ -121,4 +126,5 @@ class RecoveryTracker:
             if j is not None:
                 done.append({"disturbed_step": step, "disturbance": lab, "recovered_after": j})
                 self.pending.remove(item)
+                self.baseline_from = max(self.baseline_from, step + j)
         return done

@@ -115,7 +115,7 @@ SIMULATOR_LIMITS = SimulationLimits(
     fail_on_saturation=False,
     fail_on_backward=False,
     fail_on_no_lift_off=False,
-    max_integration_steps=3000,
+    max_integration_steps=1000,
 )
 
 

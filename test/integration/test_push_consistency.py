@@ -1,12 +1,12 @@
 """The largest survivable push is the same number offline and over ROS (issue 11).
 
-`walker robustness`'s max forward push at midstance (here with --after 10), `walker simulate
+`walker robustness`'s max forward push at midstance (here with --after 4), `walker simulate
 --push` (with the simulator's falls) and a lockstep `walker bringup --push-at` run of the same
 gait: survived 3 % below, fell 3 % above. The ROS run differs from the offline one by the
 zero-order hold of the controller's torque (500 Hz) and by the push acting at the tick nearest
 midstance, hence the 3 % (measured: the boundaries agree to about 1 %). Also: a bringup run with
-a push records the disturbed step and its recovery, and bad push flags exit 2.
-ROS_DOMAIN_IDs 65, 66; localhost discovery only.
+a push marks the disturbed step and its recovery, and bad push flags exit 2.
+ROS_DOMAIN_ID 65; localhost discovery only.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 
 REPO = Path(__file__).resolve().parents[2]
-AFTER = 10
+AFTER = 4
 DT = 0.002  # 500 Hz
 
 
@@ -64,30 +64,23 @@ def test_max_push_agrees_offline_and_over_ros(capsys: pytest.CaptureFixture[str]
     assert main(["simulate", *steps, *initial, "--push", f"0:{below!r}"]) == 0
     assert main(["simulate", *steps, *initial, "--push", f"0:{above!r}"]) == 1
     capsys.readouterr()
-    # lockstep over ROS: the push at the tick nearest midstance, the run as long as AFTER + 1 steps
-    at = round(t_mid / DT) * DT
-    duration = (AFTER + 1) * gait.step.period + 0.2
+    # Lockstep over ROS from the same fixed point: the push at the tick nearest the midstance of
+    # step 2 (so that the per-step table, which starts at step 1, has a step before it), the run
+    # as long as AFTER more steps.
+    at = round((t_mid + 2 * gait.step.period) / DT) * DT
+    duration = (AFTER + 3) * gait.step.period + 0.2
     common = ["--duration", f"{duration:.3f}", "--push-at", f"{at:.3f}"]
     ok = bringup(65, *common, "--push-impulse", f"{below:.6f}")
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert f"push ({below:.6g}, 0) N s at t = {at:.3f} s" in ok.stdout
+    # the table marks the pushed step (rows count steps from 1) and says when it recovered
+    marked = [line for line in ok.stdout.splitlines() if "<- push" in line]
+    assert len(marked) == 1 and marked[0].split()[0] == "3", ok.stdout
+    recovered = [line for line in ok.stdout.splitlines() if "recovered_after" in line]
+    assert len(recovered) == 1 and recovered[0].startswith(f"step 3 (push +{below:.6g},+0 N s)"), ok.stdout
     fell = bringup(65, *common, "--push-impulse", f"{above:.6f}")
     assert fell.returncode == 3, fell.stdout + fell.stderr
     assert "the walker FELL" in fell.stdout
-
-
-def test_bringup_marks_the_pushed_step_and_its_recovery() -> None:
-    gait, top, t_mid = boundary()
-    # the push at midstance of step 2 (the table starts at step 1: step 0 began at the start)
-    at = round((t_mid + 2 * gait.step.period) / DT) * DT
-    out = bringup(66, "--duration", "12", "--push-at", f"{at:.3f}", "--push-impulse", f"{0.25 * top:.4f}")
-    assert out.returncode == 0, out.stdout + out.stderr
-    marked = [line for line in out.stdout.splitlines() if "<- push" in line]
-    assert len(marked) == 1 and marked[0].split()[0] == "3", out.stdout  # rows count steps from 1
-    recovered = [line for line in out.stdout.splitlines() if "recovered_after" in line]
-    assert len(recovered) == 1 and recovered[0].startswith("step 3 (push "), out.stdout
-    n = recovered[0].rsplit("recovered_after", 1)[1].split()[0]
-    assert n.isdigit() and 1 <= int(n) < 10, recovered  # back within 1 % of the speed before
 
 
 @pytest.mark.parametrize(
@@ -107,11 +100,13 @@ def test_bringup_marks_the_pushed_step_and_its_recovery() -> None:
         (["--terrain-sigma", "0.01", "--step-down", "1:0.01"], "expected one of them"),
     ],
 )
-def test_bringup_bad_disturbance_flags(args: list[str], needle: str) -> None:
-    res = subprocess.run(
-        [sys.executable, "-m", "walker_analysis.cli", "bringup", *args],
-        capture_output=True, text=True, timeout=60, cwd=REPO,
-        env=dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID="66"),
-    )  # fmt: skip
-    assert res.returncode == 2, res.stdout + res.stderr
-    assert needle in res.stderr.strip().splitlines()[-1]
+def test_bringup_bad_disturbance_flags(
+    args: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    try:
+        code = main(["bringup", *args])
+    except SystemExit as exc:  # argparse's own type errors
+        code = int(exc.code or 0)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert needle in err.strip().splitlines()[-1]

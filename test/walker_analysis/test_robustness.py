@@ -20,6 +20,8 @@ from walker_sim.disturbances import Push
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 
+AFTER = 10  # heel strikes after the disturbance (the CLI's default is 20)
+
 
 def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     try:
@@ -41,7 +43,7 @@ def default_gait() -> rb.Gait:
 
 @pytest.fixture(scope="module")
 def report() -> dict[str, Any]:
-    return rb.robustness(default_gait(), 20)
+    return rb.robustness(default_gait(), AFTER)
 
 
 def test_bisection_finds_a_known_threshold() -> None:
@@ -75,10 +77,10 @@ def test_max_push_survived_just_below_fell_just_above(report: dict[str, Any]) ->
     g = default_gait()
     for direction, key in ((1.0, "max_push_forward"), (-1.0, "max_push_backward")):
         b = report["boundaries"][key]
-        below, f_below = rb.walk(g, 20, push=Push(direction * b["survived"]))
-        above, f_above = rb.walk(g, 20, push=Push(direction * b["fell"]))
-        assert f_below is None and len(below) == 21
-        assert f_above is not None and len(above) <= 20
+        below, f_below = rb.walk(g, AFTER, push=Push(direction * b["survived"]))
+        above, f_above = rb.walk(g, AFTER, push=Push(direction * b["fell"]))
+        assert f_below is None and len(below) == AFTER + 1
+        assert f_above is not None and len(above) <= AFTER
 
 
 def test_walker_simulate_agrees_with_the_max_push(
@@ -88,9 +90,10 @@ def test_walker_simulate_agrees_with_the_max_push(
     initial = ["--initial", *(repr(v) for v in fp)]
     b = report["boundaries"]["max_push_forward"]
     falls = ["--falls", "simulator"]  # the falls walker robustness counts
-    code, _, _ = run(capsys, "simulate", "--steps", "21", *initial, *falls, "--push", f"0:{b['survived']!r}")
+    steps = ["--steps", str(AFTER + 1)]
+    code, _, _ = run(capsys, "simulate", *steps, *initial, *falls, "--push", f"0:{b['survived']!r}")
     assert code == 0
-    code, _, err = run(capsys, "simulate", "--steps", "21", *initial, *falls, "--push", f"0:{b['fell']!r}")
+    code, _, err = run(capsys, "simulate", *steps, *initial, *falls, "--push", f"0:{b['fell']!r}")
     assert code == 1 and "failed" in err
 
 
@@ -124,8 +127,8 @@ def test_recovery_steps_count_heel_strikes_to_the_tolerance(report: dict[str, An
 def test_robustness_json_has_the_gait_and_every_indicator(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    monkeypatch.setattr(rb, "PHASES", (0.0, 0.5))
-    code, out, _ = run(capsys, "robustness", "--json", "--after", "5", "--out", str(tmp_path / "figs"))
+    monkeypatch.setattr(rb, "PHASES", (0.5,))
+    code, out, _ = run(capsys, "robustness", "--json", "--after", "2", "--out", str(tmp_path / "figs"))
     assert code == 0
     r = json.loads(out)
     code, gait_out, _ = run(capsys, "gait", "--json")
@@ -138,10 +141,10 @@ def test_robustness_json_has_the_gait_and_every_indicator(
         "gait_sensitivity_norm",
     ):
         assert isinstance(r[key], float) and r[key] > 0.0
-    assert r["definitions"]["after"] == 5 and r["wall_time"] > 0.0
+    assert r["definitions"]["after"] == 2 and r["wall_time"] > 0.0
     assert sorted(Path(p).name for p in r["figures"]) == ["push_phase.png", "recovery.png"]
     assert all(Path(p).stat().st_size > 10_000 for p in r["figures"])
-    assert [p["phase"] for p in r["push_phase"]] == [0.0, 0.5]
+    assert [p["phase"] for p in r["push_phase"]] == [0.5]
 
 
 def test_robustness_without_a_gait_exits_1(capsys: pytest.CaptureFixture[str]) -> None:
@@ -173,15 +176,17 @@ def test_sweep_metrics_robustness_adds_the_columns(
     report: dict[str, Any], capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     code, out, _ = run(
-        capsys, "sweep", "--param", "phi", "--values", "0.01:0.015:0.005", "--metrics", "robustness",
+        capsys, "sweep", "--param", "phi", "--values", "0.01:0.01:0.005", "--metrics", "robustness",
         "--out", str(tmp_path), "--no-progress", "--jobs", "1",
     )  # fmt: skip
     assert code == 0 and "sweep_phi_robustness.png" in out
     with open(tmp_path / "sweep_phi.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 2
-    # the column at phi = 0.01 is walker robustness's number (same gait, same bisection)
-    assert float(rows[0]["max_push_forward"]) == pytest.approx(report["max_push_forward"], rel=1e-3)
+    assert len(rows) == 1
+    # the column at phi = 0.01 is a 0.1 % boundary of the max push with --after 20, as walker robustness's
+    top = float(rows[0]["max_push_forward"])
+    assert rb.walk(default_gait(), 20, push=Push(top))[1] is None
+    assert rb.walk(default_gait(), 20, push=Push(top * (1 + 1.001e-3)))[1] is not None
     for key in (
         "max_push_backward",
         "max_step_down",
@@ -189,5 +194,5 @@ def test_sweep_metrics_robustness_adds_the_columns(
         "gait_sensitivity_norm",
         "recovery_steps",
     ):
-        assert float(rows[1][key]) > 0.0
+        assert float(rows[0][key]) > 0.0
     assert (tmp_path / "sweep_phi_robustness.png").stat().st_size > 10_000

@@ -35,9 +35,20 @@ def finite_float(text: str) -> float:
     return value
 
 
+def _feet_name(text: str) -> str:
+    """--feet: the canonical spelling (virtual-flat -> virtual_flat); argparse checks the choices."""
+    return text.strip().lower().replace("-", "_")
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("model (Table I defaults)")
-    g.add_argument("--feet", choices=[f.value for f in Feet], default=Feet.SEMICIRCULAR.value)
+    g.add_argument(
+        "--feet",
+        type=_feet_name,
+        choices=[f.value for f in Feet],
+        default=Feet.SEMICIRCULAR.value,
+        help="foot model (virtual-flat is accepted for virtual_flat)",
+    )
     g.add_argument(
         "--radius", type=finite_float, default=None, help="foot radius R [m] (default 0.5; 0 for flat feet)"
     )

@@ -90,7 +90,7 @@ def check_args(args: argparse.Namespace) -> None:
     if args.param == "phi" and ctrl == "passive":
         raise UsageError("--param phi needs a virtual-slope controller (uvpdw, ctr or vpdw), not passive")
     if args.param == "radius" and feet is Feet.FLAT:
-        raise UsageError("--param radius needs --feet semicircular or virtual-flat (flat feet have R = 0)")
+        raise UsageError("--param radius needs --feet semicircular or virtual_flat (flat feet have R = 0)")
     model_and_law(args)  # the base model and law must be valid
 
 

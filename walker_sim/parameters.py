@@ -14,22 +14,28 @@ from typing import Any
 
 from walker_sim.errors import ParameterError
 
+FEET_EXPECTED = "one of flat, semicircular, virtual_flat"
+
 
 class Feet(enum.Enum):
     """The three foot models of the paper."""
 
     FLAT = "flat"  # Eq. (1): point contact with an actuated ankle, S = [[1, 1], [0, -1]]
     SEMICIRCULAR = "semicircular"  # Eq. (21): rolling contact X = R*theta1, hip torque only
-    VIRTUAL_FLAT = "virtual-flat"  # Sec. V-B: Eq. (1) plus the virtual ankle torque -M R g sin(theta1)
+    VIRTUAL_FLAT = "virtual_flat"  # Sec. V-B: Eq. (1) plus the virtual ankle torque -M R g sin(theta1)
 
     @classmethod
     def parse(cls, text: str) -> Feet:
-        """Accept 'flat', 'semicircular', 'virtual-flat' or 'virtual_flat' (ROS parameter style)."""
-        key = text.strip().lower().replace("_", "-")
+        """Accept 'flat', 'semicircular', 'virtual_flat' or 'virtual-flat' (the older spelling).
+
+        Output (``value``, error messages, ``to_dict``) always spells it ``virtual_flat``, as the
+        ROS parameter and the docs do.
+        """
+        key = text.strip().lower().replace("-", "_")
         for feet in cls:
             if feet.value == key:
                 return feet
-        raise ParameterError("feet", text, "one of flat, semicircular, virtual-flat")
+        raise ParameterError("feet", text, FEET_EXPECTED)
 
     @property
     def has_ankle_actuator(self) -> bool:
@@ -92,14 +98,14 @@ class WalkerParameters:
 
     def __post_init__(self) -> None:
         if not isinstance(self.feet, Feet):
-            raise ParameterError("feet", self.feet, "one of flat, semicircular, virtual-flat")
+            raise ParameterError("feet", self.feet, FEET_EXPECTED)
         for spec in SPECS.values():
             spec.check(getattr(self, spec.name))
         if self.radius >= self.l:
             raise ParameterError("radius", self.radius, f"0 <= radius < l = a + b = {self.l:g} m")
         if self.feet is Feet.FLAT and self.radius != 0.0:
             raise ParameterError(
-                "radius", self.radius, "0 for flat feet (use semicircular or virtual-flat feet for R > 0)"
+                "radius", self.radius, "0 for flat feet (use semicircular or virtual_flat feet for R > 0)"
             )
 
     @property

@@ -114,7 +114,7 @@ def test_flat_feet_need_zero_radius() -> None:
 
 
 def test_feet_must_be_a_feet_member() -> None:
-    _raises("feet", "one of flat, semicircular, virtual-flat", feet="flat")
+    _raises("feet", "one of flat, semicircular, virtual_flat", feet="flat")
 
 
 def test_feet_parse() -> None:
@@ -125,7 +125,7 @@ def test_feet_parse() -> None:
     with pytest.raises(ParameterError) as info:
         Feet.parse("round")
     assert info.value.name == "feet"
-    assert "one of flat, semicircular, virtual-flat" in str(info.value)
+    assert "one of flat, semicircular, virtual_flat" in str(info.value)
     assert Feet.FLAT.has_ankle_actuator
     assert not Feet.SEMICIRCULAR.has_ankle_actuator
     assert not Feet.VIRTUAL_FLAT.has_ankle_actuator

@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from walker_analysis.limit_cycle import find_limit_cycle  # noqa: E402
-from walker_analysis.offline import simulate_samples, write_run_bag  # noqa: E402
+from walker_analysis.run_bag import write_run_bag  # noqa: E402
+from walker_analysis.sampled_run import simulate_samples  # noqa: E402
 from walker_control.laws import make_law  # noqa: E402
 from walker_sim.model import WalkerModel  # noqa: E402
 from walker_sim.parameters import WalkerParameters  # noqa: E402

@@ -25,7 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
         "add_parser",
         "start the whole stack (sim, controllers, analysis, bag)",
     ),
-    "analyze": ("walker_analysis.offline", "add_parser", "per-step table of a recorded bag"),
+    "analyze": ("walker_analysis.analyze_cli", "add_parser", "per-step table of a recorded bag"),
     "figures": ("walker_analysis.figures", "add_parser", "PNG figures reproducing the paper's"),
     "sweep": ("walker_analysis.sweep", "add_parser", "limit cycles along a parameter"),
     "bag": ("walker_analysis.bag.cli", "add_bag_parser", "bag tools: info, recover"),

@@ -17,8 +17,13 @@ Sampling conventions
   theta1 + theta2 = 2 theta1 - theta_H extrapolated from sample k-1 (error O(dt^2), microseconds).
 * States at the strike (T- and T+) are extrapolated to the strike time from the neighbouring
   sample by a second-order Taylor step with theta'' from the equations of motion (Eq. 1/21).
-* A step runs from one heel strike to the next (0+ to T-, Eq. 25-27); its impact loss is that of
-  the heel strike that ends it (as in :class:`walker_sim.hybrid.StepRecord`).
+* Step numbering (the one definition, used by the tables, ``walker analyze``, analysis/steps and
+  every CSV; the simulator's heel_strike events count the same way): step k is the motion that
+  ends with heel strike k, counting from the start or the last reset; step 1 begins at the start
+  (the first sample) or at the reset, not at a heel strike, and is flagged ``partial``. Every
+  later step runs from one heel strike to the next (0+ to T-, Eq. 25-27). A step's impact loss is
+  that of the heel strike that ends it (as in :class:`walker_sim.hybrid.StepRecord`). The motion
+  cut short by a reset ends with no heel strike and is no step.
 * CoM advance Delta X_g is X_g(T-) - X_g(0+) from Eq. (33) in the step's stance frame (equal to
   the world CoM x advance: the simulator's com_pose comes from the same kinematics).
 
@@ -28,23 +33,60 @@ long array and from the node's own buffer is the same number to the last bit.
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, fields
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from walker_analysis import virtual_gravity as vg
+from walker_analysis.samples import (  # re-exported: steps.py was their home
+    Array,
+    JointSamples,
+    params_from_description,
+    parse_heel_strike,
+    parse_reset,
+)
+from walker_analysis.strikes import (  # re-exported: steps.py was their home
+    Strike,
+    detect_strikes,
+    extrapolate,
+    find_strikes,
+    guard_strike_time,
+    is_strike,
+    match_strike_time,
+    stance_advance,
+)
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import Feet, WalkerParameters
+from walker_sim.parameters import Feet
 
-Array = NDArray[np.float64]
+__all__ = [
+    "STEP_FIELDS",
+    "JointSamples",
+    "StepCounter",
+    "StepMetrics",
+    "StepTracker",
+    "Strike",
+    "analyze_steps",
+    "detect_strikes",
+    "extrapolate",
+    "find_strikes",
+    "guard_strike_time",
+    "is_strike",
+    "match_strike_time",
+    "params_from_description",
+    "parse_heel_strike",
+    "parse_reset",
+    "stance_advance",
+]
 
 STEP_FIELDS = (
+    "step",
+    "partial",
     "t_start",
     "period",
     "step_length",
@@ -57,73 +99,12 @@ STEP_FIELDS = (
 
 
 @dataclass(frozen=True)
-class JointSamples:
-    """Columns of joint-state samples (equal-length float arrays), in time order."""
-
-    t: Array
-    theta1: Array
-    theta_h: Array
-    dtheta1: Array
-    dtheta_h: Array
-    u1: Array
-    u2: Array
-
-    def __post_init__(self) -> None:
-        n = len(self.t)
-        for name in ("theta1", "theta_h", "dtheta1", "dtheta_h", "u1", "u2"):
-            if len(getattr(self, name)) != n:
-                raise ValueError(f"JointSamples.{name} has {len(getattr(self, name))} values, t has {n}")
-
-    @classmethod
-    def from_rows(cls, rows: Iterable[Sequence[float]]) -> JointSamples:
-        """From rows (t, theta1, theta_H, theta1', theta_H', u1, u2)."""
-        a = np.asarray(list(rows), dtype=np.float64).reshape(-1, 7)
-        return cls(*(np.ascontiguousarray(a[:, i]) for i in range(7)))
-
-    @classmethod
-    def empty(cls) -> JointSamples:
-        return cls(*(np.zeros(0) for _ in range(7)))
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    @property
-    def theta2(self) -> Array:
-        out: Array = self.theta1 - self.theta_h
-        return out
-
-    @property
-    def dtheta2(self) -> Array:
-        out: Array = self.dtheta1 - self.dtheta_h
-        return out
-
-    def slice(self, start: int, stop: int) -> JointSamples:
-        return JointSamples(*(np.array(getattr(self, n)[start:stop]) for n in _COLUMNS))
-
-    def row(self, k: int) -> tuple[float, float, float, float, float, float, float]:
-        return (
-            float(self.t[k]),
-            float(self.theta1[k]),
-            float(self.theta_h[k]),
-            float(self.dtheta1[k]),
-            float(self.dtheta_h[k]),
-            float(self.u1[k]),
-            float(self.u2[k]),
-        )
-
-    def evaluate(self, model: WalkerModel) -> vg.VirtualGravity:
-        """Per-sample virtual gravity of all samples (:func:`walker_analysis.virtual_gravity.evaluate`)."""
-        return vg.evaluate(model, self.theta1, self.theta_h, self.dtheta1, self.dtheta_h, self.u1, self.u2)
-
-
-_COLUMNS = ("t", "theta1", "theta_h", "dtheta1", "dtheta_h", "u1", "u2")
-
-
-@dataclass(frozen=True)
 class StepMetrics:
-    """One step from heel strike to heel strike, from sampled data (SI units)."""
+    """One step, ending with a heel strike, from sampled data (SI units)."""
 
-    t_start: float  # time of the heel strike that starts the step [s]
+    step: int  # k: the step ends with heel strike k since the start or the last reset (StepCounter)
+    partial: bool  # step 1: begins at the start or a reset (the first sample), not at a heel strike
+    t_start: float  # time of the heel strike that starts the step (partial: of its first sample) [s]
     period: float  # T [s]
     step_length: float  # Delta X_g, CoM advance [m] (Eq. 26)
     speed: float  # v = Delta X_g / T [m/s] (Eq. 26)
@@ -137,7 +118,7 @@ class StepMetrics:
     energy_start: float  # E(0+) (stance frame potential) [J]
     energy_end: float  # E(T-) [J]
     samples: int  # joint-state samples inside the step
-    exact_times: bool  # both strike times came from the simulator's heel_strike events
+    exact_times: bool  # strike times from the simulator's heel_strike events (partial: the end one)
 
     def record(self) -> dict[str, Any]:
         """The JSON record (``walker analyze --json`` and ``analysis/steps``): NaN -> null."""
@@ -150,122 +131,39 @@ class StepMetrics:
         return self.input_work - model.M * model.g * math.tan(phi) * self.step_length
 
 
-# --- heel strikes --------------------------------------------------------------------------------
-def detect_strikes(theta1: Array, theta_h: Array) -> NDArray[np.intp]:
-    """Indices k of the first sample after each heel strike (theta1 and theta_H jump from + to -)."""
-    if len(theta1) < 2:
-        return np.zeros(0, dtype=np.intp)
-    jump = (theta1[:-1] > 0.0) & (theta1[1:] < 0.0) & (theta_h[:-1] > 0.0) & (theta_h[1:] < 0.0)
-    return np.flatnonzero(jump).astype(np.intp) + 1
+class StepCounter:
+    """THE step numbering (module docstring): step k ends with heel strike k since the start or
+    the last reset; step 1 is partial (it begins at the start or the reset, not at a strike)."""
 
+    __slots__ = ("strikes",)
 
-def is_strike(theta1_prev: float, theta_h_prev: float, theta1: float, theta_h: float) -> bool:
-    """The scalar test of :func:`detect_strikes` between two consecutive samples."""
-    return theta1_prev > 0.0 and theta1 < 0.0 and theta_h_prev > 0.0 and theta_h < 0.0
+    def __init__(self) -> None:
+        self.strikes = 0  # heel strikes since the start or the last reset
 
+    def reset(self) -> None:
+        self.strikes = 0
 
-def guard_strike_time(model: WalkerModel, prev: Sequence[float], t: float, u1: float, u2: float) -> float:
-    """The zero of the guard g = theta1 + theta2 = 2 theta1 - theta_H after sample ``prev``
-    (t, theta1, theta_H, theta1', theta_H', ...), the torques (u1, u2) held until the next sample at t.
-
-    Second order: g + g' tau + g'' tau^2 / 2 = 0 with g'' from Eq. (1)/(21), one Newton step from
-    the linear estimate (error O(tau^3): nanoseconds at 500 Hz), clamped into the tick.
-    """
-    t_prev, t1, th, d1, dh = prev[0], prev[1], prev[2], prev[3], prev[4]
-    g = 2.0 * t1 - th
-    rate = 2.0 * d1 - dh
-    span = t - t_prev
-    if not rate > 0.0:
-        return t_prev + 0.5 * span
-    ua = float(vg.applied_ankle_torque(model, t1, u1))
-    dd1, dd2 = vg.accelerations(model, t1, t1 - th, d1, d1 - dh, ua, u2)
-    acc = float(dd1) + float(dd2)  # g'' = theta1'' + theta2''
-    tau = -g / rate
-    slope = rate + acc * tau
-    if slope > 0.0:
-        tau = tau - (g + rate * tau + 0.5 * acc * tau * tau) / slope
-    return t_prev + min(max(tau, 0.0), span)
-
-
-def match_strike_time(t_prev: float, t: float, times: Sequence[float] | Array) -> float | None:
-    """The exact heel-strike time in (t_prev, t], if the simulator reported one."""
-    arr = np.asarray(times, dtype=np.float64)
-    if arr.size == 0:
-        return None
-    i = int(np.searchsorted(arr, t_prev, side="right"))
-    if i < arr.size and arr[i] <= t:
-        return float(arr[i])
-    return None
-
-
-def parse_heel_strike(text: str) -> float | None:
-    """The strike time [s] from a ``heel_strike`` std_msgs/String JSON payload, or None.
-
-    Accepted: ``{"time": t}``, ``{"t": t}``, ``{"stamp": t}`` or ``{"sim_time": t}`` with t in
-    seconds, or a stamp object ``{"sec": s, "nanosec": ns}`` under any of these keys.
-    """
-    try:
-        data = json.loads(text)
-    except (ValueError, TypeError):
-        return None
-    if isinstance(data, int | float) and not isinstance(data, bool):
-        return float(data) if math.isfinite(data) else None
-    if not isinstance(data, dict):
-        return None
-    for key in ("time", "t", "stamp", "sim_time"):
-        value = data.get(key)
-        if isinstance(value, dict) and "sec" in value:
-            try:
-                return float(value["sec"]) + float(value.get("nanosec", 0)) * 1e-9
-            except (TypeError, ValueError):
-                return None
-        if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
-            return float(value)
-    return None
-
-
-def params_from_description(text_or_dict: str | dict[str, Any]) -> WalkerParameters:
-    """The model of the simulator's ``model_description`` JSON (its WalkerParameters fields).
-
-    The simulator adds run settings (rate, dt, mode, torque_limit, initial_state, ...) beside
-    the model's fields; only the model's fields are read. Raises ValueError/TypeError if invalid.
-    """
-    data = json.loads(text_or_dict) if isinstance(text_or_dict, str) else text_or_dict
-    if not isinstance(data, dict):
-        raise ValueError("model_description is not a JSON object")
-    known = {f.name for f in fields(WalkerParameters)}
-    return WalkerParameters.from_dict({k: v for k, v in data.items() if k in known})
-
-
-# --- extrapolation to the strike ------------------------------------------------------------------
-def extrapolate(
-    model: WalkerModel, theta1: float, theta_h: float, d1: float, dh: float, u1: float, u2: float, tau: float
-) -> tuple[float, float, float, float]:
-    """[theta1, theta2, theta1', theta2'] at t + tau: second-order Taylor step with Eq. (1)/(21)."""
-    t2, d2 = theta1 - theta_h, d1 - dh
-    ua = float(vg.applied_ankle_torque(model, theta1, u1))
-    dd1, dd2 = vg.accelerations(model, theta1, t2, d1, d2, ua, u2)
-    a1, a2 = float(dd1), float(dd2)
-    return (
-        theta1 + d1 * tau + 0.5 * a1 * tau * tau,
-        t2 + d2 * tau + 0.5 * a2 * tau * tau,
-        d1 + a1 * tau,
-        d2 + a2 * tau,
-    )
-
-
-def stance_advance(model: WalkerModel, theta1: float, theta2: float) -> float:
-    """How far the stance frame's origin moves at a heel strike from (theta1, theta2) (impact.py)."""
-    R = model.R
-    return float(R * (theta1 - theta2) + (model.l - R) * (np.sin(theta1) - np.sin(theta2)))
+    def strike(self) -> tuple[int, bool]:
+        """Count a heel strike: (the number of the step it ends, whether that step is partial)."""
+        self.strikes += 1
+        return self.strikes, self.strikes == 1
 
 
 # --- one step ----------------------------------------------------------------------------------
 def compute_step(
-    model: WalkerModel, seg: JointSamples, t_strike_start: float, t_strike_end: float, exact: bool = False
+    model: WalkerModel,
+    seg: JointSamples,
+    t_strike_start: float,
+    t_strike_end: float,
+    exact: bool = False,
+    *,
+    step: int,
+    partial: bool,
 ) -> StepMetrics:
-    """Metrics of the step whose samples are ``seg[0:n]`` (after the strike at ``t_strike_start``)
-    and whose ending strike at ``t_strike_end`` lies between ``seg[n-1]`` and ``seg[n]``.
+    """Metrics of step ``step`` whose samples are ``seg[0:n]`` (after the strike at
+    ``t_strike_start``; for a partial step ``t_strike_start`` is ``seg.t[0]``, so its 0+ state is
+    sample 0 itself) and whose ending strike at ``t_strike_end`` lies between ``seg[n-1]`` and
+    ``seg[n]``.
 
     ``seg`` therefore holds the step's n samples plus the first sample after its last heel strike.
     """
@@ -311,6 +209,8 @@ def compute_step(
     )
     virtual = float(vg.rolling_ankle_work(model, s1[0], s0[0])) if model.params.radius > 0.0 else 0.0
     return StepMetrics(
+        step=step,
+        partial=partial,
         t_start=t_strike_start,
         period=period,
         step_length=step_length,
@@ -355,43 +255,44 @@ def _kinetic_at(
     return _energy_at(model, row, u1, u2, at) - float(vg.potential_energy(model, at[0], at[1]))
 
 
-@dataclass(frozen=True)
-class Strike:
-    """A heel strike found in the samples: ``index`` is the first sample after it."""
+def episode_starts(t: Array, reset_times: Sequence[float] | Array = ()) -> list[int]:
+    """Indices of the first sample of each episode: 0, and the first sample at or after each reset
+    (the simulator stamps its first state after a reset with the reset's time)."""
+    starts = {0}
+    for tr in reset_times:
+        i = int(np.searchsorted(t, float(tr) - RESET_TOLERANCE, side="left"))
+        if 0 < i < len(t):
+            starts.add(i)
+    return sorted(starts)
 
-    index: int
-    time: float
-    exact: bool
 
-
-def find_strikes(
-    model: WalkerModel, samples: JointSamples, strike_times: Sequence[float] | Array = ()
-) -> list[Strike]:
-    """Heel strikes in the samples, timed exactly where the simulator reported them."""
-    times = np.sort(np.asarray(strike_times, dtype=np.float64))
-    out: list[Strike] = []
-    for k in detect_strikes(samples.theta1, samples.theta_h):
-        k = int(k)
-        t_prev, t_k = float(samples.t[k - 1]), float(samples.t[k])
-        exact = match_strike_time(t_prev, t_k, times)
-        if exact is not None:
-            out.append(Strike(k, exact, True))
-        else:
-            row = samples.row(k - 1)
-            ts = guard_strike_time(model, row, t_k, float(samples.u1[k]), float(samples.u2[k]))
-            out.append(Strike(k, ts, False))
-    return out
+RESET_TOLERANCE = 1e-9  # s: a reset's time and its joint state's stamp are the same tick
 
 
 def analyze_steps(
-    model: WalkerModel, samples: JointSamples, strike_times: Sequence[float] | Array = ()
+    model: WalkerModel,
+    samples: JointSamples,
+    strike_times: Sequence[float] | Array = (),
+    reset_times: Sequence[float] | Array = (),
 ) -> list[StepMetrics]:
-    """Every complete step (between two detected heel strikes) of a sample sequence."""
-    strikes = find_strikes(model, samples, strike_times)
+    """Every step of a sample sequence, numbered by :class:`StepCounter`: in each episode (from
+    the first sample or a reset) the partial step 1 up to the first heel strike, then one step per
+    heel strike. The same records as :class:`StepTracker` fed the same samples and events."""
+    n = len(samples)
+    starts = episode_starts(samples.t, reset_times)
     steps: list[StepMetrics] = []
-    for a, b in itertools.pairwise(strikes):
-        seg = samples.slice(a.index, b.index + 1)
-        steps.append(compute_step(model, seg, a.time, b.time, a.exact and b.exact))
+    for s, e in zip(starts, [*starts[1:], n], strict=True):
+        episode = samples if (s, e) == (0, n) else samples.slice(s, e)
+        if len(episode) == 0:
+            continue
+        counter = StepCounter()
+        start = Strike(0, float(episode.t[0]), True)
+        for b in find_strikes(model, episode, strike_times):
+            number, partial = counter.strike()
+            seg = episode.slice(start.index, b.index + 1)
+            exact = b.exact if partial else start.exact and b.exact
+            steps.append(compute_step(model, seg, start.time, b.time, exact, step=number, partial=partial))
+            start = b
     return steps
 
 
@@ -466,10 +367,17 @@ class StepTracker:
 
     A strike is detected from the samples; its step is finished when the simulator's heel_strike
     event for it has arrived, or ``strike_wait`` samples later without it (guard estimate then).
-    The step samples are kept in preallocated arrays (grown by doubling), so a sample costs no
-    allocation. Also tracks the running quantities of :func:`running_quantities` for the latest
-    sample, with the same arithmetic.
+    Steps are numbered by :class:`StepCounter`, the first one (from the first sample or a reset)
+    partial, exactly as :func:`analyze_steps` numbers them. The step samples are kept in
+    preallocated arrays (grown by doubling), so a sample costs no allocation. Also tracks the
+    running quantities of :func:`running_quantities` for the latest sample, with the same
+    arithmetic.
+
+    Memory is bounded over any run (issue 9): the buffer holds the current step's samples only
+    (at most ``max_samples``), and the event times kept are the latest ``EVENT_WINDOW``.
     """
+
+    EVENT_WINDOW = 64  # heel-strike and reset times kept (a strike waits a few samples for its event)
 
     def __init__(
         self, model: WalkerModel, strike_wait: int = 3, capacity: int = 4096, max_samples: int = 200_000
@@ -479,11 +387,14 @@ class StepTracker:
         self.strike_wait = max(0, strike_wait)
         self._buf = np.zeros((7, capacity))
         self._n = 0  # samples in the buffer (from the current step's first sample)
-        self._strike_times: list[float] = []
-        self._step_start: Strike | None = None  # strike that started the buffered step
+        self._strike_times: deque[float] = deque(maxlen=self.EVENT_WINDOW)
+        self._reset_times: deque[float] = deque(maxlen=self.EVENT_WINDOW)
+        self._step_start: Strike | None = None  # where the buffered step began (strike or first sample)
         self._pending: tuple[int, float, float] | None = None  # (buffer index, t_prev, t_k) of a strike
         self._pending_age = 0
         self._prev: tuple[float, ...] | None = None
+        self.counter = StepCounter()
+        self.resets = 0
         # running quantities
         self.x_offset = 0.0
         self.hip_work = 0.0
@@ -491,10 +402,40 @@ class StepTracker:
         self.theta1_start = math.nan
         self.step_index = -1
 
+    def kept_items(self) -> int:
+        """Samples and event times held (a bounded number, whatever the run's length)."""
+        return self._n + len(self._strike_times) + len(self._reset_times)
+
     def add_heel_strike(self, time: float) -> None:
         self._strike_times.append(time)
-        if len(self._strike_times) > 64:
-            del self._strike_times[:32]
+
+    def add_reset(self, time: float) -> list[StepMetrics]:
+        """The simulator reset at ``time`` (the stamp of its first state after the reset).
+
+        Normally the reset event comes before that state (the simulator publishes it first); if it
+        comes later, the buffered samples from ``time`` on are replayed into the new episode. Steps
+        already returned from them cannot be taken back (a reset event overtaken by a whole step).
+        """
+        self._reset_times.append(time)
+        if self._prev is None or self._prev[0] < time - RESET_TOLERANCE:
+            return []
+        later = [tuple(float(v) for v in self._buf[:, i]) for i in range(self._n)]
+        later = [r for r in later if r[0] >= time - RESET_TOLERANCE]
+        self._start_episode()
+        done: list[StepMetrics] = []
+        for row in later:
+            done.extend(self.add_sample(*row))
+        return done
+
+    def _start_episode(self) -> None:
+        self._n = 0
+        self._prev = None
+        self._pending = None
+        self._step_start = None
+        self.counter.reset()
+        self.resets += 1
+        self.x_offset = 0.0
+        self.step_index = -1
 
     def _append(self, row: Sequence[float]) -> None:
         if self._n >= self._buf.shape[1]:
@@ -511,6 +452,10 @@ class StepTracker:
         self, t: float, theta1: float, theta_h: float, d1: float, dh: float, u1: float, u2: float
     ) -> list[StepMetrics]:
         """Add one sample; returns the steps completed by it (zero or one)."""
+        if self._prev is not None and any(
+            self._prev[0] < tr - RESET_TOLERANCE <= t for tr in self._reset_times
+        ):
+            self._start_episode()
         row = (t, theta1, theta_h, d1, dh, u1, u2)
         prev = self._prev
         self._prev = row
@@ -519,6 +464,8 @@ class StepTracker:
         if struck and self._pending is not None:
             done.extend(self._finish(force=True))
         self._append(row)
+        if prev is None:
+            self._step_start = Strike(0, t, True)  # the partial step 1 begins at this sample
         if struck and prev is not None:
             self._pending = (self._n - 1, prev[0], t)
             self._pending_age = 0
@@ -527,13 +474,12 @@ class StepTracker:
             self._pending_age += 1
         if self._pending is not None:
             done.extend(self._finish(force=False))
-        if self._pending is None and (self._step_start is None or self._n > self.max_samples):
-            # Before the first heel strike (or after a step too long to be walking): keep only the
-            # latest sample, which a strike detected at the next sample needs.
+        if self._pending is None and self._n > self.max_samples:
+            # A step too long to be walking: keep only the latest sample, which a strike detected
+            # at the next sample needs; that step gets its number but no record.
             self._buf[:, 0] = self._buf[:, self._n - 1]
             self._n = 1
-            if self._step_start is not None:
-                self._step_start = None
+            self._step_start = None
         self._running_sample(row, prev, struck or prev is None)
         return done
 
@@ -589,11 +535,15 @@ class StepTracker:
             u1, u2 = float(self._buf[5, k]), float(self._buf[6, k])
             strike = Strike(k, guard_strike_time(self.model, p, t_k, u1, u2), False)
         self._pending = None
+        number, partial = self.counter.strike()
         out: list[StepMetrics] = []
         start = self._step_start
         if start is not None:
             seg = self._segment(k + 1)
-            out.append(compute_step(self.model, seg, start.time, strike.time, start.exact and strike.exact))
+            both = strike.exact if partial else start.exact and strike.exact
+            out.append(
+                compute_step(self.model, seg, start.time, strike.time, both, step=number, partial=partial)
+            )
         # Drop the finished step's samples: the buffer restarts at the strike's first sample.
         m = self._n - k
         self._buf[:, :m] = self._buf[:, k : self._n]

@@ -20,7 +20,7 @@ from geometry_msgs.msg import Vector3Stamped
 from std_msgs.msg import String
 
 from walker_analysis.bag.reader import BagReader
-from walker_analysis.offline import decode_joint_state, decode_string, decode_vector3_stamped
+from walker_analysis.codec import decode_joint_state, decode_string, decode_vector3_stamped
 from walker_sim.node import stream_qos
 
 REPO = Path(__file__).resolve().parents[2]

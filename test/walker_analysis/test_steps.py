@@ -10,7 +10,7 @@ import pytest
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.limit_cycle import find_limit_cycle
-from walker_analysis.offline import SampledRun, simulate_samples
+from walker_analysis.sampled_run import SampledRun, simulate_samples
 from walker_analysis.steps import (
     STEP_FIELDS,
     JointSamples,
@@ -45,7 +45,7 @@ def test_uvpdw_specific_resistance_is_tan_phi_from_samples(uvpdw: SampledRun) ->
     model = uvpdw.model
     for strikes in (uvpdw.strike_times, []):  # exact heel-strike events, or estimated from samples
         steps = analyze_steps(model, uvpdw.samples, strikes)
-        assert len(steps) == 4
+        assert len(steps) == 5  # the partial step 1 (from the limit cycle's 0+ state at t = 0) and 4 more
         for s in steps:
             assert s.specific_resistance == pytest.approx(math.tan(0.01), rel=3e-3)
             assert s.tan_phi_effective == pytest.approx(s.specific_resistance, rel=1e-9)  # u_H theta_H' > 0
@@ -93,11 +93,12 @@ def test_sampled_work_and_impact_loss_equal_the_simulators_exact_ones() -> None:
         cmd = law.torque(*st)
     samples = JointSamples.from_rows(rows)
     steps = analyze_steps(model, samples)
-    assert len(steps) >= 2
-    for i, s in enumerate(steps):
-        assert s.impact_loss == pytest.approx(losses[i + 1], rel=1e-6)
+    assert len(steps) >= 2 and steps[0].partial and steps[0].step == 1
+    for i, s in enumerate(steps):  # step i + 1 ends with heel strike i + 1
+        assert s.step == i + 1 and s.partial == (i == 0)
+        assert s.impact_loss == pytest.approx(losses[i], rel=1e-6)
         # work between strikes, up to the partial ticks at both ends (~2 ms of ~0.75 s)
-        assert s.input_work == pytest.approx(works[i + 1], rel=1e-2)
+        assert s.input_work == pytest.approx(works[i], rel=1e-2)
         assert s.input_energy >= s.input_work
 
 
@@ -114,7 +115,7 @@ def test_tracker_online_equals_offline_bit_for_bit(uvpdw: SampledRun) -> None:
                 tracker.add_heel_strike(pending.pop(0))
         offline = analyze_steps(model, s, strikes)
         assert [x.record() for x in online] == [x.record() for x in offline]
-        assert len(online) == 4
+        assert [x.step for x in online] == [1, 2, 3, 4, 5] and [x.partial for x in online][:2] == [True, False]
         assert all(x.exact_times == bool(strikes) for x in online)
 
 
@@ -154,8 +155,8 @@ def test_detect_strikes_and_event_parsing() -> None:
 def test_records_have_the_analyze_fields_and_json_nulls() -> None:
     run = _run(Feet.FLAT, "ctr", 1.7, phi=0.02, mu=8.0)
     steps = run.steps()
-    assert len(steps) == 1
-    rec = steps[0].record()
+    assert [s.step for s in steps] == [1, 2] and steps[0].partial and not steps[1].partial
+    rec = steps[1].record()
     assert set(STEP_FIELDS) <= set(rec)
     json.dumps(rec, allow_nan=False)
     assert rec["specific_resistance"] > math.tan(0.02)  # CTR spends negative power too (Eq. 27)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from walker_analysis.limit_cycle import find_limit_cycle
-from walker_analysis.offline import SampledRun, simulate_samples
+from walker_analysis.sampled_run import SampledRun, simulate_samples
 from walker_analysis.steps import analyze_steps, running_quantities
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from walker_analysis import offline
+from walker_analysis import analyze_cli
 from walker_analysis.limit_cycle import find_limit_cycle
-from walker_analysis.offline import SampledRun, simulate_samples, write_run_bag
+from walker_analysis.run_bag import write_run_bag
+from walker_analysis.sampled_run import SampledRun, simulate_samples
 from walker_analysis.steps import STEP_FIELDS, analyze_steps
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
@@ -30,37 +31,8 @@ def run() -> SampledRun:
 def _analyze(*argv: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with redirect_stdout(out), redirect_stderr(err):
-        code = offline.main(list(argv))
+        code = analyze_cli.main(list(argv))
     return code, out.getvalue(), err.getvalue()
-
-
-def test_cdr_codec_matches_rclpy_serialization() -> None:
-    from geometry_msgs.msg import PoseStamped
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import String
-
-    data = offline.encode_joint_state(1_500_000_123, (0.1, -0.2), (1.0, 2.0), (0.0, 0.5), frame_id="w")
-    msg = deserialize_message(data, JointState)
-    assert list(msg.name) == ["stance_ankle", "hip"] and msg.header.frame_id == "w"
-    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1, 500_000_123)
-    assert list(msg.position) == [0.1, -0.2] and list(msg.effort) == [0.0, 0.5]
-    # rclpy's serializer leaves its padding bytes unspecified: compare by decoding its bytes
-    assert offline.decode_joint_state(bytes(serialize_message(msg))) == offline.decode_joint_state(data)
-    assert len(serialize_message(msg)) == len(data)
-    dec = offline.JointStateDecoder()
-    for _ in range(2):  # the full decode, then the cached-layout fast path
-        assert dec.decode(data) == (1_500_000_123, (0.1, -0.2), (1.0, 2.0), (0.0, 0.5))
-    other = offline.encode_joint_state(5, (0.3,), (), (1.0, 2.0, 3.0), names=("a",))
-    assert dec.decode(other) == (5, (0.3,), (), (1.0, 2.0, 3.0))
-    pose = PoseStamped()
-    pose.header.frame_id = "world"
-    pose.pose.position.x, pose.pose.position.z = 1.25, 0.75
-    assert offline.decode_pose_stamped(bytes(serialize_message(pose)))[2] == (1.25, 0.0, 0.75)
-    assert bytes(serialize_message(String(data='{"time": 1.0}'))) == offline.encode_string('{"time": 1.0}')
-    assert offline.decode_string(offline.encode_string("héllo")) == "héllo"
-    with pytest.raises(offline.CdrError):
-        offline.decode_joint_state(data[:20])
 
 
 def test_analyze_bag_json_equals_the_sample_analysis(run: SampledRun, tmp_path: Path) -> None:
@@ -70,7 +42,8 @@ def test_analyze_bag_json_equals_the_sample_analysis(run: SampledRun, tmp_path: 
     steps = json.loads(out)["steps"]
     expect = [s.record() for s in analyze_steps(run.model, run.samples, run.strike_times)]
     assert steps == json.loads(json.dumps(expect))
-    assert len(steps) == 3
+    assert [s["step"] for s in steps] == [1, 2, 3, 4]  # step k ends with heel strike k
+    assert [s["partial"] for s in steps] == [True, False, False, False]  # step 1 from the start
     assert all(set(STEP_FIELDS) <= set(s) for s in steps)
     assert all(s["exact_times"] for s in steps)  # the bag's heel_strike events were used
     # a bare .mcap file works the same
@@ -79,7 +52,8 @@ def test_analyze_bag_json_equals_the_sample_analysis(run: SampledRun, tmp_path: 
     assert code == 0 and json.loads(out2)["steps"] == steps
     code, csv_out, _ = _analyze(str(bag), "--csv")
     lines = csv_out.strip().splitlines()
-    assert code == 0 and lines[0].startswith(",".join(STEP_FIELDS)) and len(lines) == 4
+    assert code == 0 and lines[0].startswith(",".join(STEP_FIELDS)) and len(lines) == 5
+    assert [line.split(",")[:2] for line in lines[1:3]] == [["1", "True"], ["2", "False"]]
     code, table, _ = _analyze(str(bag))
     assert code == 0 and "specific_resistance" in table.splitlines()[0]
 

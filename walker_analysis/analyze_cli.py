@@ -1,0 +1,115 @@
+"""``walker analyze BAG [--json|--csv]``: the per-step table of a recorded bag.
+
+Reads the recorded raw ``joint_states`` (and the simulator's ``heel_strike`` and reset events and
+its latched ``model_description``) through :func:`walker_analysis.run_bag.load_bag` and prints the
+steps of :func:`walker_analysis.steps.analyze_steps` -- the records the analysis node publishes
+live on ``analysis/steps``, numbered the same way (step k ends with heel strike k; step 1, from
+the start or a reset, is shown and flagged ``partial``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from walker_analysis.model_args import add_model_arguments, finite_float, params_from_args
+from walker_analysis.run_bag import load_bag
+from walker_analysis.steps import STEP_FIELDS, StepMetrics
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def write_table(steps: Sequence[StepMetrics], out: Any) -> None:
+    out.write("  ".join(f"{c:>19}" for c in STEP_FIELDS) + "\n")
+    for s in steps:
+        rec = s.record()
+        out.write("  ".join(f"{_fmt(rec[c]):>19}" for c in STEP_FIELDS) + "\n")
+
+
+def write_csv(steps: Sequence[StepMetrics], out: Any) -> None:
+    rows = [s.record() for s in steps]
+    names = list(STEP_FIELDS) + [k for k in (rows[0] if rows else {}) if k not in STEP_FIELDS]
+    w = csv.DictWriter(out, fieldnames=names, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("analyze", help="per-step table of a recorded bag")
+    _configure(p)
+
+
+def _configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("bag", help="a bag directory or a bare .mcap file")
+    fmt = p.add_mutually_exclusive_group()
+    fmt.add_argument("--json", action="store_true", help='print {"steps": [...]}')
+    fmt.add_argument("--csv", action="store_true", help="print CSV")
+    p.add_argument("--namespace", default=None, help="the simulator's namespace when the bag has several")
+    p.add_argument(
+        "--phi", type=finite_float, default=None, help="virtual slope phi [rad] for the VPDW check"
+    )
+    add_model_arguments_optional(p)
+    p.set_defaults(func=run)
+
+
+def add_model_arguments_optional(p: argparse.ArgumentParser) -> None:
+    """Model flags, used only when the bag has no model_description."""
+    sub = argparse.ArgumentParser(add_help=False)
+    add_model_arguments(sub)
+    g = p.add_argument_group("model (only if the bag has no model_description)")
+    for action in sub._actions:
+        if action.dest in ("feet", "radius", "slope", "mass_hip", "mass_leg", "a", "b", "gravity"):
+            if action.dest == "feet":
+                action.default = None  # no --feet: no fallback model (never a silent default)
+            g._add_action(action)
+
+
+def run(args: argparse.Namespace) -> int:
+    from walker_analysis.bag.errors import BagError
+
+    params = params_from_args(args) if getattr(args, "feet", None) is not None else None
+    try:
+        run_ = load_bag(args.bag, args.namespace, params, with_com=False)  # steps need joint states only
+    except BagError as exc:
+        print(f"walker analyze: {exc}", file=sys.stderr)
+        return 1
+    steps = run_.steps()
+    phi = getattr(args, "phi", None)
+    if args.json:
+        recs = [s.record() for s in steps]
+        if phi is not None:
+            model = run_.model
+            for r, s in zip(recs, steps, strict=True):
+                r["vpdw_error"] = s.vpdw_error(model, phi)
+        json.dump({"steps": recs}, sys.stdout)
+        sys.stdout.write("\n")
+    elif args.csv:
+        write_csv(steps, sys.stdout)
+    else:
+        write_table(steps, sys.stdout)
+        if not steps:
+            print(f"(no heel strike among {len(run_.samples)} joint-state samples)")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from walker_analysis.cli import run_subcommand
+
+    return run_subcommand("analyze", argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""A run in a rosbag2 bag: :func:`load_bag` reads what the simulator recorded into a
+:class:`~walker_analysis.sampled_run.SampledRun`; :func:`write_run_bag` writes a sampled run as the
+simulator would publish it (tests and benchmarks). Messages go through :mod:`walker_analysis.codec`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from walker_analysis.codec import (
+    JOINT_STATE,
+    POSE_STAMPED,
+    STRING,
+    CdrError,
+    decode_joint_row,
+    decode_pose_stamped,
+    decode_string,
+    encode_joint_state,
+    encode_pose_stamped,
+    encode_string,
+)
+from walker_analysis.model_args import UsageError
+from walker_analysis.sampled_run import SampledRun
+from walker_analysis.samples import JointSamples, params_from_description, parse_heel_strike, parse_reset
+from walker_sim.parameters import WalkerParameters
+
+
+def _pick_topic(topics: dict[str, str], basename: str, type_name: str, namespace: str | None) -> str | None:
+    cands = [n for n, t in topics.items() if t == type_name and n.rsplit("/", 1)[-1] == basename]
+    if namespace is not None:
+        want = "/" + "/".join(p for p in (namespace.strip("/"), basename) if p)
+        cands = [n for n in cands if n == want]
+    cands = [n for n in cands if "/analysis/" not in n]
+    if len(cands) > 1:
+        raise UsageError(
+            f"several {basename} topics in the bag ({', '.join(sorted(cands))}): choose one with --namespace"
+        )
+    return cands[0] if cands else None
+
+
+def load_bag(
+    path: str | Path,
+    namespace: str | None = None,
+    params: WalkerParameters | None = None,
+    with_com: bool = True,
+) -> SampledRun:
+    """Read joint states, heel strikes, resets, CoM poses and the model description from a bag.
+
+    The model comes from the bag's latched ``model_description`` (the simulator's), else from
+    ``params``; raises UsageError when neither is there, BagError subclasses for a bad bag.
+    Joint states that do not decode or do not carry two joints are skipped.
+    """
+    from walker_analysis.bag.reader import BagReader
+
+    with BagReader(path) as reader:
+        topics = {t.name: t.type for t in reader.topics()}
+        js = _pick_topic(topics, "joint_states", JOINT_STATE, namespace)
+        if js is None:
+            raise UsageError(f"{path}: no joint_states topic of type {JOINT_STATE} in the bag")
+        hs = _pick_topic(topics, "heel_strike", STRING, namespace)
+        md = _pick_topic(topics, "model_description", STRING, namespace)
+        st = _pick_topic(topics, "status", STRING, namespace)
+        cp = _pick_topic(topics, "com_pose", POSE_STAMPED, namespace) if with_com else None
+        wanted = [n for n in (js, hs, md, st, cp) if n is not None]
+        rows: list[tuple[float, ...]] = []
+        strikes: list[float] = []
+        resets: list[float] = []
+        com: list[tuple[float, float, float]] = []
+        description: dict[str, Any] | None = None
+        for msg in reader.messages(topics=wanted):
+            try:
+                if msg.topic == js:
+                    row = decode_joint_row(msg.data)
+                    if row is not None:
+                        rows.append(row)
+                elif msg.topic == cp:
+                    stamp, _frame, pos, _q = decode_pose_stamped(msg.data)
+                    com.append((stamp * 1e-9, pos[0], pos[2]))
+                elif msg.topic == hs:
+                    t = parse_heel_strike(decode_string(msg.data))
+                    if t is not None:
+                        strikes.append(t)
+                elif msg.topic == st:
+                    t = parse_reset(decode_string(msg.data))
+                    if t is not None:
+                        resets.append(t)
+                elif msg.topic == md and description is None:
+                    description = json.loads(decode_string(msg.data))
+            except (CdrError, ValueError):
+                continue
+    if description is not None:
+        try:
+            params = params_from_description(description)
+        except (ValueError, TypeError) as exc:
+            raise UsageError(f"{path}: the recorded model_description is invalid: {exc}") from None
+    if params is None:
+        raise UsageError(f"{path}: no model_description in the bag: give the model flags (--feet ...)")
+    rows.sort(key=lambda r: r[0])
+    samples = JointSamples.from_rows(rows) if rows else JointSamples.empty()
+    c = np.asarray(com, dtype=np.float64).reshape(-1, 3)
+    c = c[np.argsort(c[:, 0], kind="stable")]
+    return SampledRun(
+        params,
+        samples,
+        sorted(strikes),
+        c[:, 0].copy(),
+        c[:, 1].copy(),
+        c[:, 2].copy(),
+        str(path),
+        reset_times=sorted(resets),
+    )
+
+
+def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/walker") -> Path:
+    """Write a sampled run as the simulator would publish it (for tests and benchmarks).
+
+    Topics ``<ns>/model_description`` (String JSON, latched), ``<ns>/joint_states``,
+    ``<ns>/com_pose`` (world frame), ``<ns>/heel_strike`` (String ``{"time": t}``) and
+    ``<ns>/status`` (String, a ``{"event": "reset", "time": t}`` per reset of the run).
+    """
+    from walker_analysis.bag.writer import BagWriter
+
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    s = run.samples
+    with BagWriter(directory) as w:
+        for name, type_name in (
+            ("model_description", STRING),
+            ("joint_states", JOINT_STATE),
+            ("com_pose", POSE_STAMPED),
+            ("heel_strike", STRING),
+            ("status", STRING),
+        ):
+            w.add_topic(f"{ns}/{name}", type_name)
+        rate = 1.0 / float(s.t[1] - s.t[0]) if len(s) > 1 else 0.0
+        description = {**run.params.to_dict(), "rate": rate, "mode": "lockstep"}  # as the simulator's
+        w.write(f"{ns}/model_description", encode_string(json.dumps(description)), 0)
+        strikes = list(run.strike_times)
+        resets = list(run.reset_times)
+        si = ri = 0
+        for k in range(len(s)):
+            t_ns = round(float(s.t[k]) * 1e9)
+            while ri < len(resets) and resets[ri] <= s.t[k]:  # before the state, as the simulator
+                event = {"event": "reset", "time": resets[ri]}
+                w.write(f"{ns}/status", encode_string(json.dumps(event)), t_ns)
+                ri += 1
+            w.write(
+                f"{ns}/joint_states",
+                encode_joint_state(
+                    t_ns,
+                    (float(s.theta1[k]), float(s.theta_h[k])),
+                    (float(s.dtheta1[k]), float(s.dtheta_h[k])),
+                    (float(s.u1[k]), float(s.u2[k])),
+                ),
+                t_ns,
+            )
+            while si < len(strikes) and strikes[si] <= s.t[k]:  # after the tick's state, as the simulator
+                event = {"event": "heel_strike", "time": strikes[si]}
+                w.write(f"{ns}/heel_strike", encode_string(json.dumps(event)), t_ns)
+                si += 1
+            if k < len(run.com_x):
+                w.write(
+                    f"{ns}/com_pose",
+                    encode_pose_stamped(t_ns, (float(run.com_x[k]), 0.0, float(run.com_z[k]))),
+                    t_ns,
+                )
+    return Path(directory)

@@ -1,0 +1,91 @@
+"""Sampled runs without ROS: the simulator node's tick loop, sampled as it publishes.
+
+:func:`simulate_samples` runs :class:`walker_sim.hybrid.TickSimulator` (zero-order hold, the law
+evaluated once per tick) with the sampling conventions of :mod:`walker_analysis.steps`, for the
+figures, the tests and the benchmarks; :class:`SampledRun` is also what a bag loads into
+(:func:`walker_analysis.run_bag.load_bag`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from walker_analysis.samples import JointSamples
+from walker_analysis.steps import StepMetrics, analyze_steps
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import WalkerParameters
+from walker_sim.state import WalkerState
+
+Array = NDArray[np.float64]
+TorqueFlagged = Any  # Callable[[float, float, float, float], tuple[float, float, bool]]
+
+
+@dataclass
+class SampledRun:
+    """Joint-state samples of one run plus what the simulator reports beside them."""
+
+    params: WalkerParameters
+    samples: JointSamples
+    strike_times: list[float] = field(default_factory=list)
+    com_t: Array = field(default_factory=lambda: np.zeros(0))  # com_pose stamps [s]
+    com_x: Array = field(default_factory=lambda: np.zeros(0))  # world CoM x [m]
+    com_z: Array = field(default_factory=lambda: np.zeros(0))  # CoM height [m]
+    label: str = ""
+    controller: dict[str, Any] = field(default_factory=dict)
+    reset_times: list[float] = field(default_factory=list)  # the simulator's reset events [s]
+
+    @property
+    def model(self) -> WalkerModel:
+        return WalkerModel(self.params)
+
+    def steps(self) -> list[StepMetrics]:
+        return analyze_steps(self.model, self.samples, self.strike_times, self.reset_times)
+
+
+def simulate_samples(
+    model: WalkerModel,
+    torque_flagged: TorqueFlagged,
+    start: WalkerState,
+    duration: float,
+    rate: float = 500.0,
+    label: str = "",
+) -> SampledRun:
+    """Sample a run the way the simulator node does: one tick per 1/rate s, the law's command held.
+
+    Sample k carries the state at t_k and the torques applied over (t_{k-1}, t_k] (sample 0: the
+    torques about to be applied). Heel-strike times are the exact ones located in the ticks.
+    """
+    from walker_sim.hybrid import TickSimulator
+
+    if not (rate > 0.0 and duration >= 0.0):
+        raise ValueError("rate must be > 0 and duration >= 0")
+    dt = 1.0 / rate
+    n_ticks = round(duration * rate)
+    sim = TickSimulator(model, start)
+    out = np.zeros((n_ticks + 1, 7))
+    com = np.zeros((n_ticks + 1, 2))
+    strikes: list[float] = []
+
+    def record(k: int, state: WalkerState, u: tuple[float, float], t: float, x_offset: float) -> None:
+        out[k] = (t, state.theta1, state.theta_h, state.dtheta1, state.dtheta_h, u[0], u[1])
+        x, z = model.com_position(state.theta1, state.theta2)
+        com[k] = (x + x_offset, z)
+
+    cmd = torque_flagged(*sim.state)[:2]
+    record(0, sim.state, sim.applied_torque(cmd), 0.0, 0.0)
+    for k in range(1, n_ticks + 1):
+        applied = sim.applied_torque(cmd)
+        res = sim.advance(dt, cmd)
+        strikes.extend(t for t, _ in res.heel_strikes)
+        t_k = k * dt  # the simulator's stamps: tick count / rate, no accumulated rounding
+        sim.time = t_k
+        record(k, sim.state, applied, t_k, sim.x_offset)
+        cmd = torque_flagged(*sim.state)[:2]
+    samples = JointSamples(*(np.ascontiguousarray(out[:, i]) for i in range(7)))
+    return SampledRun(
+        model.params, samples, strikes, out[:, 0].copy(), com[:, 0].copy(), com[:, 1].copy(), label
+    )

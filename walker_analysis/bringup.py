@@ -343,7 +343,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         if not args.quiet:
             v = ev.get("speed")
             print(
-                f"  t = {ev['time']:8.3f} s  step {len(state.strikes):4d}  x = {ev.get('com_x', 0.0):7.3f} m"
+                f"  t = {ev['time']:8.3f} s  step {_step_label(ev)}  x = {ev.get('com_x', 0.0):7.3f} m"
                 f"  v = {v if v is None else round(v, 4)} m/s  [{ev.get('controller', '')}]",
                 file=out,
                 flush=True,
@@ -457,20 +457,29 @@ def _brief(ev: dict[str, Any]) -> str:
 
 
 # --- the per-step table --------------------------------------------------------------------------
+def _step_label(ev: dict[str, Any]) -> str:
+    """The heel_strike event's step number (step k ends with heel strike k since the start or a
+    reset, walker_analysis.steps), ``*`` marking the partial step 1."""
+    step = ev.get("step")
+    mark = "*" if ev.get("partial", ev.get("first_step")) else " "
+    return f"{step:4d}{mark}" if isinstance(step, int) else "   ? "
+
+
 def step_rows(strikes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per completed step, from the simulator's heel_strike events."""
+    """One row per step (the partial step 1 included), from the simulator's heel_strike events."""
     rows = []
-    for i, ev in enumerate(strikes):
-        if ev.get("first_step") or ev.get("period") is None:
+    for ev in strikes:
+        if not isinstance(ev.get("step"), int) or "time" not in ev:
             continue
         rows.append(
             {
-                "step": i + 1,
+                "step": ev["step"],
+                "partial": bool(ev.get("partial", ev.get("first_step", False))),
                 "t_end": ev["time"],
-                "period": ev["period"],
-                "step_length": ev["step_length"],
-                "speed": ev["speed"],
-                "specific_resistance": ev["specific_resistance"],
+                "period": ev.get("period"),
+                "step_length": ev.get("step_length"),
+                "speed": ev.get("speed"),
+                "specific_resistance": ev.get("specific_resistance"),
                 "controller": ev.get("controller", ""),
             }
         )
@@ -480,19 +489,21 @@ def step_rows(strikes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def analysis_rows(
     records: Sequence[dict[str, Any]], strikes: Sequence[dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """Rows from the analysis node's ``analysis/steps`` records (walker_analysis.steps), with the
-    controller of the heel strike that ended each step."""
+    """Rows from the analysis node's ``analysis/steps`` records (walker_analysis.steps: their own
+    step number and partial flag), with the controller of the heel strike that ended each step."""
     ends = [(float(ev["time"]), str(ev.get("controller", ""))) for ev in strikes if "time" in ev]
     rows = []
-    for i, rec in enumerate(records):
+    for rec in records:
         try:
             t_end = float(rec["t_start"]) + float(rec["period"])
+            step = int(rec["step"])
         except (KeyError, TypeError, ValueError):
             continue
         ctl = next((c for t, c in ends if abs(t - t_end) < 1e-3), "")
         rows.append(
             {
-                "step": i + 1,
+                "step": step,
+                "partial": bool(rec.get("partial", False)),
                 "t_end": t_end,
                 "period": rec.get("period"),
                 "step_length": rec.get("step_length"),
@@ -513,7 +524,8 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"{r['step']:5d} {num(r['t_end'], '10.3f')} {num(r['period'], '8.4f')} "
+            f"{r['step']:4d}{'*' if r.get('partial') else ' '} "
+            f"{num(r['t_end'], '10.3f')} {num(r['period'], '8.4f')} "
             f"{num(r['step_length'], '8.4f')} {num(r['speed'], '8.4f')} "
             f"{num(r['specific_resistance'], '8.5f')}  {r['controller']}"
         )
@@ -533,10 +545,11 @@ def run(args: argparse.Namespace) -> int:
         rows = step_rows(state.strikes)
         source = "the simulator's heel_strike events"
     if rows:
-        print(f"\nper-step table (from {source}; SR = specific resistance, Eq. 24):")
+        print(f"\nper-step table (from {source}; SR = specific resistance, Eq. 24;")
+        print(" step k ends with heel strike k; * = the partial step 1, from the start or a reset):")
         print(format_table(rows))
     else:
-        print("bringup: no complete step")
+        print("bringup: no heel strike")
     if args.record:
         print(f"bag: {args.record}")
     return rc

@@ -46,8 +46,12 @@ def gait_summary(model: WalkerModel, cycle: LimitCycle) -> dict[str, Any]:
 
 
 def step_row(model: WalkerModel, index: int, rec: StepRecord) -> dict[str, Any]:
+    """The record of the step ``index`` (0-based) of a walk: numbered as everywhere
+    (walker_analysis.steps): step k ends with heel strike k, step 1 begins at the start and is
+    flagged partial (from a 0+ --initial state it is a whole step all the same)."""
     return {
-        "step": index,
+        "step": index + 1,
+        "partial": index == 0,
         "t_start": rec.t_start,
         "period": rec.period,
         "step_length": rec.step_length,
@@ -165,7 +169,7 @@ def run_simulate(args: argparse.Namespace) -> int:
             )
     if failure is not None:
         print(
-            f"walker simulate: the walker failed in step {len(records)} at t = {failure.time:.4f} s: "
+            f"walker simulate: the walker failed in step {len(records) + 1} at t = {failure.time:.4f} s: "
             f"{failure.kind.value}: {failure.message}",
             file=sys.stderr,
         )
@@ -175,6 +179,7 @@ def run_simulate(args: argparse.Namespace) -> int:
 
 _FIELDS = [
     "step",
+    "partial",
     "t_start",
     "period",
     "step_length",

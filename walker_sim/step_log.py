@@ -79,7 +79,10 @@ class StepLog:
                     "input_work": self.e_net,
                     "virtual_ankle_work": self.e_virt,
                     "specific_resistance": self.e_abs / (model.M * model.g * length) if length > 0 else None,
-                    "first_step": self.first_step,
+                    # step k ends with heel strike k since the start or the reset (the numbering
+                    # of walker_analysis.steps); step 1 began there, not at a strike: partial
+                    "partial": self.first_step,
+                    "first_step": self.first_step,  # the older name of "partial", kept for consumers
                 }
             )
             x_off += impact.x_offset_advance

@@ -54,6 +54,7 @@ def _live_steps(bag: Path) -> list[dict[str, Any]]:
 def _same_steps(a: list[dict[str, Any]], b: list[dict[str, Any]], rel: float) -> None:
     assert len(a) == len(b) and a, (len(a), len(b))
     for x, y in zip(a, b, strict=True):
+        assert (x["step"], x["partial"]) == (y["step"], y["partial"]), (x, y)
         for key in COMPARED:
             assert x[key] == pytest.approx(y[key], rel=rel, abs=1e-12), (key, x, y)
 
@@ -81,9 +82,22 @@ def test_walker_analyze_of_the_bag_equals_the_live_analysis(recorded: Path) -> N
     assert out.returncode == 0, out.stderr
     offline = json.loads(out.stdout)["steps"]
     live = _live_steps(recorded)
-    # Same functions on the same samples: equal to rounding (JSON round trip of floats is exact).
-    offline = [s for s in offline if any(abs(s["t_start"] - x["t_start"]) < 1e-6 for x in live)]
+    # Same functions on the same samples: equal to rounding (JSON round trip of floats is exact),
+    # every step of both, the partial step 1 included, under the same numbers (issue 8, 5).
     _same_steps(offline, live, rel=1e-12)
+    assert [s["step"] for s in live] == list(range(1, len(live) + 1))
+    assert [s["partial"] for s in live] == [True] + [False] * (len(live) - 1)
+    assert live[0]["t_start"] == 0.0
+    # ... and the simulator's heel_strike events: step k ends with heel strike k
+    events = [
+        json.loads(decode_string(m.data)) for m in BagReader(recorded).messages(topics=[f"{NS}/heel_strike"])
+    ]
+    by_step = {ev["step"]: ev for ev in events}
+    assert sorted(by_step) == list(range(1, len(events) + 1))
+    for s in live:
+        ev = by_step[s["step"]]
+        assert ev["partial"] == s["partial"]
+        assert ev["time"] == pytest.approx(s["t_start"] + s["period"], abs=1e-9)
 
 
 def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(

@@ -86,7 +86,8 @@ def test_simulate_records_one_per_step_and_continue_the_cycle(capsys: pytest.Cap
     rc = main([*argv, "--initial", *map(str, fp), "--json"])
     assert rc == 0
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
-    assert [r["step"] for r in rows] == [0, 1, 2]
+    assert [r["step"] for r in rows] == [1, 2, 3]  # step k ends with heel strike k
+    assert [r["partial"] for r in rows] == [True, False, False]  # step 1 begins at the start
     # On the passive fixed point every step repeats: 1e-8 (the cycle is known to ~1e-10).
     assert rows[2]["theta1"] == pytest.approx(fp[0], abs=1e-8)
     assert rows[1]["t_start"] == pytest.approx(rows[0]["period"], rel=1e-12)
@@ -112,8 +113,13 @@ def test_simulate_csv_and_failure_exit_1(capsys: pytest.CaptureFixture[str]) -> 
     )
     captured = capsys.readouterr()
     assert rc == 1
-    assert captured.out.splitlines()[0].startswith("step,t_start,period")
-    assert "failed" in captured.err
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("step,partial,t_start,period")
+    assert [line.split(",")[:2] for line in lines[1:]] == [
+        [str(k), str(k == 1)] for k in range(1, len(lines))
+    ]
+    # the step that fails is the one after the last completed (numbered) step
+    assert f"failed in step {len(lines)} " in captured.err
 
 
 def test_simulate_bad_initial_and_steps() -> None:

@@ -115,7 +115,8 @@ def test_tracker_online_equals_offline_bit_for_bit(uvpdw: SampledRun) -> None:
                 tracker.add_heel_strike(pending.pop(0))
         offline = analyze_steps(model, s, strikes)
         assert [x.record() for x in online] == [x.record() for x in offline]
-        assert [x.step for x in online] == [1, 2, 3, 4, 5] and [x.partial for x in online][:2] == [True, False]
+        assert [x.step for x in online] == [1, 2, 3, 4, 5]
+        assert [x.partial for x in online] == [True, False, False, False, False]
         assert all(x.exact_times == bool(strikes) for x in online)
 
 

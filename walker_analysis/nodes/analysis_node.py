@@ -14,6 +14,9 @@ Subscriptions (relative names; bringup puts them in ``/walker``):
   heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]);
                      the simulator publishes it just after the joint state of the tick, so a
                      detected strike waits up to ``strike_wait`` samples for it.
+  status             std_msgs/String JSON events of the simulator; only ``{"event": "reset",
+                     "time": t}`` is read: the step numbering restarts at 1 (a partial step)
+                     with the joint state stamped t.
 
 Publications (every ``publish_every``-th joint state, stamped with its stamp):
   analysis/virtual_gravity        geometry_msgs/Vector3Stamped, frame world: f_g [N] (Eq. 4), x, z
@@ -25,9 +28,15 @@ Publications (every ``publish_every``-th joint state, stamped with its stamp):
                     ``position`` = the values (SI units, see SCALAR_NAMES), velocity/effort empty.
                     Entries that need f_g (pf_g_perp_norm, f1_f2_ratio near u2 = 0,
                     eq13_residual) are NaN at singular samples; ``singular`` is 1.0 there.
-  analysis/steps    std_msgs/String JSON, one per completed step: the ``walker analyze`` record
-                    (t_start, period, step_length, speed, input_work, impact_loss,
-                    specific_resistance, ...), published when the step ends.
+  analysis/steps    std_msgs/String JSON, one per step: the ``walker analyze`` record (step,
+                    partial, t_start, period, step_length, speed, input_work, impact_loss,
+                    specific_resistance, ...), published when the step ends. Step k ends with
+                    heel strike k since the start or a reset; step 1 is published too, with
+                    ``"partial": true`` (walker_analysis.steps).
+  /diagnostics      diagnostic_msgs/DiagnosticArray at 1 Hz (wall clock): OK with the step
+                    count and the last step's number, speed and specific resistance; WARN when
+                    no joint state came for STALE_AFTER s (or none yet), or while the
+                    model_description is missing.
   analysis/markers  visualization_msgs/MarkerArray at most every ``marker_period`` s of sim time:
                     stick figure, CoM orbit and the f_g arrow at the CoM (Fig. 3), frame world.
 
@@ -39,6 +48,10 @@ Parameters (validated; a rejected value is refused with the reason):
                  strike before timing it from the samples.
   force_scale    float > 0 m/N, default 0.02: arrow length per newton.
   orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).
+
+Memory is bounded over any run length: the last STEP_HISTORY step records, the current step's
+samples (StepTracker), EARLY_LIMIT early messages and orbit_length orbit points; the full
+history is in the bag.
 """
 
 from __future__ import annotations
@@ -46,6 +59,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from collections import deque
 from collections.abc import Sequence
 from typing import Any, cast
@@ -63,14 +77,23 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from walker_analysis import virtual_gravity as vg
-from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
+from walker_analysis.steps import (
+    StepMetrics,
+    StepTracker,
+    params_from_description,
+    parse_heel_strike,
+    parse_reset,
+)
 from walker_sim.model import WalkerModel
+from walker_sim.ros_contract import OK, WARN, Diagnostics
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
-# Joint states and heel strikes kept while the model_description has not arrived (4 s at 500 Hz).
+# Joint states and events kept while the model_description has not arrived (4 s at 500 Hz).
 EARLY_LIMIT = 2000
+STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them all
+STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -146,9 +169,11 @@ class AnalysisNode(Node):
         self.tracker: StepTracker | None = None
         self.samples = 0
         self.dropped = 0
-        # joint states and heel strikes that came before the model, in arrival order
-        self._early: deque[JointState | String] = deque(maxlen=EARLY_LIMIT)
-        self.steps: list[StepMetrics] = []
+        # joint states and events (heel_strike, status) that came before the model, in arrival order
+        self._early: deque[tuple[str, Any]] = deque(maxlen=EARLY_LIMIT)
+        self.steps: deque[StepMetrics] = deque(maxlen=STEP_HISTORY)  # the latest steps only
+        self.steps_total = 0
+        self._last_sample_wall = -math.inf
         self._count = 0
         self._next_marker = -math.inf
         self._orbit: deque[tuple[float, float]] = deque(maxlen=self.orbit_length)
@@ -163,6 +188,9 @@ class AnalysisNode(Node):
         reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(String, "model_description", self._on_model, latched)
+        # status before joint_states: of a reset event and its state, ready together, the event
+        # is taken first
+        self.create_subscription(String, "status", self._on_status, reliable)
         self.create_subscription(JointState, "joint_states", self._on_joint_state, reliable)
         self.create_subscription(String, "heel_strike", self._on_heel_strike, reliable)
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)
@@ -178,6 +206,8 @@ class AnalysisNode(Node):
         self._scalars = JointState()
         self._scalars.name = list(SCALAR_NAMES)
         self._markers = self._make_markers()
+        self._started_wall = time.monotonic()
+        self.diagnostics = Diagnostics(self, self.diagnostic_report)
 
     # -- parameters ---------------------------------------------------------------------------
     def _read_parameters(self) -> None:
@@ -223,28 +253,41 @@ class AnalysisNode(Node):
         self._orbit.clear()
         self.log.info(f"model: {params.to_dict()}")
         early, self._early = list(self._early), deque(maxlen=EARLY_LIMIT)
-        for item in early:
-            if isinstance(item, JointState):
-                self._on_joint_state(item)
-            else:
-                self._on_heel_strike(item)
+        handlers = {"joint_states": self._on_joint_state, "heel_strike": self._on_heel_strike}
+        for kind, item in early:
+            handlers.get(kind, self._on_status)(item)
+
+    def _on_status(self, msg: String) -> None:
+        if self.tracker is None:
+            self._early.append(("status", msg))
+            return
+        t = parse_reset(msg.data)
+        if t is not None:
+            self._publish_steps(self.tracker.add_reset(t))
+
+    def _publish_steps(self, steps: list[StepMetrics]) -> None:
+        for step in steps:
+            self.steps.append(step)
+            self.steps_total += 1
+            self.pub_steps.publish(String(data=json.dumps(step.record())))
 
     def _on_heel_strike(self, msg: String) -> None:
         if self.tracker is None:
-            self._early.append(msg)
+            self._early.append(("heel_strike", msg))
             return
         t = parse_heel_strike(msg.data)
         if t is not None:
             self.tracker.add_heel_strike(t)
 
     def _on_joint_state(self, msg: JointState) -> None:
+        self._last_sample_wall = time.monotonic()
         tracker, model = self.tracker, self.model
         if tracker is None or model is None:
             if len(self._early) == EARLY_LIMIT:
                 self.dropped += 1
                 if self.dropped in (1, 100, 10_000):
                     self.log.warning(f"{self.dropped} joint states before the model_description: dropped")
-            self._early.append(msg)
+            self._early.append(("joint_states", msg))
             return
         p, v, e = msg.position, msg.velocity, msg.effort
         if len(p) != 2 or len(v) != 2 or len(e) != 2:
@@ -256,15 +299,41 @@ class AnalysisNode(Node):
             self.dropped += 1
             return
         self.samples += 1
-        for step in tracker.add_sample(t, t1, th, d1, dh, u1, u2):
-            self.steps.append(step)
-            self.pub_steps.publish(String(data=json.dumps(step.record())))
+        self._publish_steps(tracker.add_sample(t, t1, th, d1, dh, u1, u2))
         self._count += 1
         if self._count >= self.publish_every:
             self._count = 0
             self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
 
     # -- outputs ------------------------------------------------------------------------------
+    def kept_items(self) -> int:
+        """Per-step and per-sample items held in memory: bounded, whatever the run's length."""
+        tracker = self.tracker.kept_items() if self.tracker is not None else 0
+        return len(self.steps) + len(self._early) + len(self._orbit) + tracker
+
+    def diagnostic_report(self) -> tuple[bytes, str, dict[str, Any]]:
+        """/diagnostics: (level, message, key values); see the module docstring."""
+        last = self.steps[-1] if self.steps else None
+        values: dict[str, Any] = {
+            "steps": self.steps_total,
+            "last_step": last.step if last else "-",
+            "last_speed": last.speed if last else "-",
+            "last_specific_resistance": last.specific_resistance if last else "-",
+            "samples": self.samples,
+            "dropped": self.dropped,
+            "resets": self.tracker.resets if self.tracker is not None else 0,
+        }
+        now = time.monotonic()
+        idle = now - max(self._last_sample_wall, self._started_wall)
+        if idle > STALE_AFTER:
+            what = "since the last one" if self._last_sample_wall > -math.inf else "since start (none yet)"
+            return WARN, f"no joint_states for {idle:.1f} s {what}", values
+        if self.model is None:
+            return WARN, "waiting for model_description", values
+        if last is None:
+            return OK, "analysing: no step yet", values
+        return OK, f"{self.steps_total} steps, last v = {last.speed:.4g} m/s", values
+
     def _publish(
         self, stamp: TimeMsg, t: float, model: WalkerModel, tracker: StepTracker, s: Sequence[float]
     ) -> None:

@@ -147,7 +147,10 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
                 assert (m.vector.x, m.vector.y, m.vector.z) == (float(fx[k]), 0.0, float(fz[k]))
                 assert math.isfinite(m.vector.x)
         offline_steps = [x.record() for x in analyze_steps(model, s, run.strike_times)]
-        assert len(offline_steps) >= 1
+        assert len(offline_steps) >= 2
+        # one numbering live and offline: step k ends with heel strike k, step 1 partial, shown
+        assert [x["step"] for x in offline_steps] == list(range(1, len(offline_steps) + 1))
+        assert [x["partial"] for x in offline_steps] == [True] + [False] * (len(offline_steps) - 1)
         assert [json.loads(m.data) for m in got["steps"]] == json.loads(json.dumps(offline_steps))
         assert all(m["exact_times"] for m in offline_steps)  # the events arrived in time for the node
         assert got["markers"] and len(got["markers"][-1].markers) == 5

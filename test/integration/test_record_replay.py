@@ -119,13 +119,20 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
 
     stack.node.create_subscription(Vector3Stamped, "analysis/virtual_gravity", on_vector, stream_qos(1000))
     stack.start("analysis")
+    # the partial step 1 comes 0.8 s into the replay: the node's analysis/steps must reach this
+    # test's subscription by then (volatile, the player waits for its own subscribers only)
+    assert stack.spin_until(lambda: stack.node.count_publishers(f"{NS}/analysis/steps") >= 1, 30.0)
+    stack.spin_for(1.0)
     topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike")]
     stack.start(
         "player",
         params={"bag": str(recorded), "rate": 1.0, "topics": topics, "wait_for_subscribers": 20.0},
     )
     live = _live_steps(recorded)
-    assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (len(replayed), len(live))
+    assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (
+        " ".join(f"{s['step']}:{s['t_start']:.2f}" for s in replayed),
+        " ".join(f"{s['step']}:{s['t_start']:.2f}" for s in live),
+    )
     # Replayed at the recorded timing. A heel_strike event that reaches the node more than
     # strike_wait samples late is timed from the samples instead (to ~1e-9 s,
     # steps.guard_strike_time): 1e-6 relative.

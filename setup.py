@@ -13,7 +13,7 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "bench"]),
     package_data={
-        "walker_sim": ["py.typed"],
+        "walker_sim": ["py.typed", "data/*.xml"],
         "walker_control": ["py.typed"],
         "walker_analysis": ["py.typed"],
     },

@@ -12,11 +12,13 @@ then does main() destroy its nodes and shut the context down.
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
 from functools import wraps
+from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any, TypeVar, cast
 
@@ -60,6 +62,19 @@ class StopRequest:
         return self._event.wait(timeout)
 
 
+FASTDDS_PROFILE = Path(__file__).resolve().parent / "data" / "fastdds_profile.xml"
+PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def use_fastdds_profile() -> None:
+    """Load walker_sim/data/fastdds_profile.xml (5 ms heartbeats) unless the user chose a profile.
+
+    Must run before the process's first DDS participant exists (rclpy.init).
+    """
+    if not any(os.environ.get(v) for v in PROFILE_VARIABLES) and FASTDDS_PROFILE.is_file():
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
+
+
 class RosSession:
     """``with RosSession(argv) as stop:`` -- rclpy.init without rclpy's signal handlers,
     SIGINT/SIGTERM -> ``stop``, and the previous handlers and a context shutdown on exit."""
@@ -70,6 +85,7 @@ class RosSession:
         self._previous: dict[int, Any] = {}
 
     def __enter__(self) -> StopRequest:
+        use_fastdds_profile()
         try:
             rclpy.init(args=self.args, signal_handler_options=SignalHandlerOptions.NO)
         except Exception as exc:  # rcl's own message names the bad argument

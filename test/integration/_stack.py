@@ -146,6 +146,20 @@ class Stack:
 
         self.node.create_subscription(JointState, "joint_states", cb, stream_qos(10000))
 
+    def set_parameter(self, node: str, name: str, value: Any) -> tuple[bool, str]:
+        """Set one parameter of a node through its set_parameters service: (successful, reason)."""
+        from rcl_interfaces.msg import Parameter as ParameterMsg
+        from rcl_interfaces.srv import SetParameters
+
+        client = self.node.create_client(SetParameters, f"{node}/set_parameters")
+        assert client.wait_for_service(timeout_sec=10.0)
+        req = SetParameters.Request()
+        req.parameters = [ParameterMsg(name=name, value=value)]
+        future = client.call_async(req)
+        assert self.spin_until(future.done, 10.0)
+        result = future.result().results[0]
+        return bool(result.successful), str(result.reason)
+
     def latched(self, topic: str) -> list[str]:
         out: list[str] = []
         self.node.create_subscription(String, topic, lambda m: out.append(m.data), latched_qos())

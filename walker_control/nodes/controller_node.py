@@ -41,9 +41,13 @@ from walker_sim.parameters import WalkerParameters
 from walker_sim.ros_contract import (
     ANKLE,
     COMMAND_SUFFIX,
+    ERROR,
     HIP,
+    OK,
     TOPIC_JOINT_STATES,
     TOPIC_MODEL,
+    WARN,
+    Diagnostics,
     controller_state_qos,
     latched_qos,
     lean_pub,
@@ -60,6 +64,12 @@ from walker_sim.ros_runtime import (
 
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
+STALE_S = 2.0  # s without a joint state before /diagnostics warns
+BOOTSTRAP_BURST = 0.15  # s: after its first message, the time the history takes to arrive
+
+
+def _stamp_ns(msg: JointState) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
 class ControllerNode(Node):
@@ -111,9 +121,15 @@ class ControllerNode(Node):
         self._bootstrap: Any = lean_sub(
             self, JointState, TOPIC_JOINT_STATES, self._on_bootstrap, controller_state_qos()
         )
-        self._bootstrap_done = False
+        self._bootstrap_best: JointState | None = None  # the newest state it delivered
+        self._bootstrap_first = math.inf  # monotonic time of its first message
         self._bootstrap_until = time.monotonic() + BOOTSTRAP_S
         self._bootstrap_timer = self.create_timer(0.1, self._end_bootstrap)
+        self.clipped = 0
+        self._rx_wall = -math.inf
+        self._diag_answered = self._diag_clipped = 0
+        self._diag_wall = time.monotonic()
+        self.diagnostics = Diagnostics(self, self._diagnostics)
 
     # --- parameters ---------------------------------------------------------------------------
     def _check_gains(self, values: dict[str, float]) -> None:
@@ -189,17 +205,53 @@ class ControllerNode(Node):
         if pending is not None:
             self._on_state(pending)
 
+    @locked
     def _on_bootstrap(self, msg: JointState) -> None:
-        self._bootstrap_done = True  # the timer drops the subscription (not inside its own callback)
-        self._on_state(msg)
+        # The writer's whole history arrives, oldest first: keep the newest state and answer it
+        # once the burst is over (the timer), never the old ones.
+        self._bootstrap_first = min(self._bootstrap_first, time.monotonic())
+        best = self._bootstrap_best
+        if best is None or _stamp_ns(msg) > _stamp_ns(best):
+            self._bootstrap_best = msg
 
+    @locked
     def _end_bootstrap(self) -> None:
-        if not self._bootstrap_done and time.monotonic() < self._bootstrap_until:
+        now = time.monotonic()
+        if now - self._bootstrap_first < BOOTSTRAP_BURST and now < self._bootstrap_until:
             return
+        best, self._bootstrap_best = self._bootstrap_best, None
+        if best is not None and _stamp_ns(best) > self._last_stamp:
+            self._on_state(best)
         if self._bootstrap is not None:
             self.destroy_subscription(self._bootstrap)
             self._bootstrap = None
         self.destroy_timer(self._bootstrap_timer)
+
+    @locked
+    def _diagnostics(self) -> tuple[bytes, str, dict[str, Any]]:
+        """/diagnostics: ERROR when the law cannot run, WARN when no state comes or torques clip."""
+        now = time.monotonic()
+        span = max(now - self._diag_wall, 1e-9)
+        rate = (self.answered - self._diag_answered) / span
+        clipped = self.clipped - self._diag_clipped
+        self._diag_answered, self._diag_clipped, self._diag_wall = self.answered, self.clipped, now
+        values: dict[str, Any] = {
+            "law": self.law_name,
+            **self.values,
+            "commands_per_s": rate,
+            "commands": self.answered,
+            "clipped": self.clipped,
+            "model": "received" if self.model is not None else "waiting for model_description",
+        }
+        if self.fatal is not None:
+            return ERROR, self.fatal, values
+        if self.model is None:
+            return WARN, "waiting for the simulator's model_description", values
+        if now - self._rx_wall > STALE_S:
+            return WARN, f"no joint_states for {min(now - self._rx_wall, 1e9):.1f} s", values
+        if clipped:
+            return WARN, f"{clipped} commands clipped at torque_limit in the last second", values
+        return OK, f"{self.law_name}: {rate:.0f} commands/s", values
 
     def _die(self, message: str) -> None:
         self.fatal = message
@@ -214,8 +266,7 @@ class ControllerNode(Node):
             self.ignored += 1
             self._pending = msg
             return
-        stamp = msg.header.stamp
-        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        ns = _stamp_ns(msg)
         if ns == self._last_stamp:
             return  # the same state from both subscriptions (bootstrap overlap): answered once
         pos, vel = msg.position, msg.velocity
@@ -224,7 +275,9 @@ class ControllerNode(Node):
         self._last_stamp = ns
         t1, d1 = pos[0], vel[0]
         t2, d2 = t1 - pos[1], d1 - vel[1]  # theta2 = theta1 - theta_H
-        u1, u2 = law.torque(t1, t2, d1, d2)
+        u1, u2, clipped = law.torque_flagged(t1, t2, d1, d2)
+        if clipped:
+            self.clipped += 1
         eff = self._cmd_eff
         if self._hip_index:
             eff[0] = u1
@@ -236,6 +289,7 @@ class ControllerNode(Node):
         st.nanosec = msg.header.stamp.nanosec
         self.pub.publish(self._cmd)
         self.answered += 1
+        self._rx_wall = time.monotonic()
 
 
 def controller_help(cls: type[ControllerNode]) -> str:

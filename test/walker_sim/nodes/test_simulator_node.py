@@ -16,9 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -216,14 +214,7 @@ def test_watchdog_zero_torque_then_recovers(make_stack: Any) -> None:
 
 
 def _set_parameter(stack: Any, name: str, value: ParameterValue) -> tuple[bool, str]:
-    client = stack.node.create_client(SetParameters, "simulator/set_parameters")
-    assert client.wait_for_service(timeout_sec=10.0)
-    req = SetParameters.Request()
-    req.parameters = [ParameterMsg(name=name, value=value)]
-    future = client.call_async(req)
-    assert stack.spin_until(future.done, 10.0)
-    result = future.result().results[0]
-    return bool(result.successful), str(result.reason)
+    return stack.set_parameter("simulator", name, value)  # type: ignore[no-any-return]
 
 
 def test_select_unknown_refused_reset_and_runtime_parameters(make_stack: Any) -> None:

@@ -1,0 +1,191 @@
+"""The stack as ROS users expect it (issue 8): lossless lockstep under a frozen subscriber, one-message
+swaps to an unnamed standby, a restarted controller, /diagnostics, unique node names, the
+simulator's exit at `duration`, the start-up report and stamps in rejections.
+
+ROS_DOMAIN_IDs 61..68, one per test; localhost discovery only.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from walker_analysis.bag.reader import BagReader
+from walker_sim.ros_contract import stream_qos
+
+NS = "/walker"
+DT_NS = 2_000_000  # 500 Hz
+
+
+def _lockstep(stack: Any, duration: float, **sim: Any) -> None:
+    params = {
+        "mode": "lockstep",
+        "controller": "uvpdw_controller",
+        "duration": duration,
+        "wait_for_nodes": ["tester"],
+        "stats_period": 0.5,
+        "command_timeout": 5.0,
+        **sim,
+    }
+    stack.start("simulator", params=params)
+
+
+def _stamps(reader: BagReader, topic: str, msg_type: Any) -> list[int]:
+    out = []
+    for m in reader.messages(topics=[topic]):
+        msg = deserialize_message(m.data, msg_type)
+        st = msg.clock if msg_type is Clock else msg.header.stamp
+        out.append(st.sec * 1_000_000_000 + st.nanosec)
+    return out
+
+
+def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
+    """SIGSTOP the recorder for 4 s of a lockstep run: the bag still holds every tick of every
+    per-tick topic (the simulator waits for its acknowledgements instead of overflowing queues)."""
+    stack = make_stack(61)
+    bag = tmp_path / "frozen"
+    recorder = stack.start("recorder", params={"output": str(bag)})
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 6.0, wait_for_nodes=["tester", "recorder", "uvpdw_controller"])
+    stack.wait_event("started", 60.0)
+    stack.spin_for(0.5)
+    os.kill(recorder.pid, signal.SIGSTOP)
+    try:
+        stack.spin_for(4.0)
+    finally:
+        os.kill(recorder.pid, signal.SIGCONT)
+    finished = stack.wait_event("finished", 120.0)
+    ticks = finished["tick"]
+    assert ticks == 3000
+    assert stack.stop("recorder", timeout=30.0) == 0
+    expected = [k * DT_NS for k in range(ticks + 1)]
+    with BagReader(bag) as reader:
+        assert _stamps(reader, f"{NS}/joint_states", JointState) == expected
+        assert _stamps(reader, f"{NS}/com_pose", PoseStamped) == expected
+        assert _stamps(reader, "/clock", Clock) == expected
+        commands = _stamps(reader, f"{NS}/uvpdw_controller/effort_command", JointState)
+    assert commands[:ticks] == expected[:ticks]  # the answer to every tick that was run
+
+
+def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:
+    stack = make_stack(62)
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 30.0)
+    stack.wait_event("started", 60.0)
+    stack.start("uvpdw_controller", name="standby", params={"phi": 0.02})
+    stack.spin_for(3.0)  # the standby starts, answers states, and the graph scan finds it
+    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    pub.publish(String(data="standby"))
+    swap = stack.wait_event("controller_swap", 10.0)
+    assert swap["to"] == "standby"
+    assert not stack.events("swap_refused")
+
+
+def test_restarted_controller_gets_the_state_it_must_answer(make_stack: Any) -> None:
+    """With the watchdog off (command_timeout 0) a lockstep run used to hang for good when its
+    controller was restarted: the state it waited on had been published before it subscribed."""
+    stack = make_stack(63)
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 4.0, command_timeout=0.0)
+    stack.wait_event("started", 60.0)
+    stack.spin_for(1.0)
+    stack.procs["uvpdw_controller"].kill()
+    stack.procs["uvpdw_controller"].wait()
+    stack.spin_for(0.5)
+    stack.start("uvpdw_controller")
+    finished = stack.wait_event("finished", 90.0)
+    assert finished["tick"] == 2000
+    assert not stack.events("watchdog")
+    assert not stack.events("fall")
+
+
+def _diagnostics(stack: Any) -> list[tuple[str, int, str]]:
+    seen: list[tuple[str, int, str]] = []
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        seen.extend(
+            (s.name, s.level[0] if isinstance(s.level, bytes) else s.level, s.message) for s in msg.status
+        )
+
+    stack.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, stream_qos(100))
+    return seen
+
+
+def test_diagnostics_ok_then_warn_on_the_watchdog_then_error_on_the_fall(make_stack: Any) -> None:
+    stack = make_stack(64)
+    seen = _diagnostics(stack)
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 0.0, command_timeout=0.3, max_step_time=1.5)
+    stack.wait_event("started", 60.0)
+    sim, ctl = f"{NS}/simulator", f"{NS}/uvpdw_controller"
+    assert stack.spin_until(lambda: any(n == sim and lv == 0 for n, lv, _ in seen), 10.0), seen
+    assert stack.spin_until(lambda: any(n == ctl and lv == 0 for n, lv, _ in seen), 10.0), seen
+    controller = stack.procs.pop("uvpdw_controller")
+    controller.kill()  # zero torque on level ground: the walker stops, falls
+    controller.wait()
+    assert stack.spin_until(lambda: any(n == sim and lv == 1 and "watchdog" in m for n, lv, m in seen), 15.0)
+    # Rolling feet rock to a stand: make the fall certain (hip below 0.999 l at once).
+    high = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.999)
+    assert stack.set_parameter("simulator", "fall_height", high)[0]
+    stack.wait_event("fall", 30.0)
+    assert stack.spin_until(lambda: any(n == sim and lv == 2 and "fell" in m for n, lv, m in seen), 10.0)
+
+
+def test_no_two_nodes_share_a_name(make_stack: Any) -> None:
+    stack = make_stack(65)
+    stack.start("uvpdw_controller")
+    stack.start("uvpdw_controller", name="other")
+    _lockstep(stack, 0.0)
+    stack.wait_event("started", 60.0)
+    stack.spin_for(1.0)
+    names = [f"{ns.rstrip('/')}/{n}" for n, ns in stack.node.get_node_names_and_namespaces()]
+    for expected in (f"{NS}/simulator", f"{NS}/uvpdw_controller", f"{NS}/other", f"{NS}/tester"):
+        assert names.count(expected) == 1, names
+
+
+def test_simulator_exits_zero_at_duration_unless_held(make_stack: Any) -> None:
+    stack = make_stack(66)
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 1.0)
+    stack.wait_event("finished", 60.0)
+    assert stack.procs["simulator"].wait(timeout=30.0) == 0
+    stack.status.clear()
+    _lockstep(stack, 1.0, hold_at_end=True)
+    stack.wait_event("finished", 60.0)
+    time.sleep(1.5)
+    assert stack.procs["simulator"].poll() is None  # still there, halted
+    assert stack.stop("simulator") == 0
+
+
+def test_start_up_wait_is_reported_and_rejections_show_the_stamps(make_stack: Any) -> None:
+    stack = make_stack(67)
+    stack.start(
+        "simulator",
+        params={"controller": "tester", "wait_for_nodes": ["ghost", "tester"], "startup_timeout": 4.5},
+        log_level="info",
+    )
+    pub = stack.node.create_publisher(JointState, "tester/effort_command", stream_qos())
+    stack.wait_event("started", 60.0)
+    log = stack.log_text("simulator")
+    assert "waiting" in log and "ghost" in log, log
+    cmd = JointState()
+    cmd.name, cmd.effort = ["hip"], [0.1]
+    cmd.header.stamp.nanosec = 1_234_567  # not on the 2 ms grid
+    stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    stack.spin_for(0.6)  # the simulator learns this publisher's GID from the graph
+    pub.publish(cmd)
+    event = stack.wait_event("rejected", 10.0)
+    assert event["reason"] == "bad_stamp"
+    assert "0.001234567 received" in event["detail"] and "0.000000000 expected" in event["detail"]

@@ -1,18 +1,23 @@
 """rosbag2 (Jazzy, MCAP) bags without rclpy: write from raw CDR bytes, read, summarize, recover.
 
 Modules: ``errors`` (BagError family), ``msgdefs`` (.msg schemas), ``qos`` (offered QoS
-profiles), ``metadata`` (metadata.yaml v9), ``writer`` (BagWriter), ``reader`` (BagReader),
-``info`` (``walker bag info``), ``recover`` (``walker bag recover``), ``cli``.
+profiles), ``metadata`` (metadata.yaml v9), ``layout`` (which files make a bag, split bags),
+``mcapfile`` (one MCAP file, chunk decoding), ``writer`` (BagWriter), ``reader`` (BagReader),
+``verify`` (chunk checks), ``ticks`` (missing ticks), ``info`` (``walker bag info``),
+``salvage`` and ``recover`` (``walker bag recover``), ``cli``.
 """
 
 from __future__ import annotations
 
 from walker_analysis.bag.errors import (
+    BagChunkError,
     BagError,
     BagExistsError,
     BagFormatError,
     BagNotFoundError,
+    BagPermissionError,
     BagTruncatedError,
+    BagWarning,
     BagWriteError,
     MessageDefinitionError,
     MetadataError,
@@ -21,13 +26,16 @@ from walker_analysis.bag.reader import BagMessage, BagReader, TopicSummary
 from walker_analysis.bag.writer import BagWriter
 
 __all__ = [
+    "BagChunkError",
     "BagError",
     "BagExistsError",
     "BagFormatError",
     "BagMessage",
     "BagNotFoundError",
+    "BagPermissionError",
     "BagReader",
     "BagTruncatedError",
+    "BagWarning",
     "BagWriteError",
     "BagWriter",
     "MessageDefinitionError",

@@ -2,7 +2,10 @@
 
 The main ``walker`` command adds these with :func:`add_bag_parser` and dispatches to
 :func:`run_bag`; ``python -m walker_analysis.bag.cli info BAG`` runs them standalone.
-Exit status: 0 success, 1 bag error (one line on stderr, no traceback), 2 bad usage.
+Exit status: 0 success, 1 bag error (one line on stderr, no traceback), 2 bad usage. ``info``
+exits 1 too when it finds the bag damaged (truncated file, corrupt chunks), after printing what
+it could read and one ``error:`` line per problem naming ``walker bag recover``; what it could work
+around (a garbage metadata.yaml) is a ``warning:`` line and exit 0.
 """
 
 from __future__ import annotations
@@ -31,6 +34,11 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     )
     info.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
+    info.add_argument(
+        "--no-check",
+        action="store_true",
+        help="summary only: skip verifying the chunks and counting missing ticks (reads the whole file)",
+    )
     rescue = commands.add_parser(
         "recover",
         help="rebuild a bag whose recorder was killed (keeps the damaged original as .damaged)",
@@ -54,6 +62,10 @@ def add_bag_parser(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
+def _warn(message: str) -> None:
+    print(f"{PROG}: warning: {message}", file=sys.stderr)
+
+
 def _fail(message: str, code: int) -> int:
     print(f"{PROG}: error: {message}", file=sys.stderr)
     return code
@@ -64,30 +76,20 @@ def run_bag(args: argparse.Namespace) -> int:
     command = getattr(args, "bag_command", None)
     try:
         if command == "info":
-            info = bag_info(args.bag)
+            info = bag_info(args.bag, check=not args.no_check)
             if args.json:
                 print(json.dumps(info_to_dict(info), indent=2))
             else:
                 print(format_info(info))
-            return EXIT_OK
+            for warning in info.warnings:
+                _warn(warning)
+            for problem in info.problems:
+                print(f"{PROG}: error: {problem}", file=sys.stderr)
+            return EXIT_BAG_ERROR if info.problems else EXIT_OK
         if command == "recover":
             report = recover(args.bag, force=args.force)
             if args.json:
-                print(
-                    json.dumps(
-                        {
-                            "output": str(report.output),
-                            "damaged": str(report.damaged) if report.damaged else None,
-                            "already_intact": report.already_intact,
-                            "messages_recovered": report.messages_recovered,
-                            "chunks_recovered": report.chunks_recovered,
-                            "bytes_dropped": report.bytes_dropped,
-                            "stop_reason": report.stop_reason,
-                            "topics": report.topics,
-                        },
-                        indent=2,
-                    )
-                )
+                print(json.dumps(report.to_dict(), indent=2))
             else:
                 print(report.summary())
             return EXIT_OK

@@ -42,6 +42,42 @@ class BagFormatError(BagError):
         self.offset = offset
 
 
+class BagChunkError(BagFormatError):
+    """One chunk of an MCAP file cannot be decoded (CRC mismatch, bad compression, bad records).
+
+    ``offset`` is the chunk's byte offset, ``reason`` what is wrong; ``topics`` the topics whose
+    messages it holds and ``start_ns``/``end_ns`` their log-time range (from the chunk index).
+    ``walker bag recover --force`` keeps every other chunk.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        path: Path | str,
+        offset: int,
+        topics: tuple[str, ...] = (),
+        start_ns: int = 0,
+        end_ns: int = 0,
+        reason: str = "",
+    ) -> None:
+        super().__init__(message, path, offset)
+        self.reason = reason
+        self.topics = topics
+        self.start_ns = start_ns
+        self.end_ns = end_ns
+
+
+class BagPermissionError(BagError):
+    """The bag (directory, metadata.yaml or an MCAP file) cannot be read with this user's rights."""
+
+
+class BagWarning(UserWarning):
+    """Something is wrong with a bag that a tool could work around (e.g. a garbage metadata.yaml).
+
+    The bag layer issues it with :func:`warnings.warn`; the ``walker`` CLI prints it as one line.
+    """
+
+
 class BagTruncatedError(BagFormatError):
     """An MCAP file without footer/summary: its writer was killed. ``walker bag recover`` fixes it."""
 

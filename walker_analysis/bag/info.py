@@ -1,23 +1,34 @@
-"""``walker bag info``: what ``ros2 bag info`` shows, from the MCAP summary section only.
+"""``walker bag info``: what ``ros2 bag info`` shows, plus what is wrong with the bag.
 
-Opening the MCAP reads its footer and summary (statistics, channels, schemas, chunk indexes),
-never the messages, so the time does not grow with the bag. A file without summary falls back to
-the bag's metadata.yaml; with neither the error says to run ``walker bag recover``.
+The counts, times and topics come from each MCAP file's summary section. Unless ``check`` is
+False (``--no-check``), every chunk is then verified (:mod:`verify`: CRC, decompression, the
+message index) and the stamps of per-tick topics are read from the same bytes, to count the
+ticks missing per topic (:mod:`ticks`); that reads the whole file but parses no record in
+Python (0.2 s for 100 MiB, see the README). Problems (a truncated file, bad chunks) are listed
+and make ``walker bag info`` exit 1, pointing to ``walker bag recover``. A truncated file's
+counts come from metadata.yaml, labelled as such. A garbage metadata.yaml is a warning.
 """
 
 from __future__ import annotations
 
 import datetime
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from walker_analysis.bag.errors import BagError, BagFormatError
-from walker_analysis.bag.metadata import BagMetadata, read_metadata
-from walker_analysis.bag.reader import BagReader, resolve_bag_path
+import numpy as np
+
+from walker_analysis.bag.errors import BagChunkError, BagFormatError, BagTruncatedError
+from walker_analysis.bag.layout import BagLayout, resolve_bag
+from walker_analysis.bag.metadata import METADATA_FILENAME, BagMetadata
+from walker_analysis.bag.reader import BagReader
+from walker_analysis.bag.ticks import count_missing, is_model_description, is_stamped, rate_from_description
+from walker_analysis.bag.verify import BadChunk, check_file
 from walker_analysis.bag.writer import MCAP_METADATA_NAME
 
 NS_PER_S = 1_000_000_000
+SOURCE_SUMMARY = "mcap summary"
+SOURCE_METADATA = "metadata.yaml"
 
 
 @dataclass(frozen=True)
@@ -32,7 +43,13 @@ class TopicInfo:
 
 @dataclass(frozen=True)
 class BagInfo:
-    """The summary of a bag. ``source`` is ``mcap summary`` or ``metadata.yaml``."""
+    """The summary of a bag. ``source`` is ``mcap summary`` or ``metadata.yaml``.
+
+    ``missing_ticks`` has the per-tick topics (those whose stamps follow a tick grid) and the
+    ticks missing in each, ``tick_step_ns`` their grid step; ``problems`` are one-line errors
+    (truncated file, bad chunks: also in ``bad_chunks``), ``warnings`` what could be worked
+    around. ``checked`` says whether the chunks were verified.
+    """
 
     path: Path
     files: tuple[str, ...]
@@ -46,28 +63,96 @@ class BagInfo:
     compression: str
     chunk_count: int | None
     source: str
+    truncated: bool = False
+    checked: bool = False
+    bad_chunks: tuple[BadChunk, ...] = ()
+    missing_ticks: dict[str, int] = field(default_factory=dict)
+    tick_step_ns: dict[str, float] = field(default_factory=dict)
+    problems: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def duration_ns(self) -> int:
         return self.end_ns - self.start_ns
 
 
-def _bag_size(mcap_path: Path, directory: Path | None) -> int:
-    if directory is None:
-        return mcap_path.stat().st_size
-    return sum(p.stat().st_size for p in directory.iterdir() if p.is_file())
+def _bag_size(layout: BagLayout) -> int:
+    """The bytes of the bag's own files: its MCAP files and metadata.yaml (not ``*.damaged``)."""
+    paths = list(layout.files)
+    if layout.directory is not None and (layout.directory / METADATA_FILENAME).is_file():
+        paths.append(layout.directory / METADATA_FILENAME)
+    return sum(p.stat().st_size for p in paths)
 
 
-def _from_reader(reader: BagReader, path: Path) -> BagInfo:
+def _file_names(layout: BagLayout) -> tuple[str, ...]:
+    return tuple(p.name for p in layout.files)
+
+
+def _rates(reader: BagReader) -> list[float]:
+    """The tick rates the bag's model_description topics announce."""
+    rates: list[float] = []
+    for topic in reader.topics():
+        if not is_model_description(topic.name, topic.type) or topic.count == 0:
+            continue
+        try:
+            first = next(iter(reader.messages(topics=[topic.name])), None)
+        except BagChunkError:
+            continue
+        rate = rate_from_description(first.data) if first is not None else None
+        if rate is not None and rate not in rates:
+            rates.append(rate)
+    return rates
+
+
+def _check(reader: BagReader) -> tuple[list[BadChunk], dict[str, int], dict[str, float]]:
+    """Bad chunks, then missing ticks and grid step per per-tick topic."""
+    rates = _rates(reader)
+    bad: list[BadChunk] = []
+    stamps: dict[str, list[tuple[Any, Any]]] = {}
+    for file in reader.files:
+        channels = {
+            channel_id
+            for channel_id, channel in file.summary.channels.items()
+            if is_stamped(file.types.get(channel_id, ""), reader.schema_text(file.types.get(channel_id, "")))
+        }
+        result = check_file(file, channels)
+        bad.extend(result.bad_chunks)
+        for channel_id, pairs in result.stamps.items():
+            stamps.setdefault(file.summary.channels[channel_id].topic, []).extend(pairs)
+    missing: dict[str, int] = {}
+    steps: dict[str, float] = {}
+    for topic, pairs in stamps.items():
+        times = np.concatenate([t for t, _ in pairs])
+        values = np.concatenate([s for _, s in pairs])
+        order = np.argsort(times, kind="stable")
+        step, count = count_missing(values[order], rates)
+        if step is not None:
+            missing[topic], steps[topic] = count, step
+    return bad, missing, steps
+
+
+def _bad_chunk_line(bad: BadChunk, target: Path) -> str:
+    counts = ", ".join(f"{t} {n}" for t, n in sorted(bad.messages.items())) or ", ".join(bad.topics)
+    return (
+        f"{bad.path}: chunk at byte {bad.offset} is corrupt ({bad.reason}): {counts} messages logged "
+        f"{bad.start_ns}..{bad.end_ns} ns are lost; `walker bag recover --force {target}` keeps the rest"
+    )
+
+
+def _from_reader(reader: BagReader, target: Path, check: bool) -> BagInfo:
     records = reader.mcap_metadata()
     distro = records.get(MCAP_METADATA_NAME, {}).get("ROS_DISTRO", "")
-    if not distro:
-        metadata = reader.bag_metadata()
-        distro = metadata.ros_distro if metadata is not None else ""
+    if not distro and reader.layout.metadata is not None:
+        distro = reader.layout.metadata.ros_distro
+    bad: list[BadChunk] = []
+    missing: dict[str, int] = {}
+    steps: dict[str, float] = {}
+    if check:
+        bad, missing, steps = _check(reader)
     return BagInfo(
-        path=path,
-        files=(reader.mcap_path.name,),
-        bag_size_bytes=_bag_size(reader.mcap_path, reader.directory),
+        path=target,
+        files=_file_names(reader.layout),
+        bag_size_bytes=_bag_size(reader.layout),
         storage_identifier="mcap",
         ros_distro=distro,
         start_ns=reader.start_ns,
@@ -76,15 +161,21 @@ def _from_reader(reader: BagReader, path: Path) -> BagInfo:
         topics=tuple(TopicInfo(t.name, t.type, t.count, t.serialization_format) for t in reader.topics()),
         compression=reader.compression,
         chunk_count=reader.chunk_count,
-        source="mcap summary",
+        source=SOURCE_SUMMARY,
+        checked=check,
+        bad_chunks=tuple(bad),
+        missing_ticks=missing,
+        tick_step_ns=steps,
+        problems=tuple(_bad_chunk_line(b, target) for b in bad),
+        warnings=reader.warnings,
     )
 
 
-def _from_metadata(metadata: BagMetadata, directory: Path, mcap_path: Path) -> BagInfo:
+def _from_metadata(metadata: BagMetadata, layout: BagLayout, error: BagFormatError) -> BagInfo:
     return BagInfo(
-        path=directory,
+        path=layout.target,
         files=metadata.relative_file_paths,
-        bag_size_bytes=_bag_size(mcap_path, directory),
+        bag_size_bytes=_bag_size(layout),
         storage_identifier=metadata.storage_identifier,
         ros_distro=metadata.ros_distro,
         start_ns=metadata.starting_time_ns,
@@ -101,25 +192,29 @@ def _from_metadata(metadata: BagMetadata, directory: Path, mcap_path: Path) -> B
         ),
         compression=metadata.compression_format,
         chunk_count=None,
-        source="metadata.yaml",
+        source=SOURCE_METADATA,
+        truncated=isinstance(error, BagTruncatedError),
+        problems=(str(error).replace("\n", " "),),
+        warnings=layout.warnings,
     )
 
 
-def bag_info(path: Path | str) -> BagInfo:
-    """The summary of the bag at ``path`` (directory or .mcap). Raises BagError."""
+def bag_info(path: Path | str, *, check: bool = True) -> BagInfo:
+    """The summary of the bag at ``path`` (directory or .mcap). Raises BagError.
+
+    An MCAP file that cannot be opened (truncated, no summary) is described from metadata.yaml
+    when there is one, with the error in ``problems``; without metadata.yaml the error is raised.
+    """
     target = Path(path)
-    mcap_path, directory = resolve_bag_path(target)
+    layout = resolve_bag(target)
     try:
-        with BagReader(target, allow_scan=False) as reader:
-            return _from_reader(reader, target)
+        reader = BagReader(target, allow_scan=False, warn=False, layout=layout)
     except BagFormatError as error:
-        if directory is None:
+        if layout.metadata is None:
             raise
-        try:
-            metadata = read_metadata(directory)
-        except BagError:
-            raise error from None
-        return _from_metadata(metadata, directory, mcap_path)
+        return _from_metadata(layout.metadata, layout, error)
+    with reader:
+        return _from_reader(reader, target, check)
 
 
 def format_size(size: int) -> str:
@@ -166,8 +261,20 @@ def format_info(info: BagInfo) -> str:
             f"{prefix:<{label}}Topic: {topic.name} | Type: {topic.type} | Count: {topic.count} | "
             f"Serialization Format: {topic.serialization_format}"
         )
-    if info.source != "mcap summary":
-        lines.append(f"{'Source:':<{label}}{info.source} (the MCAP file has no summary)")
+    if info.checked:
+        if not info.missing_ticks:
+            lines.append(f"{'Missing ticks:':<{label}}no per-tick topic (no stamps on a tick grid)")
+        for index, (name, count) in enumerate(sorted(info.missing_ticks.items())):
+            prefix = "Missing ticks:" if index == 0 else ""
+            rate = NS_PER_S / info.tick_step_ns[name]
+            lines.append(f"{prefix:<{label}}Topic: {name} | Missing: {count} | Grid: {rate:.6g} Hz")
+        verdict = f"{len(info.bad_chunks)} corrupt" if info.bad_chunks else "all intact (CRC, index)"
+        lines.append(f"{'Chunks checked:':<{label}}{info.chunk_count}: {verdict}")
+    if info.source != SOURCE_SUMMARY:
+        what = "truncated" if info.truncated else "unreadable"
+        lines.append(
+            f"{'Source:':<{label}}{info.source} (the MCAP file is {what}: these counts are not all there)"
+        )
     return "\n".join(lines)
 
 
@@ -186,6 +293,24 @@ def info_to_dict(info: BagInfo) -> dict[str, Any]:
         "compression": info.compression,
         "chunk_count": info.chunk_count,
         "source": info.source,
+        "truncated": info.truncated,
+        "checked": info.checked,
+        "missing_ticks": dict(sorted(info.missing_ticks.items())),
+        "tick_rate_hz": {t: NS_PER_S / step for t, step in sorted(info.tick_step_ns.items())},
+        "bad_chunks": [
+            {
+                "path": b.path,
+                "offset": b.offset,
+                "reason": b.reason,
+                "topics": list(b.topics),
+                "start_ns": b.start_ns,
+                "end_ns": b.end_ns,
+                "messages": b.messages,
+            }
+            for b in info.bad_chunks
+        ],
+        "problems": list(info.problems),
+        "warnings": list(info.warnings),
         "topics": [
             {
                 "name": t.name,

@@ -1,54 +1,80 @@
-"""Recover a bag whose writer was killed: salvage every complete record into a new indexed MCAP.
+"""Recover a damaged bag: keep every intact chunk of every file, rebuild indexes and metadata.yaml.
 
-The damaged file is read sequentially from the start. Every complete record is kept: schemas,
-channels, messages and metadata outside chunks, and the content of every chunk that is complete
-and whose CRC matches. The first incomplete or corrupt record ends the scan; everything from
-there on (the truncated tail: at most the chunk being written when the writer died) is dropped.
-Indexes and statistics are not copied but rebuilt.
+Each MCAP file of the bag (one, or several for a split bag) is checked (it opens, and every
+chunk passes :mod:`verify`). A file that fails is rewritten:
 
-Nothing is destroyed: the damaged file is renamed to ``<name>.mcap.damaged`` (an existing
-metadata.yaml to ``metadata.yaml.damaged``), then the salvaged records are written to a new
-``<name>.mcap`` with summary and footer, and, for a bag directory, a fresh metadata.yaml. If
-anything fails, the new file is removed and the original name restored.
+* its summary is intact (bytes flipped inside a chunk): every chunk listed in the summary's
+  chunk index is decoded; the ones that fail (CRC, decompression, records) are skipped and
+  reported with the topics, message counts (from their message indexes) and log-time range
+  they held; every other chunk is kept;
+* no summary (writer killed, file cut short): :mod:`salvage` reads it record by record, skips
+  complete chunks that do not decode and stops at the truncated tail.
+
+Nothing is destroyed: the damaged file is renamed to ``<name>.mcap.damaged`` and the salvaged
+records written to a new ``<name>.mcap`` with summary and footer. For a bag directory
+metadata.yaml is rebuilt from the MCAP files (the old one kept as ``metadata.yaml.damaged``)
+whenever a file was rewritten or it was missing, garbage or inconsistent. If anything fails,
+the new files are removed and the original names restored.
 """
 
 from __future__ import annotations
 
-import io
 import os
-import struct
-from collections.abc import Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import Any
 
-from mcap.data_stream import ReadDataStream
-from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Channel, Message, Schema
 
-from walker_analysis.bag.errors import BagError, BagFormatError
-from walker_analysis.bag.metadata import METADATA_FILENAME
-from walker_analysis.bag.reader import DECODE_ERRORS, MCAP_MAGIC, ROS2_PROFILE, BagReader, resolve_bag_path
+from walker_analysis.bag.errors import BagChunkError, BagError, BagFormatError
+from walker_analysis.bag.layout import BagLayout, resolve_bag
+from walker_analysis.bag.mcapfile import MCAP_MAGIC, McapFile, recover_hint
+from walker_analysis.bag.metadata import (
+    METADATA_FILENAME,
+    BagMetadata,
+    FileInformation,
+    TopicInformation,
+    TopicMetadata,
+    write_metadata,
+)
+from walker_analysis.bag.qos import parse_qos_profiles
+from walker_analysis.bag.salvage import IndexCount, ScanState, SkippedRecord, scan
+from walker_analysis.bag.verify import bad_chunk, check_file
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
 DAMAGED_SUFFIX = ".damaged"
-_RECORD_PREFIX = struct.Struct("<BQ")
-_VALID_OPCODES = frozenset(int(op) for op in Opcode)
-_PARSE_ERRORS = DECODE_ERRORS
 
 
 @dataclass
-class RecoveryReport:
-    """What :func:`recover` salvaged.
+class SkippedChunk:
+    """A chunk that could not be kept: where, why, what it held."""
 
-    ``bytes_dropped`` counts the damaged file's bytes after the last complete record (its
-    truncated tail); ``stop_reason`` says what ended the scan.
-    """
+    path: str
+    offset: int
+    reason: str
+    start_ns: int
+    end_ns: int
+    messages: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "path": self.path,
+            "offset": self.offset,
+            "reason": self.reason,
+            "start_ns": self.start_ns,
+            "end_ns": self.end_ns,
+            "messages": dict(self.messages),
+        }
+
+
+@dataclass
+class FileRecovery:
+    """What was salvaged from one MCAP file (``bytes_kept``: up to the end of the last complete record)."""
 
     output: Path
-    damaged: Path | None
-    already_intact: bool
+    damaged: Path
+    problem: str
     messages_recovered: int = 0
     chunks_recovered: int = 0
     messages_without_channel: int = 0
@@ -56,211 +82,296 @@ class RecoveryReport:
     bytes_kept: int = 0
     stop_reason: str = ""
     topics: dict[str, int] = field(default_factory=dict)
+    skipped: list[SkippedChunk] = field(default_factory=list)
 
     @property
     def bytes_dropped(self) -> int:
         return self.bytes_total - self.bytes_kept
 
+
+@dataclass
+class RecoveryReport:
+    """What :func:`recover` did. ``files`` has one entry per rewritten MCAP file."""
+
+    output: Path
+    damaged: Path | None
+    already_intact: bool
+    files: list[FileRecovery] = field(default_factory=list)
+    metadata_rebuilt: bool = False
+    metadata_problem: str = ""
+
+    @property
+    def messages_recovered(self) -> int:
+        return sum(f.messages_recovered for f in self.files)
+
+    @property
+    def chunks_recovered(self) -> int:
+        return sum(f.chunks_recovered for f in self.files)
+
+    @property
+    def bytes_total(self) -> int:
+        return sum(f.bytes_total for f in self.files)
+
+    @property
+    def bytes_kept(self) -> int:
+        return sum(f.bytes_kept for f in self.files)
+
+    @property
+    def bytes_dropped(self) -> int:
+        return sum(f.bytes_dropped for f in self.files)
+
+    @property
+    def stop_reason(self) -> str:
+        return "; ".join(f"{f.damaged.name}: {f.stop_reason}" for f in self.files)
+
+    @property
+    def topics(self) -> dict[str, int]:
+        return _merge(f.topics for f in self.files)
+
+    @property
+    def skipped_chunks(self) -> list[SkippedChunk]:
+        return [s for f in self.files for s in f.skipped]
+
+    @property
+    def messages_skipped(self) -> dict[str, int]:
+        return _merge(s.messages for s in self.skipped_chunks)
+
     def summary(self) -> str:
         if self.already_intact:
-            return f"{self.output}: intact (footer and summary present); nothing to recover"
-        return (
-            f"recovered {self.messages_recovered} messages on {len(self.topics)} topics from "
-            f"{self.chunks_recovered} complete chunks into {self.output}; dropped {self.bytes_dropped} bytes "
-            f"of truncated tail ({self.stop_reason}); damaged original kept as {self.damaged}"
-        )
-
-
-@dataclass
-class _Salvage:
-    """A record found complete in the damaged file."""
-
-    record: Schema | Channel | Message | Metadata
-
-
-@dataclass
-class _ScanState:
-    offset: int = 0
-    chunks: int = 0
-    stop_reason: str = "end of file"
-
-
-def _scan(stream: IO[bytes], size: int, path: Path, state: _ScanState) -> Iterator[_Salvage]:
-    """Yield the complete records of a (possibly truncated) MCAP stream, in file order.
-
-    ``state.offset`` is left at the end of the last complete record, ``state.stop_reason``
-    says why the scan ended.
-    """
-    magic = stream.read(len(MCAP_MAGIC))
-    if magic != MCAP_MAGIC:
-        raise BagFormatError(f"{path}: not an MCAP file (bad magic at byte 0); nothing to recover", path, 0)
-    state.offset = len(MCAP_MAGIC)
-    header_seen = False
-    while True:
-        start = state.offset
-        prefix = stream.read(_RECORD_PREFIX.size)
-        if not prefix:
-            state.stop_reason = "end of file without footer"
-            return
-        if len(prefix) < _RECORD_PREFIX.size:
-            state.stop_reason = f"truncated record header at byte {start}"
-            return
-        opcode, length = _RECORD_PREFIX.unpack(prefix)
-        if opcode not in _VALID_OPCODES and opcode < 0x80:
-            state.stop_reason = f"invalid record opcode 0x{opcode:02x} at byte {start}"
-            return
-        if length > size - start - _RECORD_PREFIX.size:
-            state.stop_reason = (
-                f"truncated {_opcode_name(opcode)} record at byte {start} "
-                f"({length} bytes announced, {size - start - _RECORD_PREFIX.size} present)"
+            return (
+                f"{self.output}: intact (every file has its summary, every chunk checks); nothing to recover"
             )
-            return
-        body = stream.read(length)
-        if len(body) < length:
-            state.stop_reason = f"truncated {_opcode_name(opcode)} record at byte {start}"
-            return
-        try:
-            salvaged = list(_parse(opcode, body, header_seen))
-        except _PARSE_ERRORS as error:
-            state.stop_reason = f"corrupt {_opcode_name(opcode)} record at byte {start} ({error})"
-            return
-        except _HeaderError as error:
-            raise BagFormatError(f"{path}: {error}; nothing to recover", path, start) from None
-        if opcode == Opcode.HEADER:
-            header_seen = True
-        if opcode == Opcode.CHUNK:
-            state.chunks += 1
-        state.offset = start + _RECORD_PREFIX.size + length
-        yield from salvaged
-        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
-            state.stop_reason = "end of data section"
-            return
+        lines: list[str] = []
+        for f in self.files:
+            lines.append(
+                f"{f.output}: recovered {f.messages_recovered} messages on {len(f.topics)} topics from "
+                f"{f.chunks_recovered} chunks ({f.problem}); dropped {f.bytes_dropped} bytes of truncated "
+                f"tail ({f.stop_reason}); damaged original kept as {f.damaged}"
+            )
+            for s in f.skipped:
+                counts = ", ".join(f"{t} {n}" for t, n in sorted(s.messages.items())) or "unknown messages"
+                lines.append(
+                    f"  skipped the chunk at byte {s.offset} ({s.reason}): {counts}, logged "
+                    f"{s.start_ns}..{s.end_ns} ns"
+                )
+        if self.metadata_rebuilt:
+            why = f" ({self.metadata_problem})" if self.metadata_problem else ""
+            lines.append(f"{self.output}: metadata.yaml rebuilt from the MCAP files{why}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "output": str(self.output),
+            "damaged": str(self.damaged) if self.damaged else None,
+            "already_intact": self.already_intact,
+            "messages_recovered": self.messages_recovered,
+            "chunks_recovered": self.chunks_recovered,
+            "bytes_dropped": self.bytes_dropped,
+            "stop_reason": self.stop_reason,
+            "topics": self.topics,
+            "skipped_chunks": [s.to_dict() for s in self.skipped_chunks],
+            "messages_skipped": self.messages_skipped,
+            "metadata_rebuilt": self.metadata_rebuilt,
+            "files": [
+                {
+                    "output": str(f.output),
+                    "damaged": str(f.damaged),
+                    "problem": f.problem,
+                    "messages_recovered": f.messages_recovered,
+                    "chunks_recovered": f.chunks_recovered,
+                    "bytes_dropped": f.bytes_dropped,
+                    "stop_reason": f.stop_reason,
+                    "topics": f.topics,
+                }
+                for f in self.files
+            ],
+        }
 
 
-class _HeaderError(Exception):
-    pass
+def _merge(parts: Iterable[dict[str, int]]) -> dict[str, int]:
+    merged: dict[str, int] = {}
+    for part in parts:
+        for topic, count in part.items():
+            merged[topic] = merged.get(topic, 0) + count
+    return merged
 
 
-def _opcode_name(opcode: int) -> str:
+def _problem(path: Path, hint: str) -> str | None:
+    """Why the MCAP file ``path`` needs recovering, or None when it is intact."""
     try:
-        return Opcode(opcode).name.lower()
-    except ValueError:
-        return f"0x{opcode:02x}"
-
-
-def _parse(opcode: int, body: bytes, header_seen: bool) -> Iterator[_Salvage]:
-    stream = ReadDataStream(io.BytesIO(body))
-    if not header_seen:
-        if opcode != Opcode.HEADER:
-            raise _HeaderError(f"first record is {_opcode_name(opcode)}, not an MCAP header")
-        header = Header.read(stream)
-        if header.profile != ROS2_PROFILE:
-            raise _HeaderError(f"MCAP profile is {header.profile!r}, not 'ros2'")
-        return
-    if opcode == Opcode.CHUNK:
-        chunk = Chunk.read(stream)
-        records = breakup_chunk(chunk, validate_crc=True)
-        for record in records:
-            if isinstance(record, Schema | Channel | Message):
-                yield _Salvage(record)
-    elif opcode == Opcode.SCHEMA:
-        yield _Salvage(Schema.read(stream))
-    elif opcode == Opcode.CHANNEL:
-        yield _Salvage(Channel.read(stream))
-    elif opcode == Opcode.MESSAGE:
-        yield _Salvage(Message.read(stream, len(body)))
-    elif opcode == Opcode.METADATA:
-        yield _Salvage(Metadata.read(stream))
-    # Indexes, statistics, attachments' indexes, summary offsets: rebuilt by the writer.
-
-
-def _is_intact(path: Path) -> bool:
+        file = McapFile(path, hint, allow_scan=False)
+    except BagFormatError as error:
+        return str(error).split(": ", 1)[-1].split(";", 1)[0]
     try:
-        with BagReader(path, allow_scan=False):
-            return True
-    except BagFormatError:  # includes BagTruncatedError
-        return False
+        bad = check_file(file).bad_chunks
+    finally:
+        file.close()
+    return f"{len(bad)} corrupt chunk(s)" if bad else None
+
+
+def _metadata_problem(layout: BagLayout) -> str:
+    if layout.directory is None:
+        return ""
+    if not (layout.directory / METADATA_FILENAME).exists():
+        return "there was none"
+    if layout.metadata is None or layout.warnings:
+        return layout.warnings[0] if layout.warnings else "unusable"
+    return ""
 
 
 def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bool = False) -> RecoveryReport:
-    """Rewrite the bag at ``path`` (bag directory or bare .mcap) whose writer was killed.
+    """Repair the bag at ``path`` (bag directory or bare .mcap): see the module docstring.
 
-    A bag that opens cleanly is left alone (``already_intact``) unless ``force``. Raises
-    BagFormatError for a file that is not a ros2 MCAP at all and BagError when a previous
-    recovery's ``.damaged`` file is in the way. On any failure the bag is put back as it was.
+    An intact bag is left alone (``already_intact``) unless ``force`` (then every file is
+    rewritten). Raises BagFormatError for a file that is not a ros2 MCAP at all and BagError when
+    a previous recovery's ``.damaged`` file is in the way. On any failure the bag is put back.
     """
-    mcap_path, directory = resolve_bag_path(path)
-    if not force and _is_intact(mcap_path):
-        return RecoveryReport(output=mcap_path, damaged=None, already_intact=True)
-    damaged = mcap_path.with_name(mcap_path.name + DAMAGED_SUFFIX)
+    layout = resolve_bag(path)
+    directory = layout.directory
+    hint = recover_hint(directory if directory is not None else layout.files[0])
+    problems = {p: _problem(p, hint) for p in layout.files}
+    if force:
+        problems = {p: reason or "intact, rewritten on request (--force)" for p, reason in problems.items()}
+    broken = [p for p in layout.files if problems[p] is not None]
+    metadata_problem = _metadata_problem(layout)
+    rebuild_metadata = directory is not None and (bool(broken) or bool(metadata_problem))
+    target = directory if directory is not None else layout.files[0]
+    if not broken and not rebuild_metadata:
+        return RecoveryReport(output=target, damaged=None, already_intact=True)
     metadata_path = directory / METADATA_FILENAME if directory is not None else None
     metadata_backup = directory / (METADATA_FILENAME + DAMAGED_SUFFIX) if directory is not None else None
-    had_metadata = metadata_path is not None and metadata_path.exists()
-    for blocker in (damaged, metadata_backup if had_metadata else None):
-        if blocker is not None and blocker.exists():
+    had_metadata = metadata_path is not None and os.path.lexists(metadata_path)
+    blockers = [p.with_name(p.name + DAMAGED_SUFFIX) for p in broken]
+    if rebuild_metadata and had_metadata and metadata_backup is not None:
+        blockers.append(metadata_backup)
+    for blocker in blockers:
+        if os.path.lexists(blocker):
             raise BagError(
                 f"{blocker}: exists already (kept by an earlier recovery); move it away to recover again",
                 blocker,
             )
-    size = mcap_path.stat().st_size
-    with open(mcap_path, "rb") as probe:
-        if probe.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise BagFormatError(
-                f"{mcap_path}: not an MCAP file (bad magic at byte 0); nothing to recover", mcap_path, 0
-            )
+    for p in broken:
+        with open(p, "rb") as probe:
+            if probe.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise BagFormatError(f"{p}: not an MCAP file (bad magic at byte 0); nothing to recover", p, 0)
 
+    report = RecoveryReport(output=target, damaged=None, already_intact=False)
     moved: list[tuple[Path, Path]] = []
+    created: list[Path] = []
     try:
-        os.rename(mcap_path, damaged)
-        moved.append((mcap_path, damaged))
-        if had_metadata and metadata_path is not None and metadata_backup is not None:
-            os.rename(metadata_path, metadata_backup)
-            moved.append((metadata_path, metadata_backup))
-        return _rewrite(damaged, mcap_path, directory is not None, size, chunk_size)
+        for p in broken:
+            damaged = p.with_name(p.name + DAMAGED_SUFFIX)
+            os.rename(p, damaged)
+            moved.append((p, damaged))
+            created.append(p)
+            report.files.append(_rewrite(damaged, p, str(problems[p]), hint, chunk_size))
+        report.damaged = report.files[0].damaged if report.files else None
+        if rebuild_metadata and directory is not None and metadata_path is not None:
+            if had_metadata and metadata_backup is not None:
+                os.rename(metadata_path, metadata_backup)
+                moved.append((metadata_path, metadata_backup))
+            created.append(metadata_path)
+            write_metadata(directory, metadata_from_files(layout.files, hint))
+            report.metadata_rebuilt = True
+            report.metadata_problem = metadata_problem
+        return report
     except BaseException:
-        if mcap_path.exists():
-            mcap_path.unlink()
-        if metadata_path is not None and not had_metadata and metadata_path.exists():
-            metadata_path.unlink()
+        for p in created:
+            if p.exists():
+                p.unlink()
         for original, moved_to in reversed(moved):
             os.replace(moved_to, original)
         raise
 
 
-def _rewrite(damaged: Path, output: Path, write_yaml: bool, size: int, chunk_size: int) -> RecoveryReport:
-    report = RecoveryReport(output=output, damaged=damaged, already_intact=False, bytes_total=size)
-    state = _ScanState()
+def _rewrite(damaged: Path, output: Path, problem: str, hint: str, chunk_size: int) -> FileRecovery:
+    size = damaged.stat().st_size
+    result = FileRecovery(output=output, damaged=damaged, problem=problem, bytes_total=size)
     writer = BagWriter.into_directory(
-        output.parent, output.name, write_metadata_yaml=write_yaml, chunk_size=chunk_size
+        output.parent, output.name, write_metadata_yaml=False, chunk_size=chunk_size
     )
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, str] = {}
     try:
-        with open(damaged, "rb") as stream:
-            for item in _scan(stream, size, damaged, state):
-                record = item.record
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    _add_channel(writer, record, schemas, damaged)
-                    channels[record.id] = record.topic
-                elif isinstance(record, Message):
-                    topic = channels.get(record.channel_id)
-                    if topic is None:
-                        report.messages_without_channel += 1
-                        continue
-                    writer.write(topic, record.data, record.log_time, record.publish_time)
-                    report.messages_recovered += 1
-                    report.topics[topic] = report.topics.get(topic, 0) + 1
-                # Metadata records (rosbag2's serialized metadata) are rewritten by the writer.
+        try:
+            file = McapFile(damaged, hint, allow_scan=False)
+        except BagFormatError:
+            _from_scan(damaged, size, writer, result)
+        else:
+            try:
+                if file.summary.chunk_indexes:
+                    _from_summary(file, writer, result)
+                else:
+                    _from_scan(damaged, size, writer, result)
+            finally:
+                file.close()
     finally:
         writer.close()
     if writer.failed is not None:
         raise writer.failed
-    report.bytes_kept = state.offset
-    report.chunks_recovered = state.chunks
-    report.stop_reason = state.stop_reason
-    return report
+    return result
+
+
+def _from_summary(file: McapFile, writer: BagWriter, result: FileRecovery) -> None:
+    """Keep every chunk the intact summary lists that decodes; skip and describe the others."""
+    for channel in sorted(file.summary.channels.values(), key=lambda c: c.id):
+        _add_channel(writer, channel, file.summary.schemas, file.path)
+    for index in sorted(file.summary.chunk_indexes, key=lambda i: i.chunk_start_offset):
+        try:
+            messages = file.load_chunk(index)
+        except BagChunkError as error:
+            bad = bad_chunk(file, index, error.reason)
+            result.skipped.append(
+                SkippedChunk(bad.path, bad.offset, bad.reason, bad.start_ns, bad.end_ns, dict(bad.messages))
+            )
+            continue
+        result.chunks_recovered += 1
+        for message in messages:
+            _write(writer, file.summary.channels[message.channel_id].topic, message, result)
+    result.bytes_kept = result.bytes_total
+    result.stop_reason = "summary intact"
+
+
+def _from_scan(damaged: Path, size: int, writer: BagWriter, result: FileRecovery) -> None:
+    """Keep every complete, decodable record of a file without usable summary."""
+    state = ScanState()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, str] = {}
+    last_skipped: SkippedChunk | None = None
+    with open(damaged, "rb") as stream:
+        for item in scan(stream, size, damaged, state):
+            if isinstance(item, SkippedRecord):
+                last_skipped = SkippedChunk(
+                    str(damaged), item.offset, item.reason, item.start_ns, item.end_ns
+                )
+                result.skipped.append(last_skipped)
+                continue
+            if isinstance(item, IndexCount):
+                if last_skipped is not None:
+                    topic = channels.get(item.channel_id, f"#{item.channel_id}")
+                    last_skipped.messages[topic] = last_skipped.messages.get(topic, 0) + item.count
+                continue
+            last_skipped = None
+            record = item.record
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                _add_channel(writer, record, schemas, damaged)
+                channels[record.id] = record.topic
+            elif isinstance(record, Message):
+                name = channels.get(record.channel_id)
+                if name is None:
+                    result.messages_without_channel += 1
+                    continue
+                _write(writer, name, record, result)
+            # Metadata records (rosbag2's serialized metadata) are rewritten by the writer.
+    result.bytes_kept = state.offset
+    result.chunks_recovered = state.chunks
+    result.stop_reason = state.stop_reason
+
+
+def _write(writer: BagWriter, topic: str, message: Message, result: FileRecovery) -> None:
+    writer.write(topic, message.data, message.log_time, message.publish_time)
+    result.messages_recovered += 1
+    result.topics[topic] = result.topics.get(topic, 0) + 1
 
 
 def _add_channel(writer: BagWriter, channel: Channel, schemas: dict[int, Schema], path: Path) -> None:
@@ -272,20 +383,55 @@ def _add_channel(writer: BagWriter, channel: Channel, schemas: dict[int, Schema]
         )
     qos = channel.metadata.get("offered_qos_profiles", "")
     try:
-        writer.add_topic(
-            channel.topic,
-            schema.name,
-            qos,
-            type_description_hash=channel.metadata.get("topic_type_hash", ""),
-            message_definition=bytes(schema.data).decode("utf-8", errors="replace"),
-            schema_encoding=schema.encoding,
-        )
+        parse_qos_profiles(qos)
     except BagFormatError:
-        writer.add_topic(
-            channel.topic,
-            schema.name,
-            "",
-            type_description_hash=channel.metadata.get("topic_type_hash", ""),
-            message_definition=bytes(schema.data).decode("utf-8", errors="replace"),
-            schema_encoding=schema.encoding,
-        )
+        qos = ""
+    writer.add_topic(
+        channel.topic,
+        schema.name,
+        qos,
+        type_description_hash=channel.metadata.get("topic_type_hash", ""),
+        message_definition=bytes(schema.data).decode("utf-8", errors="replace"),
+        schema_encoding=schema.encoding,
+    )
+
+
+def metadata_from_files(paths: Iterable[Path], hint: str) -> BagMetadata:
+    """metadata.yaml content describing the (intact) MCAP files ``paths``, in order."""
+    topics: dict[str, TopicMetadata] = {}
+    counts: dict[str, int] = {}
+    files: list[FileInformation] = []
+    for path in paths:
+        file = McapFile(path, hint, allow_scan=False)
+        try:
+            stats = file.statistics
+            start = int(stats.message_start_time) if stats.message_count else 0
+            end = int(stats.message_end_time) if stats.message_count else 0
+            files.append(FileInformation(path.name, start, end - start, int(stats.message_count)))
+            for channel_id, channel in sorted(file.summary.channels.items()):
+                if channel.topic not in topics:
+                    try:
+                        qos = tuple(parse_qos_profiles(channel.metadata.get("offered_qos_profiles", "")))
+                    except BagFormatError:
+                        qos = ()
+                    topics[channel.topic] = TopicMetadata(
+                        name=channel.topic,
+                        type=file.types.get(channel_id, ""),
+                        offered_qos_profiles=qos,
+                        type_description_hash=channel.metadata.get("topic_type_hash", ""),
+                    )
+                count = int(stats.channel_message_counts.get(channel_id, 0))
+                counts[channel.topic] = counts.get(channel.topic, 0) + count
+        finally:
+            file.close()
+    timed = [f for f in files if f.message_count]
+    start = min((f.starting_time_ns for f in timed), default=0)
+    end = max((f.starting_time_ns + f.duration_ns for f in timed), default=0)
+    return BagMetadata(
+        duration_ns=end - start,
+        starting_time_ns=start,
+        message_count=sum(f.message_count for f in files),
+        topics_with_message_count=tuple(TopicInformation(t, counts[name]) for name, t in topics.items()),
+        relative_file_paths=tuple(f.path for f in files),
+        files=tuple(files),
+    )

@@ -1,6 +1,12 @@
-"""BagWriter: a rosbag2 (Jazzy, metadata v9) bag directory with one MCAP file, from raw CDR bytes.
+"""BagWriter: a rosbag2 (Jazzy, metadata v9) bag directory of MCAP files, from raw CDR bytes.
 
-Layout: ``<dir>/metadata.yaml`` and ``<dir>/<basename(dir)>_0.mcap``. The MCAP file uses the
+Layout: ``<dir>/metadata.yaml`` and ``<dir>/<basename(dir)>_0.mcap``; with ``max_bag_size``
+(bytes) or ``max_bag_duration`` (seconds) the bag is split as ``ros2 bag record
+--max-bag-size/--max-bag-duration`` splits it: a new ``<basename>_<n>.mcap`` is started before
+the message that would make the current file reach the size (the size counts the bytes of the
+chunk in progress too) or span the duration, every file is a complete MCAP (all topics
+registered in each) and metadata.yaml, rewritten at each split, lists them in order with each
+file's start, duration and message count. 0 means no split. The MCAP file uses the
 ``ros2`` profile, schemas in ``ros2msg`` encoding (full .msg text with dependencies), channels in
 ``cdr`` with the ``offered_qos_profiles`` and ``topic_type_hash`` metadata rosbag2 writes, and is
 chunked, message-indexed and summarized; a ``rosbag2`` metadata record carries the serialized
@@ -15,16 +21,16 @@ raises BagWriteError and leaves the file for ``walker bag recover``.
 
 from __future__ import annotations
 
-import errno
-import os
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, cast
 
 from mcap.writer import CompressionType, IndexType, Writer
 
+from walker_analysis.bag._durable import DurableFile as _DurableFile
 from walker_analysis.bag.errors import BagExistsError, BagWriteError
 from walker_analysis.bag.metadata import (
     ROS_DISTRO,
@@ -44,87 +50,64 @@ LIBRARY = "compass_walker walker_analysis.bag"
 DEFAULT_CHUNK_SIZE = 1 << 20
 MCAP_METADATA_NAME = "rosbag2"
 _COMPRESSIONS = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD}
-_DISK_FULL = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
 _MAX_TIME = (1 << 64) - 1
+_MESSAGE_OVERHEAD = 31 + 16  # message record header + its message index entry
+MIN_BAG_SIZE = 4096
 
 
-def _write_fd(fd: int, data: memoryview) -> int:
-    """One ``os.write`` (a seam for tests that simulate a full disk)."""
-    return os.write(fd, data)
-
-
-def mcap_file_name(directory: Path | str) -> str:
-    """The storage file name rosbag2 gives the first file of bag ``directory``."""
-    return f"{Path(directory).name}_0.mcap"
-
-
-class _DurableFile:
-    """The MCAP writer's output: every write goes straight to the kernel (no user-space buffer).
-
-    The MCAP writer writes a whole record group per call (header, a chunk, its message indexes,
-    the summary), so a write that fails is undone by truncating back to where it started: the
-    file always ends on a record boundary.
-    """
-
-    def __init__(self, path: Path, fsync: bool) -> None:
-        self.path = path
-        self.fsync = fsync
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o644)
-        self._position = 0
-        self.failed: BagWriteError | None = None
-
-    def write(self, data: bytes | bytearray | memoryview) -> int:
-        if self.failed is not None:
-            raise self.failed
-        view = memoryview(data)
-        start = self._position
-        try:
-            while view:
-                written = _write_fd(self._fd, view)
-                view = view[written:]
-                self._position += written
-            if self.fsync:
-                os.fsync(self._fd)
-        except OSError as error:
-            self._undo(start)
-            reason = "disk full" if error.errno in _DISK_FULL else "write failed"
-            self.failed = BagWriteError(
-                f"{self.path}: {reason} ({error.strerror or error}) at byte {start}; the file keeps every "
-                f"complete chunk before that: run `walker bag recover {self.path.parent}` to index it",
-                self.path,
-            )
-            raise self.failed from None
-        return len(data)
-
-    def _undo(self, position: int) -> None:
-        try:
-            os.ftruncate(self._fd, position)
-            os.lseek(self._fd, position, os.SEEK_SET)
-            self._position = position
-        except OSError:
-            pass
-
-    def tell(self) -> int:
-        return self._position
-
-    def flush(self) -> None:
-        if self.fsync and self.failed is None:
-            os.fsync(self._fd)
-
-    def seekable(self) -> bool:
-        return False
-
-    def close(self) -> None:
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd = -1
+def mcap_file_name(directory: Path | str, index: int = 0) -> str:
+    """The storage file name rosbag2 gives file ``index`` (0, 1, ...) of bag ``directory``."""
+    return f"{Path(directory).name}_{index}.mcap"
 
 
 @dataclass
 class _Topic:
-    channel_id: int
     metadata: TopicMetadata
+    definition: str
+    schema_encoding: str
     count: int = 0
+
+
+@dataclass
+class _Storage:
+    """One MCAP file being written, with its channel ids and what it holds so far."""
+
+    file: _DurableFile
+    writer: Any
+    channels: dict[str, int] = field(default_factory=dict)
+    schemas: dict[str, int] = field(default_factory=dict)
+    count: int = 0
+    start_ns: int | None = None
+    end_ns: int = 0
+    pending_bytes: int = 0  # message bytes in the chunk in progress (not in the file yet)
+    flushed_at: int = 0
+
+    def information(self) -> FileInformation:
+        start = self.start_ns if self.start_ns is not None else 0
+        return FileInformation(
+            self.file.path.name, start, self.end_ns - start if self.count else 0, self.count
+        )
+
+    def size_estimate(self) -> int:
+        position = self.file.tell()
+        if position != self.flushed_at:
+            self.flushed_at, self.pending_bytes = position, 0
+        return position + self.pending_bytes
+
+
+def _validate_split(max_bag_size: int, max_bag_duration: float) -> None:
+    if isinstance(max_bag_size, bool) or not isinstance(max_bag_size, int) or max_bag_size < 0:
+        raise ValueError(
+            f"max_bag_size must be an integer number of bytes >= 0 (0 = no split), got {max_bag_size!r}"
+        )
+    if 0 < max_bag_size < MIN_BAG_SIZE:
+        raise ValueError(f"max_bag_size must be 0 (no split) or >= {MIN_BAG_SIZE} bytes, got {max_bag_size}")
+    if isinstance(max_bag_duration, bool) or not isinstance(max_bag_duration, int | float):
+        raise ValueError(f"max_bag_duration must be a number of seconds, got {max_bag_duration!r}")
+    if not (max_bag_duration >= 0.0 and math.isfinite(max_bag_duration)):
+        raise ValueError(
+            f"max_bag_duration must be >= 0 s and finite (0 = no split), got {max_bag_duration!r}"
+        )
 
 
 class BagWriter:
@@ -132,7 +115,8 @@ class BagWriter:
 
     ``BagWriter(directory)`` creates ``directory`` (never an existing one: BagExistsError) and
     ``directory/<name>_0.mcap``. ``chunk_size`` bytes of messages make a chunk; ``compression``
-    is ``none`` (rosbag2's default), ``lz4`` or ``zstd``; ``fsync`` syncs every chunk to disk.
+    is ``none`` (rosbag2's default), ``lz4`` or ``zstd``; ``fsync`` syncs every chunk to disk;
+    ``max_bag_size`` [bytes] / ``max_bag_duration`` [s] split the bag (0: never).
     """
 
     def __init__(
@@ -144,20 +128,26 @@ class BagWriter:
         fsync: bool = False,
         definitions: MessageDefinitions | None = None,
         custom_data: Mapping[str, str] | None = None,
+        max_bag_size: int = 0,
+        max_bag_duration: float = 0.0,
         _into_existing: tuple[str, bool] | None = None,
     ) -> None:
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be > 0, got {chunk_size}")
         if compression not in _COMPRESSIONS:
             raise ValueError(f"compression must be one of {', '.join(_COMPRESSIONS)}, got {compression!r}")
+        _validate_split(max_bag_size, max_bag_duration)
         self.directory = Path(directory)
         file_name, self._write_metadata_yaml = (
             _into_existing if _into_existing is not None else (mcap_file_name(self.directory), True)
         )
-        self.mcap_path = self.directory / file_name
         self.custom_data = dict(custom_data or {})
         self._definitions = definitions if definitions is not None else MessageDefinitions()
         self._fsync = fsync
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self._max_bag_size = max_bag_size
+        self._max_bag_duration_ns = round(max_bag_duration * 1e9)
         if _into_existing is None:
             try:
                 self.directory.mkdir(parents=True, exist_ok=False)
@@ -167,34 +157,14 @@ class BagWriter:
                 raise BagWriteError(
                     f"{self.directory}: cannot create bag directory: {error.strerror}", self.directory
                 ) from None
-        try:
-            self._file = _DurableFile(self.mcap_path, fsync)
-        except FileExistsError:
-            raise BagExistsError(self.mcap_path) from None
-        except OSError as error:
-            raise BagWriteError(
-                f"{self.mcap_path}: cannot create: {error.strerror}", self.mcap_path
-            ) from None
-        # The MCAP writer only calls write/tell/flush on its output; _DurableFile provides them.
-        self._writer: Any = Writer(
-            cast(IO[bytes], self._file),
-            chunk_size=chunk_size,
-            compression=_COMPRESSIONS[compression],
-            index_types=IndexType.ALL,
-            repeat_channels=True,
-            repeat_schemas=True,
-            use_chunking=True,
-            use_statistics=True,
-            use_summary_offsets=True,
-        )
         self._topics: dict[str, _Topic] = {}
-        self._schemas: dict[str, int] = {}
+        self._finished: list[FileInformation] = []
         self._message_count = 0
         self._start_ns: int | None = None
         self._end_ns = 0
         self._closed = False
         self._metadata: BagMetadata | None = None
-        self._call(self._writer.start, PROFILE, LIBRARY)
+        self._storage = self._open_storage(file_name)
 
     @classmethod
     def into_directory(
@@ -223,6 +193,88 @@ class BagWriter:
             _into_existing=(file_name, write_metadata_yaml),
         )
 
+    # -- storage files --------------------------------------------------------------------------
+    def _open_storage(self, file_name: str) -> _Storage:
+        path = self.directory / file_name
+        try:
+            file = _DurableFile(path, self._fsync)
+        except FileExistsError:
+            raise BagExistsError(path) from None
+        except OSError as error:
+            raise BagWriteError(f"{path}: cannot create: {error.strerror}", path) from None
+        # The MCAP writer only calls write/tell/flush on its output; _DurableFile provides them.
+        writer: Any = Writer(
+            cast(IO[bytes], file),
+            chunk_size=self._chunk_size,
+            compression=_COMPRESSIONS[self._compression],
+            index_types=IndexType.ALL,
+            repeat_channels=True,
+            repeat_schemas=True,
+            use_chunking=True,
+            use_statistics=True,
+            use_summary_offsets=True,
+        )
+        storage = _Storage(file, writer)
+        self._storage = storage
+        self._call(writer.start, PROFILE, LIBRARY)
+        for name in self._topics:
+            self._register(storage, name)
+        return storage
+
+    def _register(self, storage: _Storage, name: str) -> int:
+        topic = self._topics[name]
+        schema_id = storage.schemas.get(topic.metadata.type)
+        if schema_id is None:
+            schema_id = self._call(
+                storage.writer.register_schema,
+                topic.metadata.type,
+                topic.schema_encoding,
+                topic.definition.encode("utf-8"),
+            )
+            storage.schemas[topic.metadata.type] = schema_id
+        channel_id: int = self._call(
+            storage.writer.register_channel,
+            name,
+            SERIALIZATION_FORMAT,
+            schema_id,
+            {
+                "offered_qos_profiles": dump_qos_profiles(topic.metadata.offered_qos_profiles),
+                "topic_type_hash": topic.metadata.type_description_hash,
+            },
+        )
+        storage.channels[name] = channel_id
+        return channel_id
+
+    def _finish_storage(self) -> None:
+        """Write the current file's metadata record, summary and footer."""
+        storage = self._storage
+        self._call(
+            storage.writer.add_metadata,
+            MCAP_METADATA_NAME,
+            {"serialized_metadata": serialized_metadata(self.metadata()), "ROS_DISTRO": ROS_DISTRO},
+        )
+        self._call(storage.writer.finish)
+        if self._fsync:
+            storage.file.flush()
+        storage.file.close()
+
+    def _split(self) -> None:
+        """Close the current file and go on in ``<name>_<n+1>.mcap`` (metadata.yaml updated)."""
+        finished = self._storage.information()
+        self._finish_storage()
+        self._finished.append(finished)
+        self._open_storage(mcap_file_name(self.directory, len(self._finished)))
+        self._write_yaml()
+
+    def _needs_split(self, log_time_ns: int, size: int) -> bool:
+        storage = self._storage
+        if storage.count == 0:
+            return False
+        if self._max_bag_size and storage.size_estimate() + size >= self._max_bag_size:
+            return True
+        start = storage.start_ns if storage.start_ns is not None else log_time_ns
+        return bool(self._max_bag_duration_ns) and log_time_ns - start >= self._max_bag_duration_ns
+
     # -- context manager ------------------------------------------------------------------------
     def __enter__(self) -> BagWriter:
         return self
@@ -241,9 +293,19 @@ class BagWriter:
         return self._closed
 
     @property
+    def mcap_path(self) -> Path:
+        """The MCAP file being written (the last one of a split bag)."""
+        return self._storage.file.path
+
+    @property
+    def file_paths(self) -> list[Path]:
+        """Every MCAP file of the bag so far, in order."""
+        return [self.directory / f.path for f in self._finished] + [self.mcap_path]
+
+    @property
     def failed(self) -> BagWriteError | None:
         """The write error that broke this writer, if any (the file then needs recovering)."""
-        return self._file.failed
+        return self._storage.file.failed
 
     @property
     def message_count(self) -> int:
@@ -257,6 +319,11 @@ class BagWriter:
         topic = self._topics.get(name)
         return topic.count if topic is not None else 0
 
+    def message_definition(self, name: str) -> str:
+        """The .msg text stored for topic ``name`` ('' when unknown or not added)."""
+        topic = self._topics.get(name)
+        return topic.definition if topic is not None else ""
+
     # -- writing --------------------------------------------------------------------------------
     def _call(self, function: Any, *args: Any, **kwargs: Any) -> Any:
         """Call into the MCAP writer, turning OS errors it did not route through us into BagWriteError."""
@@ -268,8 +335,8 @@ class BagWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise BagWriteError(f"{self.mcap_path}: writer is closed", self.mcap_path)
-        if self._file.failed is not None:
-            raise self._file.failed
+        if self._storage.file.failed is not None:
+            raise self._storage.file.failed
 
     def add_topic(
         self,
@@ -281,7 +348,7 @@ class BagWriter:
         message_definition: str | None = None,
         schema_encoding: str | None = None,
     ) -> int:
-        """Register ``name`` of ROS type ``type`` and return its MCAP channel id.
+        """Register ``name`` of ROS type ``type`` and return its MCAP channel id (in the current file).
 
         ``qos_profiles`` is the publishers' offered QoS (the YAML string rosbag2 stores, or
         profiles). ``message_definition`` defaults to the installed .msg text with its
@@ -299,26 +366,18 @@ class BagWriter:
                     f"{self.mcap_path}: topic {name} is already {existing.metadata.type}, not {type}",
                     self.mcap_path,
                 )
-            return existing.channel_id
+            return self._storage.channels[name]
         profiles = parse_qos_profiles(qos_profiles) if isinstance(qos_profiles, str) else list(qos_profiles)
         type_hash = (
             type_description_hash if type_description_hash is not None else self._definitions.type_hash(type)
         )
-        schema_id = self._schemas.get(type)
-        if schema_id is None:
+        known = next((t for t in self._topics.values() if t.metadata.type == type), None)
+        if known is not None:
+            text, encoding = known.definition, known.schema_encoding
+        else:
             text = message_definition if message_definition is not None else self._definitions.full_text(type)
             encoding = schema_encoding if schema_encoding is not None else (SCHEMA_ENCODING if text else "")
-            schema_id = self._call(self._writer.register_schema, type, encoding, text.encode("utf-8"))
-            self._schemas[type] = schema_id
-        channel_id: int = self._call(
-            self._writer.register_channel,
-            name,
-            SERIALIZATION_FORMAT,
-            schema_id,
-            {"offered_qos_profiles": dump_qos_profiles(profiles), "topic_type_hash": type_hash},
-        )
         self._topics[name] = _Topic(
-            channel_id,
             TopicMetadata(
                 name=name,
                 type=type,
@@ -326,8 +385,14 @@ class BagWriter:
                 offered_qos_profiles=tuple(profiles),
                 type_description_hash=type_hash,
             ),
+            text,
+            encoding,
         )
-        return channel_id
+        try:
+            return self._register(self._storage, name)
+        except BaseException:
+            del self._topics[name]
+            raise
 
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None) -> None:
         """Append one serialized (CDR) message of ``topic`` received at ``log_time_ns``."""
@@ -344,14 +409,23 @@ class BagWriter:
         publish = log_time_ns if publish_time_ns is None else publish_time_ns
         if not 0 <= publish <= _MAX_TIME:
             publish = log_time_ns
+        record_size = len(data) + _MESSAGE_OVERHEAD
+        if (self._max_bag_size or self._max_bag_duration_ns) and self._needs_split(log_time_ns, record_size):
+            self._split()
+        storage = self._storage
         self._call(
-            self._writer.add_message,
-            entry.channel_id,
+            storage.writer.add_message,
+            storage.channels[topic],
             log_time_ns,
             bytes(data),
             publish,
             entry.count & 0xFFFFFFFF,
         )
+        storage.pending_bytes += record_size
+        storage.count += 1
+        if storage.start_ns is None or log_time_ns < storage.start_ns:
+            storage.start_ns = log_time_ns
+        storage.end_ns = max(storage.end_ns, log_time_ns)
         entry.count += 1
         self._message_count += 1
         if self._start_ns is None or log_time_ns < self._start_ns:
@@ -361,12 +435,13 @@ class BagWriter:
     def flush(self) -> None:
         """Close the chunk in progress and hand it to the file (a crash then loses nothing so far)."""
         self._check_open()
-        self._call(self._writer.flush)
+        self._call(self._storage.writer.flush)
 
     def metadata(self) -> BagMetadata:
         """The metadata of what has been written so far."""
         start = self._start_ns if self._start_ns is not None else 0
         duration = self._end_ns - start if self._start_ns is not None else 0
+        files = (*self._finished, self._storage.information())
         return BagMetadata(
             duration_ns=duration,
             starting_time_ns=start,
@@ -374,11 +449,22 @@ class BagWriter:
             topics_with_message_count=tuple(
                 TopicInformation(topic.metadata, topic.count) for topic in self._topics.values()
             ),
-            relative_file_paths=(self.mcap_path.name,),
-            files=(FileInformation(self.mcap_path.name, start, duration, self._message_count),),
+            relative_file_paths=tuple(f.path for f in files),
+            files=files,
             custom_data=self.custom_data,
             ros_distro=ROS_DISTRO,
         )
+
+    def _write_yaml(self) -> BagMetadata:
+        metadata = self.metadata()
+        if self._write_metadata_yaml:
+            try:
+                write_metadata(self.directory, metadata, fsync=self._fsync)
+            except OSError as error:
+                raise BagWriteError(
+                    f"{self.directory}: cannot write metadata.yaml: {error.strerror or error}", self.directory
+                ) from None
+        return metadata
 
     def close(self) -> BagMetadata | None:
         """Finish the MCAP file (summary, footer) and write metadata.yaml. Idempotent.
@@ -390,27 +476,10 @@ class BagWriter:
             return self._metadata
         self._closed = True
         try:
-            if self._file.failed is not None:
+            if self._storage.file.failed is not None:
                 return None
-            metadata = self.metadata()
-            self._call(
-                self._writer.add_metadata,
-                MCAP_METADATA_NAME,
-                {"serialized_metadata": serialized_metadata(metadata), "ROS_DISTRO": ROS_DISTRO},
-            )
-            self._call(self._writer.finish)
-            if self._fsync:
-                self._file.flush()
-            if not self._write_metadata_yaml:
-                self._metadata = metadata
-                return metadata
-            try:
-                write_metadata(self.directory, metadata, fsync=self._fsync)
-            except OSError as error:
-                raise BagWriteError(
-                    f"{self.directory}: cannot write metadata.yaml: {error.strerror or error}", self.directory
-                ) from None
-            self._metadata = metadata
-            return metadata
+            self._finish_storage()
+            self._metadata = self._write_yaml()
+            return self._metadata
         finally:
-            self._file.close()
+            self._storage.file.close()

@@ -91,8 +91,10 @@ def test_recover_leaves_an_intact_bag_alone_and_refuses_to_clobber(
 ) -> None:
     data, _ = intact
     bag = _crashed_bag(tmp_path, "ok", data)
-    report = recover(bag)
-    assert report.already_intact and not (bag / "ok_0.mcap.damaged").exists()
+    report = recover(bag)  # an intact MCAP without metadata.yaml: only metadata.yaml is written
+    assert not report.already_intact and report.metadata_rebuilt and not report.files
+    assert not (bag / "ok_0.mcap.damaged").exists() and (bag / "ok_0.mcap").read_bytes() == data
+    assert recover(bag).already_intact
     broken = _crashed_bag(tmp_path, "twice", data[: len(data) // 2])
     recover(broken)
     (broken / "twice_0.mcap").write_bytes(data[: len(data) // 3])
@@ -112,17 +114,19 @@ def test_recover_a_bare_mcap_file(tmp_path: Path, intact: tuple[bytes, list[tupl
         assert reader.message_count == report.messages_recovered
 
 
-def test_corrupt_chunk_in_the_middle_ends_the_salvage_there(
+def test_corrupt_chunk_in_a_truncated_file_is_skipped_and_the_rest_kept(
     tmp_path: Path, intact: tuple[bytes, list[tuple[int, int, int]]]
 ) -> None:
     data, chunks = intact
-    start, end, _ = chunks[10]
+    start, end, lost = chunks[10]
     damaged = bytearray(data[: chunks[-1][1]])
     damaged[(start + end) // 2] ^= 0xFF  # flips a byte of chunk 10's records: its CRC no longer matches
     bag = _crashed_bag(tmp_path, "flip", bytes(damaged))
     report = recover(bag)
-    assert report.messages_recovered == sum(c for _, _, c in chunks[:10])
-    assert "corrupt chunk record" in report.stop_reason and f"byte {start}" in report.stop_reason
+    assert report.messages_recovered == 400 - lost
+    [skipped] = report.skipped_chunks
+    assert skipped.offset == start and "CRC" in skipped.reason
+    assert sum(skipped.messages.values()) == lost and set(skipped.messages) <= {"/a", "/b"}
 
 
 def test_sigkilled_writer_process_is_recovered(tmp_path: Path) -> None:
@@ -228,11 +232,15 @@ def test_corrupt_compressed_chunk_reads_as_bag_format_error(tmp_path: Path) -> N
     data[middle : middle + 8] = bytes(8)
     mcap.write_bytes(bytes(data))
     with (
-        BagReader(bag, validate_crcs=True) as reader,
-        pytest.raises(BagFormatError, match="corrupt MCAP data"),
+        BagReader(bag) as reader,
+        pytest.raises(BagFormatError, match=f"chunk at byte {index.chunk_start_offset} is corrupt"),
     ):
         list(reader.messages())
     report = recover(bag, force=True)
-    assert "corrupt chunk record" in report.stop_reason
+    assert [s.offset for s in report.skipped_chunks] == [index.chunk_start_offset]
     with BagReader(bag) as reader:
-        assert reader.message_count == report.messages_recovered > 0
+        assert (
+            reader.message_count
+            == report.messages_recovered
+            == 300 - sum(report.skipped_chunks[0].messages.values())
+        )

@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-import walker_analysis.bag.writer as writer_module
+import walker_analysis.bag._durable as durable_module
 from walker_analysis.bag.errors import BagExistsError, BagFormatError, BagWriteError, MessageDefinitionError
 from walker_analysis.bag.metadata import read_metadata
 from walker_analysis.bag.qos import QosProfile, dump_qos_profiles
@@ -251,7 +251,7 @@ def test_full_disk_raises_names_the_path_and_keeps_a_recoverable_file(
         budget["bytes"] -= n
         return os.write(fd, data[:n])
 
-    monkeypatch.setattr(writer_module, "_write_fd", limited_write)
+    monkeypatch.setattr(durable_module, "_write_fd", limited_write)
     bag = tmp_path / "full"
     writer = BagWriter(bag, chunk_size=2048)
     writer.add_topic("/a", "std_msgs/msg/String")

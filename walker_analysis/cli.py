@@ -11,7 +11,9 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
+from typing import TextIO
 
 from walker_analysis.model_args import UsageError
 
@@ -50,11 +52,42 @@ def build_parser(command: str | None) -> argparse.ArgumentParser:
     return parser
 
 
+_OWN_PACKAGES = ("walker_analysis", "walker_sim", "walker_control")
+_shown_as: dict[str, str] = {}  # the command the one-line warnings are labelled with
+
+
+def print_warnings_as_lines(command: str) -> None:
+    """Show the project's warnings (e.g. a bag's garbage metadata.yaml) as one line each:
+    ``walker CMD: warning: ...``; other warnings as Python shows them."""
+    _shown_as["command"] = command
+    if "installed" in _shown_as:
+        return
+    _shown_as["installed"] = "yes"
+    default = warnings.showwarning
+
+    def show(
+        message: Warning | str,
+        category: type[Warning],
+        filename: str,
+        lineno: int,
+        file: TextIO | None = None,
+        line: str | None = None,
+    ) -> None:
+        if category.__module__.startswith(_OWN_PACKAGES):
+            print(f"walker {_shown_as['command']}: warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    warnings.showwarning = show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in args_list if not a.startswith("-")), None)
     if command not in SUBCOMMANDS:
         command = None
+    else:
+        print_warnings_as_lines(command)
     parser = build_parser(command)
     if not args_list or command is None:
         if args_list and args_list[0] not in ("-h", "--help"):

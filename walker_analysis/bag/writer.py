@@ -159,6 +159,7 @@ class BagWriter:
                 ) from None
         self._topics: dict[str, _Topic] = {}
         self._finished: list[FileInformation] = []
+        self._bytes_finished = 0
         self._message_count = 0
         self._start_ns: int | None = None
         self._end_ns = 0
@@ -262,6 +263,7 @@ class BagWriter:
         """Close the current file and go on in ``<name>_<n+1>.mcap`` (metadata.yaml updated)."""
         finished = self._storage.information()
         self._finish_storage()
+        self._bytes_finished += self._storage.file.tell()
         self._finished.append(finished)
         self._open_storage(mcap_file_name(self.directory, len(self._finished)))
         self._write_yaml()
@@ -301,6 +303,11 @@ class BagWriter:
     def file_paths(self) -> list[Path]:
         """Every MCAP file of the bag so far, in order."""
         return [self.directory / f.path for f in self._finished] + [self.mcap_path]
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes handed to the files so far (complete chunks; the chunk in progress not yet)."""
+        return self._bytes_finished + self._storage.file.tell()
 
     @property
     def failed(self) -> BagWriteError | None:

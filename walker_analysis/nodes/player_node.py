@@ -13,7 +13,11 @@ Parameters (read-only once started):
 
 Messages are published as the recorded bytes (no deserialization); each publisher offers the
 reliability and durability the recorded publishers offered (transient_local stays latched).
-Exits 0 when done (1 when the bag cannot be read, 2 on bad parameters); SIGINT/SIGTERM stop.
+Exits 0 when done (1 when the bag cannot be read: one line naming the file and, for a corrupt
+chunk, its offset and topics; 2 on bad parameters); SIGINT/SIGTERM stop. What the bag layer
+could work around (a garbage metadata.yaml) is logged as a warning. Split bags play as one.
+/diagnostics (1 Hz, from the playing loop): state, published, topics, rate, dropped; WARN after
+a dropped message, ERROR when the bag turns out unreadable.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ from rosgraph_msgs.msg import Clock
 from walker_analysis.bag.errors import BagError
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.reader import BagReader, TopicSummary
+from walker_sim.ros_contract import DIAGNOSTICS_PERIOD, ERROR, OK, WARN, Diagnostics
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
@@ -136,8 +141,16 @@ class PlayerNode(Node):
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
         self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
         self.settings = self._declare_parameters()
-        self.reader = BagReader(self.settings.bag)
+        self.reader = BagReader(self.settings.bag, warn=False)
+        for warning in self.reader.warnings:
+            self.log.warning(warning)
         self.published = 0
+        self.dropped = 0
+        self.state = "waiting for subscribers"
+        self.error: BagError | None = None
+        # Published from the playing loop (the player does not spin an executor).
+        self.diagnostics = Diagnostics(self, self.diagnostic_report)
+        self._diagnostics_due = time.monotonic()
         self._players: dict[str, Publisher] = {}
         self._setup_publishers()
         played = {CLOCK_TOPIC} & set(self._players)
@@ -206,6 +219,28 @@ class PlayerNode(Node):
     def topics(self) -> list[str]:
         return list(self._players)
 
+    # -- health ---------------------------------------------------------------------------------
+    def diagnostic_report(self) -> tuple[bytes, str, dict[str, object]]:
+        values: dict[str, object] = {
+            "bag": self.settings.bag,
+            "state": self.state,
+            "published": self.published,
+            "dropped": self.dropped,
+            "topics": len(self._players),
+            "rate": self.settings.rate,
+        }
+        if self.error is not None:
+            return ERROR, f"cannot read the bag: {self.error}", values
+        if self.dropped:
+            return WARN, f"{self.state}; dropped {self.dropped} messages (subscribers stalled)", values
+        return OK, f"{self.state}; published {self.published} messages", values
+
+    def _tick_diagnostics(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if force or now >= self._diagnostics_due:
+            self._diagnostics_due = now + DIAGNOSTICS_PERIOD
+            self.diagnostics.publish()
+
     # -- playback -------------------------------------------------------------------------------
     def wait_for_subscribers(self, stop: StopRequest) -> bool:
         """Wait until every publisher has a subscriber (at most ``wait_for_subscribers`` s)."""
@@ -215,6 +250,7 @@ class PlayerNode(Node):
             if not unmatched:
                 time.sleep(SETTLE_S)
                 return True
+            self._tick_diagnostics()
             if time.monotonic() >= deadline:
                 if self.settings.wait_for_subscribers > 0.0:
                     self.log.info(f"playing without subscribers on {', '.join(unmatched)}")
@@ -227,6 +263,7 @@ class PlayerNode(Node):
             remaining = (deadline_ns - time.monotonic_ns()) / 1e9
             if remaining <= 0.0:
                 return
+            self._tick_diagnostics()
             time.sleep(min(remaining, SLEEP_SLICE_S))
 
     def _publish(self, topic: str, publisher: Publisher, data: bytes, stop: StopRequest) -> None:
@@ -244,6 +281,7 @@ class PlayerNode(Node):
                     self.log.warning(
                         f"dropped a message on {topic}: its subscribers took none for {STALL_TIMEOUT_S} s"
                     )
+                    self.dropped += 1
                     return
         self.published += 1
 
@@ -278,15 +316,24 @@ class PlayerNode(Node):
                     return
             self._publish_clock(message.log_time_ns)
             self._publish(message.topic, self._players[message.topic], message.data, stop)
+            self._tick_diagnostics()
 
     def play(self, stop: StopRequest) -> None:
         """Wait for subscribers, play (again and again with ``loop``), wait for the last acks."""
         self.wait_for_subscribers(stop)
-        while not stop.requested:
-            self.play_once(stop)
-            if not self.settings.loop:
-                break
-            self._last_clock_ns = None
+        self.state = "playing"
+        try:
+            while not stop.requested:
+                self.play_once(stop)
+                if not self.settings.loop:
+                    break
+                self._last_clock_ns = None
+        except BagError as error:
+            self.error = error
+            self._tick_diagnostics(force=True)
+            raise
+        self.state = "done"
+        self._tick_diagnostics(force=True)
         self._wait_acked()
         self.log.info(f"played {self.published} messages from {self.settings.bag}")
 

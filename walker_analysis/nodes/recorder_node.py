@@ -8,6 +8,10 @@ Parameters (all read-only once started):
   flush_period      s between forced chunk flushes, bounding what a crash can lose (default 1.0;
                     0 = only when a chunk is full)
   chunk_size        MCAP chunk size in bytes (default 1 MiB)
+  max_bag_size      split the bag into a new ``<output>_<n>.mcap`` before a file reaches this many
+                    bytes (default 0 = no split; else >= 4096), as ``ros2 bag record --max-bag-size``
+  max_bag_duration  split the bag when a file spans this many seconds of log time (default 0 = no
+                    split), as ``ros2 bag record --max-bag-duration``
   fsync             fsync every chunk (default false)
   executor          ``events`` (rclpy's C++ EventsExecutor, ~10x the message rate; default) or
                     ``single`` (SingleThreadedExecutor)
@@ -19,6 +23,14 @@ times come from the node's clock (``use_sim_time`` is honoured); the MCAP publis
 log time, as in rosbag2's MCAP storage (the EventsExecutor cannot deliver message info).
 SIGINT/SIGTERM finish the file and metadata.yaml, exit 0. Disk full: an error line, what was
 written is kept (``walker bag recover`` indexes it), exit 1.
+
+Missing ticks: the stamps of every stamped topic (a Header or Time first: joint_states, com_pose,
+/clock, effort_command, the analysis outputs) are read from the raw bytes; on a topic whose
+stamps follow the tick grid (step ``1 / rate``, ``rate`` from the latched model_description, or
+inferred) a hole of ``n`` ticks is counted (walker_analysis.bag.ticks, the same rule as
+``walker bag info``). New holes are warned about at most once a second, the totals are in the
+final line and on /diagnostics (1 Hz: messages, bytes, files, missing ticks per topic; WARN once
+a tick went missing, ERROR after a write failure).
 """
 
 from __future__ import annotations
@@ -54,7 +66,15 @@ from walker_analysis.bag.qos import (
     RELIABILITY_NAMES,
     QosProfile,
 )
-from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from walker_analysis.bag.ticks import (
+    TickCounter,
+    is_model_description,
+    is_stamped,
+    rate_from_description,
+    stamp_ns,
+)
+from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, MIN_BAG_SIZE, BagWriter
+from walker_sim.ros_contract import ERROR, OK, WARN, Diagnostics
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, import_message_type, parameter_validator
 
 EXIT_OK = 0
@@ -63,6 +83,7 @@ EXIT_BAD_PARAMETERS = 2
 DEFAULT_EXCLUDED = frozenset({"/rosout", "/parameter_events"})
 DRAIN_TIMEOUT_S = 2.0
 EXECUTORS = ("events", "single")
+LOSS_WARNING_PERIOD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +95,8 @@ class RecorderSettings:
     chunk_size: int
     fsync: bool
     executor: str
+    max_bag_size: int = 0
+    max_bag_duration: float = 0.0
 
 
 def normalize_topic(name: str) -> str:
@@ -107,6 +130,13 @@ def validate_parameter(name: str, value: Any) -> str | None:
     elif name == "chunk_size":
         if isinstance(value, bool) or not isinstance(value, int) or value < 1024:
             return "chunk_size must be an integer >= 1024 bytes"
+    elif name == "max_bag_size":
+        if isinstance(value, bool) or not isinstance(value, int) or (value != 0 and value < MIN_BAG_SIZE):
+            return f"max_bag_size must be 0 (no split) or an integer >= {MIN_BAG_SIZE} bytes"
+    elif name == "max_bag_duration":
+        number = _number(value)
+        if number is None or not (number >= 0.0 and number != float("inf")):
+            return "max_bag_duration must be a finite number of seconds >= 0 (0 = no split)"
     elif name == "fsync" and not isinstance(value, bool):
         return "fsync must be true or false"
     elif name == "executor" and value not in EXECUTORS:
@@ -155,10 +185,18 @@ class RecorderNode(Node):
         self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
         self.settings = self._declare_parameters()
         self.writer = BagWriter(
-            self.settings.output, chunk_size=self.settings.chunk_size, fsync=self.settings.fsync
+            self.settings.output,
+            chunk_size=self.settings.chunk_size,
+            fsync=self.settings.fsync,
+            max_bag_size=self.settings.max_bag_size,
+            max_bag_duration=self.settings.max_bag_duration,
         )
         self.failure: BagWriteError | None = None
         self.received = 0
+        self.ticks = TickCounter()
+        self._stamped: set[str] = set()
+        self._descriptions: set[str] = set()
+        self._unreported: dict[str, int] = {}
         self._flushed_at = 0
         self._recorded: dict[str, Subscription] = {}
         self._skipped: set[str] = set()
@@ -169,6 +207,8 @@ class RecorderNode(Node):
         self.create_timer(self.settings.discovery_period, self._discover, clock=steady)
         if self.settings.flush_period > 0.0:
             self.create_timer(self.settings.flush_period, self._flush, clock=steady)
+        self.create_timer(LOSS_WARNING_PERIOD_S, self._warn_loss, clock=steady)
+        self.diagnostics = Diagnostics(self, self.diagnostic_report)
         what = ", ".join(sorted(self._wanted)) if self._wanted else "every topic"
         self.log.info(f"recording {what} into {self.writer.directory}")
 
@@ -182,6 +222,8 @@ class RecorderNode(Node):
         self.declare_parameter("discovery_period", 0.5, number)
         self.declare_parameter("flush_period", 1.0, number)
         self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE, fixed)
+        self.declare_parameter("max_bag_size", 0, fixed)
+        self.declare_parameter("max_bag_duration", 0.0, number)
         self.declare_parameter("fsync", False, fixed)
         self.declare_parameter("executor", EXECUTORS[0], fixed)
         output = str(self.get_parameter("output").value)
@@ -200,6 +242,8 @@ class RecorderNode(Node):
             chunk_size=int(self.get_parameter("chunk_size").value),
             fsync=bool(self.get_parameter("fsync").value),
             executor=str(self.get_parameter("executor").value),
+            max_bag_size=int(self.get_parameter("max_bag_size").value),
+            max_bag_duration=float(self.get_parameter("max_bag_duration").value),
         )
 
     # -- discovery ------------------------------------------------------------------------------
@@ -240,6 +284,10 @@ class RecorderNode(Node):
         except BagWriteError as error:
             self._fail(error)
             return
+        if is_stamped(type_name, self.writer.message_definition(topic)):
+            self._stamped.add(topic)
+        if is_model_description(topic, type_name):
+            self._descriptions.add(topic)
         self._recorded[topic] = self.create_subscription(
             message_type, topic, partial(self._on_message, topic), request_qos(publishers), raw=True
         )
@@ -255,6 +303,53 @@ class RecorderNode(Node):
             self._fail(error)
             return
         self.received += 1
+        if topic in self._stamped:
+            stamp = stamp_ns(data)
+            if stamp is not None and (found := self.ticks.observe(topic, stamp)):
+                self._unreported[topic] = self._unreported.get(topic, 0) + found
+        elif topic in self._descriptions:
+            rate = rate_from_description(data)
+            if rate is not None:
+                self.ticks.add_rate(rate)
+
+    # -- loss and health ------------------------------------------------------------------------
+    def _warn_loss(self) -> None:
+        """At most once a second: the ticks found missing since the last warning, per topic."""
+        if not self._unreported:
+            return
+        new = ", ".join(f"{topic} {count}" for topic, count in sorted(self._unreported.items()))
+        total = ", ".join(
+            f"{topic} {count}" for topic, count in sorted(self.ticks.missing().items()) if count
+        )
+        self._unreported = {}
+        self.log.warning(f"missing ticks (messages lost before the recorder): {new}; so far: {total}")
+
+    def missing_summary(self) -> str:
+        missing = self.ticks.missing()
+        if not missing:
+            return "no per-tick topic seen"
+        lost = {topic: count for topic, count in missing.items() if count}
+        if not lost:
+            return f"no tick missing on {len(missing)} per-tick topics"
+        return "missing ticks: " + ", ".join(f"{topic} {count}" for topic, count in sorted(lost.items()))
+
+    def diagnostic_report(self) -> tuple[bytes, str, dict[str, object]]:
+        """Level, message and key values for /diagnostics."""
+        missing = self.ticks.missing()
+        values: dict[str, object] = {
+            "output": str(self.writer.directory),
+            "messages": self.received,
+            "bytes": self.writer.bytes_written,
+            "files": len(self.writer.file_paths),
+            "topics": len(self._recorded),
+        }
+        values.update({f"missing_ticks {topic}": count for topic, count in sorted(missing.items())})
+        if self.failure is not None:
+            return ERROR, f"write failed: {self.failure}", values
+        lost = sum(missing.values())
+        if lost:
+            return WARN, f"{lost} ticks missing ({self.missing_summary()})", values
+        return OK, f"recording {len(self._recorded)} topics; {self.missing_summary()}", values
 
     def _flush(self) -> None:
         if self.failure is None and self.received != self._flushed_at:
@@ -284,7 +379,11 @@ class RecorderNode(Node):
             return EXIT_BAG_ERROR
         count = metadata.message_count if metadata is not None else self.received
         topics = len(metadata.topics_with_message_count) if metadata is not None else 0
-        self.log.info(f"recorded {count} messages on {topics} topics into {self.writer.directory}")
+        files = len(metadata.relative_file_paths) if metadata is not None else 1
+        self.log.info(
+            f"recorded {count} messages on {topics} topics into {self.writer.directory} "
+            f"({files} file{'s' if files != 1 else ''}); {self.missing_summary()}"
+        )
         return EXIT_OK
 
 

@@ -3,8 +3,10 @@
 Layout: ``<dir>/metadata.yaml`` and ``<dir>/<basename(dir)>_0.mcap``; with ``max_bag_size``
 (bytes) or ``max_bag_duration`` (seconds) the bag is split as ``ros2 bag record
 --max-bag-size/--max-bag-duration`` splits it: a new ``<basename>_<n>.mcap`` is started before
-the message that would make the current file reach the size (the size counts the bytes of the
-chunk in progress too) or span the duration, every file is a complete MCAP (all topics
+the message that would make the current file's header, schemas, channels and chunks reach the
+size (counting the chunk in progress; what closing a file adds, the rosbag2 metadata record,
+the summary section and the footer, a few KiB, comes on top, as with rosbag2) or span the
+duration, every file is a complete MCAP (all topics
 registered in each) and metadata.yaml, rewritten at each split, lists them in order with each
 file's start, duration and message count. 0 means no split. The MCAP file uses the
 ``ros2`` profile, schemas in ``ros2msg`` encoding (full .msg text with dependencies), channels in
@@ -53,6 +55,8 @@ _COMPRESSIONS = {"none": CompressionType.NONE, "lz4": CompressionType.LZ4, "zstd
 _MAX_TIME = (1 << 64) - 1
 _MESSAGE_OVERHEAD = 31 + 16  # message record header + its message index entry
 MIN_BAG_SIZE = 4096
+_CHUNK_HEAD = 9 + 8 + 8 + 8 + 4 + 4 + 4 + 8  # record prefix, times, size, crc, compression, length
+_INDEX_HEAD = 9 + 2 + 4  # record prefix, channel id, records length
 
 
 def mcap_file_name(directory: Path | str, index: int = 0) -> str:
@@ -92,7 +96,10 @@ class _Storage:
         position = self.file.tell()
         if position != self.flushed_at:
             self.flushed_at, self.pending_bytes = position, 0
-        return position + self.pending_bytes
+        if not self.pending_bytes:
+            return position
+        # The chunk record's header and one message index record per channel come with the chunk.
+        return position + self.pending_bytes + _CHUNK_HEAD + _INDEX_HEAD * len(self.channels)
 
 
 def _validate_split(max_bag_size: int, max_bag_duration: float) -> None:
@@ -249,6 +256,7 @@ class BagWriter:
     def _finish_storage(self) -> None:
         """Write the current file's metadata record, summary and footer."""
         storage = self._storage
+        self._call(storage.writer.flush)  # the last chunk before the metadata record
         self._call(
             storage.writer.add_metadata,
             MCAP_METADATA_NAME,

@@ -6,8 +6,9 @@ Reports
   fixed rate for a few seconds on a reliable KEEP_LAST(100) publisher; lost = published -
   recorded; CPU from the recorder's rusage, minus an idle run of the same length; for both
   executors (``events``, the default, and ``single``);
-* ``walker bag info`` on a generated ~100 MB bag: median of in-process ``bag_info()`` calls and
-  of whole ``walker bag info`` processes (Python start-up and imports included);
+* ``walker bag info`` on a generated ~100 MB bag, with its default chunk check and missing-tick
+  count and with ``--no-check``: median of in-process ``bag_info()`` calls and of whole
+  ``walker bag info`` processes (Python start-up and imports included);
 * BagWriter and BagReader throughput on that bag.
 
 Run: ``.venv/bin/python bench/bag_bench.py [--quick]``. Needs nothing but this repository.
@@ -186,13 +187,13 @@ def recorder_benchmark(workdir: Path, rates: list[float], seconds: float) -> Non
 
 
 def generate_bag(path: Path, target_bytes: int) -> tuple[int, float]:
-    """A ~target_bytes bag of a walker-like topic mix; returns (messages, seconds to write)."""
+    """A ~target_bytes bag of a walker-like topic mix stamped on a 1 kHz tick grid (with one /clock
+    tick in 1000 lost, so the missing-tick count has work to do); returns (messages, write s)."""
     msg = JointState()
     msg.name = ["theta1", "theta2"]
     msg.velocity = [0.0, 0.0]
     msg.effort = [0.0, 0.0]
     msg.position = [0.1, 0.2]
-    payload = serialize_message(msg)
     count = 0
     start = time.perf_counter()
     with BagWriter(path) as writer:
@@ -200,13 +201,17 @@ def generate_bag(path: Path, target_bytes: int) -> tuple[int, float]:
         for topic in topics:
             writer.add_topic(topic, "sensor_msgs/msg/JointState")
         t0 = 1_700_000_000_000_000_000
-        per_round = (len(payload) + 31 + 16) * len(topics)  # + message record header + index entry
+        per_round = (len(serialize_message(msg)) + 31 + 16) * len(topics)  # + record header, index entry
         rounds = target_bytes // per_round
         for k in range(rounds):
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
+            payload = serialize_message(msg)
             t = t0 + k * 1_000_000
             for topic in topics:
+                if topic == "/clock" and k % 1000 == 999:
+                    continue
                 writer.write(topic, payload, t)
-            count += len(topics)
+                count += 1
     return count, time.perf_counter() - start
 
 
@@ -215,26 +220,31 @@ def info_benchmark(workdir: Path, megabytes: int) -> None:
     count, write_s = generate_bag(bag, megabytes * 1024 * 1024)
     size = sum(p.stat().st_size for p in bag.iterdir())
     print(f"bag: {size / 2**20:.1f} MiB, {count} messages; BagWriter wrote {count / write_s:,.0f} msg/s")
-    in_process = []
-    for _ in range(9):
-        start = time.perf_counter()
-        info = bag_info(bag)
-        in_process.append(time.perf_counter() - start)
-    assert info.message_count == count
-    processes = []
-    for _ in range(5):
-        start = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "walker_analysis.cli", "bag", "info", str(bag)],
-            env=_env(81),
-            check=True,
-            capture_output=True,
+    for check in (False, True):
+        in_process = []
+        for _ in range(9):
+            start = time.perf_counter()
+            info = bag_info(bag, check=check)
+            in_process.append(time.perf_counter() - start)
+        assert info.message_count == count and not info.problems
+        if check:
+            assert info.missing_ticks["/clock"] == count // 4 // 1000
+        processes = []
+        flags = [] if check else ["--no-check"]
+        for _ in range(5):
+            start = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "walker_analysis.cli", "bag", "info", str(bag), *flags],
+                env=_env(81),
+                check=True,
+                capture_output=True,
+            )
+            processes.append(time.perf_counter() - start)
+        what = "with chunk check and missing ticks (default)" if check else "--no-check (summary only)"
+        print(
+            f"walker bag info {what}: in-process median {1e3 * statistics.median(in_process):.1f} ms "
+            f"(of 9); whole process median {statistics.median(processes):.3f} s (of 5)"
         )
-        processes.append(time.perf_counter() - start)
-    print(
-        f"walker bag info: in-process median {1e3 * statistics.median(in_process):.2f} ms (of 9); "
-        f"whole `walker bag info` process median {statistics.median(processes):.3f} s (of 5)"
-    )
     start = time.perf_counter()
     with BagReader(bag) as reader:
         read = sum(1 for _ in reader.messages())

@@ -141,15 +141,16 @@ def test_split_parameters_are_validated(ros: Any, tmp_path: Path) -> None:
     assert not (tmp_path / "x").exists()
 
 
-def test_player_publishes_diagnostics_while_playing(ros: Any, tmp_path: Path) -> None:
+def test_player_plays_a_split_bag_and_publishes_diagnostics(ros: Any, tmp_path: Path) -> None:
     topic = f"{ros.prefix}/joint_states"
     bag = tmp_path / "short"
-    with BagWriter(bag) as writer:
+    with BagWriter(bag, chunk_size=1024, max_bag_size=4096) as writer:
         writer.add_topic(topic, "sensor_msgs/msg/JointState")
         for k in range(150):  # 1.5 s at rate 1
             writer.write(
                 topic, serialize_message(stamped_state(k)), 1_700_000_000_000_000_000 + k * 10_000_000
             )
+    assert len(read_metadata(bag).relative_file_paths) > 2
     sink = DiagnosticsSink(ros)
     player = ros.start([*PLAYER, "-p", f"bag:={bag}", "-p", "wait_for_subscribers:=0.0"])
     assert ros.spin_until(lambda: player.poll() is not None, 30.0)

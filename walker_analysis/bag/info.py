@@ -20,8 +20,10 @@ import numpy as np
 
 from walker_analysis.bag.errors import BagChunkError, BagFormatError, BagTruncatedError
 from walker_analysis.bag.layout import BagLayout, resolve_bag
+from walker_analysis.bag.mcapfile import McapFile
 from walker_analysis.bag.metadata import METADATA_FILENAME, BagMetadata
 from walker_analysis.bag.reader import BagReader
+from walker_analysis.bag.salvage import count_recoverable
 from walker_analysis.bag.ticks import count_missing, is_model_description, is_stamped, rate_from_description
 from walker_analysis.bag.verify import BadChunk, check_file
 from walker_analysis.bag.writer import MCAP_METADATA_NAME
@@ -70,6 +72,7 @@ class BagInfo:
     tick_step_ns: dict[str, float] = field(default_factory=dict)
     problems: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    recoverable: int | None = None
 
     @property
     def duration_ns(self) -> int:
@@ -171,6 +174,24 @@ def _from_reader(reader: BagReader, target: Path, check: bool) -> BagInfo:
     )
 
 
+def _recoverable(layout: BagLayout) -> int | None:
+    """Messages ``walker bag recover`` would keep: the intact files' counts plus the salvageable."""
+    total = 0
+    for path in layout.files:
+        try:
+            file = McapFile(path, "", allow_scan=False)
+        except BagFormatError:
+            try:
+                total += count_recoverable(path)[0]
+            except OSError:
+                return None
+            continue
+        with_bad = check_file(file).bad_chunks
+        total += int(file.statistics.message_count) - sum(sum(b.messages.values()) for b in with_bad)
+        file.close()
+    return total
+
+
 def _from_metadata(metadata: BagMetadata, layout: BagLayout, error: BagFormatError) -> BagInfo:
     return BagInfo(
         path=layout.target,
@@ -196,6 +217,7 @@ def _from_metadata(metadata: BagMetadata, layout: BagLayout, error: BagFormatErr
         truncated=isinstance(error, BagTruncatedError),
         problems=(str(error).replace("\n", " "),),
         warnings=layout.warnings,
+        recoverable=_recoverable(layout),
     )
 
 
@@ -275,6 +297,9 @@ def format_info(info: BagInfo) -> str:
         lines.append(
             f"{'Source:':<{label}}{info.source} (the MCAP file is {what}: these counts are not all there)"
         )
+        if info.recoverable is not None:
+            kept = f"{info.recoverable} of {info.message_count} messages (`walker bag recover`)"
+            lines.append(f"{'Recoverable:':<{label}}{kept}")
     return "\n".join(lines)
 
 
@@ -309,6 +334,7 @@ def info_to_dict(info: BagInfo) -> dict[str, Any]:
             }
             for b in info.bad_chunks
         ],
+        "recoverable": info.recoverable,
         "problems": list(info.problems),
         "warnings": list(info.warnings),
         "topics": [

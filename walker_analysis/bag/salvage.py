@@ -25,9 +25,11 @@ from mcap.stream_reader import breakup_chunk
 
 from walker_analysis.bag.errors import BagFormatError
 from walker_analysis.bag.mcapfile import DECODE_ERRORS, MCAP_MAGIC, RECORD_PREFIX, ROS2_PROFILE
+from walker_analysis.bag.verify import ChunkDamage, chunk_records
 
 _VALID_OPCODES = frozenset(int(op) for op in Opcode)
 _INDEX_HEAD = struct.Struct("<HI")
+_DAMAGE: tuple[type[BaseException], ...] = (ChunkDamage, *DECODE_ERRORS)
 
 
 @dataclass
@@ -155,3 +157,45 @@ def _parse(opcode: int, body: bytes, header_seen: bool) -> Iterator[Salvaged | I
     elif opcode == Opcode.METADATA:
         yield Salvaged(Metadata.read(stream))
     # Indexes, statistics, attachments' indexes, summary offsets: rebuilt by the writer.
+
+
+def count_recoverable(path: Path) -> tuple[int, int]:
+    """``(messages, chunks)`` that :func:`scan` would keep from the file at ``path``, cheaply.
+
+    Reads the record headers, checks each chunk's CRC and counts the entries of the message
+    indexes after each intact chunk (and messages outside chunks); nothing is parsed.
+    """
+    size = path.stat().st_size
+    messages = chunks = 0
+    with open(path, "rb") as stream:
+        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            return 0, 0
+        offset = len(MCAP_MAGIC)
+        intact_chunk = False
+        while True:
+            prefix = stream.read(RECORD_PREFIX.size)
+            if len(prefix) < RECORD_PREFIX.size:
+                break
+            opcode, length = RECORD_PREFIX.unpack(prefix)
+            if (
+                opcode not in _VALID_OPCODES and opcode < 0x80
+            ) or length > size - offset - RECORD_PREFIX.size:
+                break
+            body = stream.read(length)
+            if len(body) < length or opcode in (Opcode.DATA_END, Opcode.FOOTER):
+                break
+            if opcode == Opcode.CHUNK:
+                try:
+                    chunk_records(prefix + body, RECORD_PREFIX.size + length)
+                    intact_chunk = True
+                    chunks += 1
+                except _DAMAGE:
+                    intact_chunk = False
+            elif opcode == Opcode.MESSAGE_INDEX:
+                if intact_chunk and len(body) >= _INDEX_HEAD.size:
+                    messages += _INDEX_HEAD.unpack_from(body)[1] // 16
+            else:
+                intact_chunk = False
+                messages += opcode == Opcode.MESSAGE
+            offset += RECORD_PREFIX.size + length
+    return messages, chunks

@@ -55,11 +55,11 @@ class FileCheck:
     )
 
 
-class _Bad(Exception):  # noqa: N818 - internal: one chunk is bad, the reason is the message
-    pass
+class ChunkDamage(Exception):  # noqa: N818 - a finding, not a failure: the message is the reason
+    """What is wrong with a chunk."""
 
 
-_INDEX_ERRORS: tuple[type[BaseException], ...] = (_Bad, *DECODE_ERRORS)
+_INDEX_ERRORS: tuple[type[BaseException], ...] = (ChunkDamage, *DECODE_ERRORS)
 
 
 def _gather(data: npt.NDArray[np.uint8], offsets: npt.NDArray[np.int64], width: int) -> npt.NDArray[np.uint8]:
@@ -79,11 +79,12 @@ def _decompress(compression: str, payload: bytes, size: int) -> bytes:
         import lz4.frame
 
         return bytes(lz4.frame.decompress(payload))
-    raise _Bad(f"unknown compression {compression!r}")
+    raise ChunkDamage(f"unknown compression {compression!r}")
 
 
-def _chunk_data(raw: bytes, index: ChunkIndex) -> bytes:
-    """The uncompressed records of the chunk record ``raw``, CRC checked."""
+def chunk_records(raw: bytes, record_length: int) -> bytes:
+    """The uncompressed, CRC-checked records of the chunk record ``raw`` (record prefix included,
+    ``record_length`` bytes; message indexes may follow). Raises ChunkDamage or a DECODE_ERROR."""
     at = RECORD_PREFIX.size
     _start, _end, size, crc, name_length = _CHUNK_FIXED.unpack_from(raw, at)
     at += _CHUNK_FIXED.size
@@ -91,24 +92,24 @@ def _chunk_data(raw: bytes, index: ChunkIndex) -> bytes:
     at += name_length
     (length,) = struct.unpack_from("<Q", raw, at)
     at += 8
-    if at + length > index.chunk_length:
-        raise _Bad(f"its data ({length} bytes) runs past the record ({index.chunk_length} bytes)")
+    if at + length > record_length:
+        raise ChunkDamage(f"its data ({length} bytes) runs past the record ({record_length} bytes)")
     data = _decompress(compression, raw[at : at + length], size)
     if len(data) != size:
-        raise _Bad(f"{len(data)} bytes uncompressed, the header says {size}")
+        raise ChunkDamage(f"{len(data)} bytes uncompressed, the header says {size}")
     if crc != 0 and zlib.crc32(data) != crc:
-        raise _Bad(f"CRC mismatch: stored {crc:#010x}, computed {zlib.crc32(data):#010x}")
+        raise ChunkDamage(f"CRC mismatch: stored {crc:#010x}, computed {zlib.crc32(data):#010x}")
     return data
 
 
 def _message_index(raw: bytes, index: ChunkIndex, channel: int, offset: int) -> npt.NDArray[np.void]:
     at = offset - index.chunk_start_offset
     if at < index.chunk_length or at + _INDEX_HEAD.size > len(raw):
-        raise _Bad(f"message index of channel {channel} at byte {offset} is outside the chunk's index")
+        raise ChunkDamage(f"message index of channel {channel} at byte {offset} is outside the chunk's index")
     opcode, length, channel_id, records = _INDEX_HEAD.unpack_from(raw, at)
     body = at + _INDEX_HEAD.size
     if opcode != Opcode.MESSAGE_INDEX or channel_id != channel or records % 16 or body + records > len(raw):
-        raise _Bad(f"message index of channel {channel} at byte {offset} is corrupt")
+        raise ChunkDamage(f"message index of channel {channel} at byte {offset} is corrupt")
     del length
     return np.frombuffer(raw, dtype=_INDEX_ENTRY, count=records // 16, offset=body)
 
@@ -116,7 +117,7 @@ def _message_index(raw: bytes, index: ChunkIndex, channel: int, offset: int) -> 
 def _check_chunk(
     file: McapFile, raw: bytes, index: ChunkIndex, wanted: set[int]
 ) -> dict[int, tuple[npt.NDArray[np.uint64], npt.NDArray[np.int64]]]:
-    data = _chunk_data(raw, index)
+    data = chunk_records(raw, index.chunk_length)
     array = np.frombuffer(data, dtype=np.uint8)
     found: dict[int, tuple[npt.NDArray[np.uint64], npt.NDArray[np.int64]]] = {}
     for channel, offset in index.message_index_offsets.items():
@@ -125,14 +126,16 @@ def _check_chunk(
             continue
         offsets = entries["offset"].astype(np.int64)
         if int(offsets.max()) + MESSAGE_HEAD > len(data):
-            raise _Bad(f"the message index of channel {channel} points past the chunk's records")
+            raise ChunkDamage(f"the message index of channel {channel} points past the chunk's records")
         head = _gather(array, offsets, 11)
         lengths = head[:, 1:9].view("<u8").ravel()
         channels = head[:, 9:11].view("<u2").ravel()
         if (head[:, 0] != Opcode.MESSAGE).any() or (channels != channel).any():
-            raise _Bad(f"the message index of channel {channel} points at a record that is not its message")
+            raise ChunkDamage(
+                f"the message index of channel {channel} points at a record that is not its message"
+            )
         if ((offsets + 9 + lengths.astype(np.int64)) > len(data)).any() or (lengths < MESSAGE_HEAD - 9).any():
-            raise _Bad(f"a message of channel {channel} runs past the chunk's records")
+            raise ChunkDamage(f"a message of channel {channel} runs past the chunk's records")
         if channel in wanted:
             stamped = lengths >= MESSAGE_HEAD - 9 + 12
             if not stamped.all():
@@ -193,7 +196,7 @@ def check_file(file: McapFile, stamp_channels: set[int] | None = None) -> FileCh
         except BagChunkError as error:
             result.bad_chunks.append(bad_chunk(file, index, error.reason, raw))
             continue
-        except _Bad as error:
+        except ChunkDamage as error:
             result.bad_chunks.append(bad_chunk(file, index, str(error), raw))
             continue
         except DECODE_ERRORS as error:

@@ -340,6 +340,9 @@ def test_truncated_mcap_with_metadata_yaml_is_reported_truncated(
     assert bag_main(["info", str(bag), "--json"]) == 1
     report = json.loads(capsys.readouterr().out)
     assert report["truncated"] and report["source"] == "metadata.yaml"
+    assert 0 < report["recoverable"] < 600
+    assert f"Recoverable:       {report['recoverable']} of 600 messages" in captured.out
+    assert recover(bag).messages_recovered == report["recoverable"]  # the estimate is exact
 
 
 def test_bag_size_after_recover_leaves_out_the_damaged_file(tmp_path: Path) -> None:

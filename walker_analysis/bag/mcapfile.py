@@ -346,19 +346,37 @@ class McapFile:
             if k < len(wanted) and (not heap or wanted[k].message_start_time <= heap[0].log_time_ns):
                 index = wanted[k]
                 k += 1
-                for n, message in enumerate(self.load_chunk(index)):
-                    if channels is not None and message.channel_id not in channels:
-                        continue
-                    if start_ns is not None and message.log_time < start_ns:
-                        continue
-                    if stop_ns is not None and message.log_time >= stop_ns:
-                        continue
-                    item = RawMessage(
-                        message.log_time, index.chunk_start_offset, n, message.channel_id, bytes(message.data)
-                    )
+                items = self._selected(index, channels, start_ns, stop_ns)
+                alone = not heap and (
+                    k == len(wanted) or wanted[k].message_start_time > index.message_end_time
+                )
+                if alone:  # no other chunk overlaps it in time (the usual case): no heap needed
+                    items.sort()
+                    yield from items
+                    continue
+                for item in items:
                     heapq.heappush(heap, item)
             else:
                 yield heapq.heappop(heap)
+
+    def _selected(
+        self, index: ChunkIndex, channels: set[int] | None, start_ns: int | None, stop_ns: int | None
+    ) -> list[RawMessage]:
+        """The messages of one chunk that pass the filters (CRC checked: BagChunkError)."""
+        items: list[RawMessage] = []
+        for n, message in enumerate(self.load_chunk(index)):
+            if channels is not None and message.channel_id not in channels:
+                continue
+            if start_ns is not None and message.log_time < start_ns:
+                continue
+            if stop_ns is not None and message.log_time >= stop_ns:
+                continue
+            items.append(
+                RawMessage(
+                    message.log_time, index.chunk_start_offset, n, message.channel_id, bytes(message.data)
+                )
+            )
+        return items
 
     def _unchunked(
         self, channels: set[int] | None, start_ns: int | None, stop_ns: int | None

@@ -255,7 +255,10 @@ class BagReader:
             if channels is not None and not channels:
                 continue
             streams.append(self._tagged(number, file, channels, start_ns, stop_ns))
-        for _time, _number, raw, file in heapq.merge(*streams, key=lambda item: (item[0], item[1])):
+        merged = (
+            streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda item: (item[0], item[1]))
+        )
+        for _time, _number, raw, file in merged:
             channel = file.summary.channels[raw.channel_id]
             yield BagMessage(channel.topic, file.types.get(raw.channel_id, ""), raw.log_time_ns, raw.data)
 

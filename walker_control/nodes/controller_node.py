@@ -23,6 +23,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -118,6 +119,7 @@ class ControllerNode(Node):
         # published: a transient_local keep-last(1) subscription gets it from the simulator's
         # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
         self._last_stamp = -1
+        self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
         self._bootstrap: Any = lean_sub(
             self, JointState, TOPIC_JOINT_STATES, self._on_bootstrap, controller_state_qos()
         )
@@ -267,12 +269,13 @@ class ControllerNode(Node):
             self._pending = msg
             return
         ns = _stamp_ns(msg)
-        if ns == self._last_stamp:
+        if ns in self._recent:
             return  # the same state from both subscriptions (bootstrap overlap): answered once
         pos, vel = msg.position, msg.velocity
         if len(pos) < 2 or len(vel) < 2:
             return
         self._last_stamp = ns
+        self._recent.append(ns)
         t1, d1 = pos[0], vel[0]
         t2, d2 = t1 - pos[1], d1 - vel[1]  # theta2 = theta1 - theta_H
         u1, u2, clipped = law.torque_flagged(t1, t2, d1, d2)

@@ -84,7 +84,12 @@ def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:
     _lockstep(stack, 30.0)
     stack.wait_event("started", 60.0)
     stack.start("uvpdw_controller", name="standby", params={"phi": 0.02})
-    stack.spin_for(3.0)  # the standby starts, answers states, and the graph scan finds it
+    answers: list[int] = []
+    stack.node.create_subscription(
+        JointState, "standby/effort_command", lambda m: answers.append(m.header.stamp.nanosec), stream_qos()
+    )
+    assert stack.spin_until(lambda: bool(answers), 60.0)  # the standby is up and answering states
+    stack.spin_for(1.5)  # the simulator's graph scan (every 0.5 s) has found it by now
     pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
     stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
     pub.publish(String(data="standby"))

@@ -104,27 +104,37 @@ def annotate(
 
 @dataclass
 class RecoveryTracker:
-    """Online: fed the steps as they complete, reports each disturbed step's recovery once known."""
+    """Online: fed the steps as they complete, reports each disturbed step's recovery once known.
 
+    Bounded: with no recovery pending only the last ``window`` speeds are kept (the baseline)."""
+
+    window: int = 100
     speeds: list[float | None] = field(default_factory=list)
+    offset: int = 0  # absolute step index of speeds[0]
     pending: list[tuple[int, int, str]] = field(default_factory=list)  # (step, baseline start, label)
-    baseline_from: int = 0  # where the next disturbed step's baseline starts
+    baseline_from: int = 0  # absolute index where the next disturbed step's baseline starts
+    fed: int = 0  # steps fed so far
 
     def add_step(self, speed: float | None, label: str) -> list[dict[str, Any]]:
         """The next step's speed and disturbance label -> the recoveries it concludes."""
-        i = len(self.speeds)
+        i = self.fed
+        self.fed += 1
         self.speeds.append(speed)
         if label:
             # a previous disturbance still unrecovered: the baseline starts after it (as annotate)
             if self.pending:
                 self.baseline_from = self.pending[-1][0] + 1
-            self.pending.append((i, self.baseline_from, label))
+            self.pending.append((i, max(self.baseline_from, self.offset), label))
         done = []
         for item in list(self.pending):
             step, start, lab = item
-            j = recovered_after(self.speeds, step, start)
+            j = recovered_after(self.speeds, step - self.offset, start - self.offset)
             if j is not None:
                 done.append({"disturbed_step": step, "disturbance": lab, "recovered_after": j})
                 self.pending.remove(item)
                 self.baseline_from = max(self.baseline_from, step + j)
+        if not self.pending and len(self.speeds) > self.window:
+            drop = len(self.speeds) - self.window
+            del self.speeds[:drop]
+            self.offset += drop
         return done

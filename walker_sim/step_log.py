@@ -85,7 +85,10 @@ class StepLog:
                     "input_work": self.e_net,
                     "virtual_ankle_work": self.e_virt,
                     "specific_resistance": self.e_abs / (model.M * model.g * length) if length > 0 else None,
-                    "first_step": self.first_step,
+                    # step k ends with heel strike k since the start or the reset (the numbering
+                    # of walker_analysis.steps); step 1 began there, not at a strike: partial
+                    "partial": self.first_step,
+                    "first_step": self.first_step,  # the older name of "partial", kept for consumers
                     # disturbances: the ground step at this heel strike, the pushes during the step
                     "ground_step": res.ground_steps[i] if i < len(res.ground_steps) else 0.0,
                     "pushes": self.pushes,

@@ -20,7 +20,7 @@ from geometry_msgs.msg import Vector3Stamped
 from std_msgs.msg import String
 
 from walker_analysis.bag.reader import BagReader
-from walker_analysis.offline import decode_joint_state, decode_string, decode_vector3_stamped
+from walker_analysis.codec import decode_joint_state, decode_string, decode_vector3_stamped
 from walker_sim.ros_contract import stream_qos
 
 REPO = Path(__file__).resolve().parents[2]
@@ -54,6 +54,7 @@ def _live_steps(bag: Path) -> list[dict[str, Any]]:
 def _same_steps(a: list[dict[str, Any]], b: list[dict[str, Any]], rel: float) -> None:
     assert len(a) == len(b) and a, (len(a), len(b))
     for x, y in zip(a, b, strict=True):
+        assert (x["step"], x["partial"]) == (y["step"], y["partial"]), (x, y)
         for key in COMPARED:
             assert x[key] == pytest.approx(y[key], rel=rel, abs=1e-12), (key, x, y)
 
@@ -81,9 +82,22 @@ def test_walker_analyze_of_the_bag_equals_the_live_analysis(recorded: Path) -> N
     assert out.returncode == 0, out.stderr
     offline = json.loads(out.stdout)["steps"]
     live = _live_steps(recorded)
-    # Same functions on the same samples: equal to rounding (JSON round trip of floats is exact).
-    offline = [s for s in offline if any(abs(s["t_start"] - x["t_start"]) < 1e-6 for x in live)]
+    # Same functions on the same samples: equal to rounding (JSON round trip of floats is exact),
+    # every step of both, the partial step 1 included, under the same numbers (issue 8, 5).
     _same_steps(offline, live, rel=1e-12)
+    assert [s["step"] for s in live] == list(range(1, len(live) + 1))
+    assert [s["partial"] for s in live] == [True] + [False] * (len(live) - 1)
+    assert live[0]["t_start"] == 0.0
+    # ... and the simulator's heel_strike events: step k ends with heel strike k
+    events = [
+        json.loads(decode_string(m.data)) for m in BagReader(recorded).messages(topics=[f"{NS}/heel_strike"])
+    ]
+    by_step = {ev["step"]: ev for ev in events}
+    assert sorted(by_step) == list(range(1, len(events) + 1))
+    for s in live:
+        ev = by_step[s["step"]]
+        assert ev["partial"] == s["partial"]
+        assert ev["time"] == pytest.approx(s["t_start"] + s["period"], abs=1e-9)
 
 
 def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
@@ -105,13 +119,20 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
 
     stack.node.create_subscription(Vector3Stamped, "analysis/virtual_gravity", on_vector, stream_qos(1000))
     stack.start("analysis")
+    # the partial step 1 comes 0.8 s into the replay: the node's analysis/steps must reach this
+    # test's subscription by then (volatile, the player waits for its own subscribers only)
+    assert stack.spin_until(lambda: stack.node.count_publishers(f"{NS}/analysis/steps") >= 1, 30.0)
+    stack.spin_for(1.0)
     topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike")]
     stack.start(
         "player",
         params={"bag": str(recorded), "rate": 1.0, "topics": topics, "wait_for_subscribers": 20.0},
     )
     live = _live_steps(recorded)
-    assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (len(replayed), len(live))
+    assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (
+        " ".join(f"{s['step']}:{s['t_start']:.2f}" for s in replayed),
+        " ".join(f"{s['step']}:{s['t_start']:.2f}" for s in live),
+    )
     # Replayed at the recorded timing. A heel_strike event that reaches the node more than
     # strike_wait samples late is timed from the samples instead (to ~1e-9 s,
     # steps.guard_strike_time): 1e-6 relative.

@@ -56,3 +56,15 @@ def test_annotate_and_the_online_tracker_agree() -> None:
         {"disturbed_step": 2, "disturbance": "push +2,+0 N s", "recovered_after": 3},
         {"disturbed_step": 9, "disturbance": "step down 0.01 m", "recovered_after": 1},
     ]
+
+
+def test_the_online_tracker_stays_bounded() -> None:
+    tracker = RecoveryTracker(window=20)
+    for _ in range(500):
+        assert tracker.add_step(0.72, "") == []
+    assert len(tracker.speeds) == 20 and tracker.offset == 480
+    found = tracker.add_step(0.8, "push +1,+0 N s")
+    for _ in range(5):
+        found += tracker.add_step(0.72, "")
+    assert found == [{"disturbed_step": 500, "disturbance": "push +1,+0 N s", "recovered_after": 1}]
+    assert len(tracker.speeds) == 20

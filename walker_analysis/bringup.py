@@ -109,7 +109,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="STEP:H",
-        help="the ground beyond heel strike STEP (from 0) is H lower [m] (repeatable)",
+        help="the ground beyond heel strike STEP (from 1, as the step table) is H lower [m] (repeatable)",
     )
     p.set_defaults(func=run)
 
@@ -305,9 +305,9 @@ def _disturbance_plan(args: argparse.Namespace, sim: dict[str, Any]) -> tuple[fl
             try:
                 index, h = parse_step(text, 100_000, leg)
             except ArgsError as exc:
-                raise UsageError(str(exc).replace("--steps 100000", "heel strikes 0..99999")) from None
+                raise UsageError(str(exc).replace("; --steps 100000", "")) from None
             if index in heights:
-                raise UsageError(f"--step-down: heel strike {index} is given twice")
+                raise UsageError(f"--step-down: heel strike {index + 1} is given twice")
             heights[index] = h
         sim["terrain"] = [heights.get(i, 0.0) for i in range(max(heights) + 1)]
     return push

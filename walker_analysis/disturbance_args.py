@@ -3,8 +3,8 @@
 Each flag's text is checked here, with the valid range in the message (UsageError, exit 2):
 ``--push STEP:PX[,PZ]`` (an impulse at the hip at the midstance of step STEP, N s),
 ``--step-down STEP:H`` (the ground beyond the heel strike ending step STEP is H lower, m; H < 0 is
-a step up), ``--terrain-sigma M --terrain-seed N`` (a random step at every heel strike). Step
-indices count from 0, as the per-step records do.
+a step up), ``--terrain-sigma M --terrain-seed N`` (a random step at every heel strike). Steps
+count from 1, as the per-step records do (step k ends with heel strike k).
 """
 
 from __future__ import annotations
@@ -61,16 +61,17 @@ def _number(flag: str, text: str, what: str, valid: str) -> float:
 
 
 def _step_index(flag: str, text: str, steps: int) -> int:
-    valid = f"a step index in [0, {steps - 1}] (steps count from 0; --steps {steps})"
+    """STEP (from 1, as the records) -> the 0-based index of the walk's steps."""
+    valid = f"a step in [1, {steps}] (steps count from 1, as the records do; --steps {steps})"
     try:
-        index = int(text)
+        step = int(text)
     except ValueError:
         raise UsageError(f"{flag} STEP={text!r} is not an integer: expected {valid}") from None
-    if index < 0:
-        raise UsageError(f"{flag} STEP={index} is in the past: expected {valid}")
-    if index >= steps:
-        raise UsageError(f"{flag} STEP={index} is never reached: expected {valid}")
-    return index
+    if step < 1:
+        raise UsageError(f"{flag} STEP={step} is in the past: expected {valid}")
+    if step > steps:
+        raise UsageError(f"{flag} STEP={step} is never reached: expected {valid}")
+    return step - 1
 
 
 def parse_push(text: str, steps: int, max_push: float = MAX_PUSH) -> tuple[int, Push]:
@@ -110,7 +111,7 @@ def pushes_from_args(args: argparse.Namespace, steps: int) -> dict[int, Push]:
     for text in args.push:
         index, push = parse_push(text, steps)
         if index in out:
-            raise UsageError(f"--push {text!r}: step {index} already has a push (one push per step)")
+            raise UsageError(f"--push {text!r}: step {index + 1} already has a push (one push per step)")
         out[index] = push
     return out
 
@@ -142,7 +143,9 @@ def terrain_from_args(args: argparse.Namespace, steps: int, leg_length: float) -
     seen: set[int] = set()
     for index, h in explicit:
         if index in seen:
-            raise UsageError(f"--step-down: step {index} is given twice (one ground step per heel strike)")
+            raise UsageError(
+                f"--step-down: step {index + 1} is given twice (one ground step per heel strike)"
+            )
         seen.add(index)
         heights[index] = h
     if terrain is None and not explicit:

@@ -175,7 +175,7 @@ def load_disturbances(path: str | Path, namespace: str | None) -> list[tuple[flo
     from walker_analysis.bag.reader import BagReader
     from walker_analysis.disturbed import parse_disturbance
 
-    with BagReader(path) as reader:
+    with BagReader(path, warn=False) as reader:  # load_bag has warned about this bag already
         topics = {t.name: t.type for t in reader.topics()}
         hs = _pick_topic(topics, "heel_strike", STRING, namespace)
         if hs is None:

@@ -61,8 +61,8 @@ def test_max_push_agrees_offline_and_over_ros(capsys: pytest.CaptureFixture[str]
     fp = gait.start
     initial = ["--initial", *(repr(v) for v in fp)]
     steps = ["--steps", str(AFTER + 1), "--falls", "simulator"]
-    assert main(["simulate", *steps, *initial, "--push", f"0:{below!r}"]) == 0
-    assert main(["simulate", *steps, *initial, "--push", f"0:{above!r}"]) == 1
+    assert main(["simulate", *steps, *initial, "--push", f"1:{below!r}"]) == 0
+    assert main(["simulate", *steps, *initial, "--push", f"1:{above!r}"]) == 1
     capsys.readouterr()
     # Lockstep over ROS from the same fixed point: the push at the tick nearest the midstance of
     # step 2 (so that the per-step table, which starts at step 1, has a step before it), the run

@@ -29,7 +29,7 @@ def test_simulate_records_show_where_disturbances_acted(capsys: pytest.CaptureFi
     assert code == 0
     plain = rows(out)
     code, out, _ = run(
-        capsys, "simulate", "--steps", "6", *START, "--json", "--push", "1:2.5,-0.5", "--step-down", "3:0.01"
+        capsys, "simulate", "--steps", "6", *START, "--json", "--push", "2:2.5,-0.5", "--step-down", "4:0.01"
     )
     assert code == 0
     got = rows(out)
@@ -51,12 +51,12 @@ def test_simulate_random_terrain_is_reproducible(capsys: pytest.CaptureFixture[s
     steps = [r["ground_step"] for r in rows(a)]
     assert all(isinstance(h, float) and h != 0.0 and abs(h) < 0.01 for h in steps)
     # an explicit --step-down replaces the random step at its heel strike
-    _, d, _ = run(capsys, *args, "--step-down", "2:0.004")
+    _, d, _ = run(capsys, *args, "--step-down", "3:0.004")
     assert [r["ground_step"] for r in rows(d)][:3] == [*steps[:2], 0.004]
 
 
 def test_simulate_text_marks_disturbed_steps(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "simulate", "--steps", "3", *START, "--push", "0:-1")
+    code, out, _ = run(capsys, "simulate", "--steps", "3", *START, "--push", "1:-1")
     assert code == 0
     lines = out.splitlines()
     assert lines[0].endswith("disturbance")
@@ -64,16 +64,17 @@ def test_simulate_text_marks_disturbed_steps(capsys: pytest.CaptureFixture[str])
 
 
 def test_simulate_a_large_push_fails(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, err = run(capsys, "simulate", "--steps", "4", *START, "--json", "--push", "1:-60")
+    code, out, err = run(capsys, "simulate", "--steps", "4", *START, "--json", "--push", "2:-60")
     assert code == 1
-    assert len(rows(out)) == 1 and "failed in step 1" in err
+    assert len(rows(out)) == 1 and "the walker failed in step" in err  # in the step after the push
 
 
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
-        (["--push=-1:3"], "--push STEP=-1 is in the past: expected a step index in [0, 5]"),
-        (["--push", "6:3"], "--push STEP=6 is never reached: expected a step index in [0, 5]"),
+        (["--push", "0:3"], "--push STEP=0 is in the past: expected a step in [1, 6] (steps count from 1"),
+        (["--push=-1:3"], "--push STEP=-1 is in the past: expected a step in [1, 6]"),
+        (["--push", "7:3"], "--push STEP=7 is never reached: expected a step in [1, 6]"),
         (["--push", "x:3"], "--push STEP='x' is not an integer"),
         (
             ["--push", "2:nan"],

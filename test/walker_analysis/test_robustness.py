@@ -91,9 +91,9 @@ def test_walker_simulate_agrees_with_the_max_push(
     b = report["boundaries"]["max_push_forward"]
     falls = ["--falls", "simulator"]  # the falls walker robustness counts
     steps = ["--steps", str(AFTER + 1)]
-    code, _, _ = run(capsys, "simulate", *steps, *initial, *falls, "--push", f"0:{b['survived']!r}")
+    code, _, _ = run(capsys, "simulate", *steps, *initial, *falls, "--push", f"1:{b['survived']!r}")
     assert code == 0
-    code, _, err = run(capsys, "simulate", *steps, *initial, *falls, "--push", f"0:{b['fell']!r}")
+    code, _, err = run(capsys, "simulate", *steps, *initial, *falls, "--push", f"1:{b['fell']!r}")
     assert code == 1 and "failed" in err
 
 

@@ -322,6 +322,17 @@ def plot(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> 
     plt.close(fig)
 
 
+def sweep_title(args: argparse.Namespace, ctrl: str) -> str:
+    """The PNG's title: law, feet, the gains held fixed (none for uvpdw along phi), the swept one."""
+    fixed = {
+        "mu": f"phi={args.phi:g}",
+        "phi": f"mu={args.mu:g}" if ctrl == "ctr" else "",
+        "radius": f"phi={args.phi:g}",
+    }[args.param]
+    fields = [f"{ctrl} on {args.feet} feet", *([fixed] if fixed else [])]
+    return f"{', '.join(fields)}: limit cycles vs {args.param}"
+
+
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sweep", help="limit cycles along a parameter (CSV + PNG)")
     _configure(p)
@@ -355,15 +366,7 @@ def run(args: argparse.Namespace) -> int:
     rows = run_sweep(args, values, jobs, progress)
     csv_path, png_path = out / f"sweep_{args.param}.csv", out / f"sweep_{args.param}.png"
     write_csv(rows, csv_path)
-    ctrl = controller_name(args, Feet.parse(args.feet))
-    fixed = {
-        "mu": f"phi={args.phi:g}",
-        "phi": f"mu={args.mu:g}" if ctrl == "ctr" else "",
-        "radius": f"phi={args.phi:g}",
-    }
-    title = f"{ctrl} on {args.feet} feet, {fixed[args.param]}: limit cycles vs {args.param}".replace(
-        ",  :", ":"
-    )
+    title = sweep_title(args, controller_name(args, Feet.parse(args.feet)))
     plot(rows, args.param, png_path, title)
     n_ok = sum(1 for r in rows if r["converged"])
     print(f"{n_ok}/{len(rows)} limit cycles found; wrote {csv_path} and {png_path}")

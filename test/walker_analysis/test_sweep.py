@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import math
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -50,7 +52,17 @@ def test_mu_sweep_in_parallel_with_an_unconverged_point(tmp_path: Path) -> None:
     assert (tmp_path / "sweep_mu.png").stat().st_size > 10_000
 
 
-def test_phi_sweep_uvpdw_specific_resistance_is_tan_phi(tmp_path: Path) -> None:
+def test_phi_sweep_uvpdw_specific_resistance_is_tan_phi(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    titles: list[str] = []
+    real_plot = sweep.plot
+
+    def plot(rows: Any, param: str, path: Path, title: str) -> None:
+        titles.append(title)
+        real_plot(rows, param, path, title)
+
+    monkeypatch.setattr(sweep, "plot", plot)
     code, _, err = _sweep(
         "--param",
         "phi",
@@ -69,6 +81,21 @@ def test_phi_sweep_uvpdw_specific_resistance_is_tan_phi(tmp_path: Path) -> None:
     for r in rows:
         assert float(r["specific_resistance"]) == pytest.approx(math.tan(float(r["value"])), rel=1e-4)
     assert [r["start"] for r in rows] == ["grid", "continued", "continued"]
+    assert titles == ["uvpdw on semicircular feet: limit cycles vs phi"]  # no empty ", :" field
+
+
+@pytest.mark.parametrize(
+    ("param", "ctrl", "feet", "expected"),
+    [
+        ("phi", "uvpdw", "semicircular", "uvpdw on semicircular feet: limit cycles vs phi"),
+        ("phi", "ctr", "flat", "ctr on flat feet, mu=8: limit cycles vs phi"),
+        ("mu", "ctr", "flat", "ctr on flat feet, phi=0.02: limit cycles vs mu"),
+        ("radius", "uvpdw", "virtual_flat", "uvpdw on virtual_flat feet, phi=0.02: limit cycles vs radius"),
+    ],
+)
+def test_sweep_title_names_only_the_fixed_gains(param: str, ctrl: str, feet: str, expected: str) -> None:
+    args = argparse.Namespace(param=param, feet=feet, phi=0.02, mu=8.0)
+    assert sweep.sweep_title(args, ctrl) == expected
 
 
 @pytest.mark.parametrize(

@@ -28,6 +28,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "analyze": ("walker_analysis.offline", "add_parser", "per-step table of a recorded bag"),
     "figures": ("walker_analysis.figures", "add_parser", "PNG figures reproducing the paper's"),
     "sweep": ("walker_analysis.sweep", "add_parser", "limit cycles along a parameter"),
+    "animate": ("walker_analysis.animate.cli", "add_parser", "GIF or MP4 of a bag or of an offline run"),
     "bag": ("walker_analysis.bag.cli", "add_bag_parser", "bag tools: info, recover"),
     "demo": ("walker_analysis.demo", "add_parser", "what `make demo` runs"),
 }

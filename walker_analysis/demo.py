@@ -5,6 +5,7 @@
 2. CTR on flat feet (phi = 0.02 rad): mu = 8 walks faster than mu = 2.5 (Sec. III-B).
 3. Unless --offline: a ~20 s (sim time) lockstep bringup of the whole stack that swaps UVPDW
    phi 0.01 -> 0.02 halfway, records a bag and prints the per-step table.
+4. Then a GIF of that run next to the bag (``<bag>.gif``, played at DEMO_SPEED x), path printed.
 """
 
 from __future__ import annotations
@@ -12,13 +13,21 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import sys
+import time
 from collections.abc import Callable
+from pathlib import Path
 
 from walker_analysis.gait_cli import gait_summary
 from walker_analysis.limit_cycle import find_limit_cycle
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
+
+# The demo's animation: the whole run at twice real time, 20 fps, 640 px (a 10 s GIF for 20 s).
+DEMO_SPEED = 2.0
+DEMO_FPS = 20.0
+DEMO_WIDTH = 640
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -64,4 +73,39 @@ def run(args: argparse.Namespace) -> int:
         print("(the ROS 2 bringup is not available in this build)")
         return 0
     bringup = importlib.import_module("walker_analysis.bringup")
-    return int(bringup.demo(duration=args.duration, record=args.record))
+    record = (
+        args.record if args.record is not None else str(Path("bags") / time.strftime("demo-%Y%m%d-%H%M%S"))
+    )
+    code = int(bringup.demo(duration=args.duration, record=record))
+    if code == 0 or Path(record).is_dir():
+        animation = animate_run(Path(record))
+        if animation is not None:
+            print(f"animation of the run: {animation}")
+        elif code == 0:
+            code = 1
+    return code
+
+
+def animate_run(bag: Path) -> Path | None:
+    """Write ``<bag>.gif`` beside the bag; None (with the reason on stderr) if it cannot."""
+    from walker_analysis.animate.cli import Progress, write_animation
+    from walker_analysis.animate.errors import AnimateError
+    from walker_analysis.animate.sources import track_from_bag
+    from walker_analysis.bag.errors import BagError
+    from walker_analysis.model_args import UsageError
+
+    out = bag.with_name(bag.name + ".gif")
+    bar: Progress | None = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        bar = bar or Progress(total, sys.stderr.isatty())
+        bar.update(done)
+
+    try:
+        track = track_from_bag(bag)
+        write_animation(track, out, fps=DEMO_FPS, speed=DEMO_SPEED, width=DEMO_WIDTH, progress=progress)
+    except (AnimateError, BagError, UsageError) as exc:
+        print(f"walker demo: no animation: {exc}", file=sys.stderr)
+        return None
+    return out

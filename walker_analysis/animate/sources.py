@@ -1,0 +1,195 @@
+"""The two sources of a :class:`~walker_analysis.animate.track.Track`: a recorded bag, the engine.
+
+From a bag: the simulator's ``joint_states``, ``heel_strike`` (exact strike times, per-step
+speed, controller), latched ``model_description`` (via :func:`walker_analysis.offline.load_bag`),
+then the analysis node's ``analysis/virtual_gravity`` (f_g), the simulator's ``status`` events
+(``controller_swap``, ``stats``' active controller, ``push``) and, if a bag has one, a ``push``
+topic of JSON events ``{"time": s, "force": [fx, fz], "duration": s}``. Times are the events'
+sim times (log times are wall clock unless the recorder ran with use_sim_time).
+
+Offline: the simulator node's tick loop (:class:`walker_sim.hybrid.TickSimulator`, the law
+evaluated once per tick and held, as :func:`walker_analysis.offline.simulate_samples`) from the
+law's limit cycle, with an optional swap of gains at a sim time, stopping at a fall.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from walker_analysis.animate.errors import AnimateError
+from walker_analysis.animate.track import Push, Swap, Track, track_from_samples
+from walker_analysis.steps import JointSamples
+
+VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
+STRING = "std_msgs/msg/String"
+TorqueFlagged = Callable[[float, float, float, float], tuple[float, float, bool]]
+
+
+def _json(data: bytes) -> dict[str, Any] | None:
+    from walker_analysis.offline import CdrError, decode_string
+
+    try:
+        value = json.loads(decode_string(data))
+    except (CdrError, ValueError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def _float(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def _push(event: dict[str, Any]) -> Push | None:
+    t = _float(event.get("time"))
+    if t is None:
+        return None
+    force = event.get("force", event.get("impulse", (0.0, 0.0)))
+    fx, fz = 0.0, 0.0
+    if isinstance(force, list | tuple) and len(force) >= 2:
+        fx, fz = _float(force[0]) or 0.0, _float(force[-1]) or 0.0
+    return Push(t, (fx, fz), _float(event.get("duration")) or 0.0, str(event.get("label", "push")))
+
+
+def _in_namespace(name: str, namespace: str | None) -> bool:
+    return namespace is None or name.startswith("/" + namespace.strip("/") + "/")
+
+
+def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
+    """Read a bag into a track. Raises UsageError (no joint_states, no model) or BagError."""
+    from walker_analysis.bag.reader import BagReader
+    from walker_analysis.offline import decode_vector3_stamped, load_bag
+
+    run = load_bag(path, namespace)
+    with BagReader(path) as reader:
+        topics = {t.name: t.type for t in reader.topics() if _in_namespace(t.name, namespace)}
+        vg_topics = [
+            n for n, ty in topics.items() if ty == VECTOR3_STAMPED and n.endswith("/analysis/virtual_gravity")
+        ]
+        events = {
+            n: n.rsplit("/", 1)[-1]
+            for n, ty in topics.items()
+            if ty == STRING
+            and "/analysis/" not in n
+            and n.rsplit("/", 1)[-1] in ("status", "heel_strike", "push")
+        }
+        fg: list[tuple[float, float, float]] = []
+        swaps: list[Swap] = []
+        pushes: list[Push] = []
+        speeds: dict[float, float] = {}
+        seen: list[tuple[float, str]] = []  # (sim time, active controller) reported along the run
+        wanted = [*vg_topics[:1], *events]
+        for msg in reader.messages(topics=wanted) if wanted else ():
+            if msg.topic in vg_topics:
+                stamp, _frame, v = decode_vector3_stamped(msg.data)
+                fg.append((stamp * 1e-9, v[0], v[2]))
+                continue
+            event = _json(msg.data)
+            if event is None:
+                continue
+            kind, t = events[msg.topic], _float(event.get("time"))
+            name = event.get("event")
+            if kind == "heel_strike" and t is not None:
+                speed = _float(event.get("speed"))
+                if speed is not None and not event.get("first_step"):
+                    speeds[t] = speed
+                if isinstance(event.get("controller"), str):
+                    seen.append((t, event["controller"]))
+            elif kind == "push" or name == "push":
+                p = _push(event)
+                if p is not None:
+                    pushes.append(p)
+            elif name == "controller_swap" and t is not None:
+                swaps.append(Swap(t, str(event.get("from", "")), str(event.get("to", ""))))
+            elif (
+                name in ("stats", "started")
+                and t is not None
+                and isinstance(event.get("active_controller"), str)
+            ):
+                seen.append((t, event["active_controller"]))
+    seen.sort()
+    first = swaps[0].before if swaps else (seen[0][1] if seen else "")
+    controllers = [(-math.inf, first), *((s.time, s.after) for s in sorted(swaps, key=lambda s: s.time))]
+    f = np.asarray(sorted(fg), dtype=np.float64).reshape(-1, 3)
+    return track_from_samples(
+        run.params,
+        run.samples,
+        run.strike_times,
+        f_g=(f[:, 0].copy(), f[:, 1].copy(), f[:, 2].copy()) if len(f) else None,
+        step_speeds=speeds,
+        controllers=controllers if first or swaps else (),
+        swaps=swaps,
+        pushes=pushes,
+        title=f"{Path(path).name}: {run.params.feet.value} feet, slope {run.params.slope:g} rad",
+    )
+
+
+def simulate_track(
+    model: Any,
+    law: TorqueFlagged,
+    label: str,
+    duration: float,
+    rate: float = 500.0,
+    swap: tuple[float, TorqueFlagged, str] | None = None,
+) -> Track:
+    """Walk ``duration`` s of sim time from the law's limit cycle; ``swap`` = (time, law, label).
+
+    Raises AnimateError when the law has no limit cycle to start from.
+    """
+    from walker_analysis.limit_cycle import find_limit_cycle
+    from walker_sim.hybrid import SimulationLimits, fall_reason
+    from walker_sim.hybrid import TickSimulator as Sim
+
+    cycle = find_limit_cycle(model, law)
+    if not cycle.converged or cycle.fixed_point is None:
+        raise AnimateError(f"{label}: no limit cycle to start from ({cycle.reason})")
+    limits = SimulationLimits()
+    dt = 1.0 / rate
+    n_ticks = round(duration * rate)
+    sim = Sim(model, cycle.fixed_point)
+    rows = np.zeros((n_ticks + 1, 7))
+    strikes: list[float] = []
+    active, active_label = law, label
+    controllers: list[tuple[float, str]] = [(-math.inf, label)]
+    swaps: list[Swap] = []
+    cmd = active(*sim.state)[:2]
+    applied = sim.applied_torque(cmd)
+    s = sim.state
+    rows[0] = (0.0, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, applied[0], applied[1])
+    n = 1
+    for k in range(1, n_ticks + 1):
+        applied = sim.applied_torque(cmd)
+        try:
+            res = sim.advance(dt, cmd)
+        except (FloatingPointError, ArithmeticError):
+            break
+        strikes.extend(t for t, _ in res.heel_strikes)
+        t_k = k * dt
+        sim.time = t_k
+        s = sim.state
+        rows[k] = (t_k, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, applied[0], applied[1])
+        n = k + 1
+        if fall_reason(model, s.theta1, limits.fall_height, limits.max_leg_angle) is not None:
+            break
+        if swap is not None and active is not swap[1] and t_k >= swap[0]:
+            swaps.append(Swap(t_k, active_label, swap[2]))
+            controllers.append((t_k, swap[2]))
+            active, active_label = swap[1], swap[2]
+        cmd = active(*sim.state)[:2]
+    samples = JointSamples(*(np.ascontiguousarray(rows[:n, i]) for i in range(7)))
+    p = model.params
+    return track_from_samples(
+        p,
+        samples,
+        strikes,
+        controllers=controllers,
+        swaps=swaps,
+        title=f"offline: {p.feet.value} feet, R = {p.radius:g} m, slope {p.slope:g} rad",
+    )

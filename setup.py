@@ -40,6 +40,7 @@ setup(
             "analysis = walker_analysis.nodes.analysis_node:main",
             "recorder = walker_analysis.nodes.recorder_node:main",
             "player = walker_analysis.nodes.player_node:main",
+            "foxglove_bridge = walker_analysis.nodes.foxglove_bridge_node:main",
         ],
     },
 )

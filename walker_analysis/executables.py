@@ -31,6 +31,7 @@ ENTRY_POINTS: dict[str, str] = {
     "analysis": "walker_analysis.nodes.analysis_node:main",
     "recorder": "walker_analysis.nodes.recorder_node:main",
     "player": "walker_analysis.nodes.player_node:main",
+    "foxglove_bridge": "walker_analysis.nodes.foxglove_bridge_node:main",
 }
 # The source tree root (the directory holding walker_sim/, walker_control/, walker_analysis/).
 SOURCE_ROOT = Path(__file__).resolve().parent.parent

@@ -5,7 +5,8 @@ Starts, in namespace ``/walker`` (``--namespace``): the controller(s), ``analysi
 process's own ``walker_bringup`` node) is connected before its first tick. Then it prints one
 progress line per step, swaps controllers at ``--swap-at`` (a second controller of the same law,
 named ``<law>_controller_b``, runs with ``--swap-phi``/``--swap-mu`` from the start and is selected
-on ``select_controller``), and stops everything with SIGINT when the simulator reports that
+on ``select_controller``; ``--foxglove`` adds ``foxglove_bridge`` on ``--foxglove-port``), and
+stops everything with SIGINT when the simulator reports that
 ``--duration`` seconds of SIM time are done, when the walker falls, or on Ctrl-C (the recorder
 is stopped last, so the bag is finalized with everything in it). Finally it prints the per-step
 table (period, step length, speed, specific resistance), from the simulator's heel_strike events.
@@ -77,6 +78,14 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--namespace", default="/walker", help="namespace of the stack (default %(default)s)")
     g.add_argument("--no-analysis", action="store_true", help="do not start the analysis node")
+    g.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="also start foxglove_bridge: the stack live in Foxglove at ws://127.0.0.1:8765",
+    )
+    g.add_argument(
+        "--foxglove-port", type=int, default=None, metavar="P", help="foxglove_bridge's port (default 8765)"
+    )
     g.add_argument(
         "--startup-timeout", type=finite_float, default=60.0, help="wall seconds to wait for the nodes"
     )
@@ -222,6 +231,17 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
             raise UsageError("--record: the recorder node is not available in this build")
         nodes.append(NodeSpec("recorder", "recorder", {"output": str(args.record)}))
         waits.append("recorder")
+    if args.foxglove_port is not None and not args.foxglove:
+        raise UsageError("--foxglove-port needs --foxglove")
+    if args.foxglove:
+        if not available("foxglove_bridge"):
+            raise UsageError("--foxglove: the foxglove_bridge node is not available in this build")
+        bridge: dict[str, Any] = {}
+        if args.foxglove_port is not None:
+            if not 0 <= args.foxglove_port <= 65535:
+                raise UsageError(f"--foxglove-port {args.foxglove_port}: expected a TCP port, 0 to 65535")
+            bridge["port"] = int(args.foxglove_port)
+        nodes.append(NodeSpec("foxglove_bridge", "foxglove_bridge", bridge))
     sim["controller"] = first
     sim["controllers"] = controllers
     sim["wait_for_nodes"] = waits

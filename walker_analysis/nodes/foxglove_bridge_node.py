@@ -13,7 +13,8 @@ model_description arrive), keep-last 100. The bytes go to
 :class:`walker_analysis.foxglove_server.FoxgloveForwarder` (the foxglove-sdk server: ``cdr``
 channels with full ``ros2msg`` schemas; JSON Strings also as ``<topic>/json``; the last message of a
 latched topic replayed to each client that subscribes). /clock, /diagnostics and /rosout are
-forwarded like any topic. On startup it prints ``foxglove_bridge: serving N topics on ws://...``;
+forwarded like any topic; the bridge reports itself on /diagnostics too (URL, topics, messages).
+On startup it prints ``foxglove_bridge: serving N topics on ws://...``;
 in the Foxglove app: Open connection -> Foxglove WebSocket -> that URL. Port taken: exit 1.
 """
 
@@ -47,6 +48,7 @@ from walker_analysis.foxglove_server import (
     address_error,
     port_error,
 )
+from walker_sim.ros_contract import OK, WARN, Diagnostics
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, import_message_type, parameter_validator
 
 EXIT_OK = 0
@@ -124,6 +126,15 @@ class FoxgloveBridgeNode(Node):
         self._discover()
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover, clock=steady)
+        self.diagnostics = Diagnostics(self, self._report)
+
+    def _report(self) -> tuple[bytes, str, dict[str, Any]]:
+        """Its own /diagnostics status: the URL, the topics and the messages forwarded so far."""
+        n = len(self._forwarded)
+        values = {"url": self.forwarder.url, "topics": n, "forwarded": self.forwarder.forwarded}
+        if not n:
+            return WARN, f"no topic to forward yet on {self.forwarder.url}", values
+        return OK, f"forwarding {n} topics on {self.forwarder.url}", values
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():

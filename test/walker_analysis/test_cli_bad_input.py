@@ -33,6 +33,11 @@ def walker(*args: str) -> subprocess.CompletedProcess[str]:
         (["bag", "info", "GARBAGE"], 1, "not an MCAP file"),
         (["bag", "recover", "/nonexistent/bag"], 1, "/nonexistent/bag"),
         (["run", "no_such_node"], 2, "no_such_node"),
+        (["bringup", "--foxglove-port", "9000"], 2, "--foxglove-port needs --foxglove"),
+        (["bringup", "--foxglove", "--foxglove-port", "70000"], 2, "--foxglove-port 70000"),
+        (["bringup", "--foxglove", "--foxglove-port", "x"], 2, "--foxglove-port"),
+        (["animate", "--out", "OUT/x.webm"], 2, "unknown suffix '.webm'"),
+        (["animate", "/nonexistent/bag", "--out", "x.gif"], 2, "no such bag"),
     ],
 )
 def test_bad_input_is_one_clear_line(args: list[str], code: int, needle: str, tmp_path: Path) -> None:

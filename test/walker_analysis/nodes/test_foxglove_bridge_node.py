@@ -29,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from walker_analysis.bag.msgdefs import MessageDefinitions
+from walker_analysis.bag.msgdefs import DELIMITER_LINE, MessageDefinitions, normalize_type_name
 
 BRIDGE = [sys.executable, "-m", "walker_analysis.nodes.foxglove_bridge_node", "--ros-args"]
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -51,6 +51,22 @@ def read_url(process: subprocess.Popen[str], timeout: float = 30.0) -> str:
             break
     err = process.stderr.read() if process.stderr is not None and process.poll() is not None else ""
     raise AssertionError(f"the bridge printed no URL (exit {process.poll()}): {err}")
+
+
+def decode_with_schema(channel: dict[str, Any], payload: bytes) -> Any:
+    """Decode CDR bytes with the types parsed from the channel's advertised ros2msg schema only
+    (rosbags' .msg parser on an empty type store: nothing comes from the installed interfaces)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    first, *rest = channel["schema"].split(f"\n{DELIMITER_LINE}\n")
+    types = dict(get_types_from_msg(first, channel["schemaName"]))
+    for part in rest:
+        header, _, body = part.partition("\n")
+        assert header.startswith("MSG: "), header
+        types.update(get_types_from_msg(body, normalize_type_name(header.removeprefix("MSG: "))))
+    store.register(types)
+    return store.deserialize_cdr(payload, channel["schemaName"])
 
 
 class Client:
@@ -173,6 +189,24 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
             arrays = [deserialize_message(payload, MarkerArray) for _stamp, payload in c.messages[2]]
             assert all(a.markers[0].ns == "stick" and a.markers[0].header.frame_id == "world" for a in arrays)
             assert all(stamp > 0 for stamp, _ in c.messages[1])
+            # the same bytes decoded from the advertised schema text alone
+            for (_stamp, payload), expected in zip(c.messages[1], seen, strict=True):
+                m = decode_with_schema(js, payload)
+                assert list(m.name) == list(expected.name) and list(m.position) == list(expected.position)
+                assert m.header.stamp.sec == expected.header.stamp.sec
+            m = decode_with_schema(mk, c.messages[2][0][1])
+            assert m.markers[0].ns == "stick" and m.markers[0].type == Marker.LINE_STRIP
+            # a topic that appears later is discovered and advertised (with its JSON twin)
+            late_t = f"{p}/walker/late_events"
+            late = ros.node.create_publisher(String, late_t, qos(depth=10))
+
+            def publish_late() -> None:
+                late.publish(String(data='{"event": "late", "time": 1.5}'))
+
+            assert await c.pump(lambda: late_t + "/json" in c.channels, 20.0, publish_late), sorted(
+                c.channels
+            )
+            assert c.channels[late_t]["schemaName"] == "std_msgs/msg/String"
 
     async def late_client() -> None:
         async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:
@@ -188,6 +222,30 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
     asyncio.run(first_client())
     asyncio.run(late_client())
     assert bridge.poll() is None
+    bridge.send_signal(2)
+    assert bridge.wait(timeout=20) == 0
+
+
+def test_topics_parameter_selects_what_is_forwarded(ros: Any) -> None:
+    js_t, other_t = f"{ros.prefix}/joint_states", f"{ros.prefix}/other"
+    states = ros.node.create_publisher(JointState, js_t, qos(depth=10))
+    other = ros.node.create_publisher(String, other_t, qos(depth=10))
+    bridge = ros.start([*BRIDGE, "-p", "port:=0", "-p", f"topics:=['{js_t}']", "-p", "discovery_period:=0.1"])
+    url = read_url(bridge)
+
+    async def client() -> set[str]:
+        async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:
+            c = Client(ws)
+
+            def publish() -> None:
+                states.publish(JointState())
+                other.publish(String(data="{}"))
+
+            assert await c.pump(lambda: js_t in c.channels, 20.0, publish)
+            await c.pump(lambda: False, 1.0, publish)  # time for more advertisements, if any came
+            return set(c.channels)
+
+    assert asyncio.run(client()) == {js_t}
     bridge.send_signal(2)
     assert bridge.wait(timeout=20) == 0
 

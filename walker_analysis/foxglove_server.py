@@ -9,9 +9,9 @@ can plot ``/walker/heel_strike/json.speed`` directly (NaN/inf become null: JSON 
 
 Latched topics (every publisher transient_local): the SDK sends a message only to the clients
 subscribed when it is logged, so the last message of each latched channel is kept and logged
-again when a client subscribes (``on_subscribe``): a client that connects late gets the
-model_description. Clients already subscribed then see it once more (harmless for a latched
-topic, whose receivers keep the latest).
+again when a client subscribes (``on_subscribe``), to that client only (``sink_id`` = the
+client's id: each WebSocket client is a sink of its own): a client that connects late gets the
+model_description, the others do not get it twice.
 """
 
 from __future__ import annotations
@@ -186,12 +186,12 @@ class FoxgloveForwarder(ServerListener):
 
     # -- foxglove.websocket.ServerListener -----------------------------------------------------------
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        """A client subscribed: replay the last message of a latched channel (late joiners get it)."""
+        """A client subscribed: send it the last message of a latched channel (late joiners get it)."""
         with self._lock:
             last = self._last.get(int(channel.id))
             target = self._by_id.get(int(channel.id))
         if last is not None and target is not None:
-            target.log(last[0], log_time=last[1])
+            target.log(last[0], log_time=last[1], sink_id=int(client.id))
 
     def close(self) -> None:
         self.server.stop()

@@ -134,6 +134,9 @@ def test_swap_is_visible_and_speed_changes(swap_track: Track) -> None:
     r.close()
     speeds = swap_track.step_speeds[np.isfinite(swap_track.step_speeds)]
     assert len(speeds) >= 3 and speeds[-1] > speeds[0]  # phi 0.03 walks faster
+    # the first step (from the fixed point) walks at the limit cycle's speed, 0.7225 m/s (README)
+    assert swap_track.speed_at(swap_track.strike_times[0]) == pytest.approx(0.7225, abs=2e-3)
+    assert math.isnan(swap_track.speed_at(0.5))
 
 
 def test_round_sole_touches_the_ground_at_r_theta1(swap_track: Track) -> None:

@@ -98,7 +98,7 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
             name = event.get("event")
             if kind == "heel_strike" and t is not None:
                 speed = _float(event.get("speed"))
-                if speed is not None and not event.get("first_step"):
+                if speed is not None:  # the first step too: it began at the start state
                     speeds[t] = speed
                 if isinstance(event.get("controller"), str):
                     seen.append((t, event["controller"]))
@@ -156,6 +156,7 @@ def simulate_track(
     sim = Sim(model, cycle.fixed_point)
     rows = np.zeros((n_ticks + 1, 7))
     strikes: list[float] = []
+    first_speed: dict[float, float] = {}
     active, active_label = law, label
     controllers: list[tuple[float, str]] = [(-math.inf, label)]
     swaps: list[Swap] = []
@@ -170,7 +171,12 @@ def simulate_track(
             res = sim.advance(dt, cmd)
         except (FloatingPointError, ArithmeticError):
             break
-        strikes.extend(t for t, _ in res.heel_strikes)
+        for t, impact in res.heel_strikes:
+            if not strikes:
+                # the run starts on the fixed point, just after a strike: over this first step the
+                # CoM advances as much as the stance origin does (the state repeats), Eq. (26)
+                first_speed[t] = impact.x_offset_advance / t
+            strikes.append(t)
         t_k = k * dt
         sim.time = t_k
         s = sim.state
@@ -189,6 +195,7 @@ def simulate_track(
         p,
         samples,
         strikes,
+        step_speeds=first_speed,
         controllers=controllers,
         swaps=swaps,
         title=f"offline: {p.feet.value} feet, R = {p.radius:g} m, slope {p.slope:g} rad",

@@ -117,6 +117,7 @@ class GifWriter(FrameWriter):
                 disposal=1,
             )
         except OSError as exc:
+            self.path.unlink(missing_ok=True)  # no half-written GIF left behind
             raise AnimateError(f"{self.path}: cannot write the GIF: {exc}") from None
         finally:
             self._frames = []

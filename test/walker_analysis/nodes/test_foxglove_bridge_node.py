@@ -151,6 +151,17 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
 
     defs = MessageDefinitions()
 
+    async def late_client() -> None:
+        async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:
+            c = Client(ws)
+            assert await c.pump(lambda: model_t + "/json" in c.channels, 20.0)
+            await c.subscribe({7: model_t, 8: model_t + "/json"})
+            assert await c.pump(lambda: 7 in c.messages and 8 in c.messages, 10.0), "no latched replay"
+            msg = deserialize_message(c.messages[7][0][1], String)
+            assert json.loads(msg.data)["radius"] == 0.5
+            as_json = json.loads(c.messages[8][0][1])
+            assert as_json["feet"] == "semicircular" and as_json["nan_field"] is None  # NaN is no JSON
+
     async def first_client() -> None:
         async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:
             assert ws.subprotocol == SUBPROTOCOL
@@ -207,20 +218,15 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
                 c.channels
             )
             assert c.channels[late_t]["schemaName"] == "std_msgs/msg/String"
-
-    async def late_client() -> None:
-        async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:
-            c = Client(ws)
-            assert await c.pump(lambda: model_t + "/json" in c.channels, 20.0)
-            await c.subscribe({7: model_t, 8: model_t + "/json"})
-            assert await c.pump(lambda: 7 in c.messages and 8 in c.messages, 10.0), "no latched replay"
-            msg = deserialize_message(c.messages[7][0][1], String)
-            assert json.loads(msg.data)["radius"] == 0.5
-            as_json = json.loads(c.messages[8][0][1])
-            assert as_json["feet"] == "semicircular" and as_json["nan_field"] is None  # NaN is no JSON
+            # latched: this client subscribes and gets the model once; a client connecting now gets
+            # it too (replayed to it alone: this one does not get it a second time)
+            await c.subscribe({3: model_t})
+            assert await c.pump(lambda: 3 in c.messages, 10.0), "no latched model_description"
+            await late_client()
+            await c.pump(lambda: False, 1.0)
+            assert len(c.messages[3]) == 1
 
     asyncio.run(first_client())
-    asyncio.run(late_client())
     assert bridge.poll() is None
     bridge.send_signal(2)
     assert bridge.wait(timeout=20) == 0

@@ -1,0 +1,133 @@
+"""foxglove_bridge benchmark (issue 12): what serving the stack to Foxglove costs the stack.
+
+The lockstep real-time factor of `walker bringup` (simulator + UVPDW controller + analysis, 500 Hz,
+10 s of sim time, no recorder) without the bridge, with `--foxglove` and no client, and with a
+WebSocket client (``websockets``, in a thread of this process) subscribed to every channel the
+bridge advertises; plus the messages per second that client received. Medians of 3 runs.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import socket
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from walker_analysis import bringup
+
+RUNS = 3
+DURATION = 10.0
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Client(threading.Thread):
+    """Connects (retrying), subscribes to every advertised channel, counts message frames."""
+
+    def __init__(self, port: int) -> None:
+        super().__init__(daemon=True)
+        self.port, self.stop, self.frames, self.first, self.last = port, threading.Event(), 0, 0.0, 0.0
+
+    def run(self) -> None:
+        asyncio.run(self._main())
+
+    async def _main(self) -> None:
+        import websockets
+
+        while not self.stop.is_set():
+            try:
+                async with websockets.connect(
+                    f"ws://127.0.0.1:{self.port}", subprotocols=["foxglove.sdk.v1"]
+                ) as ws:
+                    await self._read(ws)
+                return
+            except OSError:
+                await asyncio.sleep(0.2)
+            except websockets.ConnectionClosed:
+                return
+
+    async def _read(self, ws: Any) -> None:
+        next_id = 1
+        while not self.stop.is_set():
+            try:
+                raw = await asyncio.wait_for(ws.recv(), 0.2)
+            except TimeoutError:
+                continue
+            if isinstance(raw, str):
+                msg = json.loads(raw)
+                unknown = msg.get("message", "") if msg["op"] == "status" else ""
+                if unknown.startswith("Unknown channel ID: "):  # subscribed too soon: again
+                    await asyncio.sleep(0.05)
+                    sub = {"id": next_id, "channelId": int(unknown.rsplit(" ", 1)[-1])}
+                    next_id += 1
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+                elif msg["op"] == "advertise":
+                    subs = []
+                    for ch in msg["channels"]:
+                        subs.append({"id": next_id, "channelId": ch["id"]})
+                        next_id += 1
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            else:
+                self.frames += 1
+                self.last = time.monotonic()
+                self.first = self.first or self.last
+
+
+def run_once(foxglove: bool, client: bool) -> tuple[float, float]:
+    port = free_port()
+    argv = ["--duration", repr(DURATION), "--quiet"]
+    if foxglove:
+        argv += ["--foxglove", "--foxglove-port", str(port)]
+    args = bringup.build_parser().parse_args(argv)
+    plan = bringup.make_plan(args)
+    reader = Client(port) if client else None
+    if reader is not None:
+        reader.start()
+    with open(os.devnull, "w") as quiet:
+        rc, state = bringup.run_plan(plan, args, out=quiet)
+    rate = 0.0
+    if reader is not None:
+        reader.stop.set()
+        reader.join(timeout=10)
+        rate = reader.frames / max(reader.last - reader.first, 1e-9)
+    if rc != 0 or state.finished is None:
+        raise RuntimeError(f"run failed (exit code {rc})")
+    return float(state.finished["rtf"]), rate
+
+
+def main() -> int:
+    os.environ.setdefault("ROS_DOMAIN_ID", "98")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rows = []
+    for label, fox, client in (
+        ("stack alone", False, False),
+        ("with foxglove_bridge, no client", True, False),
+        ("with foxglove_bridge, a client on every channel", True, True),
+    ):
+        runs = [run_once(fox, client) for _ in range(RUNS)]
+        rtf = statistics.median(r[0] for r in runs)
+        rate = statistics.median(r[1] for r in runs)
+        rows.append((label, rtf, rate, [r[0] for r in runs]))
+    base = rows[0][1]
+    print(f"lockstep stack at 500 Hz, {DURATION:g} s of sim time, medians of {RUNS} runs")
+    for label, rtf, rate, all_rtf in rows:
+        extra = f"; client got {rate:,.0f} msg/s" if rate else ""
+        runs = ", ".join(f"{r:.2f}" for r in all_rtf)
+        print(f"  {label:<48} real-time factor {rtf:.2f}x ({rtf / base:.0%} of alone; runs {runs}){extra}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -98,6 +98,7 @@ def test_layout_and_ros2run_resolution(install: Path, monkeypatch: pytest.Monkey
     share = Path(get_package_share_directory(PACKAGE))
     assert (share / "package.xml").is_file()
     assert (share / "config" / "walker.yaml").is_file()
+    assert (share / "config" / "foxglove_layout.json").is_file()
     assert (share / "launch" / "walker.launch.py").is_file()
     for exe in executables.ENTRY_POINTS:
         # ros2run: <prefix>/lib/<package>/<executable>, an executable file

@@ -85,13 +85,7 @@ def write_animation(
     """Render the track's [start, end] window to ``out`` (.gif or .mp4); returns the frame count."""
     from walker_analysis.animate.render import Renderer
 
-    t0 = track.start if start is None else max(start, track.start)
-    t1 = track.end if end is None else min(end, track.end)
-    if not t1 > t0:
-        raise UsageError(
-            f"--start {t0:g} s / --end {t1:g} s leave nothing of the run "
-            f"({track.start:g} to {track.end:g} s of sim time)"
-        )
+    t0, t1 = window(track, start, end)
     times = frame_times(t0, t1, speed, fps)
     if len(times) > MAX_FRAMES:
         raise UsageError(f"{len(times)} frames: at most {MAX_FRAMES} (raise --speed, lower --fps or cut)")
@@ -105,6 +99,18 @@ def write_animation(
     finally:
         renderer.close()
     return len(times)
+
+
+def window(track: Track, start: float | None, end: float | None) -> tuple[float, float]:
+    """The sim-time window [start, end] cut to the run; UsageError if nothing of the run is left."""
+    t0 = track.start if start is None else max(start, track.start)
+    t1 = track.end if end is None else min(end, track.end)
+    if not t1 > t0:
+        raise UsageError(
+            f"--start {t0:g} s / --end {t1:g} s leave nothing of the run "
+            f"({track.start:g} to {track.end:g} s of sim time)"
+        )
+    return t0, t1
 
 
 # --- the command ----------------------------------------------------------------------------------
@@ -237,8 +243,11 @@ def run(args: argparse.Namespace) -> int:
     except AnimateError as exc:
         print(f"walker animate: {exc}", file=sys.stderr)
         return 1
-    seconds = n / args.fps
-    print(f"wrote {out}: {n} frames, {seconds:.2f} s at {args.fps:g} fps (speed {args.speed:g}x)")
+    t0, t1 = window(track, args.start, args.end)
+    print(
+        f"wrote {out}: {n} frames, {n / args.fps:.2f} s at {args.fps:g} fps "
+        f"(sim {t0:.2f} to {t1:.2f} s at {args.speed:g}x)"
+    )
     return 0
 
 

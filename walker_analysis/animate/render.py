@@ -103,17 +103,43 @@ class Renderer:
         ins.set_title("step speed [m/s]", fontsize=8, pad=2)
         ins.grid(alpha=0.3)
         ok = np.isfinite(t.step_speeds)
-        ins.plot(t.strike_times[ok], t.step_speeds[ok], ".-", color="0.35", ms=3, lw=0.8)
+        static = ins.plot(t.strike_times[ok], t.step_speeds[ok], ".-", color="0.35", ms=3, lw=0.8)
         for s in t.swaps:
-            ins.axvline(s.time, color=SWAP_COLOR, ls="--", lw=0.8)
+            static.append(ins.axvline(s.time, color=SWAP_COLOR, ls="--", lw=0.8))
         ins.set_xlim(t.start, max(t.end, t.start + 1e-3))
         if ok.any():
             lo, hi = float(np.min(t.step_speeds[ok])), float(np.max(t.step_speeds[ok]))
             pad = max(0.05 * (hi - lo), 0.01)
             ins.set_ylim(lo - pad, hi + pad)
+        self.inset = ins
+        self._freeze_inset(static)
         self.cursor = ins.axvline(t.start, color="k", lw=0.8)
         self.speed_dot = ins.plot([], [], "o", color="k", ms=4)[0]
-        self.inset = ins
+
+    def _freeze_inset(self, static: list[Any]) -> None:
+        """Draw the speed plot once and paste its pixels into every frame (a figure image):
+        its ticks and labels are most of a frame's text layout. The axes stay, with the same
+        limits, as a transparent overlay for the cursor and the dot."""
+        ins, ax = self.inset, self.ax
+        ax.set_visible(False)
+        self.canvas.draw()
+        tight = ins.get_tightbbox(self.canvas.get_renderer())
+        if tight is None:  # nothing drawn (cannot happen with ticks on): keep drawing it per frame
+            ax.set_visible(True)
+            return
+        box = tight.padded(2)
+        pixels = np.asarray(self.canvas.buffer_rgba())
+        h, w = pixels.shape[:2]
+        x0, x1 = max(0, math.floor(box.x0)), min(w, math.ceil(box.x1))
+        y0, y1 = max(0, math.floor(box.y0)), min(h, math.ceil(box.y1))
+        self.fig.figimage(pixels[h - y1 : h - y0, x0:x1].copy(), xo=x0, yo=y0, origin="upper", zorder=1)
+        ax.set_visible(True)
+        ax.patch.set_visible(False)  # the figure's white shows through; the pasted plot stays visible
+        for artist in static:
+            artist.set_visible(False)
+        ins.set_title("")
+        ins.set_axis_off()
+        ins.set_zorder(2)
 
     # -- one frame -------------------------------------------------------------------------------
     def _leg_points(

@@ -74,6 +74,11 @@ def test_bringup_foxglove_serves_every_layout_topic() -> None:
                         msg = json.loads(raw)
                         if msg["op"] == "advertise":
                             channels.update({c["topic"]: c["id"] for c in msg["channels"]})
+                        elif msg["op"] == "status" and "Unknown channel ID" in msg.get("message", ""):
+                            # subscribed within milliseconds of the advertisement: the SDK server
+                            # had not registered the channel yet (README, known limits); again
+                            await asyncio.sleep(0.1)
+                            subscribed = False
                     elif raw[0] == 0x01:
                         data.append(bytes(raw[13:]))
                     if not subscribed and "/walker/joint_states" in channels:

@@ -165,12 +165,18 @@ def test_flat_soles_and_slope(tmp_path: Path) -> None:
     assert len(frames) == 4 and sum(durations) == 400
 
 
-def _write_bag(path: Path, with_joint_states: bool = True) -> Path:
-    """A bag as the stack records one: UVPDW phi 0.01 -> 0.03, status swap and push, f_g."""
+@pytest.fixture(scope="module")
+def bag_run() -> Track:
+    """2.6 s of UVPDW at 250 Hz, phi 0.01 -> 0.03 at 0.8 s: what the bags of these tests hold."""
     model = WalkerModel(WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5))
     law = make_law("uvpdw", model, phi=0.01).torque_flagged
     law2 = make_law("uvpdw", model, phi=0.03).torque_flagged
-    tr = simulate_track(model, law, "a", 2.6, rate=250.0, swap=(0.8, law2, "b"))
+    return simulate_track(model, law, "a", 2.6, rate=250.0, swap=(0.8, law2, "b"))
+
+
+def _write_bag(tr: Track, path: Path, with_joint_states: bool = True) -> Path:
+    """A bag as the stack records one: the run's joint states, a status swap and push, f_g."""
+    model = tr.model
     ns = "/walker"
     with BagWriter(path) as w:
         w.add_topic(f"{ns}/model_description", STRING)
@@ -202,8 +208,8 @@ def _write_bag(path: Path, with_joint_states: bool = True) -> Path:
     return path
 
 
-def test_bag_track_has_swap_push_and_recorded_f_g(tmp_path: Path) -> None:
-    bag = _write_bag(tmp_path / "run")
+def test_bag_track_has_swap_push_and_recorded_f_g(bag_run: Track, tmp_path: Path) -> None:
+    bag = _write_bag(bag_run, tmp_path / "run")
     tr = track_from_bag(bag)
     assert [(s.time, s.before, s.after) for s in tr.swaps] == [
         (0.8, "uvpdw_controller", "uvpdw_controller_b")
@@ -251,13 +257,13 @@ def test_bag_track_has_swap_push_and_recorded_f_g(tmp_path: Path) -> None:
         (["{nojs}", "--out", "{tmp}/x.gif"], "no joint_states topic"),
     ],
 )
-def test_bad_input_one_line_exit_2(argv: list[str], needle: str, tmp_path: Path) -> None:
+def test_bad_input_one_line_exit_2(argv: list[str], needle: str, tmp_path: Path, bag_run: Track) -> None:
     bag = tmp_path / "bag"
     nojs = tmp_path / "nojs"
     if "{bag}" in argv:
-        _write_bag(bag)
+        _write_bag(bag_run, bag)
     if "{nojs}" in argv:
-        _write_bag(nojs, with_joint_states=False)
+        _write_bag(bag_run, nojs, with_joint_states=False)
     args = [a.format(tmp=tmp_path, bag=bag, nojs=nojs) for a in argv]
     code, out, err = _animate(*args)
     assert code == 2, err

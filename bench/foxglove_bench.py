@@ -1,9 +1,11 @@
 """foxglove_bridge benchmark (issue 12): what serving the stack to Foxglove costs the stack.
 
 The lockstep real-time factor of `walker bringup` (simulator + UVPDW controller + analysis, 500 Hz,
-10 s of sim time, no recorder) without the bridge, with `--foxglove` and no client, and with a
-WebSocket client (``websockets``, in a thread of this process) subscribed to every channel the
-bridge advertises; plus the messages per second that client received. Medians of 3 runs.
+10 s of sim time, no recorder) without the bridge, with `--foxglove` and no client, with a
+WebSocket client (``websockets``, in a thread of this process) subscribed to the topics of the
+shipped layout (config/foxglove_layout.json: what the Foxglove app with that layout watches), and
+with one subscribed to every channel; plus the messages per second that client received.
+Medians of 3 runs.
 """
 
 from __future__ import annotations
@@ -25,6 +27,17 @@ from walker_analysis import bringup
 
 RUNS = 3
 DURATION = 10.0
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def layout_topics() -> set[str]:
+    layout = json.loads((ROOT / "config" / "foxglove_layout.json").read_text())
+    topics: set[str] = set()
+    for config in layout["configById"].values():
+        topics |= {p["value"].partition(".")[0] for p in config.get("paths", [])}
+        topics |= {config[k].partition(".")[0] for k in ("topicToRender", "topicPath") if k in config}
+        topics |= set(config.get("topics", {}))
+    return topics
 
 
 def free_port() -> int:
@@ -36,9 +49,10 @@ def free_port() -> int:
 class Client(threading.Thread):
     """Connects (retrying), subscribes to every advertised channel, counts message frames."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, only: set[str] | None) -> None:
         super().__init__(daemon=True)
         self.port, self.stop, self.frames, self.first, self.last = port, threading.Event(), 0, 0.0, 0.0
+        self.only = only
 
     def run(self) -> None:
         asyncio.run(self._main())
@@ -76,23 +90,26 @@ class Client(threading.Thread):
                 elif msg["op"] == "advertise":
                     subs = []
                     for ch in msg["channels"]:
+                        if self.only is not None and ch["topic"] not in self.only:
+                            continue
                         subs.append({"id": next_id, "channelId": ch["id"]})
                         next_id += 1
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    if subs:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
             else:
                 self.frames += 1
                 self.last = time.monotonic()
                 self.first = self.first or self.last
 
 
-def run_once(foxglove: bool, client: bool) -> tuple[float, float]:
+def run_once(foxglove: bool, client: bool, only: set[str] | None = None) -> tuple[float, float]:
     port = free_port()
     argv = ["--duration", repr(DURATION), "--quiet"]
     if foxglove:
         argv += ["--foxglove", "--foxglove-port", str(port)]
     args = bringup.build_parser().parse_args(argv)
     plan = bringup.make_plan(args)
-    reader = Client(port) if client else None
+    reader = Client(port, only) if client else None
     if reader is not None:
         reader.start()
     with open(os.devnull, "w") as quiet:
@@ -111,12 +128,13 @@ def main() -> int:
     os.environ.setdefault("ROS_DOMAIN_ID", "98")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rows = []
-    for label, fox, client in (
-        ("stack alone", False, False),
-        ("with foxglove_bridge, no client", True, False),
-        ("with foxglove_bridge, a client on every channel", True, True),
+    for label, fox, client, only in (
+        ("stack alone", False, False, None),
+        ("with foxglove_bridge, no client", True, False, None),
+        ("with foxglove_bridge, a client on the layout's topics", True, True, layout_topics()),
+        ("with foxglove_bridge, a client on every channel", True, True, None),
     ):
-        runs = [run_once(fox, client) for _ in range(RUNS)]
+        runs = [run_once(fox, client, only) for _ in range(RUNS)]
         rtf = statistics.median(r[0] for r in runs)
         rate = statistics.median(r[1] for r in runs)
         rows.append((label, rtf, rate, [r[0] for r in runs]))
@@ -125,7 +143,7 @@ def main() -> int:
     for label, rtf, rate, all_rtf in rows:
         extra = f"; client got {rate:,.0f} msg/s" if rate else ""
         runs = ", ".join(f"{r:.2f}" for r in all_rtf)
-        print(f"  {label:<48} real-time factor {rtf:.2f}x ({rtf / base:.0%} of alone; runs {runs}){extra}")
+        print(f"  {label:<54} real-time factor {rtf:.2f}x ({rtf / base:.0%} of alone; runs {runs}){extra}")
     return 0
 
 

@@ -7,11 +7,18 @@ text is a JSON object (heel_strike, status, analysis/steps, model_description) i
 ``<topic>/json``, encoding ``json`` with a JSON schema of its first message's fields, so Foxglove
 can plot ``/walker/heel_strike/json.speed`` directly (NaN/inf become null: JSON has none).
 
+On demand: a topic added ``eager=False`` is advertised at once but its messages are wanted only
+while some client subscribes to its channel: ``demand(topic, True)`` is called at the first
+subscription and ``demand(topic, False)`` when the last one ends (the node subscribes to ROS and
+unsubscribes then, so an unwatched 500 Hz topic costs nothing). The String topics are eager: the
+bridge must read them to find the JSON ones.
+
 Latched topics (every publisher transient_local): the SDK sends a message only to the clients
 subscribed when it is logged, so the last message of each latched channel is kept and logged
 again when a client subscribes (``on_subscribe``), to that client only (``sink_id`` = the
 client's id: each WebSocket client is a sink of its own): a client that connects late gets the
-model_description, the others do not get it twice.
+model_description, the others do not get it twice. For an on-demand topic the first subscriber
+gets the history from the new transient_local ROS subscription instead.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import ipaddress
 import json
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -108,9 +116,11 @@ def _finite(value: Any) -> Any:
 
 @dataclass
 class _Topic:
+    name: str
     channel: Channel
     latched: bool
     is_string: bool
+    eager: bool
     json: Channel | None = None
 
 
@@ -127,7 +137,10 @@ class FoxgloveForwarder(ServerListener):
         self._lock = threading.Lock()
         self._topics: dict[str, _Topic] = {}
         self._by_id: dict[int, Channel] = {}
+        self._topic_of: dict[int, _Topic] = {}  # channel id (CDR or JSON twin) -> its ROS topic
+        self._subscribers: dict[int, int] = {}  # channel id -> clients subscribed
         self._last: dict[int, tuple[bytes, int]] = {}  # latched channel id -> (message, log time)
+        self.demand: Callable[[str, bool], None] | None = None
         self.forwarded = 0
         self.context = foxglove.Context()
         try:
@@ -150,15 +163,29 @@ class FoxgloveForwarder(ServerListener):
     def topics(self) -> list[str]:
         return sorted(self._topics)
 
-    def add_topic(self, topic: str, type_name: str, definition: str, latched: bool) -> None:
+    def add_topic(
+        self, topic: str, type_name: str, definition: str, latched: bool, eager: bool = True
+    ) -> None:
         """Advertise ``topic`` (ROS type ``pkg/msg/Type``, its full .msg text) to every client."""
         if topic in self._topics:
             return
         schema = Schema(name=type_name, encoding=SCHEMA_ENCODING, data=definition.encode("utf-8"))
-        channel = Channel(topic, schema=schema, message_encoding=MESSAGE_ENCODING, context=self.context)
+        entry = _Topic(
+            topic,
+            Channel(topic, schema=schema, message_encoding=MESSAGE_ENCODING, context=self.context),
+            latched,
+            type_name == STRING_TYPE,
+            eager,
+        )
         with self._lock:
-            self._topics[topic] = _Topic(channel, latched, type_name == STRING_TYPE)
-            self._by_id[channel.id()] = channel
+            self._topics[topic] = entry
+            self._by_id[entry.channel.id()] = entry.channel
+            self._topic_of[entry.channel.id()] = entry
+
+    def subscribers(self, topic: str) -> int:
+        """Clients subscribed to ``topic``'s CDR channel."""
+        with self._lock:
+            return self._subscribers.get(self._topics[topic].channel.id(), 0)
 
     def forward(self, topic: str, data: bytes, log_time_ns: int) -> None:
         """Log one raw CDR message of ``topic`` (and its JSON twin for a JSON String)."""
@@ -175,6 +202,7 @@ class FoxgloveForwarder(ServerListener):
             with self._lock:
                 entry.json = twin
                 self._by_id[twin.id()] = twin
+                self._topic_of[twin.id()] = entry
         text = json.dumps(_finite(obj), allow_nan=False).encode("utf-8")
         self._log(entry.json, entry.latched, text, log_time_ns)
 
@@ -186,12 +214,31 @@ class FoxgloveForwarder(ServerListener):
 
     # -- foxglove.websocket.ServerListener -----------------------------------------------------------
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        """A client subscribed: send it the last message of a latched channel (late joiners get it)."""
+        """A client subscribed: start an on-demand topic, or send the client the last message of a
+        latched channel (late joiners get it)."""
+        cid = int(channel.id)
         with self._lock:
-            last = self._last.get(int(channel.id))
-            target = self._by_id.get(int(channel.id))
-        if last is not None and target is not None:
+            count = self._subscribers[cid] = self._subscribers.get(cid, 0) + 1
+            entry = self._topic_of.get(cid)
+            last = self._last.get(cid)
+            target = self._by_id.get(cid)
+        if entry is None or target is None:
+            return
+        if not entry.eager and count == 1 and cid == entry.channel.id():
+            if self.demand is not None:
+                self.demand(entry.name, True)  # the new ROS subscription brings the history
+        elif last is not None:
             target.log(last[0], log_time=last[1], sink_id=int(client.id))
+
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        """A client unsubscribed (or left): stop an on-demand topic nobody watches any more."""
+        cid = int(channel.id)
+        with self._lock:
+            count = self._subscribers[cid] = max(0, self._subscribers.get(cid, 0) - 1)
+            entry = self._topic_of.get(cid)
+        lazy = entry is not None and not entry.eager and cid == entry.channel.id()
+        if lazy and count == 0 and entry is not None and self.demand is not None:
+            self.demand(entry.name, False)
 
     def close(self) -> None:
         self.server.stop()

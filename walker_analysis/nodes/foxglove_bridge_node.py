@@ -7,9 +7,10 @@ on stderr, exit 2):
   topics            topics to forward; empty = every topic, also ones that appear later
   discovery_period  s between graph polls for new topics (default 0.5)
 
-Every forwarded topic is subscribed raw (no deserialization) with the publishers' QoS: reliable
-when every publisher is, transient_local when every publisher is (so latched topics such as
-model_description arrive), keep-last 100. The bytes go to
+Every topic is advertised as soon as it is discovered; it is subscribed raw (no deserialization)
+while at least one client watches its channel (std_msgs/String topics always, to find the JSON
+ones), with the publishers' QoS: reliable when every publisher is, transient_local when every
+publisher is (so latched topics such as model_description arrive), keep-last 100. The bytes go to
 :class:`walker_analysis.foxglove_server.FoxgloveForwarder` (the foxglove-sdk server: ``cdr``
 channels with full ``ros2msg`` schemas; JSON Strings also as ``<topic>/json``; the last message of a
 latched topic replayed to each client that subscribes). /clock, /diagnostics and /rosout are
@@ -20,6 +21,7 @@ in the Foxglove app: Open connection -> Foxglove WebSocket -> that URL. Port tak
 
 from __future__ import annotations
 
+import queue
 import sys
 from collections.abc import Sequence
 from functools import partial
@@ -43,6 +45,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from walker_analysis.bag.errors import MessageDefinitionError
 from walker_analysis.bag.msgdefs import MessageDefinitions
 from walker_analysis.foxglove_server import (
+    STRING_TYPE,
     ForwardError,
     FoxgloveForwarder,
     address_error,
@@ -57,6 +60,7 @@ EXIT_BAD_PARAMETERS = 2
 DEFAULT_ADDRESS = "127.0.0.1"
 DEFAULT_PORT = 8765
 QUEUE_DEPTH = 100
+DEMAND_PERIOD = 0.02  # s: how soon a client's (un)subscription reaches ROS
 
 
 def normalize_topic(name: str) -> str:
@@ -120,25 +124,34 @@ class FoxgloveBridgeNode(Node):
                 raise InvalidParameterValueException(name, value, reason)
         self._wanted = {normalize_topic(t) for t in topics}
         self._forwarded: dict[str, Subscription] = {}
+        self._on_demand: dict[str, tuple[Any, QoSProfile]] = {}  # advertised, subscribed while watched
+        self._requests: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()  # from the SDK thread
         self._skipped: set[str] = set()
         self._definitions = MessageDefinitions()
         self.forwarder = FoxgloveForwarder(address, port)
+        self.forwarder.demand = lambda topic, wanted: self._requests.put((topic, wanted))
         self._discover()
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # sim time may stand still
+        self.create_timer(DEMAND_PERIOD, self._serve_requests, clock=steady)
         self.create_timer(float(self.get_parameter("discovery_period").value), self._discover, clock=steady)
         self.diagnostics = Diagnostics(self, self._report)
 
     def _report(self) -> tuple[bytes, str, dict[str, Any]]:
         """Its own /diagnostics status: the URL, the topics and the messages forwarded so far."""
-        n = len(self._forwarded)
-        values = {"url": self.forwarder.url, "topics": n, "forwarded": self.forwarder.forwarded}
+        n = len(self.forwarder.topics())
+        values = {
+            "url": self.forwarder.url,
+            "topics": n,
+            "subscribed": len(self._forwarded),
+            "forwarded": self.forwarder.forwarded,
+        }
         if not n:
-            return WARN, f"no topic to forward yet on {self.forwarder.url}", values
-        return OK, f"forwarding {n} topics on {self.forwarder.url}", values
+            return WARN, f"no topic to offer yet on {self.forwarder.url}", values
+        return OK, f"offering {n} topics on {self.forwarder.url} ({len(self._forwarded)} subscribed)", values
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._forwarded or topic in self._skipped:
+            if topic in self._forwarded or topic in self._on_demand or topic in self._skipped:
                 continue
             if self._wanted and topic not in self._wanted:
                 continue
@@ -161,11 +174,35 @@ class FoxgloveBridgeNode(Node):
             definition = ""
         qos = subscription_qos(publishers)
         latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
-        self.forwarder.add_topic(topic, type_name, definition, latched)
+        eager = type_name == STRING_TYPE  # read to find the JSON ones; the rest while watched
+        self.forwarder.add_topic(topic, type_name, definition, latched, eager=eager)
+        if eager:
+            self._start(topic, message_type, qos)
+        else:
+            self._on_demand[topic] = (message_type, qos)
+        self.log.info(f"offering {topic} [{type_name}]{' (latched)' if latched else ''}")
+
+    def _start(self, topic: str, message_type: Any, qos: QoSProfile) -> None:
         self._forwarded[topic] = self.create_subscription(
             message_type, topic, partial(self._on_message, topic), qos, raw=True
         )
-        self.log.info(f"forwarding {topic} [{type_name}]{' (latched)' if latched else ''}")
+
+    def _serve_requests(self) -> None:
+        """Subscribe an on-demand topic when a client starts watching it, drop it when none does."""
+        while True:
+            try:
+                topic, wanted = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            if topic not in self._on_demand:
+                continue
+            wanted = self.forwarder.subscribers(topic) > 0  # the latest state, not the request's
+            if wanted and topic not in self._forwarded:
+                self._start(topic, *self._on_demand[topic])
+                self.log.info(f"forwarding {topic}")
+            elif not wanted and topic in self._forwarded:
+                self.destroy_subscription(self._forwarded.pop(topic))
+                self.log.info(f"stopped forwarding {topic}: no client watches it")
 
     def _on_message(self, topic: str, data: bytes) -> None:
         self.forwarder.forward(topic, data, self.get_clock().now().nanoseconds)

@@ -189,6 +189,8 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
             jc = c.channels[model_t + "/json"]
             assert jc["encoding"] == "json" and jc["schemaEncoding"] == "jsonschema"
             assert json.loads(jc["schema"])["properties"]["radius"] == {"type": "number"}
+            # offered, not yet subscribed in ROS: nobody watches them (an unwatched topic costs nothing)
+            assert states.get_subscription_count() == 0 and markers.get_subscription_count() == 0
             await c.subscribe({1: js_t, 2: mk_t})
             assert await c.pump(
                 lambda: len(c.messages.get(1, [])) >= 3 and len(c.messages.get(2, [])) >= 3, 20.0, publish
@@ -197,6 +199,7 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
             assert all(list(m.name) == ["stance_ankle", "hip"] and list(m.effort) == [0.0, 3.0] for m in seen)
             pos = [m.position[0] for m in seen]
             assert pos == sorted(pos) and len(set(pos)) == len(pos)  # in order, each once
+            assert states.get_subscription_count() == 1  # subscribed while watched
             arrays = [deserialize_message(payload, MarkerArray) for _stamp, payload in c.messages[2]]
             assert all(a.markers[0].ns == "stick" and a.markers[0].header.frame_id == "world" for a in arrays)
             assert all(stamp > 0 for stamp, _ in c.messages[1])
@@ -227,6 +230,10 @@ def test_channels_schemas_messages_and_a_late_client_gets_the_latched_model(ros:
             assert len(c.messages[3]) == 1
 
     asyncio.run(first_client())
+    deadline = time.monotonic() + 10.0
+    while states.get_subscription_count() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert states.get_subscription_count() == 0  # the clients left: the bridge unsubscribed
     assert bridge.poll() is None
     bridge.send_signal(2)
     assert bridge.wait(timeout=20) == 0

@@ -38,6 +38,7 @@ MODEL_DESTS = (
     "controller",
     "phi",
     "mu",
+    "torque_limit",
 )
 
 

@@ -20,9 +20,11 @@ from walker_analysis.animate.writers import gif_delays_cs
 from walker_analysis.bag.writer import BagWriter
 from walker_analysis.offline import (
     JOINT_STATE,
+    POSE_STAMPED,
     STRING,
     VECTOR3_STAMPED,
     encode_joint_state,
+    encode_pose_stamped,
     encode_string,
     encode_vector3_stamped,
 )
@@ -165,6 +167,9 @@ def test_flat_soles_and_slope(tmp_path: Path) -> None:
     assert len(frames) == 4 and sum(durations) == 400
 
 
+COM_SHIFT = 0.25  # m added to the recorded com_pose x
+
+
 @pytest.fixture(scope="module")
 def bag_run() -> Track:
     """2.6 s of UVPDW at 250 Hz, phi 0.01 -> 0.03 at 0.8 s: what the bags of these tests hold."""
@@ -183,6 +188,7 @@ def _write_bag(tr: Track, path: Path, with_joint_states: bool = True) -> Path:
         w.add_topic(f"{ns}/status", STRING)
         w.add_topic(f"{ns}/heel_strike", STRING)
         w.add_topic(f"{ns}/analysis/virtual_gravity", VECTOR3_STAMPED)
+        w.add_topic(f"{ns}/com_pose", POSE_STAMPED)
         if with_joint_states:
             w.add_topic(f"{ns}/joint_states", JOINT_STATE)
         w.write(f"{ns}/model_description", encode_string(json.dumps(model.params.to_dict())), 0)
@@ -203,6 +209,9 @@ def _write_bag(tr: Track, path: Path, with_joint_states: bool = True) -> Path:
                     encode_joint_state(t_ns, (float(tr.theta1[k]), th), (0.0, 0.0), (0.0, 0.0)),
                     t_ns,
                 )
+            # the simulator's CoM, shifted here by COM_SHIFT so that the test sees it is the one used
+            com = (float(tr.com_x[k]) + COM_SHIFT, 0.0, float(tr.com_z[k]))
+            w.write(f"{ns}/com_pose", encode_pose_stamped(t_ns, com), t_ns)
             if k % 10 == 0:
                 w.write(f"{ns}/analysis/virtual_gravity", encode_vector3_stamped(t_ns, (1.5, 0.0, 2.5)), t_ns)
     return path
@@ -218,6 +227,10 @@ def test_bag_track_has_swap_push_and_recorded_f_g(bag_run: Track, tmp_path: Path
     assert [(p.time, p.force) for p in tr.pushes] == [(1.0, (30.0, 0.0))]
     assert np.nanmax(tr.f_g_x) == 1.5 and np.nanmax(tr.f_g_z) == 2.5  # the recorded vector, held
     assert len(tr.strike_times) >= 2 and np.all(tr.step_speeds == 0.5)  # the heel_strike events' speeds
+    # the recorded com_pose is the CoM drawn, and the stance origin follows it
+    assert tr.com_x == pytest.approx(bag_run.com_x + COM_SHIFT, abs=1e-9)
+    assert tr.x_offset == pytest.approx(bag_run.x_offset + COM_SHIFT, abs=1e-9)
+    assert tr.com_z == pytest.approx(bag_run.com_z, abs=1e-12)
     r = Renderer(tr, 640)
     r.draw(1.05)
     assert r.push_arrow.get_visible()

@@ -1,7 +1,8 @@
 """The two sources of a :class:`~walker_analysis.animate.track.Track`: a recorded bag, the engine.
 
-From a bag: the simulator's ``joint_states``, ``heel_strike`` (exact strike times, per-step
-speed, controller), latched ``model_description`` (via :func:`walker_analysis.offline.load_bag`),
+From a bag: the simulator's ``joint_states``, ``com_pose`` (the world CoM, hence the stance
+frame's world x), ``heel_strike`` (exact strike times, per-step speed, controller), latched
+``model_description`` (via :func:`walker_analysis.offline.load_bag`),
 then the analysis node's ``analysis/virtual_gravity`` (f_g), the simulator's ``status`` events
 (``controller_swap``, ``stats``' active controller, ``push``) and, if a bag has one, a ``push``
 topic of JSON events ``{"time": s, "force": [fx, fz], "duration": s}``. Times are the events'
@@ -123,6 +124,7 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
         run.samples,
         run.strike_times,
         f_g=(f[:, 0].copy(), f[:, 1].copy(), f[:, 2].copy()) if len(f) else None,
+        com=(run.com_t, run.com_x, run.com_z),
         step_speeds=speeds,
         controllers=controllers if first or swaps else (),
         swaps=swaps,

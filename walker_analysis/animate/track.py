@@ -110,6 +110,7 @@ def track_from_samples(
     strike_times: Sequence[float] = (),
     *,
     f_g: tuple[Array, Array, Array] | None = None,
+    com: tuple[Array, Array, Array] | None = None,
     step_speeds: dict[float, float] | None = None,
     controllers: Sequence[tuple[float, str]] = (),
     swaps: Sequence[Swap] = (),
@@ -128,7 +129,14 @@ def track_from_samples(
     model = WalkerModel(params)
     running = running_quantities(model, samples)
     r = samples.evaluate(model)
-    x_offset = running.x_offset
+    x_offset = running.x_offset.copy()
+    com_x, com_z = r.com_x + x_offset, r.com_z.copy()
+    if com is not None and len(com[0]):
+        ct, cx, cz = com
+        k = np.clip(np.searchsorted(ct, samples.t), 0, len(ct) - 1)
+        same = np.abs(ct[k] - samples.t) < 1e-6  # com_pose carries the joint state's stamp
+        x_offset[same] = cx[k[same]] - r.com_x[same]
+        com_x[same], com_z[same] = cx[k[same]], cz[k[same]]
     if f_g is None:
         fx, fz = r.f_g_x.copy(), r.f_g_z.copy()
     else:
@@ -158,8 +166,8 @@ def track_from_samples(
         theta1=samples.theta1,
         theta2=samples.theta2,
         x_offset=x_offset,
-        com_x=r.com_x + x_offset,
-        com_z=r.com_z,
+        com_x=com_x,
+        com_z=com_z,
         f_g_x=fx,
         f_g_z=fz,
         strike_times=strikes,

@@ -5,7 +5,7 @@ The lockstep real-time factor of `walker bringup` (simulator + UVPDW controller 
 WebSocket client (``websockets``, in a thread of this process) subscribed to the topics of the
 shipped layout (config/foxglove_layout.json: what the Foxglove app with that layout watches), and
 with one subscribed to every channel; plus the messages per second that client received.
-Medians of 3 runs.
+Medians of 5 runs.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from walker_analysis import bringup
 
-RUNS = 3
+RUNS = 5
 DURATION = 10.0
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -51,6 +51,7 @@ from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
     StopRequest,
+    flush_publishers,
     import_message_type,
     parameter_validator,
 )
@@ -335,6 +336,7 @@ class PlayerNode(Node):
         self.state = "done"
         self._tick_diagnostics(force=True)
         self._wait_acked()
+        flush_publishers([self], timeout=1.0)  # the last /diagnostics too
         self.log.info(f"played {self.published} messages from {self.settings.bag}")
 
     def close(self) -> None:

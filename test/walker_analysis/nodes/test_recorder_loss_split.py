@@ -152,12 +152,17 @@ def test_player_plays_a_split_bag_and_publishes_diagnostics(ros: Any, tmp_path: 
             )
     assert len(read_metadata(bag).relative_file_paths) > 2
     sink = DiagnosticsSink(ros)
-    player = ros.start([*PLAYER, "-p", f"bag:={bag}", "-p", "wait_for_subscribers:=0.0"])
+    received: list[JointState] = []
+    keep_all = qos(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    ros.node.create_subscription(JointState, topic, received.append, keep_all)
+    # The player waits for this subscriber, so discovery has run its course when it plays.
+    player = ros.start([*PLAYER, "-p", f"bag:={bag}", "-p", "wait_for_subscribers:=30.0"])
     assert ros.spin_until(lambda: player.poll() is not None, 30.0)
     ros.spin_until(lambda: False, 0.3)
     _out, err = player.communicate(timeout=10)
     assert player.returncode == 0, err
     statuses = sink.named("/player")
     assert statuses, "no /diagnostics from the player"
+    assert len(received) == 150
     assert all(s.level == DiagnosticStatus.OK for s in statuses)
     assert values(statuses[-1])["state"] == "done" and values(statuses[-1])["published"] == "150"

@@ -58,14 +58,20 @@ def test_info_reports_what_ros2_bag_info_reports(bag: Path) -> None:
     }
 
 
-def test_info_reads_no_message(bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_info_parses_no_record(bag: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--no-check reads the summary only; the default check reads the chunks' bytes but parses no
+    record in Python (CRC, message index arrays, stamps at the indexed offsets)."""
+
     def forbidden(*_args: object, **_kwargs: object) -> None:
-        raise AssertionError("info must not decode chunks")
+        raise AssertionError("info must not parse chunk records")
 
     monkeypatch.setattr("mcap.stream_reader.breakup_chunk", forbidden)
     monkeypatch.setattr("mcap.reader.breakup_chunk", forbidden)
+    monkeypatch.setattr("walker_analysis.bag.mcapfile.breakup_chunk", forbidden)
     monkeypatch.setattr(reader_module.BagReader, "messages", forbidden)
-    assert bag_info(bag).message_count == 200
+    assert bag_info(bag, check=False).message_count == 200
+    checked = bag_info(bag)
+    assert checked.message_count == 200 and checked.checked and not checked.bad_chunks
 
 
 def test_info_falls_back_to_metadata_yaml_then_fails_clearly(bag: Path) -> None:

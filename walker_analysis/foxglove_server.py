@@ -35,7 +35,7 @@ import foxglove
 from foxglove import Channel, Schema
 from foxglove.websocket import ChannelView, Client, ServerListener
 
-from walker_analysis.offline import CdrError, decode_string
+from walker_analysis.codec import CdrError, decode_string
 
 STRING_TYPE = "std_msgs/msg/String"
 JSON_SUFFIX = "/json"

@@ -18,7 +18,7 @@ from walker_analysis.animate.sources import simulate_track, track_from_bag
 from walker_analysis.animate.track import Track
 from walker_analysis.animate.writers import gif_delays_cs
 from walker_analysis.bag.writer import BagWriter
-from walker_analysis.offline import (
+from walker_analysis.codec import (
     JOINT_STATE,
     POSE_STAMPED,
     STRING,

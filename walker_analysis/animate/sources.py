@@ -2,14 +2,14 @@
 
 From a bag: the simulator's ``joint_states``, ``com_pose`` (the world CoM, hence the stance
 frame's world x), ``heel_strike`` (exact strike times, per-step speed, controller), latched
-``model_description`` (via :func:`walker_analysis.offline.load_bag`),
+``model_description`` (via :func:`walker_analysis.run_bag.load_bag`),
 then the analysis node's ``analysis/virtual_gravity`` (f_g), the simulator's ``status`` events
 (``controller_swap``, ``stats``' active controller, ``push``) and, if a bag has one, a ``push``
 topic of JSON events ``{"time": s, "force": [fx, fz], "duration": s}``. Times are the events'
 sim times (log times are wall clock unless the recorder ran with use_sim_time).
 
 Offline: the simulator node's tick loop (:class:`walker_sim.hybrid.TickSimulator`, the law
-evaluated once per tick and held, as :func:`walker_analysis.offline.simulate_samples`) from the
+evaluated once per tick and held, as :func:`walker_analysis.sampled_run.simulate_samples`) from the
 law's limit cycle, with an optional swap of gains at a sim time, stopping at a fall.
 """
 
@@ -33,7 +33,7 @@ TorqueFlagged = Callable[[float, float, float, float], tuple[float, float, bool]
 
 
 def _json(data: bytes) -> dict[str, Any] | None:
-    from walker_analysis.offline import CdrError, decode_string
+    from walker_analysis.codec import CdrError, decode_string
 
     try:
         value = json.loads(decode_string(data))
@@ -66,7 +66,8 @@ def _in_namespace(name: str, namespace: str | None) -> bool:
 def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
     """Read a bag into a track. Raises UsageError (no joint_states, no model) or BagError."""
     from walker_analysis.bag.reader import BagReader
-    from walker_analysis.offline import decode_vector3_stamped, load_bag
+    from walker_analysis.codec import decode_vector3_stamped
+    from walker_analysis.run_bag import load_bag
 
     run = load_bag(path, namespace)
     with BagReader(path) as reader:

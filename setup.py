@@ -20,7 +20,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", [*glob("config/*.yaml"), *glob("config/*.json")]),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
@@ -40,6 +40,7 @@ setup(
             "analysis = walker_analysis.nodes.analysis_node:main",
             "recorder = walker_analysis.nodes.recorder_node:main",
             "player = walker_analysis.nodes.player_node:main",
+            "foxglove_bridge = walker_analysis.nodes.foxglove_bridge_node:main",
         ],
     },
 )

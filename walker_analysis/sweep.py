@@ -364,6 +364,17 @@ def plot_robustness(rows: Sequence[dict[str, Any]], param: str, path: Path, titl
     plt.close(fig)
 
 
+def sweep_title(args: argparse.Namespace, ctrl: str) -> str:
+    """The PNG's title: law, feet, the gains held fixed (none for uvpdw along phi), the swept one."""
+    fixed = {
+        "mu": f"phi={args.phi:g}",
+        "phi": f"mu={args.mu:g}" if ctrl == "ctr" else "",
+        "radius": f"phi={args.phi:g}",
+    }[args.param]
+    fields = [f"{ctrl} on {args.feet} feet", *([fixed] if fixed else [])]
+    return f"{', '.join(fields)}: limit cycles vs {args.param}"
+
+
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sweep", help="limit cycles along a parameter (CSV + PNG)")
     _configure(p)
@@ -404,15 +415,7 @@ def run(args: argparse.Namespace) -> int:
     csv_path, png_path = out / f"sweep_{args.param}.csv", out / f"sweep_{args.param}.png"
     robust = args.metrics == "robustness"
     write_csv(rows, csv_path, (*CSV_FIELDS, *ROBUSTNESS_FIELDS) if robust else CSV_FIELDS)
-    ctrl = controller_name(args, Feet.parse(args.feet))
-    fixed = {
-        "mu": f"phi={args.phi:g}",
-        "phi": f"mu={args.mu:g}" if ctrl == "ctr" else "",
-        "radius": f"phi={args.phi:g}",
-    }
-    title = f"{ctrl} on {args.feet} feet, {fixed[args.param]}: limit cycles vs {args.param}".replace(
-        ",  :", ":"
-    )
+    title = sweep_title(args, controller_name(args, Feet.parse(args.feet)))
     plot(rows, args.param, png_path, title)
     written = f"{csv_path} and {png_path}"
     if robust:

@@ -126,6 +126,7 @@ REJECT_REASONS = (
     "future",  # stamp of a tick not published yet
     "bad_stamp",  # stamp that is not on the tick grid
     "flood",  # more than one command for the same stamp from the same controller
+    "foreign_publisher",  # published by a node other than the controller (command_gate)
 )
 
 

@@ -36,7 +36,7 @@ class Stack:
     """Child processes plus one in-process rclpy node (``tester``) in the stack's namespace."""
 
     def __init__(self, domain_id: int, namespace: str = NAMESPACE) -> None:
-        assert 1 <= domain_id <= 100
+        assert 1 <= domain_id <= 200  # 150..170: the hardening tests
         self.domain_id = domain_id
         self.namespace = namespace
         self.env = executables.child_env(dict(os.environ))

@@ -44,6 +44,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from walker_sim.command_gate import PublisherGate, ReportLimiter
 from walker_sim.errors import ParameterError, StateError
 from walker_sim.hybrid import SimulationLimits, TickResult, TickSimulator, fall_reason
 from walker_sim.model import WalkerModel
@@ -57,12 +58,12 @@ from walker_sim.ros_contract import (
     controller_name_error,
     latched_qos,
     lean_pub,
-    lean_sub,
     saturate,
     shorten,
     stream_qos,
     validate_command,
 )
+from walker_sim.ros_gid_subscription import GidSubscription, publisher_endpoints
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
@@ -88,6 +89,7 @@ NODE_NAME = SIMULATOR_NODE
 # With wait_for_nodes, tick 0 waits until the per-tick topics' subscriber sets stood still this long [s]:
 # longer than the recorder's discovery period (0.5 s), so a topic it picks up a round later is in.
 STARTUP_SETTLE = 0.75
+MAX_SOURCES = 64  # controllers listened to (select_controller adds one per newly named controller)
 
 
 def default_initial_state(
@@ -123,6 +125,7 @@ class _Source:
     u: tuple[float, float] = (0.0, 0.0)
     rx_wall: float = -math.inf  # perf_counter of its last accepted command
     sub: Any = None
+    gate: Any = None  # command_gate.PublisherGate: which publishers are this controller's
 
 
 class SimulatorNode(Node):
@@ -159,6 +162,7 @@ class SimulatorNode(Node):
             "falls": 0,
         }
         self._warned_at: dict[str, float] = {}
+        self._refusals = ReportLimiter(1.0)
         self.latency = Ring()
         self.lateness = Ring()
         self.t_published = 0.0  # perf_counter when joint_states(k) went out
@@ -369,11 +373,24 @@ class SimulatorNode(Node):
     def _add_source(self, name: str) -> _Source:
         topic = f"{name}/effort_command"
         src = _Source(name=name, topic=topic)
+        # Only the controller node's own publishers may command (command_gate, docs/topics.md):
+        # the GID of each message is checked against the graph before it is even deserialized.
+        resolved = self.io.resolve_topic_name(topic)
+        src.gate = PublisherGate(self._qualify(name), lambda: publisher_endpoints(self.io, resolved))
 
-        def on_command(msg: JointState) -> None:
+        def accept(gid: bytes) -> bool:
+            with self.lock:
+                if src.gate.accept(gid, time.perf_counter()):
+                    return True
+                self._reject("foreign_publisher", src, src.gate.owner_of(gid))
+                return False
+
+        def on_command(msg: JointState, gid: bytes) -> None:
             self._on_command(src, msg)
 
-        src.sub = lean_sub(self.io, JointState, topic, on_command, stream_qos(self.cfg.queue_depth))
+        src.sub = GidSubscription(
+            self.io, JointState, topic, stream_qos(self.cfg.queue_depth), accept, on_command
+        )
         self.sources[name] = src
         return src
 
@@ -386,20 +403,31 @@ class SimulatorNode(Node):
         if src is None:
             why = controller_name_error(name, self.get_namespace())
             if why is not None:
-                self._refuse(name, f"invalid controller name: {why}")
+                self._refuse(name, "invalid_name", f"invalid controller name: {why}")
                 return
             if self.count_publishers(self.resolve_topic_name(f"{name}/effort_command")) == 0:
-                self._refuse(name, "unknown controller: no node publishes its effort_command")
+                self._refuse(
+                    name, "unknown_controller", "unknown controller: no node publishes its effort_command"
+                )
+                return
+            if len(self.sources) >= MAX_SOURCES:
+                self._refuse(name, "too_many_controllers", f"already listening to {MAX_SOURCES} controllers")
                 return
             self._add_source(name)
-            self._refuse(name, "silent controller: just discovered, no command received yet (retry)")
+            self._refuse(
+                name,
+                "silent_controller",
+                "silent controller: just discovered, no command received yet (retry)",
+            )
             return
         silent_for = time.perf_counter() - src.rx_wall
         # Silent = no command for the watchdog's timeout (wall time). A standby controller may lag
         # the lockstep sim by many ticks (it is not waited for); that is not silence.
         limit = max(self.cfg.command_timeout if self.cfg.command_timeout > 0.0 else 1.0, 0.25)
         if silent_for > limit or src.last_tick < 0:
-            self._refuse(name, f"silent controller: no command for {min(silent_for, 1e9):.3g} s")
+            self._refuse(
+                name, "silent_controller", f"silent controller: no command for {min(silent_for, 1e9):.3g} s"
+            )
             return
         old = self.active.name if self.active else ""
         self.active = src
@@ -413,14 +441,20 @@ class SimulatorNode(Node):
         if self.started and not self.halted and self.cfg.mode == "lockstep" and src.last_tick == self.k:
             self._lockstep_step(src)
 
-    def _refuse(self, name: str, why: str) -> None:
+    def _refuse(self, name: str, reason: str, why: str) -> None:
+        """Count a refused swap; warn and emit swap_refused at most once a second per reason."""
         self.stats["swaps_refused"] += 1
-        self.log.warning(f"select_controller {shorten(name)!r} refused: {why}")
+        n = self._refusals.count(reason, time.perf_counter())
+        if n is None:
+            return
+        self.log.warning(f"select_controller {shorten(name)!r} refused: {why} ({n} {reason} so far)")
         self._emit(
             {
                 "event": "swap_refused",
                 "controller": shorten(name),
                 "reason": why,
+                "kind": reason,
+                "counts": dict(self._refusals.counts),
                 "active": self.active.name if self.active else "",
                 "tick": self.k,
             }
@@ -476,12 +510,20 @@ class SimulatorNode(Node):
             return max(self.cfg.stale_ticks, int(0.1 * self.cfg.rate))
         return self.cfg.stale_ticks
 
-    def _reject(self, reason: str, src: _Source) -> None:
+    def _reject(self, reason: str, src: _Source, sender: str = "") -> None:
         self.counters[reason] += 1
         now = time.perf_counter()
         if now - self._warned_at.get(reason, -math.inf) >= 1.0:
             self._warned_at[reason] = now
-            self.log.warning(f"rejected command from {src.name}: {reason} ({self.counters[reason]} so far)")
+            by = (
+                f" (published by {shorten(sender) or 'a node the graph does not know yet'})"
+                if reason == "foreign_publisher"
+                else ""
+            )
+            self.log.warning(
+                f"rejected command on {src.name}/effort_command{by}: {reason} "
+                f"({self.counters[reason]} so far)"
+            )
             self._emit(
                 {"event": "rejected", "reason": reason, "controller": src.name, "counts": self.counters}
             )

@@ -1,0 +1,135 @@
+"""Who may command the walker: the publisher gate (pure), rate-limited reports, and a lockstep run
+attacked by strangers on the controller's effort_command topic (every applied effort is the law's).
+
+ROS_DOMAIN_IDs 150..152.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from walker_control.laws import make_law
+from walker_sim.command_gate import UNKNOWN_NAMESPACE, UNKNOWN_NODE, PublisherGate, ReportLimiter
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import WalkerParameters
+from walker_sim.ros_contract import REJECT_REASONS, saturate
+
+HERE = Path(__file__).resolve().parent
+CTL = "uvpdw_controller"
+
+
+# --- pure parts -----------------------------------------------------------------------------------
+def test_gate_accepts_only_the_owner_and_asks_the_graph_only_for_new_gids() -> None:
+    graph: list[tuple[str, bytes]] = [("/walker/ctl", b"A"), ("/walker/rogue", b"R")]
+    gate = PublisherGate("/walker/ctl", lambda: list(graph), lookup_interval=0.1)
+    assert gate.accept(b"A", 0.0) and gate.lookups == 1
+    assert not gate.accept(b"R", 0.0) and gate.owner_of(b"R") == "/walker/rogue"
+    for i in range(1000):  # a flood from a known stranger costs no graph query
+        assert not gate.accept(b"R", 1.0 + i)
+        assert gate.accept(b"A", 1.0 + i)
+    assert gate.lookups == 1
+    # A GID the graph does not know yet (or knows without its node) is refused, asked again later.
+    graph.append((f"{UNKNOWN_NAMESPACE}/{UNKNOWN_NODE}", b"N"))
+    assert not gate.accept(b"N", 2000.0) and gate.lookups == 2
+    assert not gate.accept(b"N", 2000.05) and gate.lookups == 2  # within lookup_interval
+    graph[-1] = ("/walker/ctl", b"N")  # the controller restarted: its new publisher is learnt
+    assert gate.accept(b"N", 2000.2) and gate.lookups == 3
+    assert gate.owned == {b"A", b"N"}
+
+
+def test_gate_forgets_foreign_gids_beyond_its_bound() -> None:
+    strangers = [(f"/x/n{i}", bytes([i % 256, i // 256])) for i in range(50)]
+    gate = PublisherGate("/walker/ctl", lambda: strangers, lookup_interval=0.0, max_foreign=10)
+    assert not gate.accept(b"zz", 0.0)
+    assert len(gate.foreign) <= 10
+
+
+def test_report_limiter_one_report_per_period_per_reason_with_counts() -> None:
+    lim = ReportLimiter(1.0)
+    assert lim.count("a", 0.0) == 1
+    assert [lim.count("a", 0.1 * i) for i in range(1, 10)] == [None] * 9
+    assert lim.count("b", 0.5) == 1  # another reason has its own budget
+    assert lim.count("a", 1.0) == 11
+    assert lim.counts == {"a": 11, "b": 1}
+
+
+def test_foreign_publisher_is_a_reject_reason() -> None:
+    assert "foreign_publisher" in REJECT_REASONS
+
+
+# --- the attacked lockstep run --------------------------------------------------------------------
+def start_rogue(stack: Any, name: str, *args: str) -> subprocess.Popen[bytes]:
+    """The stranger process (rogue_publisher.py), registered with the stack for its teardown."""
+    log_path = f"/tmp/compass_walker_test_{stack.domain_id}_{name}.log"
+    log = open(log_path, "wb")  # noqa: SIM115 - closed by stack.close()
+    stack.logs[name] = (log, log_path)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(HERE / "rogue_publisher.py"),
+            *args,
+            "--ros-args",
+            "-r",
+            f"__ns:={stack.namespace}",
+        ],
+        env=stack.env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    stack.procs[name] = proc
+    return proc
+
+
+def law_torques(desc: dict[str, Any], states: list[tuple[Any, ...]]) -> list[tuple[float, float]]:
+    """What the uvpdw law (the controller's defaults) commands for each recorded joint state,
+    computed from the message exactly as the controller node does, then as the simulator applies it."""
+    params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
+    law = make_law("uvpdw", WalkerModel(params), phi=0.01)
+    out = []
+    for _, pos, vel, _ in states:
+        t1, d1 = pos[0], vel[0]
+        u = law.torque(t1, t1 - pos[1], d1, d1 - vel[1])
+        (_, u2), _ = saturate(u, desc["torque_limit"])
+        out.append((0.0, u2))  # semicircular feet: no ankle actuator
+    return out
+
+
+def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: Any) -> None:
+    stack = make_stack(150)
+    stack.record_states()
+    model = stack.latched("model_description")
+    topic = f"{CTL}/effort_command"
+    start_rogue(stack, "rogue", topic, "--answer", "--flood", "3000")
+    stack.start(CTL)
+    stack.start(
+        "simulator",
+        params={
+            "mode": "lockstep",
+            "controller": CTL,
+            "wait_for_nodes": [CTL, "rogue"],
+            "duration": 2.0,
+            "stats_period": 0.2,
+        },
+    )
+    finished = stack.wait_event("finished", 60.0)
+    assert stack.spin_until(lambda: len(stack.states) >= 1001 and bool(model), 10.0)
+    desc = json.loads(model[0])
+    states = sorted(stack.states)
+    assert [s[0] for s in states] == [k * 2_000_000 for k in range(1001)], "a tick is missing"
+    expected = law_torques(desc, states)
+    off = [k for k in range(1, len(states)) if states[k][3] != expected[k - 1]]
+    assert off == [], f"{len(off)} ticks off the law, first {off[:5]}: {[states[k][3] for k in off[:3]]}"
+    assert finished["watchdog"] == 0 and finished["falls"] == 0
+    rejected = finished["rejected"]
+    # The strangers did reach the simulator (so the test tests something), and were refused as such.
+    assert rejected["foreign_publisher"] > 100, rejected
+    assert all(rejected[r] == 0 for r in REJECT_REASONS if r != "foreign_publisher"), rejected
+    warnings = [e for e in stack.events("rejected") if e["reason"] == "foreign_publisher"]
+    assert 1 <= len(warnings) <= finished["wall_time"] + 2.0, "rejections are reported at most once a second"
+    log = stack.log_text("simulator")
+    assert "foreign_publisher" in log and "/walker/rogue" in log + str(warnings)

@@ -23,6 +23,7 @@ from typing import Any, TypeVar, cast
 import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -98,6 +99,40 @@ def parameter_validator(
         return SetParametersResult(successful=True)
 
     return on_set
+
+
+class UndeclaredParameterError(ParameterNotDeclaredException):
+    """Setting a parameter the node never declared: names it and lists the declared ones.
+
+    (rclpy's own exception says "Invalid access to undeclared parameter(s): []": it builds its
+    list from a generator that its any() check has already consumed.)
+    """
+
+    def __init__(self, node_name: str, undeclared: Sequence[str], declared: Sequence[str]) -> None:
+        names = ", ".join(repr(n) for n in undeclared)
+        Exception.__init__(
+            self,
+            f"{node_name} has no parameter {names} (it cannot be declared at runtime); "
+            f"declared parameters: {', '.join(sorted(declared))}",
+        )
+        self.undeclared = list(undeclared)
+
+
+def explain_undeclared_parameters(node: Node) -> None:
+    """Make set_parameters on an undeclared name fail with :class:`UndeclaredParameterError`.
+
+    A pre-set callback runs before rclpy's own undeclared check; the parameter services turn a
+    ParameterNotDeclaredException into the result's reason, so a client sees the message.
+    """
+
+    def pre_set(parameters: list[Parameter]) -> list[Parameter]:
+        undeclared = [p.name for p in parameters if not node.has_parameter(p.name)]
+        if undeclared:
+            declared = node.list_parameters([], 0).names
+            raise UndeclaredParameterError(node.get_fully_qualified_name(), undeclared, declared)
+        return parameters
+
+    node.add_pre_set_parameters_callback(pre_set)
 
 
 def import_message_type(type_name: str) -> Any:

@@ -65,7 +65,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
 from walker_sim.model import WalkerModel
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin_split
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -141,6 +141,7 @@ class AnalysisNode(Node):
             if reason is not None:
                 raise ValueError(reason)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        explain_undeclared_parameters(self)
         self._read_parameters()
         self.model: WalkerModel | None = None
         self.tracker: StepTracker | None = None

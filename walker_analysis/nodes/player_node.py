@@ -46,6 +46,7 @@ from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
     StopRequest,
+    explain_undeclared_parameters,
     import_message_type,
     parameter_validator,
 )
@@ -135,6 +136,7 @@ class PlayerNode(Node):
         super().__init__("player", **kwargs)
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
         self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
+        explain_undeclared_parameters(self)
         self.settings = self._declare_parameters()
         self.reader = BagReader(self.settings.bag)
         self.published = 0

@@ -55,7 +55,13 @@ from walker_analysis.bag.qos import (
     QosProfile,
 )
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, import_message_type, parameter_validator
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    explain_undeclared_parameters,
+    import_message_type,
+    parameter_validator,
+)
 
 EXIT_OK = 0
 EXIT_BAG_ERROR = 1
@@ -153,6 +159,7 @@ class RecorderNode(Node):
         super().__init__("recorder", **kwargs)
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
         self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
+        explain_undeclared_parameters(self)
         self.settings = self._declare_parameters()
         self.writer = BagWriter(
             self.settings.output, chunk_size=self.settings.chunk_size, fsync=self.settings.fsync

@@ -41,6 +41,7 @@ from walker_sim.ros_contract import ANKLE, HIP, latched_qos, lean_pub, lean_sub,
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
+    explain_undeclared_parameters,
     help_requested,
     lean_node,
     locked,
@@ -82,6 +83,7 @@ class ControllerNode(Node):
         }
         self._check_gains(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        explain_undeclared_parameters(self)
 
         self._cmd = JointState()
         self._cmd_eff = array.array("d", [0.0, 0.0])

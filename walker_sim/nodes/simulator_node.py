@@ -67,6 +67,7 @@ from walker_sim.ros_gid_subscription import GidSubscription, publisher_endpoints
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
+    explain_undeclared_parameters,
     help_requested,
     lean_node,
     locked,
@@ -223,6 +224,7 @@ class SimulatorNode(Node):
             self.active = self.sources[cfg.controller]
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        explain_undeclared_parameters(self)
         self._publish_model()
         self._publish_active()
         self._startup_timer = self.create_timer(0.05, self._startup_check)

@@ -209,18 +209,22 @@ def parse_heel_strike(text: str) -> float | None:
     except (ValueError, TypeError):
         return None
     if isinstance(data, int | float) and not isinstance(data, bool):
-        return float(data) if math.isfinite(data) else None
+        try:
+            return float(data) if math.isfinite(data) else None
+        except OverflowError:
+            return None
     if not isinstance(data, dict):
         return None
     for key in ("time", "t", "stamp", "sim_time"):
         value = data.get(key)
-        if isinstance(value, dict) and "sec" in value:
-            try:
-                return float(value["sec"]) + float(value.get("nanosec", 0)) * 1e-9
-            except (TypeError, ValueError):
-                return None
-        if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
-            return float(value)
+        try:
+            if isinstance(value, dict) and "sec" in value:
+                t = float(value["sec"]) + float(value.get("nanosec", 0)) * 1e-9
+                return t if math.isfinite(t) else None
+            if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
+                return float(value)
+        except (TypeError, ValueError, OverflowError):  # e.g. an integer too large for a float
+            return None
     return None
 
 

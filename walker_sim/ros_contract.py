@@ -225,7 +225,7 @@ def parse_model_description(text: str) -> tuple[WalkerParameters, dict[str, Any]
         raise ModelDescriptionError(f"model_description lacks {', '.join(missing)}")
     try:
         params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
-    except (ParameterError, TypeError, ValueError) as exc:
+    except (ParameterError, TypeError, ValueError, ArithmeticError) as exc:
         raise ModelDescriptionError(f"model_description: {exc}") from None
     return params, desc
 

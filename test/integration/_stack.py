@@ -125,10 +125,14 @@ class Stack:
 
     # --- the tester node --------------------------------------------------------------------------
     def _on_status(self, msg: String) -> None:
-        self.status.append(json.loads(msg.data))
+        event = _json_object(msg.data)
+        if event is not None:
+            self.status.append(event)
 
     def _on_strike(self, msg: String) -> None:
-        self.strikes.append(json.loads(msg.data))
+        event = _json_object(msg.data)
+        if event is not None:
+            self.strikes.append(event)
 
     def record_states(self) -> None:
         """Collect every joint_states (stamp_ns, position, velocity, effort)."""
@@ -179,6 +183,15 @@ class Stack:
             f"no {kind!r} status event within {timeout} s; got {[e.get('event') for e in self.status]}"
         )
         return self.events(kind)[0]
+
+
+def _json_object(text: str) -> dict[str, Any] | None:
+    """A JSON object, or None for anything else (the fuzz test publishes garbage on these topics)."""
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return None
+    return value if isinstance(value, dict) else None
 
 
 def ros_value(v: Any) -> str:

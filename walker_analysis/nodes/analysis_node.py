@@ -46,6 +46,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 from collections import deque
 from collections.abc import Sequence
 from typing import Any, cast
@@ -63,8 +64,10 @@ from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from walker_analysis import virtual_gravity as vg
-from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
+from walker_analysis.steps import StepMetrics, StepTracker, parse_heel_strike
+from walker_sim.command_gate import ReportLimiter
 from walker_sim.model import WalkerModel
+from walker_sim.ros_contract import ModelDescriptionError, parse_model_description, shorten
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin_split
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
@@ -141,6 +144,7 @@ class AnalysisNode(Node):
             if reason is not None:
                 raise ValueError(reason)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._refused = ReportLimiter(1.0)  # unusable inputs, warned at most once a second
         explain_undeclared_parameters(self)
         self._read_parameters()
         self.model: WalkerModel | None = None
@@ -211,10 +215,13 @@ class AnalysisNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_model(self, msg: String) -> None:
+        # Anyone can publish on model_description: only a complete description is a model.
         try:
-            params = params_from_description(msg.data)
-        except (ValueError, TypeError) as exc:
-            self.log.error(f"model_description rejected: {exc}")
+            params, _ = parse_model_description(msg.data)
+        except ModelDescriptionError as exc:
+            n = self._refused.count("model", time.perf_counter())
+            if n is not None:
+                self.log.warning(f"model_description rejected: {shorten(str(exc), 200)} ({n} so far)")
             return
         if self.model is not None and self.model.params == params:
             return

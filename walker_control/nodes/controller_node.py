@@ -18,10 +18,10 @@ with code 1.
 from __future__ import annotations
 
 import array
-import json
 import math
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -34,10 +34,19 @@ from std_msgs.msg import String
 
 from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
-from walker_sim.errors import ParameterError
+from walker_sim.command_gate import ReportLimiter
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import WalkerParameters
-from walker_sim.ros_contract import ANKLE, HIP, latched_qos, lean_pub, lean_sub, stream_qos
+from walker_sim.ros_contract import (
+    ANKLE,
+    HIP,
+    ModelDescriptionError,
+    latched_qos,
+    lean_pub,
+    lean_sub,
+    parse_model_description,
+    shorten,
+    stream_qos,
+)
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
@@ -67,6 +76,7 @@ class ControllerNode(Node):
         self.description: dict[str, Any] | None = None
         self.answered = 0
         self.ignored = 0  # joint_states received before the model description
+        self._ignored = ReportLimiter(1.0)  # unusable inputs, per kind
         defaults = {"phi": 0.01, "mu": 2.5, "torque_limit": DEFAULT_TORQUE_LIMIT}
         texts = {
             "phi": "virtual slope angle [rad]",
@@ -142,11 +152,12 @@ class ControllerNode(Node):
     # --- callbacks ---------------------------------------------------------------------------
     @locked
     def _on_model(self, msg: String) -> None:
+        # Anyone can publish on model_description: a message that is not a model description is
+        # refused with a (rate-limited) warning and the current model stays.
         try:
-            desc = json.loads(msg.data)
-            params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
-        except (ValueError, KeyError, TypeError, ParameterError) as exc:
-            self._die(f"unusable model_description: {exc}")
+            params, desc = parse_model_description(msg.data)
+        except ModelDescriptionError as exc:
+            self._warn("model", f"ignored a model_description that is not one: {shorten(str(exc), 200)}")
             return
         if desc == self.description:
             return
@@ -170,6 +181,12 @@ class ControllerNode(Node):
         if pending is not None:
             self._on_state(pending)
 
+    def _warn(self, reason: str, message: str) -> None:
+        """Count an ignored input; warn at most once a second per reason, with the count."""
+        n = self._ignored.count(reason, time.perf_counter())
+        if n is not None:
+            self.log.warning(f"{message} ({n} so far)")
+
     def _die(self, message: str) -> None:
         self.fatal = message
         self.log.error(f"{self.get_name()}: {message}")
@@ -185,10 +202,18 @@ class ControllerNode(Node):
             return
         pos, vel = msg.position, msg.velocity
         if len(pos) < 2 or len(vel) < 2:
+            self._warn("state", f"ignored a joint_states with {len(pos)} positions, {len(vel)} velocities")
             return
         t1, d1 = pos[0], vel[0]
         t2, d2 = t1 - pos[1], d1 - vel[1]  # theta2 = theta1 - theta_H
-        u1, u2 = law.torque(t1, t2, d1, d2)
+        if not (math.isfinite(t1) and math.isfinite(t2) and math.isfinite(d1) and math.isfinite(d2)):
+            self._warn("state", "ignored a joint_states with a non-finite position or velocity")
+            return
+        try:
+            u1, u2 = law.torque(t1, t2, d1, d2)
+        except (ArithmeticError, ValueError) as exc:  # e.g. cos() of a huge angle
+            self._warn("state", f"ignored a joint_states the law cannot evaluate: {exc}")
+            return
         eff = self._cmd_eff
         if self._hip_index:
             eff[0] = u1

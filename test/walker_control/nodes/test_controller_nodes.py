@@ -2,12 +2,13 @@
 dynamic gains validated, and a law the feet cannot use is a clear, non-zero exit.
 
 The test node plays the simulator (latched model_description, joint_states). ROS_DOMAIN_IDs
-21..23, one per test.
+21..23 and 155 (input that is not the simulator's), one per test.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -140,3 +141,32 @@ def test_help(law: str) -> None:
         env=dict(os.environ, PYTHONPATH=str(REPO)),
     )
     assert out.returncode == 0 and f"{law}_controller" in out.stdout
+
+
+def test_controller_survives_garbage_model_descriptions_and_states(make_stack: Any) -> None:
+    stack = make_stack(155)
+    params = WalkerParameters()
+    sim = FakeSimulator(stack, params, "uvpdw_controller")
+    stack.start("uvpdw_controller", params={"phi": 0.01})
+    assert stack.spin_until(sim.connected, 30.0)
+    sim.publish_state(0, *STATES[0])
+    assert stack.spin_until(lambda: len(sim.commands) == 1, 10.0)
+    # Not model descriptions (the previous code exited with code 1 on the first).
+    for text in ("not json", "[1, 2]", "{}", '{"radius": 1e999}', '{"radius": ' + "9" * 400 + "}"):
+        sim.model_pub.publish(String(data=text))
+    # States the law cannot use: cos(inf) raised in the previous code and killed the node.
+    for k, state in enumerate(
+        [(math.inf, 0.1, 1.0, 0.5), (0.1, math.nan, 1.0, 0.5), (1e308, -1e308, 1e308, 1e308)], start=1
+    ):
+        sim.publish_state(k, *state)
+    stack.spin_for(1.0)
+    assert stack.procs["uvpdw_controller"].poll() is None, stack.log_text("uvpdw_controller")
+    # Still the simulator's model, still answering.
+    sim.publish_state(10, *STATES[1])
+    assert stack.spin_until(lambda: any(c.header.stamp.nanosec == 20_000_000 for c in sim.commands), 10.0)
+    cmd = next(c for c in sim.commands if c.header.stamp.nanosec == 20_000_000)
+    assert cmd.effort[0] == _expected(params, "uvpdw", STATES[1], phi=0.01)[1]
+    assert all(math.isfinite(e) for c in sim.commands for e in c.effort)
+    log = stack.log_text("uvpdw_controller")
+    assert "ignored a model_description that is not one" in log and "Traceback" not in log
+    assert "non-finite" in log

@@ -17,7 +17,6 @@ ROS_AUTOMATIC_DISCOVERY_RANGE is set to LOCALHOST unless the user set it. Exit c
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
@@ -301,6 +300,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     from std_msgs.msg import String
 
     from walker_sim.ros_contract import latched_qos, stream_qos
+    from walker_sim.ros_gid_subscription import subscribe_from
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = executables.child_env()
@@ -313,16 +313,17 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     select_pub = node.create_publisher(String, "select_controller", stream_qos(10))
 
     def on_status(msg: String) -> None:
-        try:
-            ev = json.loads(msg.data)
-        except ValueError:
+        ev = json_object(msg.data)
+        if ev is None:
             return
         kind = ev.get("event")
-        if isinstance(ev.get("time"), int | float):
+        if _is_number(ev.get("time")):
             state.sim_time = float(ev["time"])
         if kind == "started":
             state.started = True
-            print(f"bringup: simulator started ({ev.get('mode')} at {ev.get('rate'):g} Hz)", file=out)
+            rate = ev.get("rate")
+            rate_text = f" at {rate:g} Hz" if _is_number(rate) else ""
+            print(f"bringup: simulator started ({ev.get('mode')}{rate_text})", file=out)
         elif kind == "finished":
             state.finished = ev
         elif kind == "fall":
@@ -334,38 +335,40 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 state.swapped = True
 
     def on_strike(msg: String) -> None:
-        try:
-            ev = json.loads(msg.data)
-        except ValueError:
+        ev = json_object(msg.data)
+        if ev is None or not _is_number(ev.get("time")):
             return
         state.strikes.append(ev)
-        state.sim_time = float(ev.get("time", state.sim_time))
+        state.sim_time = float(ev["time"])
         if not args.quiet:
-            v = ev.get("speed")
+            x_m, v = _number(ev.get("com_x")), _number(ev.get("speed"))
+            v_text = None if v is None else round(v, 4)
             print(
-                f"  t = {ev['time']:8.3f} s  step {len(state.strikes):4d}  x = {ev.get('com_x', 0.0):7.3f} m"
-                f"  v = {v if v is None else round(v, 4)} m/s  [{ev.get('controller', '')}]",
+                f"  t = {ev['time']:8.3f} s  step {len(state.strikes):4d}  x = {x_m or 0.0:7.3f} m"
+                f"  v = {v_text} m/s  [{ev.get('controller', '')}]",
                 file=out,
                 flush=True,
             )
 
     def on_model(msg: String) -> None:
-        with contextlib.suppress(ValueError):
-            state.model = json.loads(msg.data)
+        model = json_object(msg.data)
+        if model is not None:
+            state.model = model
 
-    node.create_subscription(String, "status", on_status, stream_qos(100))
-    node.create_subscription(String, "heel_strike", on_strike, stream_qos(1000))
+    # Only the simulator's own status and heel strikes (and the analysis node's steps) count: anyone
+    # can publish on these topics, and a stranger's "fall" or "finished" would end the run.
+    ns = plan.namespace.rstrip("/")
+    sim_node = f"{ns}/{next((n.name for n in plan.nodes if n.exe == 'simulator'), 'simulator')}"
+    subscribe_from(node, String, "status", stream_qos(100), sim_node, on_status)
+    subscribe_from(node, String, "heel_strike", stream_qos(1000), sim_node, on_strike)
 
     def on_analysis_step(msg: String) -> None:
-        try:
-            rec = json.loads(msg.data)
-        except ValueError:
-            return
-        if isinstance(rec, dict):
+        rec = json_object(msg.data)
+        if rec is not None:
             state.analysis_steps.append(rec)
 
     node.create_subscription(String, "model_description", on_model, latched_qos())
-    node.create_subscription(String, "analysis/steps", on_analysis_step, stream_qos(100))
+    subscribe_from(node, String, "analysis/steps", stream_qos(100), f"{ns}/analysis", on_analysis_step)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
@@ -449,6 +452,30 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     return rc, state
 
 
+def json_object(text: str) -> dict[str, Any] | None:
+    """``text`` as a JSON object, None for anything else (these topics are open to anyone)."""
+    try:
+        value = json.loads(text)
+    except (ValueError, RecursionError):
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def _number(value: Any) -> float | None:
+    """A finite int or float as a float (None for a bool, an int too large for a float, ...)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _is_number(value: Any) -> bool:
+    return _number(value) is not None
+
+
 def _brief(ev: dict[str, Any]) -> str:
     keys = ("from", "to", "controller", "reason", "time")
     return ", ".join(
@@ -466,11 +493,11 @@ def step_rows(strikes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         rows.append(
             {
                 "step": i + 1,
-                "t_end": ev["time"],
+                "t_end": ev.get("time"),
                 "period": ev["period"],
-                "step_length": ev["step_length"],
-                "speed": ev["speed"],
-                "specific_resistance": ev["specific_resistance"],
+                "step_length": ev.get("step_length"),
+                "speed": ev.get("speed"),
+                "specific_resistance": ev.get("specific_resistance"),
                 "controller": ev.get("controller", ""),
             }
         )

@@ -18,6 +18,7 @@ Works with any rclpy executor (it is a waitable, like rclpy's own QoS event hand
 from __future__ import annotations
 
 import ctypes
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -27,6 +28,8 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_is_valid_msg_type
 from rclpy.waitable import NumberOfEntities, Waitable
+
+from walker_sim.command_gate import PublisherGate
 
 MAX_TAKE_PER_WAKE = 512  # messages taken per wake-up (then the executor serves the others)
 RCL_RET_OK = 0
@@ -215,3 +218,30 @@ def publisher_endpoints(node: Node, topic: str) -> list[tuple[str, bytes]]:
         (f"{i.node_namespace.rstrip('/')}/{i.node_name}", gid_bytes(i.endpoint_gid))
         for i in node.get_publishers_info_by_topic(topic)
     ]
+
+
+def subscribe_from(
+    node: Node,
+    msg_type: Any,
+    topic: str,
+    qos: QoSProfile,
+    owner: str,
+    callback: Callable[[Any], None],
+    on_refused: Callable[[str], None] | None = None,
+) -> GidSubscription:
+    """A subscription that hands on only what node ``owner`` (fully qualified) publishes.
+
+    The graph says which node owns each publisher (command_gate.PublisherGate); ``on_refused`` is
+    told the publishing node of each refused message ('' if the graph does not know it yet).
+    """
+    resolved = node.resolve_topic_name(topic)
+    gate = PublisherGate(owner, lambda: publisher_endpoints(node, resolved))
+
+    def accept(gid: bytes) -> bool:
+        if gate.accept(gid, time.perf_counter()):
+            return True
+        if on_refused is not None:
+            on_refused(gate.owner_of(gid))
+        return False
+
+    return GidSubscription(node, msg_type, topic, qos, accept, lambda msg, gid: callback(msg))

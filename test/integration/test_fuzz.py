@@ -1,26 +1,44 @@
 """Fuzz: random content, random lengths, random names and wrong types thrown for a few seconds at
-every topic the stack's nodes subscribe (fuzz_publisher.py finds them in the graph). No node may
-die, and in lockstep the walker keeps its gait: after the fuzz it walks at the limit cycle's speed.
+every topic the stack's nodes subscribe (fuzz_publisher.py finds them in the graph), with the stack
+run by `walker bringup` (simulator, controller, analysis, recorder, and bringup's own node). No
+node may die, and in lockstep the walker keeps its gait: after the fuzz it walks at the limit
+cycle's speed. A stranger's "fall" or "finished" on status does not end the run.
 
 ROS_DOMAIN_ID 154.
 """
 
 from __future__ import annotations
 
+import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from std_msgs.msg import String
 
 from walker_analysis.limit_cycle import find_limit_cycle
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
+from walker_sim.ros_contract import stream_qos
 
 HERE = Path(__file__).resolve().parent
-NODES = ("simulator", "uvpdw_controller", "analysis", "recorder")
+NODES = ("simulator", "uvpdw_controller", "analysis", "recorder", "walker_bringup")
+BRINGUP = [
+    sys.executable,
+    "-m",
+    "walker_analysis.bringup",
+    "--duration",
+    "0",
+    "--quiet",
+    "--startup-timeout",
+    "60",
+]
+FUZZER = [sys.executable, str(HERE / "fuzz_publisher.py"), "--seconds", "4", "--rate", "800", "--seed", "9"]
+FUZZER += ["--skip", "tester"]
 
 
 def _cycle_speed() -> float:
@@ -34,44 +52,37 @@ def _steps(strikes: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [s for s in strikes if s.get("first_step") is False and isinstance(s.get("com_x"), float)]
 
 
+def _alive(stack: Any) -> set[str]:
+    return {name for name, ns in stack.node.get_node_names_and_namespaces() if ns == stack.namespace}
+
+
 def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack: Any, tmp_path: Path) -> None:
     expected = _cycle_speed()
     stack = make_stack(154)
-    stack.start("uvpdw_controller")
-    stack.start("analysis")
-    stack.start("recorder", params={"output": str(tmp_path / "bag")})
-    stack.start(
-        "simulator",
-        params={
-            "mode": "lockstep",
-            "controller": "uvpdw_controller",
-            "wait_for_nodes": ["uvpdw_controller", "analysis", "recorder"],
-            "stats_period": 0.5,
-        },
-    )
-    assert stack.spin_until(lambda: len(_steps(stack.strikes)) >= 2, 60.0), "the walker did not start walking"
-    log = tmp_path / "fuzzer.log"
-    with open(log, "w") as out:
-        fuzzer = subprocess.Popen(
-            [
-                sys.executable,
-                str(HERE / "fuzz_publisher.py"),
-                "--seconds",
-                "4",
-                "--rate",
-                "800",
-                "--seed",
-                "9",
-                "--skip",
-                "tester",
-                "--expect",
-                *NODES,
-                "--ros-args",
-                "-r",
-                f"__ns:={stack.namespace}",
-            ],
+    out_path = tmp_path / "bringup.out"
+    with open(out_path, "w") as out:
+        bringup = subprocess.Popen(
+            [*BRINGUP, "--record", str(tmp_path / "bag")],
             env=stack.env,
             stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    stack.procs["bringup"] = bringup
+    stack.logs["bringup"] = (open(out_path, "ab"), str(out_path))  # noqa: SIM115 - closed by stack.close()
+    assert stack.spin_until(lambda: len(_steps(stack.strikes)) >= 2, 90.0), stack.log_text("bringup")
+    assert set(NODES) <= _alive(stack)
+    # A stranger announcing the end of the run: bringup only listens to the simulator.
+    fake = stack.node.create_publisher(String, "status", stream_qos(10))
+    assert stack.spin_until(lambda: fake.get_subscription_count() >= 1, 10.0)
+    for event in ({"event": "fall", "reason": "fake", "time": 1.0}, {"event": "finished", "time": 1.0}):
+        fake.publish(String(data=json.dumps(event)))
+    log = tmp_path / "fuzzer.log"
+    with open(log, "w") as fuzz_out:
+        fuzzer = subprocess.Popen(
+            [*FUZZER, "--expect", *NODES, "--ros-args", "-r", f"__ns:={stack.namespace}"],
+            env=stack.env,
+            stdout=fuzz_out,
             stderr=subprocess.STDOUT,
         )
         try:
@@ -81,26 +92,37 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
                 fuzzer.kill()
     report = log.read_text()
     assert fuzzer.returncode == 0, report
-    for topic in (
-        "select_controller",
-        "uvpdw_controller/effort_command",
-        "joint_states",
-        "model_description",
+    for topic, node in (
+        ("select_controller", "simulator"),
+        ("uvpdw_controller/effort_command", "simulator"),
+        ("joint_states", "uvpdw_controller"),
+        ("joint_states", "analysis"),
+        ("model_description", "uvpdw_controller"),
+        ("model_description", "analysis"),
+        ("heel_strike", "analysis"),
+        ("status", "walker_bringup"),
+        ("heel_strike", "walker_bringup"),
+        ("analysis/steps", "walker_bringup"),
+        ("status", "recorder"),
     ):
-        assert f"/walker/{topic} [" in report, f"{topic} was not fuzzed:\n{report}"
+        line = next((x for x in report.splitlines() if f"/walker/{topic} [" in x), "")
+        assert f"/walker/{node}" in line, f"{topic} was not fuzzed for {node}:\n{report}"
     stack.spin_for(0.5)
-    for name in NODES:
-        assert stack.procs[name].poll() is None, f"{name} died:\n{stack.log_text(name)[-3000:]}"
+    assert bringup.poll() is None, stack.log_text("bringup")
+    assert set(NODES) <= _alive(stack), stack.log_text("bringup")
     # After the fuzz: the gait of the limit cycle (speed within 1 %), no fall.
     after = len(stack.strikes)
     assert stack.spin_until(lambda: len(_steps(stack.strikes[after:])) >= 6, 60.0)
     steps = _steps(stack.strikes[after:])
     speed = (steps[-1]["com_x"] - steps[0]["com_x"]) / (steps[-1]["time"] - steps[0]["time"])
     assert speed == pytest.approx(expected, rel=0.01)
-    assert not [e for e in stack.events("fall") if "reason" in e and "tick" in e]
+    assert all(s.get("controller") == "uvpdw_controller" for s in steps)
     stats = [e for e in stack.events("stats") if isinstance(e.get("rejected"), dict)][-1]
     assert stats["rejected"]["foreign_publisher"] > 0, "the fuzz reached the command topic"
-    for name in NODES:
-        assert "Traceback" not in stack.log_text(name), f"{name}:\n{stack.log_text(name)[-3000:]}"
-    for name in ("simulator", "uvpdw_controller", "analysis", "recorder"):
-        assert stack.stop(name) == 0, f"{name} did not stop cleanly:\n{stack.log_text(name)[-3000:]}"
+    assert stats["falls"] == 0
+    # Ctrl-C: bringup stops every node cleanly (a node that died or failed to stop is exit 1).
+    bringup.send_signal(signal.SIGINT)
+    assert bringup.wait(timeout=60) == 0, stack.log_text("bringup")
+    text = stack.log_text("bringup")
+    assert "Traceback" not in text and "died" not in text and "FELL" not in text, text
+    assert "per-step table" in text

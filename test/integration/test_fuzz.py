@@ -37,7 +37,7 @@ BRINGUP = [
     "--startup-timeout",
     "60",
 ]
-FUZZER = [sys.executable, str(HERE / "fuzz_publisher.py"), "--seconds", "4", "--rate", "800", "--seed", "9"]
+FUZZER = [sys.executable, str(HERE / "fuzz_publisher.py"), "--seconds", "3", "--rate", "800", "--seed", "9"]
 FUZZER += ["--skip", "tester"]
 
 

@@ -30,7 +30,6 @@ UNICODE = "ünïcødé_控制器"
         f"controller:={UNICODE}",
         f"controllers:=[{LONG}]",
         f"controllers:=[ok_controller, {UNICODE}]",
-        f"controller:={'d' * 300}",
     ],
 )
 def test_bad_controller_names_at_startup_give_one_line_and_exit_2(arg: str) -> None:

@@ -1,23 +1,19 @@
-"""A subscription that knows who sent each message: the publisher's GID, taken with the message.
+"""A subscription that knows who sent each message, for any rclpy executor: a Waitable.
 
 Part of the ROS layer (with ros_contract.py and ros_runtime.py). rclpy Jazzy (7.1) hands a
-subscription callback a MessageInfo without the publisher's GID, although rcl's take fills it in
-(``rmw_message_info_t.publisher_gid``). :class:`GidSubscription` is a :class:`rclpy.waitable.Waitable`
-owning an rcl subscription: when the executor's wait set says it is ready, it takes **every**
-queued message with ``rcl_take_serialized_message`` (through ctypes, from the librcl rclpy has
-loaded), and hands ``(cdr_bytes, gid)`` to a filter before anything is deserialized:
-
-* a message the filter refuses costs a take and a dictionary lookup (a few microseconds) instead
-  of rclpy's ~150 us per callback, so a flood from a stranger costs the owner little CPU;
-* the queue is drained in one wake-up (up to :data:`MAX_TAKE_PER_WAKE` messages), so a flood
-  cannot sit in the shared KEEP_LAST history long enough to evict the owner's sample.
-
-Works with any rclpy executor (it is a waitable, like rclpy's own QoS event handlers).
+subscription callback a MessageInfo without the publisher's GID, although rcl's take fills it in.
+:class:`GidSubscription` is a :class:`rclpy.waitable.Waitable` owning an rcl subscription: when
+the executor's wait set says it is ready, it takes **every** queued message (up to
+:data:`MAX_TAKE_PER_WAKE`) with ``rcl_take_serialized_message``
+(:class:`walker_sim.nodes.take_with_gid.GidTaker`) and asks ``accept(gid)`` before anything is
+deserialized, so a stranger's message costs a take and a set lookup (a few microseconds) instead
+of rclpy's ~150 us per callback. :func:`subscribe_from` is the usual use: hand on only what one
+node publishes (walker bringup listens to the simulator's status this way). The simulator's own
+command inputs use the same taker on their own wait set (walker_sim/nodes/command_port.py).
 """
 
 from __future__ import annotations
 
-import ctypes
 import time
 from collections.abc import Callable
 from typing import Any
@@ -30,97 +26,16 @@ from rclpy.type_support import check_is_valid_msg_type
 from rclpy.waitable import NumberOfEntities, Waitable
 
 from walker_sim.command_gate import PublisherGate
+from walker_sim.nodes.take_with_gid import RMW_GID_STORAGE_SIZE, GidTaker, TakeError
 
 MAX_TAKE_PER_WAKE = 512  # messages taken per wake-up (then the executor serves the others)
-RCL_RET_OK = 0
-RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401
-_GID_BYTES = 16  # RMW_GID_STORAGE_SIZE in Jazzy's rmw/types.h
-
-
-class _Allocator(ctypes.Structure):
-    _fields_ = [
-        ("allocate", ctypes.c_void_p),
-        ("deallocate", ctypes.c_void_p),
-        ("reallocate", ctypes.c_void_p),
-        ("zero_allocate", ctypes.c_void_p),
-        ("state", ctypes.c_void_p),
-    ]
-
-
-class _SerializedMessage(ctypes.Structure):  # rcutils_uint8_array_t
-    _fields_ = [
-        ("buffer", ctypes.POINTER(ctypes.c_uint8)),
-        ("buffer_length", ctypes.c_size_t),
-        ("buffer_capacity", ctypes.c_size_t),
-        ("allocator", _Allocator),
-    ]
-
-
-class _Gid(ctypes.Structure):  # rmw_gid_t
-    _fields_ = [
-        ("implementation_identifier", ctypes.c_char_p),
-        ("data", ctypes.c_uint8 * _GID_BYTES),
-    ]
-
-
-class _MessageInfo(ctypes.Structure):  # rmw_message_info_t
-    _fields_ = [
-        ("source_timestamp", ctypes.c_int64),
-        ("received_timestamp", ctypes.c_int64),
-        ("publication_sequence_number", ctypes.c_uint64),
-        ("reception_sequence_number", ctypes.c_uint64),
-        ("publisher_gid", _Gid),
-        ("from_intra_process", ctypes.c_bool),
-        ("_reserved", ctypes.c_uint8 * 64),  # slack: never written past the real struct's end
-    ]
-
-
-class _Rcl:
-    """The three C functions used, bound once per process."""
-
-    _instance: _Rcl | None = None
-
-    def __init__(self) -> None:
-        rcl = ctypes.CDLL("librcl.so")  # already loaded by rclpy: the same library instance
-        rcutils = ctypes.CDLL("librcutils.so")
-        self.take = rcl.rcl_take_serialized_message
-        self.take.argtypes = [
-            ctypes.c_void_p,
-            ctypes.POINTER(_SerializedMessage),
-            ctypes.POINTER(_MessageInfo),
-            ctypes.c_void_p,
-        ]
-        self.take.restype = ctypes.c_int32
-        self.reset_error = rcutils.rcutils_reset_error
-        self.reset_error.argtypes = []
-        self.reset_error.restype = None
-        allocator = rcutils.rcutils_get_default_allocator
-        allocator.argtypes = []
-        allocator.restype = _Allocator
-        self.array_init = rcutils.rcutils_uint8_array_init
-        self.array_init.argtypes = [
-            ctypes.POINTER(_SerializedMessage),
-            ctypes.c_size_t,
-            ctypes.POINTER(_Allocator),
-        ]
-        self.array_init.restype = ctypes.c_int32
-        self.array_fini = rcutils.rcutils_uint8_array_fini
-        self.array_fini.argtypes = [ctypes.POINTER(_SerializedMessage)]
-        self.array_fini.restype = ctypes.c_int32
-        self.default_allocator = allocator()
-
-    @classmethod
-    def get(cls) -> _Rcl:
-        if cls._instance is None:
-            cls._instance = _Rcl()
-        return cls._instance
 
 
 class GidSubscription(Waitable):
     """``accept(gid) -> bool`` is asked first; then ``callback(msg, gid)`` for accepted messages.
 
     ``gid`` is the publisher's endpoint GID as bytes (what ``Node.get_publishers_info_by_topic``
-    reports as ``endpoint_gid``). Create it with :meth:`create`; ``destroy()`` before the node.
+    reports as ``endpoint_gid``). It adds itself to ``node``'s waitables; ``destroy()`` removes it.
     """
 
     def __init__(
@@ -134,7 +49,6 @@ class GidSubscription(Waitable):
     ) -> None:
         super().__init__(node.default_callback_group)  # type: ignore[no-untyped-call]
         check_is_valid_msg_type(msg_type)  # type: ignore[no-untyped-call]
-        self._rcl = _Rcl.get()
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())  # type: ignore[no-untyped-call]
         self.msg_type = msg_type
@@ -142,11 +56,7 @@ class GidSubscription(Waitable):
         self._accept = accept
         self._callback = callback
         self._index: int | None = None
-        self._info = _MessageInfo()
-        self._buffer = _SerializedMessage()
-        rc = self._rcl.array_init(ctypes.byref(self._buffer), 1024, ctypes.byref(self._rcl.default_allocator))
-        if rc != RCL_RET_OK:
-            raise MemoryError(f"{topic}: cannot allocate a serialization buffer (rcutils error {rc})")
+        self._taker = GidTaker()
         self._node = node
         self._destroyed = False
         self.taken = 0  # messages taken
@@ -168,20 +78,18 @@ class GidSubscription(Waitable):
         out: list[tuple[bytes, bytes]] = []
         if self._destroyed:
             return out
-        rcl, info, buf = self._rcl, self._info, self._buffer
-        with self.handle:
-            pointer = self.handle.pointer
-            for _ in range(MAX_TAKE_PER_WAKE):
-                rc = rcl.take(pointer, ctypes.byref(buf), ctypes.byref(info), None)
-                if rc != RCL_RET_OK:
-                    rcl.reset_error()  # TAKE_FAILED (nothing left) or an error: stop for this wake
-                    break
-                self.taken += 1
-                gid = bytes(info.publisher_gid.data)
-                if not self._accept(gid):
-                    self.refused += 1
-                    continue
-                out.append((ctypes.string_at(buf.buffer, buf.buffer_length), gid))
+        for _ in range(MAX_TAKE_PER_WAKE):
+            try:
+                taken = self._taker.take_serialized(self.handle)
+            except TakeError:  # rcl refused this take: try again at the next wake-up
+                break
+            if taken is None:
+                break
+            self.taken += 1
+            if not self._accept(taken[1]):
+                self.refused += 1
+                continue
+            out.append(taken)
         return out
 
     async def execute(self, taken_data: list[tuple[bytes, bytes]]) -> None:
@@ -193,7 +101,7 @@ class GidSubscription(Waitable):
                 continue
             self._callback(msg, gid)
 
-    # --- what the simulator asks of a subscription -------------------------------------------
+    # --- what an rclpy subscription offers too ----------------------------------------------
     def get_publisher_count(self) -> int:
         with self.handle:
             return int(self.handle.get_publisher_count())
@@ -204,12 +112,12 @@ class GidSubscription(Waitable):
         self._destroyed = True
         self._node.remove_waitable(self)
         self.handle.destroy_when_not_in_use()
-        self._rcl.array_fini(ctypes.byref(self._buffer))
+        self._taker.close()
 
 
 def gid_bytes(endpoint_gid: Any) -> bytes:
     """A graph endpoint GID (a list of ints from get_publishers_info_by_topic) as bytes."""
-    return bytes(endpoint_gid)[:_GID_BYTES].ljust(_GID_BYTES, b"\0")
+    return bytes(endpoint_gid)[:RMW_GID_STORAGE_SIZE].ljust(RMW_GID_STORAGE_SIZE, b"\0")
 
 
 def publisher_endpoints(node: Node, topic: str) -> list[tuple[str, bytes]]:

@@ -74,6 +74,9 @@ _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
 # Joint states and heel strikes kept while the model_description has not arrived (4 s at 500 Hz).
 EARLY_LIMIT = 2000
+# Largest |angle| (rad), |rate| (rad/s) or |torque| (N m) analysed: far beyond any walker state,
+# it keeps the metrics' sums finite when someone publishes 1e308 on joint_states.
+MAX_ABS_SAMPLE = 1e6
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -260,17 +263,29 @@ class AnalysisNode(Node):
             return
         t = _stamp_seconds(msg.header.stamp)
         t1, th, d1, dh, u1, u2 = float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(e[0]), float(e[1])
-        if not all(math.isfinite(x) for x in (t, t1, th, d1, dh, u1, u2)):
-            self.dropped += 1
+        if not all(math.isfinite(x) and abs(x) <= MAX_ABS_SAMPLE for x in (t1, th, d1, dh, u1, u2)):
+            self._drop("value", "a joint state with a non-finite or implausibly large value")
             return
         self.samples += 1
-        for step in tracker.add_sample(t, t1, th, d1, dh, u1, u2):
-            self.steps.append(step)
-            self.pub_steps.publish(String(data=json.dumps(step.record())))
-        self._count += 1
-        if self._count >= self.publish_every:
-            self._count = 0
-            self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+        try:
+            for step in tracker.add_sample(t, t1, th, d1, dh, u1, u2):
+                self.steps.append(step)
+                self.pub_steps.publish(String(data=json.dumps(step.record())))
+            self._count += 1
+            if self._count >= self.publish_every:
+                self._count = 0
+                self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+        except (ArithmeticError, ValueError) as exc:
+            # Samples no walker produces (a stranger's): start the step bookkeeping afresh.
+            self.tracker = StepTracker(model, self.strike_wait)
+            self._drop("math", f"a step the metrics cannot be computed for ({exc}); step tracking restarted")
+
+    def _drop(self, kind: str, what: str) -> None:
+        """Count a joint state not analysed; warn at most once a second per kind, with the count."""
+        self.dropped += 1
+        n = self._refused.count(kind, time.perf_counter())
+        if n is not None:
+            self.log.warning(f"dropped {what} ({n} so far)")
 
     # -- outputs ------------------------------------------------------------------------------
     def _publish(

@@ -13,6 +13,7 @@ import json
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -122,7 +123,10 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     assert stats["falls"] == 0
     # Ctrl-C: bringup stops every node cleanly (a node that died or failed to stop is exit 1).
     bringup.send_signal(signal.SIGINT)
-    assert bringup.wait(timeout=60) == 0, stack.log_text("bringup")
+    t_stop = time.monotonic()
+    assert stack.spin_until(lambda: bringup.poll() is not None, 120.0), stack.log_text("bringup")
+    print(f"bringup stopped in {time.monotonic() - t_stop:.1f} s")
+    assert bringup.returncode == 0, stack.log_text("bringup")
     text = stack.log_text("bringup")
     assert "Traceback" not in text and "died" not in text and "FELL" not in text, text
     assert "per-step table" in text

@@ -22,6 +22,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -122,6 +123,7 @@ class ControllerNode(Node):
         # published: a transient_local keep-last(1) subscription gets it from the simulator's
         # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
         self._last_stamp = -1
+        self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
         self._bootstrap: Any = lean_sub(
             self, JointState, TOPIC_JOINT_STATES, self._on_bootstrap, controller_state_qos()
         )
@@ -278,7 +280,7 @@ class ControllerNode(Node):
             self._pending = msg
             return
         ns = _stamp_ns(msg)
-        if ns == self._last_stamp:
+        if ns in self._recent:
             return  # the same state from both subscriptions (bootstrap overlap): answered once
         pos, vel = msg.position, msg.velocity
         if len(pos) < 2 or len(vel) < 2:
@@ -294,7 +296,9 @@ class ControllerNode(Node):
         except (ArithmeticError, ValueError) as exc:  # e.g. cos() of a huge angle
             self._warn("state", f"ignored a joint_states the law cannot evaluate: {exc}")
             return
-        self._last_stamp = ns  # (only a state that is answered: a bad one must not shadow the real)
+        # Only a state that is answered counts as seen: a bad one must not shadow the real one.
+        self._last_stamp = ns
+        self._recent.append(ns)
         if clipped:
             self.clipped += 1
         eff = self._cmd_eff

@@ -111,7 +111,7 @@ def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: 
         params={
             "mode": "lockstep",
             "controller": CTL,
-            "wait_for_nodes": [CTL, "rogue"],
+            "wait_for_nodes": [CTL, "rogue", "tester"],
             "duration": 2.0,
             "stats_period": 0.2,
         },

@@ -52,6 +52,7 @@ from walker_sim.ros_runtime import (
     RosSession,
     StopRequest,
     explain_undeclared_parameters,
+    flush_publishers,
     import_message_type,
     parameter_validator,
 )
@@ -337,6 +338,7 @@ class PlayerNode(Node):
         self.state = "done"
         self._tick_diagnostics(force=True)
         self._wait_acked()
+        flush_publishers([self], timeout=1.0)  # the last /diagnostics too
         self.log.info(f"played {self.published} messages from {self.settings.bag}")
 
     def close(self) -> None:

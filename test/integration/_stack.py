@@ -36,7 +36,7 @@ class Stack:
     """Child processes plus one in-process rclpy node (``tester``) in the stack's namespace."""
 
     def __init__(self, domain_id: int, namespace: str = NAMESPACE) -> None:
-        assert 1 <= domain_id <= 100
+        assert 1 <= domain_id <= 200  # 150..170: the hardening tests
         self.domain_id = domain_id
         self.namespace = namespace
         self.env = executables.child_env(dict(os.environ))
@@ -125,10 +125,14 @@ class Stack:
 
     # --- the tester node --------------------------------------------------------------------------
     def _on_status(self, msg: String) -> None:
-        self.status.append(json.loads(msg.data))
+        event = _json_object(msg.data)
+        if event is not None:
+            self.status.append(event)
 
     def _on_strike(self, msg: String) -> None:
-        self.strikes.append(json.loads(msg.data))
+        event = _json_object(msg.data)
+        if event is not None:
+            self.strikes.append(event)
 
     def record_states(self) -> None:
         """Collect every joint_states (stamp_ns, position, velocity, effort)."""
@@ -193,6 +197,15 @@ class Stack:
             f"no {kind!r} status event within {timeout} s; got {[e.get('event') for e in self.status]}"
         )
         return self.events(kind)[0]
+
+
+def _json_object(text: str) -> dict[str, Any] | None:
+    """A JSON object, or None for anything else (the fuzz test publishes garbage on these topics)."""
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return None
+    return value if isinstance(value, dict) else None
 
 
 def ros_value(v: Any) -> str:

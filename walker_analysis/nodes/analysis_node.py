@@ -81,18 +81,28 @@ from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturba
 from walker_analysis.steps import (
     StepMetrics,
     StepTracker,
-    params_from_description,
     parse_heel_strike,
     parse_reset,
 )
+from walker_sim.command_gate import ReportLimiter
 from walker_sim.model import WalkerModel
-from walker_sim.ros_contract import OK, WARN, Diagnostics
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
+from walker_sim.ros_contract import (
+    OK,
+    WARN,
+    Diagnostics,
+    ModelDescriptionError,
+    parse_model_description,
+    shorten,
+)
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin_split
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
 # Joint states and events kept while the model_description has not arrived (4 s at 500 Hz).
 EARLY_LIMIT = 2000
+# Largest |angle| (rad), |rate| (rad/s) or |torque| (N m) analysed: far beyond any walker state,
+# it keeps the metrics' sums finite when someone publishes 1e308 on joint_states.
+MAX_ABS_SAMPLE = 1e6
 STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them all
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 
@@ -165,6 +175,8 @@ class AnalysisNode(Node):
             if reason is not None:
                 raise ValueError(reason)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._refused = ReportLimiter(1.0)  # unusable inputs, warned at most once a second
+        explain_undeclared_parameters(self)
         self._read_parameters()
         self.model: WalkerModel | None = None
         self.tracker: StepTracker | None = None
@@ -246,10 +258,13 @@ class AnalysisNode(Node):
 
     # -- inputs -------------------------------------------------------------------------------
     def _on_model(self, msg: String) -> None:
+        # Anyone can publish on model_description: only a complete description is a model.
         try:
-            params = params_from_description(msg.data)
-        except (ValueError, TypeError) as exc:
-            self.log.error(f"model_description rejected: {exc}")
+            params, _ = parse_model_description(msg.data)
+        except ModelDescriptionError as exc:
+            n = self._refused.count("model", time.perf_counter())
+            if n is not None:
+                self.log.warning(f"model_description rejected: {shorten(str(exc), 200)} ({n} so far)")
             return
         if self.model is not None and self.model.params == params:
             return
@@ -304,15 +319,27 @@ class AnalysisNode(Node):
             return
         t = _stamp_seconds(msg.header.stamp)
         t1, th, d1, dh, u1, u2 = float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(e[0]), float(e[1])
-        if not all(math.isfinite(x) for x in (t, t1, th, d1, dh, u1, u2)):
-            self.dropped += 1
+        if not all(math.isfinite(x) and abs(x) <= MAX_ABS_SAMPLE for x in (t1, th, d1, dh, u1, u2)):
+            self._drop("value", "a joint state with a non-finite or implausibly large value")
             return
         self.samples += 1
-        self._publish_steps(tracker.add_sample(t, t1, th, d1, dh, u1, u2))
-        self._count += 1
-        if self._count >= self.publish_every:
-            self._count = 0
-            self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+        try:
+            self._publish_steps(tracker.add_sample(t, t1, th, d1, dh, u1, u2))
+            self._count += 1
+            if self._count >= self.publish_every:
+                self._count = 0
+                self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+        except (ArithmeticError, ValueError) as exc:
+            # Samples no walker produces (a stranger's): start the step bookkeeping afresh.
+            self.tracker = StepTracker(model, self.strike_wait)
+            self._drop("math", f"a step the metrics cannot be computed for ({exc}); step tracking restarted")
+
+    def _drop(self, kind: str, what: str) -> None:
+        """Count a joint state not analysed; warn at most once a second per kind, with the count."""
+        self.dropped += 1
+        n = self._refused.count(kind, time.perf_counter())
+        if n is not None:
+            self.log.warning(f"dropped {what} ({n} so far)")
 
     def _step_record(self, step: StepMetrics) -> dict[str, Any]:
         """The step's record, plus its disturbance label and the recoveries that the previous step

@@ -51,6 +51,7 @@ from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
     StopRequest,
+    explain_undeclared_parameters,
     flush_publishers,
     import_message_type,
     parameter_validator,
@@ -141,6 +142,7 @@ class PlayerNode(Node):
         super().__init__("player", **kwargs)
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
         self.add_on_set_parameters_callback(parameter_validator(validate_parameter))
+        explain_undeclared_parameters(self)
         self.settings = self._declare_parameters()
         self.reader = BagReader(self.settings.bag, warn=False)
         for warning in self.reader.warnings:

@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
@@ -39,6 +39,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
+from walker_sim.command_gate import PublisherGate, ReportLimiter
 from walker_sim.disturbances import check_step_height, validate_push
 from walker_sim.hybrid import TickResult, TickSimulator, fall_reason
 from walker_sim.model import WalkerModel
@@ -72,9 +73,11 @@ from walker_sim.ros_contract import (
     stream_qos,
     validate_command,
 )
+from walker_sim.ros_gid_subscription import publisher_endpoints
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
+    explain_undeclared_parameters,
     help_requested,
     locked,
     spin,
@@ -109,8 +112,7 @@ class _Source:
     rx_wall: float = -math.inf  # perf_counter of its last accepted command
     sub: Any = None
     node: str = ""  # fully qualified name of the controller node whose commands are applied
-    gids: set[bytes] = field(default_factory=set)  # its publishers' GIDs (from the graph)
-    gids_at: float = -math.inf  # perf_counter of the last graph look-up
+    gate: Any = None  # command_gate.PublisherGate: which publishers (GIDs) are the controller's
 
 
 class SimulatorNode(Node):
@@ -149,6 +151,7 @@ class SimulatorNode(Node):
             "falls": 0,
         }
         self._warned_at: dict[str, float] = {}
+        self._refusals = ReportLimiter(1.0)  # swap refusals: warned at most once a second per kind
         self.latency = Ring()
         self.lateness = Ring()
         self.t_published = 0.0  # perf_counter when joint_states(k) went out
@@ -211,6 +214,7 @@ class SimulatorNode(Node):
             self.active = self.sources[cfg.controller]
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        explain_undeclared_parameters(self)
         self._publish_model()
         self._publish_active()
         self._startup_timer = self.create_timer(0.05, self._startup_check)
@@ -260,6 +264,8 @@ class SimulatorNode(Node):
     def _add_source(self, name: str) -> _Source:
         topic = f"{name}/{COMMAND_SUFFIX}"
         src = _Source(name=name, topic=topic, node=self._qualify(name))
+        resolved = self.resolve_topic_name(topic)
+        src.gate = PublisherGate(src.node, lambda: publisher_endpoints(self, resolved), GRAPH_REFRESH)
 
         def on_command(msg: JointState, gid: bytes) -> None:
             self._on_command(src, msg, gid)
@@ -268,23 +274,14 @@ class SimulatorNode(Node):
         self.sources[name] = src
         return src
 
-    def _refresh_publishers(self, src: _Source) -> None:
-        """The GIDs of src's own publishers, from the graph (a node publishes its ~/effort_command)."""
-        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(src.topic))
-        src.gids = {
-            bytes(i.endpoint_gid) for i in infos if _full_name(i.node_namespace, i.node_name) == src.node
-        }
-        src.gids_at = time.perf_counter()
-
     def _is_own(self, src: _Source, gid: bytes) -> bool:
-        """Does ``gid`` belong to a publisher of the controller node itself (not a stranger)?"""
-        if gid in src.gids:
-            return True
-        # A new or restarted publisher of the controller: the graph may know it already. Look it
-        # up at most every GRAPH_REFRESH s, so a stranger's flood does not cost a graph query each.
-        if time.perf_counter() - src.gids_at >= GRAPH_REFRESH:
-            self._refresh_publishers(src)
-        return gid in src.gids
+        """Does ``gid`` belong to a publisher of the controller node itself (not a stranger)?
+
+        A new or restarted publisher of the controller: the graph may know it already. The gate
+        looks it up at most every GRAPH_REFRESH s and remembers strangers' GIDs, so a stranger's
+        flood does not cost a graph query each (walker_sim.command_gate).
+        """
+        return bool(src.gate.accept(gid, time.perf_counter()))
 
     def _discover_controllers(self) -> None:
         """Track every node that publishes ``<name>/effort_command`` in this namespace, so one
@@ -311,20 +308,31 @@ class SimulatorNode(Node):
         if src is None:
             why = controller_name_error(name, self.get_namespace())
             if why is not None:
-                self._refuse(name, f"invalid controller name: {why}")
+                self._refuse(name, "invalid_name", f"invalid controller name: {why}")
                 return
             if self.count_publishers(self.resolve_topic_name(f"{name}/effort_command")) == 0:
-                self._refuse(name, "unknown controller: no node publishes its effort_command")
+                self._refuse(
+                    name, "unknown_controller", "unknown controller: no node publishes its effort_command"
+                )
+                return
+            if len(self.sources) >= MAX_SOURCES:
+                self._refuse(name, "too_many_controllers", f"already listening to {MAX_SOURCES} controllers")
                 return
             self._add_source(name)
-            self._refuse(name, "silent controller: just discovered, no command received yet (retry)")
+            self._refuse(
+                name,
+                "silent_controller",
+                "silent controller: just discovered, no command received yet (retry)",
+            )
             return
         silent_for = time.perf_counter() - src.rx_wall
         # Silent = no command for the watchdog's timeout (wall time). A standby controller may lag
         # the lockstep sim by many ticks (it is not waited for); that is not silence.
         limit = max(self.cfg.command_timeout if self.cfg.command_timeout > 0.0 else 1.0, 0.25)
         if silent_for > limit or src.last_tick < 0:
-            self._refuse(name, f"silent controller: no command for {min(silent_for, 1e9):.3g} s")
+            self._refuse(
+                name, "silent_controller", f"silent controller: no command for {min(silent_for, 1e9):.3g} s"
+            )
             return
         old = self.active.name if self.active else ""
         self.active = src
@@ -338,14 +346,20 @@ class SimulatorNode(Node):
         if self.started and not self.halted and self.cfg.mode == "lockstep" and src.last_tick == self.k:
             self._lockstep_step(src)
 
-    def _refuse(self, name: str, why: str) -> None:
+    def _refuse(self, name: str, kind: str, why: str) -> None:
+        """Count a refused swap; warn and emit swap_refused at most once a second per kind."""
         self.stats["swaps_refused"] += 1
-        self.log.warning(f"select_controller {shorten(name)!r} refused: {why}")
+        n = self._refusals.count(kind, time.perf_counter())
+        if n is None:
+            return
+        self.log.warning(f"select_controller {shorten(name)!r} refused: {why} ({n} {kind} so far)")
         self._emit(
             {
                 "event": "swap_refused",
                 "controller": shorten(name),
                 "reason": why,
+                "kind": kind,
+                "counts": dict(self._refusals.counts),
                 "active": self.active.name if self.active else "",
                 "tick": self.k,
             }
@@ -355,7 +369,10 @@ class SimulatorNode(Node):
     @locked
     def _on_command(self, src: _Source, msg: JointState, gid: bytes) -> None:
         if not self._is_own(src, gid):
-            self._reject("foreign_publisher", src, f"publisher {gid.hex()} is not a publisher of {src.node}")
+            sender = src.gate.owner_of(gid) or "a node the graph does not know (yet)"
+            self._reject(
+                "foreign_publisher", src, f"published by {shorten(sender)} ({gid.hex()}), not {src.node}"
+            )
             return
         out = validate_command(msg.name, msg.effort, self.has_ankle)
         if type(out) is str:

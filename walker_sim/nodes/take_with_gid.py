@@ -117,6 +117,13 @@ class GidTaker:
         self._info = _MessageInfo()
 
     def take(self, handle: Any, msg_type: Any) -> tuple[Any, bytes] | None:
+        taken = self.take_serialized(handle)
+        if taken is None:
+            return None
+        return deserialize_message(taken[0], msg_type), taken[1]
+
+    def take_serialized(self, handle: Any) -> tuple[bytes, bytes] | None:
+        """(CDR bytes, publisher GID bytes) or None: for a caller that judges the publisher first."""
         with handle:
             ret = _rcl.rcl_take_serialized_message(
                 ctypes.c_void_p(handle.pointer), ctypes.byref(self._buffer), ctypes.byref(self._info), None
@@ -126,7 +133,7 @@ class GidTaker:
         if ret != RCL_RET_OK:
             raise TakeError(f"rcl_take_serialized_message returned {ret}")
         data = ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
-        return deserialize_message(data, msg_type), bytes(self._info.publisher_gid.data)
+        return data, bytes(self._info.publisher_gid.data)
 
     def close(self) -> None:
         if self._buffer.buffer_capacity:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import random
 import sys
 import time
@@ -152,6 +153,19 @@ class Fuzz:
         return msg
 
 
+# A valid push or ground step is meant to move the walker (any node may send one: an experimenter's
+# input, protected by validation only): on those topics the fuzz sends only values out of range.
+OUT_OF_RANGE = (math.nan, math.inf, -math.inf, 1e308, -1e308, 7.5, -3.0)
+
+
+def disarm(topic: str, msg: Any, rng: Any) -> Any:
+    if topic.endswith("/ground_step") and hasattr(msg, "data") and isinstance(msg.data, float):
+        msg.data = rng.choice(OUT_OF_RANGE)
+    elif topic.endswith("/push") and hasattr(msg, "vector"):
+        msg.vector.x = rng.choice(OUT_OF_RANGE[:5])
+    return msg
+
+
 def main() -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seconds", type=float, default=3.0)
@@ -220,7 +234,7 @@ def main() -> int:
     next_t = time.monotonic()
     while time.monotonic() < end and publishers:
         topic, pub, msg_type = fuzz.rng.choice(publishers)
-        pub.publish(fuzz.message(msg_type))
+        pub.publish(disarm(topic, fuzz.message(msg_type), fuzz.rng))
         sent += 1
         next_t += period
         delay = next_t - time.monotonic()

@@ -4,27 +4,25 @@ Every law maps (theta1, theta2, theta1', theta2') to the commanded torques [u1 (
 of Eq. (1). The energy-based laws divide by a velocity that can vanish (theta_H' for UVPDW,
 (mu + 1) theta1' - theta2' for CTR); there the torque is clipped to ``torque_limit`` and the
 sample is flagged as saturated, so the output is never inf or NaN.
+
+The arithmetic is the compiled engine's (walker_sim.engine.laws.law_torque, one implementation
+for the simulator's integration and the controller node); these classes hold a law's gains,
+validate them and name the law to the engine (:meth:`ControlLaw.engine_law`).
 """
 
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
+from abc import ABC
 from typing import ClassVar
 
 from walker_control.errors import ControlError
+from walker_sim.engine.laws import law_torque
+from walker_sim.engine.layout import LAW_CODES, set_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet
 
 DEFAULT_TORQUE_LIMIT = 20.0  # N m; far above the paper's gaits (|u| < 2 N m), far below a blow-up
-
-
-def _clip(value: float, limit: float) -> tuple[float, bool]:
-    if value > limit:
-        return limit, True
-    if value < -limit:
-        return -limit, True
-    return value, False
 
 
 class ControlLaw(ABC):
@@ -43,10 +41,20 @@ class ControlLaw(ABC):
             )
         self.model = model
         self.torque_limit = torque_limit
+        self._p = model.engine_array.copy()
 
-    @abstractmethod
+    def _bind(self) -> None:
+        """Write the law's code and gains into its engine array (after the gains are set)."""
+        set_law(self._p, *self.engine_law())
+
+    def engine_law(self) -> tuple[float, float, float, float]:
+        """(law code, M g tan(phi), mu, torque limit): the law as the compiled engine runs it."""
+        return (LAW_CODES[self.name], 0.0, 0.0, self.torque_limit)
+
     def torque_flagged(self, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
         """[u1, u2] and whether the torque limit was hit (a control singularity)."""
+        u1, u2, saturated = law_torque(self._p, float(t1), float(t2), float(d1), float(d2))
+        return (u1, u2, bool(saturated))
 
     def torque(self, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
         u1, u2, _ = self.torque_flagged(t1, t2, d1, d2)
@@ -61,8 +69,9 @@ class PassiveLaw(ControlLaw):
 
     name = "passive"
 
-    def torque_flagged(self, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
-        return (0.0, 0.0, False)
+    def __init__(self, model: WalkerModel, torque_limit: float = DEFAULT_TORQUE_LIMIT) -> None:
+        super().__init__(model, torque_limit)
+        self._bind()
 
 
 class _VirtualSlopeLaw(ControlLaw):
@@ -75,11 +84,11 @@ class _VirtualSlopeLaw(ControlLaw):
         self.phi = phi
         # M g tan(phi): the uniform virtual gravity force along X (Eq. 9-11).
         self.force = model.M * model.g * math.tan(phi)
+        self.mu = 0.0
+        self._bind()
 
-    def _dx_g(self, t1: float, t2: float, d1: float, d2: float) -> float:
-        """X_g' of Eq. (34)."""
-        m = self.model
-        return m.R * d1 * (1.0 - math.cos(t1)) + (m.K0 * d1 * math.cos(t1) - m.mb * d2 * math.cos(t2)) / m.M
+    def engine_law(self) -> tuple[float, float, float, float]:
+        return (LAW_CODES[self.name], self.force, self.mu, self.torque_limit)
 
     def describe(self) -> dict[str, float | str]:
         return {**super().describe(), "phi": self.phi}
@@ -90,14 +99,6 @@ class UniformVirtualGravityLaw(_VirtualSlopeLaw):
 
     name = "vpdw"
     needs_ankle = True
-
-    def torque_flagged(self, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
-        k = self.force / self.model.M
-        j1, j2 = self.model.mass_weighted_com_jacobian_x(t1, t2)
-        # u = S^-1 (g tan(phi) sum m_i J_Xi^T), S^-1 = S = [[1, 1], [0, -1]].
-        u1, s1 = _clip(k * (j1 + j2), self.torque_limit)
-        u2, s2 = _clip(-k * j2, self.torque_limit)
-        return (u1, u2, s1 or s2)
 
 
 class CTRLaw(_VirtualSlopeLaw):
@@ -113,18 +114,7 @@ class CTRLaw(_VirtualSlopeLaw):
         if not (math.isfinite(mu) and mu >= 0.0 and mu <= 1e3):
             raise ControlError(f"mu={mu!r}: expected a torque ratio u1/u2 in [0, 1000]")
         self.mu = mu
-
-    def torque_flagged(self, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
-        num = self.force * self._dx_g(t1, t2, d1, d2)
-        den = (self.mu + 1.0) * d1 - d2  # singular where (mu + 1) theta1' = theta2'
-        limit_u2 = self.torque_limit / max(1.0, self.mu)  # so that both |u1|, |u2| <= limit
-        if abs(num) >= limit_u2 * abs(den):
-            if num == 0.0:  # 0/0 at rest: no torque
-                return (0.0, 0.0, False)
-            u2 = math.copysign(limit_u2, num) * (1.0 if den >= 0.0 else -1.0)
-            return (self.mu * u2, u2, True)
-        u2 = num / den
-        return (self.mu * u2, u2, False)
+        self._bind()
 
     def describe(self) -> dict[str, float | str]:
         return {**super().describe(), "mu": self.mu}
@@ -134,15 +124,6 @@ class UVPDWLaw(_VirtualSlopeLaw):
     """Underactuated VPDW, hip torque only: u_H = M g tan(phi) X_g' / theta_H', Eq. (23)."""
 
     name = "uvpdw"
-
-    def torque_flagged(self, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
-        num = self.force * self._dx_g(t1, t2, d1, d2)
-        den = d1 - d2  # theta_H'; singular at theta_H' = 0
-        if abs(num) >= self.torque_limit * abs(den):
-            if num == 0.0:
-                return (0.0, 0.0, False)
-            return (0.0, math.copysign(self.torque_limit, num) * (1.0 if den >= 0.0 else -1.0), True)
-        return (0.0, num / den, False)
 
 
 LAWS: dict[str, type[ControlLaw]] = {

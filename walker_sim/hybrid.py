@@ -1,12 +1,17 @@
 """The hybrid system: stance phase, heel-strike guard and reset, step by step or tick by tick.
 
-Two drivers share the model, the guard, the reset map and the integrator:
+Two drivers, both thin wrappers over the compiled engine (walker_sim.engine.walking):
 
-* :func:`simulate_step` runs one walking step under a continuous state-feedback law (offline
-  analysis, limit cycles, the CLI), and returns a :class:`StepRecord` or a :class:`Failure`.
+* :func:`simulate_step` runs one walking step under a control law (offline analysis, limit
+  cycles, the CLI), and returns a :class:`StepRecord` or a :class:`Failure`; :func:`simulate`
+  walks N steps in one compiled call.
 * :class:`TickSimulator` advances a fixed tick with the torque held constant (zero-order hold),
   which is what the ROS simulator node does between controller commands. Heel strikes inside a
   tick are located, reset, and the tick continues.
+
+A law is passed as its ``torque_flagged`` bound method; the engine runs the law's compiled twin,
+named by the law's ``engine_law()`` (walker_control.laws.ControlLaw): (code, M g tan(phi), mu,
+torque limit).
 """
 
 from __future__ import annotations
@@ -16,11 +21,32 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
-from walker_sim.impact import ImpactResult, heel_strike_reset
-from walker_sim.integrator import Deriv, Integrator, State4, Tolerances
-from walker_sim.model import TorqueFn, WalkerModel
+import numpy as np
+from numpy.typing import NDArray
+
+from walker_sim.engine import walking as _w
+from walker_sim.engine.layout import (
+    BACKWARD,
+    FALL,
+    LAW_HELD,
+    NO_HEEL_STRIKE,
+    NO_LIFT_OFF,
+    OK,
+    SINGULAR_IMPACT,
+    SINGULARITY,
+    TRAJECTORY_FULL,
+    U1,
+    U2,
+    UNDERFLOW,
+    set_law,
+    set_limits,
+)
+from walker_sim.impact import ImpactResult
+from walker_sim.integrator import Tolerances
+from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
+
+TorqueFlagged = Callable[[float, float, float, float], tuple[float, float, bool]]
 
 
 class FailureKind(enum.Enum):
@@ -96,19 +122,93 @@ def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_a
     return None
 
 
-def _flagged_torque(
-    law_torque: Callable[[float, float, float, float], tuple[float, float, bool]],
-) -> TorqueFn:
-    def torque(t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
-        u1, u2, _ = law_torque(t1, t2, d1, d2)
-        return (u1, u2)
+_KINDS = {
+    FALL: FailureKind.FALL,
+    BACKWARD: FailureKind.BACKWARD,
+    SINGULARITY: FailureKind.SINGULARITY,
+    NO_HEEL_STRIKE: FailureKind.NO_HEEL_STRIKE,
+    NO_LIFT_OFF: FailureKind.NO_LIFT_OFF,
+}
 
-    return torque
+
+def law_spec(torque_flagged: TorqueFlagged) -> tuple[float, float, float, float]:
+    """(law code, M g tan(phi), mu, torque limit) of a law's ``torque_flagged`` bound method."""
+    spec = getattr(getattr(torque_flagged, "__self__", None), "engine_law", None)
+    if spec is None:
+        raise TypeError(
+            f"{torque_flagged!r} is not a control law's torque_flagged: the engine runs the laws of "
+            "walker_control.laws (an object with engine_law() -> (code, force, mu, torque_limit))"
+        )
+    code, force, mu, limit = spec()
+    return (float(code), float(force), float(mu), float(limit))
+
+
+def engine_params(
+    model: WalkerModel,
+    torque_flagged: TorqueFlagged,
+    limits: SimulationLimits | None = None,
+    tolerances: Tolerances | None = None,
+) -> NDArray[np.float64]:
+    """The engine's parameter array for a model, a law, limits and tolerances."""
+    lim = limits or SimulationLimits()
+    p = model.engine_array.copy()
+    set_law(p, *law_spec(torque_flagged))
+    set_limits(p, lim.fall_height, lim.max_leg_angle, lim.max_step_time, lim.fail_on_saturation)
+    (tolerances or DEFAULT_TOLERANCES).apply(p)
+    return p
+
+
+def _failure(model: WalkerModel, code: int, v: list[float], limits: SimulationLimits) -> Failure:
+    """The Failure of a step whose kernel returned ``code`` with out[] values ``v``."""
+    t = v[_w.S_TIME]
+    st = WalkerState(v[1], v[2], v[3], v[4])
+    if code == UNDERFLOW:
+        raise FloatingPointError(f"step size underflow at t={t:.9f} s, state={tuple(st)}")
+    if code == SINGULAR_IMPACT:
+        raise ZeroDivisionError("singular matrix in impact solve")
+    kind = _KINDS[code]
+    if kind is FailureKind.FALL:
+        message = fall_reason(model, st.theta1, limits.fall_height, limits.max_leg_angle) or "fell"
+    elif kind is FailureKind.SINGULARITY:
+        message = "the control law hit its torque limit (singularity)"
+    elif kind is FailureKind.BACKWARD:
+        message = "the stance leg rotates backwards (theta1' <= 0)"
+    elif kind is FailureKind.NO_HEEL_STRIKE:
+        message = f"no heel strike within {limits.max_step_time:g} s"
+    else:
+        message = "the trailing foot does not leave the ground"
+    return Failure(kind, t, st, message)
+
+
+def _record(v: list[float], start: WalkerState, t_start: float, x_offset: float) -> StepRecord:
+    nxt = WalkerState(v[5], v[6], v[7], v[8])
+    impact = ImpactResult(nxt, v[_w.S_ADVANCE], (v[10], v[11]), v[_w.S_LOSS], v[_w.S_LIFTS] != 0.0)
+    return StepRecord(
+        t_start=t_start,
+        period=v[_w.S_PERIOD],
+        start=start,
+        end=WalkerState(v[1], v[2], v[3], v[4]),
+        next_start=nxt,
+        x_offset=x_offset,
+        step_length=v[_w.S_STEP_LENGTH],
+        input_energy=v[_w.S_INPUT_ENERGY],
+        input_work=v[_w.S_INPUT_WORK],
+        virtual_ankle_work=v[_w.S_VIRTUAL_WORK],
+        impact_loss=v[_w.S_LOSS],
+        saturated=v[_w.S_SATURATED] != 0.0,
+        impact=impact,
+    )
+
+
+def _state(start: WalkerState) -> tuple[WalkerState, NDArray[np.float64]]:
+    """The start as Python floats (a numpy float64 start would slow every Python op after it)."""
+    st = WalkerState(*(float(v) for v in start))
+    return st, np.array(st)
 
 
 def simulate_step(
     model: WalkerModel,
-    torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
+    torque_flagged: TorqueFlagged,
     start: WalkerState,
     t_start: float = 0.0,
     x_offset: float = 0.0,
@@ -122,95 +222,49 @@ def simulate_step(
     If ``trajectory`` is a list, the accepted integration points are appended to it.
     """
     lim = limits or SimulationLimits()
-    rhs = model.make_rhs(_flagged_torque(torque_flagged))
-    integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
-    failure: list[Failure] = []
-    saturated = [False]
-
-    def watch(t: float, y: State4, dy: Deriv) -> bool:
-        st = WalkerState(*y)
-        if trajectory is not None:
-            trajectory.append((t, st))
-        if torque_flagged(*y)[2]:
-            saturated[0] = True
-            if lim.fail_on_saturation:
-                failure.append(
-                    Failure(
-                        FailureKind.SINGULARITY, t, st, "the control law hit its torque limit (singularity)"
-                    )
-                )
-                return True
-        fell = fall_reason(model, y[0], lim.fall_height, lim.max_leg_angle)
-        if fell is not None:
-            failure.append(Failure(FailureKind.FALL, t, st, fell))
-            return True
-        if y[2] <= 0.0:
-            failure.append(
-                Failure(FailureKind.BACKWARD, t, st, "the stance leg rotates backwards (theta1' <= 0)")
-            )
-            return True
-        return False
-
+    p = engine_params(model, torque_flagged, lim, tolerances)
+    st, y0 = _state(start)
+    out = np.empty(_w.STEP_SIZE)
+    cap = 256 if trajectory is not None else 0
+    while True:
+        traj = np.empty((cap, 5))
+        code, n = _w.step(p, y0, float(t_start), float(x_offset), traj, out)
+        if code != TRAJECTORY_FULL:
+            break
+        cap *= 4
     if trajectory is not None:
-        trajectory.append((t_start, start))
-    res = integrator.integrate(
-        rhs,
-        t_start,
-        tuple(start),  # type: ignore[arg-type]
-        t_start + lim.max_step_time,
-        event=heel_strike_guard,
-        event_rate=heel_strike_guard_rate,
-        armed=heel_strike_armed,
-        on_step=watch,
-    )
-    if failure:
-        return failure[0]
-    end = WalkerState(*res.y)
-    if not res.event:
-        return Failure(
-            FailureKind.NO_HEEL_STRIKE, res.t, end, f"no heel strike within {lim.max_step_time:g} s"
-        )
-    impact = heel_strike_reset(model, end)
-    if not impact.trailing_foot_lifts:
-        return Failure(FailureKind.NO_LIFT_OFF, res.t, end, "the trailing foot does not leave the ground")
-    x_g0 = model.com_position(start.theta1, start.theta2)[0] + x_offset
-    x_g1 = model.com_position(end.theta1, end.theta2)[0] + x_offset
-    return StepRecord(
-        t_start=t_start,
-        period=res.t - t_start,
-        start=start,
-        end=end,
-        next_start=impact.state,
-        x_offset=x_offset,
-        step_length=x_g1 - x_g0,
-        input_energy=res.quad[0],
-        input_work=res.quad[1],
-        virtual_ankle_work=res.quad[2],
-        impact_loss=impact.energy_loss,
-        saturated=saturated[0],
-        impact=impact,
-    )
+        trajectory.extend((row[0], WalkerState(row[1], row[2], row[3], row[4])) for row in traj[:n].tolist())
+    v: list[float] = out.tolist()
+    if code != OK:
+        return _failure(model, code, v, lim)
+    return _record(v, st, float(t_start), float(x_offset))
 
 
 def simulate(
     model: WalkerModel,
-    torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
+    torque_flagged: TorqueFlagged,
     start: WalkerState,
     steps: int,
     limits: SimulationLimits | None = None,
     tolerances: Tolerances | None = None,
 ) -> tuple[list[StepRecord], Failure | None]:
-    """Walk ``steps`` steps from ``start``; stops at the first failure."""
+    """Walk ``steps`` steps from ``start`` (one compiled call); stops at the first failure."""
+    lim = limits or SimulationLimits()
+    p = engine_params(model, torque_flagged, lim, tolerances)
+    st, y0 = _state(start)
+    rows = np.empty((steps, _w.STEP_SIZE))
+    fail = np.empty(_w.STEP_SIZE)
+    done, code = _w.walk(p, y0, int(steps), rows, fail)
     records: list[StepRecord] = []
-    t, x_offset, state = 0.0, 0.0, start
-    for _ in range(steps):
-        out = simulate_step(model, torque_flagged, state, t, x_offset, limits, tolerances)
-        if isinstance(out, Failure):
-            return records, out
-        records.append(out)
-        t += out.period
-        x_offset += out.impact.x_offset_advance
-        state = out.next_start
+    t, x_offset = 0.0, 0.0
+    for v in rows[:done].tolist():
+        rec = _record(v, st, t, x_offset)
+        records.append(rec)
+        t += rec.period
+        x_offset += rec.impact.x_offset_advance
+        st = rec.next_start
+    if code != OK:
+        return records, _failure(model, code, fail.tolist(), lim)
     return records, None
 
 
@@ -224,6 +278,9 @@ class TickResult:
     virtual_ankle_work: float
 
 
+_MAX_STRIKES_PER_TICK = 64
+
+
 class TickSimulator:
     """Fixed-tick hybrid integration under zero-order-hold torques (the simulator node's core).
 
@@ -233,20 +290,19 @@ class TickSimulator:
 
     def __init__(self, model: WalkerModel, state: WalkerState, tolerances: Tolerances | None = None) -> None:
         self.model = model
-        self.state = state
+        self.state = WalkerState(*(float(v) for v in state))
         self.time = 0.0
         self.x_offset = 0.0
         self.steps = 0
-        self._integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
-        self._u = (0.0, 0.0)
-
-        def held(t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
-            return self._u
-
-        self._rhs = model.make_rhs(held)
+        self._p = model.engine_array.copy()
+        set_law(self._p, LAW_HELD)
+        (tolerances or DEFAULT_TOLERANCES).apply(self._p)
+        self._h_guess = 1e-3
+        self._strikes = np.empty((_MAX_STRIKES_PER_TICK, 1 + 11))
+        self._out = np.empty(_w.TICK_SIZE)
 
     def reset(self, state: WalkerState) -> None:
-        self.state = state
+        self.state = WalkerState(*(float(v) for v in state))
         self.time = 0.0
         self.x_offset = 0.0
         self.steps = 0
@@ -256,35 +312,35 @@ class TickSimulator:
 
     def advance(self, dt: float, command: tuple[float, float]) -> TickResult:
         """Advance by dt with the command held; locate, reset and continue at heel strikes."""
-        self._u = command
-        t, t_end = self.time, self.time + dt
-        y: State4 = tuple(self.state)  # type: ignore[assignment]
-        x_offset, steps = self.x_offset, self.steps
-        strikes: list[tuple[float, ImpactResult]] = []
-        w = [0.0, 0.0, 0.0]
-        while True:
-            res = self._integrator.integrate(
-                self._rhs,
-                t,
-                y,
-                t_end,
-                event=heel_strike_guard,
-                event_rate=heel_strike_guard_rate,
-                armed=heel_strike_armed,
-            )
-            w = [w[i] + res.quad[i] for i in range(3)]
-            if not all(math.isfinite(v) for v in res.y):
-                raise FloatingPointError(f"non-finite state at t={res.t:.6f} s")
-            if not res.event:
-                y = res.y
-                break
-            impact = heel_strike_reset(self.model, WalkerState(*res.y))
-            strikes.append((res.t, impact))
-            x_offset += impact.x_offset_advance
-            steps += 1
-            t, y = res.t, tuple(impact.state)  # type: ignore[assignment]
-            if t_end - t <= 1e-12:
-                break
-        self.state = WalkerState(*y)
-        self.time, self.x_offset, self.steps = t_end, x_offset, steps
-        return TickResult(strikes, w[0], w[1], w[2])
+        p = self._p
+        p[U1] = command[0]
+        p[U2] = command[1]
+        out = self._out
+        code, n = _w.tick(
+            p,
+            np.array(self.state),
+            self.time,
+            float(dt),
+            self.x_offset,
+            self.steps,
+            self._h_guess,
+            self._strikes,
+            out,
+        )
+        v: list[float] = out.tolist()
+        self._h_guess = v[_w.T_H]
+        if code == UNDERFLOW:
+            st = tuple(v[_w.T_ERROR_Y : _w.T_ERROR_Y + 4])
+            raise FloatingPointError(f"step size underflow at t={v[_w.T_ERROR_T]:.9f} s, state={st}")
+        if code == _w.NON_FINITE:
+            raise FloatingPointError(f"non-finite state at t={v[_w.T_ERROR_T]:.6f} s")
+        if code == SINGULAR_IMPACT:
+            raise ZeroDivisionError("singular matrix in impact solve")
+        if code == _w.TOO_MANY_STRIKES:
+            raise FloatingPointError(f"more than {_MAX_STRIKES_PER_TICK} heel strikes in one tick")
+        strikes = [(row[0], ImpactResult.from_values(row[1:])) for row in self._strikes[:n].tolist()]
+        self.state = WalkerState(v[0], v[1], v[2], v[3])
+        self.time = self.time + float(dt)
+        self.x_offset = v[_w.T_X_OFFSET]
+        self.steps = int(v[_w.T_STEPS])
+        return TickResult(strikes, v[_w.T_WORK], v[_w.T_WORK + 1], v[_w.T_WORK + 2])

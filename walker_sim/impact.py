@@ -10,14 +10,17 @@ material point of the swing foot's arc that touches the ground; with J its veloc
 i.e. a perfectly inelastic impact with no slip and no bounce. No impulse acts at the hip, so the
 trailing leg's angular momentum about the hip and the whole robot's about the new contact point are
 conserved (checked in the tests). R = 0 is Goswami's compass gait. Then the legs swap roles.
+
+The arithmetic is the compiled kernel walker_sim.engine.impact.heel_strike; this module wraps it.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from walker_sim.linalg import solve
+import numpy as np
+
+from walker_sim.engine.impact import IMPACT_SIZE, heel_strike
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
 
@@ -32,63 +35,27 @@ class ImpactResult:
     energy_loss: float  # kinetic energy dissipated [J] (>= 0)
     trailing_foot_lifts: bool  # the old stance foot leaves the ground (no double support)
 
-
-def floating_base_mass_matrix(model: WalkerModel, theta1: float, theta2: float) -> list[list[float]]:
-    """M_e of the point masses with the hip free: legs' masses at hip - b [sin, cos](theta_i)."""
-    M, m, b = model.M, model.m, model.b
-    c1, s1, c2, s2 = math.cos(theta1), math.sin(theta1), math.cos(theta2), math.sin(theta2)
-    mb = m * b
-    return [
-        [M, 0.0, -mb * c1, -mb * c2],
-        [0.0, M, mb * s1, mb * s2],
-        [-mb * c1, mb * s1, mb * b, 0.0],
-        [-mb * c2, mb * s2, 0.0, mb * b],
-    ]
+    @classmethod
+    def from_values(cls, v: list[float]) -> ImpactResult:
+        """From the kernel's out[] as Python floats."""
+        return cls(WalkerState(v[0], v[1], v[2], v[3]), v[4], (v[5], v[6]), v[7], v[8] != 0.0)
 
 
-def contact_jacobian(model: WalkerModel, theta: float, radius: float) -> list[list[float]]:
-    """Velocity Jacobian of the lowest material point of a foot of radius R on a leg at angle theta."""
-    lR = model.l - radius
-    return [[1.0, 0.0, 0.0, -lR * math.cos(theta) - radius], [0.0, 1.0, 0.0, lR * math.sin(theta)]]
-
-
-def pre_impact_velocity(model: WalkerModel, state: WalkerState, radius: float) -> list[float]:
-    """q'^- = [x_h', z_h', theta1', theta2'] with the stance foot rolling (radius R) without slip."""
-    lR = model.l - radius
-    d1 = state.dtheta1
-    return [
-        (radius + lR * math.cos(state.theta1)) * d1,
-        -lR * math.sin(state.theta1) * d1,
-        d1,
-        state.dtheta2,
-    ]
+def _impact(model: WalkerModel, state: WalkerState) -> list[float]:
+    out = np.empty(IMPACT_SIZE)
+    t1, t2, d1, d2 = (float(v) for v in state)
+    if not heel_strike(model.engine_array, t1, t2, d1, d2, out):
+        raise ZeroDivisionError("singular matrix in impact solve")
+    values: list[float] = out.tolist()
+    return values
 
 
 def impact_velocities(model: WalkerModel, state: WalkerState) -> tuple[list[float], tuple[float, float]]:
     """Solve the impulse equations; returns (q'^+, Lambda) in the pre-impact leg labelling."""
-    radius = model.params.impact_radius
-    me = floating_base_mass_matrix(model, state.theta1, state.theta2)
-    jc = contact_jacobian(model, state.theta2, radius)
-    qd = pre_impact_velocity(model, state, radius)
-    # [[M_e, -J^T], [J, 0]] [q'^+, Lambda] = [M_e q'^-, 0]
-    a = [[*me[i], -jc[0][i], -jc[1][i]] for i in range(4)]
-    a += [[*jc[0], 0.0, 0.0], [*jc[1], 0.0, 0.0]]
-    rhs = [sum(me[i][j] * qd[j] for j in range(4)) for i in range(4)] + [0.0, 0.0]
-    x = solve(a, rhs)
-    return x[:4], (x[4], x[5])
+    v = _impact(model, state)
+    return [v[9], v[10], v[3], v[2]], (v[5], v[6])
 
 
 def heel_strike_reset(model: WalkerModel, state: WalkerState) -> ImpactResult:
     """The reset map of the hybrid system: impact, leg swap and the stance frame's advance."""
-    qd_plus, impulse = impact_velocities(model, state)
-    t1, t2 = state.theta1, state.theta2
-    post = WalkerState(t2, t1, qd_plus[3], qd_plus[2])
-    # Trailing foot: velocity of its lowest point after impact must point away from the ground.
-    radius = model.params.impact_radius
-    jt = contact_jacobian(model, t1, radius)
-    vz_trailing = sum(jt[1][j] * qd_plus[j] for j in range(4))
-    # Stance frame (origin = contact point at theta1 = 0) in the dynamics' own kinematics.
-    R = model.R
-    advance = R * (t1 - t2) + (model.l - R) * (math.sin(t1) - math.sin(t2))
-    loss = model.kinetic_energy(state) - model.kinetic_energy(post)
-    return ImpactResult(post, advance, impulse, loss, vz_trailing >= 0.0)
+    return ImpactResult.from_values(_impact(model, state))

@@ -13,15 +13,22 @@ Ground frame: x forward along the ground, z along its normal. On a slope gamma (
 downhill) gravity has the components g_n = g cos(gamma) along -z and g_t = g sin(gamma) along +x,
 so the slope adds the uniform "virtual gravity" term of Eq. (8) with g tan(phi) -> g_t.
 
-Everything here is plain float arithmetic (closed-form 2x2 algebra): the integrator calls
-:meth:`WalkerModel.make_rhs` thousands of times per step.
+Everything here is plain float arithmetic (closed-form 2x2 algebra) for the analysis; the
+integration runs in the compiled engine (walker_sim.engine), whose parameter array is
+:attr:`WalkerModel.engine_array` and whose right-hand side :meth:`WalkerModel.make_rhs` wraps.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import cached_property
 
+import numpy as np
+from numpy.typing import NDArray
+
+from walker_sim.engine.dynamics import stance_rhs
+from walker_sim.engine.layout import LAW, LAW_HELD, U1, U2, model_array
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState
 
@@ -122,50 +129,28 @@ class WalkerModel:
         dd1, dd2 = self.accelerations(state, u)
         return WalkerState(state.dtheta1, state.dtheta2, dd1, dd2)
 
-    def make_rhs(self, torque: TorqueFn) -> Rhs:
-        """A fast closure (t1, t2, d1, d2) -> (d1, d2, dd1, dd2, p_ankle, p_hip, p_virtual).
+    @cached_property
+    def engine_array(self) -> NDArray[np.float64]:
+        """The compiled engine's parameter array of this model (law slots: passive)."""
+        return model_array(self)
 
-        ``torque`` returns the commanded [u1, u2]; the closure adds the virtual ankle torque
-        (virtual-flat) or drops u1 (semicircular), as :meth:`applied_torque` does. The powers are
-        the real actuators' theta1' u1 and theta_H' u2 (their sum is theta'^T S u, Eq. 3) and the
-        virtual ankle's theta1' u1 (Eq. 31), all signed: smooth, so the integrator's quadrature of
-        them is high order, and it integrates |p| (Eq. 25) by splitting steps at their zeros.
+    def make_rhs(self, torque: TorqueFn) -> Rhs:
+        """(t1, t2, d1, d2) -> (d1, d2, dd1, dd2, p_ankle, p_hip, p_virtual), the engine's stance_rhs.
+
+        ``torque`` returns the commanded [u1, u2], held for the evaluation; the engine adds the
+        virtual ankle torque (virtual-flat) or drops u1 (semicircular), as :meth:`applied_torque`
+        does. The powers are the real actuators' theta1' u1 and theta_H' u2 (their sum is
+        theta'^T S u, Eq. 3) and the virtual ankle's theta1' u1 (Eq. 31), all signed.
         """
-        A0, A1, K, mb, M22 = self.A0, self.A1, self.K, self.mb, self.M22
-        R, lR, g_n, g_t = self.R, self.l - self.R, self.g_n, self.g_t
-        MR, K0 = self.M * self.R, self.K0
-        vgain = self.virtual_gain
-        feet = self.feet
-        sin, cos = math.sin, math.cos
-        ankle_free = feet is not Feet.FLAT
-        virtual = feet is Feet.VIRTUAL_FLAT
+        p = self.engine_array.copy()
+        p[LAW] = LAW_HELD
 
         def rhs(t1: float, t2: float, d1: float, d2: float) -> Deriv:
-            s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
-            th = t1 - t2
-            sh, ch = sin(th), cos(th)
             u1, u2 = torque(t1, t2, d1, d2)
-            if ankle_free:
-                u1 = -vgain * s1 if virtual else 0.0
-                p_ankle, p_virt = 0.0, d1 * u1
-            else:
-                p_ankle, p_virt = d1 * u1, 0.0
-            m11 = A0 + A1 * c1
-            m12 = -mb * (R * c2 + lR * ch)
-            # S u - C theta' - g(theta), Eq. (21) with the slope terms of gravity_term.
-            r1 = (u1 + u2) + 0.5 * A1 * s1 * d1 * d1 - mb * (R * s2 - lR * sh) * d2 * d2
-            r1 += K * g_n * s1 + g_t * (MR * (1.0 - c1) + K0 * c1)
-            r2 = -u2 - mb * lR * sh * d1 * d1 - mb * g_n * s2 - g_t * mb * c2
-            det = m11 * M22 - m12 * m12
-            return (
-                d1,
-                d2,
-                (M22 * r1 - m12 * r2) / det,
-                (m11 * r2 - m12 * r1) / det,
-                p_ankle,
-                (d1 - d2) * u2,
-                p_virt,
-            )
+            p[U1] = u1
+            p[U2] = u2
+            out: Deriv = stance_rhs(p, float(t1), float(t2), float(d1), float(d2))
+            return out
 
         return rhs
 

@@ -1,20 +1,31 @@
-"""The DOP853 integrator and the heel-strike event location (walker_sim.integrator, guard).
+"""The DOP853 integrator and the heel-strike event location (walker_sim.engine.dop853, guard).
 
-The integrator is checked on problems with closed-form solutions (its order, its event location,
-the armed/upward-only rule) and on the walker itself against a much tighter run.
+The method is checked on problems with closed-form solutions (its order, its event location, the
+armed/upward-only rule). Those tests swap the engine's right-hand side for the closed-form one,
+which only the interpreted engine allows: they run in a child pytest with NUMBA_DISABLE_JIT=1
+(test_closed_form_checks_run_interpreted), the same source as the compiled engine. The walker itself is
+checked compiled, against a much tighter run.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
+import numba
+import numpy as np
 import pytest
 
 from walker_control.laws import make_law
+from walker_sim.engine import dop853
+from walker_sim.engine.layout import SIZE
 from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
 from walker_sim.hybrid import StepRecord, simulate_step
-from walker_sim.integrator import Deriv, Integrator, State4, Tolerances, dop853_step
+from walker_sim.integrator import Deriv, IntegrationResult, State4, Tolerances, integrate
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState
@@ -23,6 +34,58 @@ from walker_sim.state import WalkerState
 # state would do, these just make sure a heel strike happens.
 UVPDW_START = WalkerState(-0.3001310130093143, 0.3001310130093143, 1.1185826004828414, 0.8408012079056443)
 PASSIVE_START = WalkerState(-0.27127461799231717, 0.27127461799231717, 1.0928668105488477, 0.3761345933977209)
+
+interpreted = pytest.mark.skipif(
+    not numba.config.DISABLE_JIT,
+    reason="swaps the rhs: runs interpreted (test_closed_form_checks_run_interpreted)",
+)
+Rhs4 = Callable[[float, float, float, float], Deriv]
+
+
+def test_closed_form_checks_run_interpreted() -> None:
+    # The closed-form tests below, in a child pytest with the JIT off (the engine's reference mode).
+    if numba.config.DISABLE_JIT:
+        pytest.skip("already interpreted")
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            str(Path(__file__)),
+            "-k",
+            "method_",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert out.stdout.splitlines()[-1].startswith("6 passed"), out.stdout[-500:]
+
+
+def _swap(monkeypatch: pytest.MonkeyPatch, rhs: Rhs4) -> None:
+    monkeypatch.setattr(dop853, "stance_rhs", lambda _p, a, b, c, d: rhs(a, b, c, d))
+
+
+def _integrate(
+    monkeypatch: pytest.MonkeyPatch,
+    rhs: Rhs4,
+    y: State4,
+    t_end: float,
+    event: str | None = None,
+    use_rate: bool = True,
+    tol: Tolerances | None = None,
+) -> IntegrationResult:
+    _swap(monkeypatch, rhs)
+    p = np.zeros(SIZE)
+    (tol or Tolerances()).apply(p)
+    return integrate(p, 0.0, y, t_end, event=event, use_rate=use_rate)
 
 
 def bisect(f: Callable[[float], float], lo: float, hi: float) -> float:
@@ -38,25 +101,30 @@ def bisect(f: Callable[[float], float], lo: float, hi: float) -> float:
     return 0.5 * (lo + hi)
 
 
-# --- the method itself ------------------------------------------------------------------------
-def test_dop853_is_eighth_order_in_state_and_quadrature() -> None:
+# --- the method itself (interpreted: the rhs is swapped for closed-form problems) -----------------
+@interpreted
+def test_method_dop853_is_eighth_order_in_state_and_quadrature(monkeypatch: pytest.MonkeyPatch) -> None:
     # Fixed steps on y'' = -y, z'' = -4 z with the power channel theta1^2: halving h divides the
     # global error by 2^8 = 256 for an 8th-order method (measured 258, and 263 for the
     # quadrature). Accept 180..400: a 7th-order slip (128) or a broken weight fails.
     def rhs(a: float, b: float, c: float, d: float) -> Deriv:
         return (c, d, -a, -4.0 * b, 0.0, a * a, 0.0)
 
+    _swap(monkeypatch, rhs)
+    p = np.zeros(SIZE)
+    ks = np.empty((dop853.N_ROWS, 7))
     T = 4.0
     exact = (math.cos(T), math.sin(2 * T), -math.sin(T), 2 * math.cos(2 * T))
     q_exact = T / 2 + math.sin(2 * T) / 4  # int_0^T cos^2
     errors, q_errors = [], []
     for h in (0.5, 0.25, 0.125):
-        y: State4 = (1.0, 0.0, 0.0, 2.0)
-        k = rhs(*y)
+        y: tuple[float, ...] = (1.0, 0.0, 0.0, 2.0)
+        k = np.array(rhs(*y))
         q = 0.0
         for _ in range(round(T / h)):
-            y, k, _, dq = dop853_step(rhs, y, k, h)
-            q += dq[1]
+            out = dop853.dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks)
+            y, k = out[:4], ks[dop853.N_STAGES].copy()
+            q += out[5]
         errors.append(max(abs(a - b) for a, b in zip(y, exact, strict=True)))
         q_errors.append(abs(q - q_exact))
     for e in (errors, q_errors):
@@ -64,14 +132,15 @@ def test_dop853_is_eighth_order_in_state_and_quadrature() -> None:
         assert 180 < e[1] / e[2] < 400, e
 
 
-def test_adaptive_error_follows_tolerance() -> None:
+@interpreted
+def test_method_adaptive_error_follows_tolerance(monkeypatch: pytest.MonkeyPatch) -> None:
     # Over 5 s of a harmonic oscillator (about one period), the global error stays within 100x the
     # local tolerance (error control per step; the error accumulates over ~20-60 steps).
     def rhs(a: float, b: float, c: float, d: float) -> Deriv:
         return (c, d, -a, -b, 0.0, c * c, 0.0)
 
     for tol in (1e-8, 1e-11):
-        res = Integrator(Tolerances(rtol=tol, atol=tol)).integrate(rhs, 0.0, (1.0, 0.0, 0.0, 1.0), 5.0)
+        res = _integrate(monkeypatch, rhs, (1.0, 0.0, 0.0, 1.0), 5.0, tol=Tolerances(rtol=tol, atol=tol))
         assert not res.event
         assert res.t == 5.0
         exact = (math.cos(5.0), math.sin(5.0), -math.sin(5.0), math.cos(5.0))
@@ -79,28 +148,35 @@ def test_adaptive_error_follows_tolerance() -> None:
         assert res.quad[1] == pytest.approx(2.5 - math.sin(10.0) / 4, abs=100 * tol)
 
 
-def test_non_finite_rhs_raises_floating_point_error() -> None:
+@interpreted
+def test_method_non_finite_rhs_raises_floating_point_error(monkeypatch: pytest.MonkeyPatch) -> None:
     def rhs(a: float, b: float, c: float, d: float) -> Deriv:
         return (c, d, math.nan, 0.0, 0.0, 0.0, 0.0)
 
-    with pytest.raises(FloatingPointError):
-        Integrator().integrate(rhs, 0.0, (0.0, 0.0, 1.0, 0.0), 1.0)
+    with pytest.raises(FloatingPointError, match="step size underflow"):
+        _integrate(monkeypatch, rhs, (0.0, 0.0, 1.0, 0.0), 1.0)
 
 
-def test_on_step_can_stop_the_integration() -> None:
+@interpreted
+def test_method_watch_stops_the_integration_at_a_failure(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The walker's watch (law at its limit, fall, stance leg backwards) runs at every accepted
+    # point; here theta1' = 1 - t turns backwards at t = 1: the integration stops at the first
+    # accepted point past it, which is the last trajectory point.
     def rhs(a: float, b: float, c: float, d: float) -> Deriv:
-        return (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return (c, d, -1.0, 0.0, 0.0, 0.0, 0.0)
 
-    seen: list[float] = []
-
-    def stop_late(t: float, y: State4, dy: Deriv) -> bool:
-        seen.append(t)
-        return y[0] > 0.5
-
-    res = Integrator().integrate(rhs, 0.0, (0.0, 0.0, 0.0, 0.0), 10.0, on_step=stop_late)
-    assert 0.5 < res.t < 10.0
-    assert res.t == seen[-1]
-    assert res.y[0] == pytest.approx(res.t, abs=1e-12)
+    _swap(monkeypatch, rhs)
+    p = np.zeros(SIZE)
+    Tolerances().apply(p)
+    p[8], p[7], p[26], p[22] = 20.0, 1.0, 1.2, math.inf  # M, l, max_leg_angle, torque_limit
+    traj = np.empty((400, 5))
+    res = np.empty(dop853.RES_SIZE)
+    traj[0] = (0.0, 0.0, 0.0, 1.0, 0.0)
+    status, n = dop853.integrate(p, 0.0, np.array([0.0, 0.0, 1.0, 0.0]), 10.0, 1e-3, 0, True, True, traj, res)
+    assert status == dop853.STOPPED and int(res[dop853.RES_KIND]) == 2  # BACKWARD
+    assert 1.0 <= res[dop853.RES_T] < 1.1
+    assert res[dop853.RES_T] == traj[n - 1, 0]
+    assert res[dop853.RES_Y + 2] <= 0.0 < traj[n - 2, 3]
 
 
 # --- event location on a closed-form motion ------------------------------------------------------
@@ -122,7 +198,8 @@ def _state_exact(t: float) -> State4:
     return (-0.3 + 0.5 * t, 0.3 - 0.5 * math.sin(10 * t), 0.5, -5.0 * math.cos(10 * t))
 
 
-def test_event_is_upward_armed_crossing_of_closed_form_motion() -> None:
+@interpreted
+def test_method_event_is_upward_armed_crossing_of_closed_form_motion(monkeypatch: pytest.MonkeyPatch) -> None:
     # Exact crossings by bisection of the closed form. The located time must match to 1e-10 s
     # (the local error tolerance is 1e-11; the brief asks for 1e-9 s).
     first = bisect(_g_exact, 0.1, 0.314)  # upward, theta1 < 0: not armed
@@ -131,15 +208,8 @@ def test_event_is_upward_armed_crossing_of_closed_form_motion() -> None:
     assert _state_exact(first)[0] < 0.0 < _state_exact(strike)[0]
     assert first < down < strike
     for max_step in (0.05, 0.003, 1.0):
-        integ = Integrator(Tolerances(max_step=max_step))
-        res = integ.integrate(
-            _synthetic,
-            0.0,
-            _state_exact(0.0),
-            2.0,
-            heel_strike_guard,
-            heel_strike_guard_rate,
-            heel_strike_armed,
+        res = _integrate(
+            monkeypatch, _synthetic, _state_exact(0.0), 2.0, "armed", tol=Tolerances(max_step=max_step)
         )
         assert res.event
         assert res.t == pytest.approx(strike, abs=1e-10)
@@ -150,18 +220,15 @@ def test_event_is_upward_armed_crossing_of_closed_form_motion() -> None:
         assert res.quad[1] == pytest.approx(strike, abs=1e-10)
         assert res.quad[2] == pytest.approx(_state_exact(strike)[1] - 0.3, abs=1e-9)
     # without the armed rule, the first upward crossing is taken
-    res = Integrator().integrate(
-        _synthetic, 0.0, _state_exact(0.0), 2.0, heel_strike_guard, heel_strike_guard_rate
-    )
+    res = _integrate(monkeypatch, _synthetic, _state_exact(0.0), 2.0, "unarmed")
     assert res.t == pytest.approx(first, abs=1e-10)
     # event location without the rate (pure bisection) is just as exact
-    res = Integrator().integrate(
-        _synthetic, 0.0, _state_exact(0.0), 2.0, heel_strike_guard, None, heel_strike_armed
-    )
+    res = _integrate(monkeypatch, _synthetic, _state_exact(0.0), 2.0, "armed", use_rate=False)
     assert res.t == pytest.approx(strike, abs=1e-10)
 
 
-def test_event_not_triggered_at_start_on_the_guard() -> None:
+@interpreted
+def test_method_event_not_triggered_at_start_on_the_guard(monkeypatch: pytest.MonkeyPatch) -> None:
     # A step starts exactly on the guard (theta1 + theta2 = 0 just after the previous strike),
     # and may even start with the guard increasing: no event at t = 0, only the real strike.
     def climbing(a: float, b: float, c: float, d: float) -> Deriv:
@@ -169,31 +236,13 @@ def test_event_not_triggered_at_start_on_the_guard() -> None:
 
     # theta1 = -0.2 + t, theta2 = 0.2 + 0.5 t: g = 1.5 t rises from 0 at once and never comes
     # back from below zero, so there is no heel strike even once theta1 > 0 (t > 0.2).
-    res = Integrator().integrate(
-        climbing,
-        0.0,
-        (-0.2, 0.2, 1.0, 0.5),
-        1.0,
-        heel_strike_guard,
-        heel_strike_guard_rate,
-        heel_strike_armed,
-    )
+    res = _integrate(monkeypatch, climbing, (-0.2, 0.2, 1.0, 0.5), 1.0, "armed")
     assert not res.event
     # the same with the swing foot already ahead (a state on the guard with theta1 > 0): the
     # guard is already at 0, so there is no crossing from below, hence no zero-length step
-    res = Integrator().integrate(
-        climbing,
-        0.0,
-        (0.2, -0.2, 1.0, 0.5),
-        1.0,
-        heel_strike_guard,
-        heel_strike_guard_rate,
-        heel_strike_armed,
-    )
+    res = _integrate(monkeypatch, climbing, (0.2, -0.2, 1.0, 0.5), 1.0, "armed")
     assert not res.event and res.t == 1.0
-    res = Integrator().integrate(
-        _synthetic, 0.0, _state_exact(0.0), 0.5, heel_strike_guard, heel_strike_guard_rate, heel_strike_armed
-    )
+    res = _integrate(monkeypatch, _synthetic, _state_exact(0.0), 0.5, "armed")
     assert not res.event and res.t == 0.5
 
 

@@ -21,8 +21,9 @@ from collections.abc import Callable, Sequence
 
 import pytest
 
-from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
-from walker_sim.integrator import Integrator
+from walker_control.laws import make_law
+from walker_sim.hybrid import engine_params
+from walker_sim.integrator import integrate
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState
@@ -363,22 +364,15 @@ def test_energy_conserved_in_passive_swing(
     # potential offset); measured ~1e-12. For virtual-flat feet the virtual ankle torque
     # -M R g_n sin(theta1) is conservative with potential -M R g_n cos(theta1): E + that is kept.
     model = WalkerModel(p)
-    rhs = model.make_rhs(lambda *_: (0.0, 0.0))
+    params = engine_params(model, make_law("passive", model).torque_flagged)
     gn = p.gravity * math.cos(p.slope)
     virtual = p.radius if p.feet is Feet.VIRTUAL_FLAT else 0.0
 
     def energy(y: Sequence[float]) -> float:
         return kinetic(p, y) + potential(p, y[0], y[1]) - p.total_mass * virtual * gn * math.cos(y[0])
 
-    pts: list[tuple[float, Sequence[float]]] = []
-
-    def record(t: float, y: Sequence[float], _dy: object) -> bool:
-        pts.append((t, y))
-        return False
-
-    res = Integrator().integrate(
-        rhs, 0.0, y0, 2.0, heel_strike_guard, heel_strike_guard_rate, heel_strike_armed, on_step=record
-    )
+    res = integrate(params, 0.0, y0, 2.0, event="armed", trajectory=True)
+    pts = res.trajectory[1:]
     assert res.event, "the swing should end in a heel strike"
     assert res.t > 0.5 and len(pts) >= 15
     e0, ke0 = energy(y0), kinetic(p, y0)

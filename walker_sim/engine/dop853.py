@@ -1,0 +1,425 @@
+"""Adaptive DOP853 of the stance phase with exact heel-strike location, as kernels.
+
+The project's integrator (Hairer's DOP853 with its combined 5th/3rd-order error estimate), with
+the input powers as quadrature channels: |p| (Eq. 25) is kinked where a joint's power changes
+sign, so a step in which a power changes sign is split at the zero and |p| is the sum of the
+absolute signed integrals of the pieces. The heel-strike guard theta1 + theta2 = 0 (upward
+crossing, armed once theta1 > 0) is located by re-taking one DOP853 step of length tau from the
+start of the step in which it changed sign and solving guard(step(tau)) = 0 by safeguarded
+Newton, so the located time is exact up to the local error (far below 1e-9 s).
+
+The right-hand side is the module-level ``stance_rhs`` (looked up at call time, so the
+interpreted reference, NUMBA_DISABLE_JIT=1, can swap in a closed-form test problem).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from walker_sim._dop853_tableau import A_ROWS, E3, E5
+from walker_sim._dop853_tableau import B as _B
+from walker_sim._dop853_tableau import C as _C
+from walker_sim.engine.dynamics import stance_rhs
+from walker_sim.engine.laws import law_torque
+from walker_sim.engine.layout import (
+    ATOL,
+    FAIL_ON_SATURATION,
+    FALL,
+    FALL_HEIGHT,
+    MAX_LEG_ANGLE,
+    MAX_STEP,
+    RTOL,
+    SINGULARITY,
+    TRAJECTORY_FULL,
+    UNDERFLOW,
+    Array,
+    L,
+    R,
+    kernel,
+)
+from walker_sim.engine.layout import BACKWARD as _BACKWARD
+
+SAFETY = 0.9
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+ORDER_EXP = -1.0 / 8.0  # error ~ h^8 for the 7th-order embedded estimate combination
+N_STAGES = 12
+N_ROWS = 13  # k0, the 11 further stages, and rhs(y_new)
+
+TAB_A = np.zeros((N_STAGES, N_STAGES))
+for _i, _row in enumerate(A_ROWS):
+    for _j, _a in _row:
+        TAB_A[_i, _j] = _a
+TAB_B = np.array(_B)
+TAB_C = np.array((*_C, 1.0))  # the node of each row of ks
+TAB_E3 = np.array(E3)
+TAB_E5 = np.array(E5)
+
+# Event modes: the heel-strike guard armed once theta1 > 0 (the walker), unarmed, or none.
+EVENT_NONE = 0
+EVENT_ARMED = 1
+EVENT_UNARMED = 2
+
+# integrate() status
+REACHED_END = 0
+EVENT = 1
+STOPPED = 2  # the watch found a failure
+# result slots of integrate(): t, y (4), quad (3), steps, h_guess, failure kind, saturated
+RES_T = 0
+RES_Y = 1
+RES_QUAD = 5
+RES_STEPS = 8
+RES_H = 9
+RES_KIND = 10
+RES_SATURATED = 11
+RES_SIZE = 12
+
+
+@kernel
+def set_row(ks: Array, row: int, d: tuple[float, float, float, float, float, float, float]) -> None:
+    for c in range(7):
+        ks[row, c] = d[c]
+
+
+@kernel
+def dop853_step(
+    p: Array, y0: float, y1: float, y2: float, y3: float, k: Array, h: float, ks: Array
+) -> tuple[float, float, float, float, float, float, float]:
+    """One DOP853 step of size h from y with k = rhs(y) (7 values); the stages go to ks (13 x 7),
+    rhs(y_new) to ks[12]. Returns (y_new, the three power channels integrated over the step)."""
+    for c in range(7):
+        ks[0, c] = k[c]
+    for s in range(1, N_STAGES):
+        s0 = s1 = s2 = s3 = 0.0
+        for j in range(s):
+            a = TAB_A[s, j]
+            if a != 0.0:
+                s0 += a * ks[j, 0]
+                s1 += a * ks[j, 1]
+                s2 += a * ks[j, 2]
+                s3 += a * ks[j, 3]
+        set_row(ks, s, stance_rhs(p, y0 + h * s0, y1 + h * s1, y2 + h * s2, y3 + h * s3))
+    s0 = s1 = s2 = s3 = q0 = q1 = q2 = 0.0
+    for j in range(N_STAGES):
+        bj = TAB_B[j]
+        if bj != 0.0:
+            s0 += bj * ks[j, 0]
+            s1 += bj * ks[j, 1]
+            s2 += bj * ks[j, 2]
+            s3 += bj * ks[j, 3]
+            q0 += bj * ks[j, 4]
+            q1 += bj * ks[j, 5]
+            q2 += bj * ks[j, 6]
+    n0, n1, n2, n3 = y0 + h * s0, y1 + h * s1, y2 + h * s2, y3 + h * s3
+    set_row(ks, N_STAGES, stance_rhs(p, n0, n1, n2, n3))
+    return n0, n1, n2, n3, h * q0, h * q1, h * q2
+
+
+@kernel
+def error_norm(ks: Array, y: Array, y_new: Array, h: float, rtol: float, atol: float) -> float:
+    """Hairer's combined 5th/3rd-order error estimate of DOP853 (as in SciPy's DOP853)."""
+    e5n = e3n = 0.0
+    for i in range(4):
+        scale = atol + rtol * max(abs(y[i]), abs(y_new[i]))
+        e5 = e3 = 0.0
+        for j in range(N_ROWS):
+            e5 += TAB_E5[j] * ks[j, i]
+            e3 += TAB_E3[j] * ks[j, i]
+        e5n += (e5 / scale) ** 2
+        e3n += (e3 / scale) ** 2
+    if e5n == 0.0 and e3n == 0.0:
+        return 0.0
+    return abs(h) * e5n / math.sqrt((e5n + 0.01 * e3n) * 4.0)
+
+
+@kernel
+def power_root(p: Array, y: Array, k: Array, ch: int, lo: float, hi: float, scratch: Array) -> float:
+    """tau in [lo, hi] where power channel ch vanishes on the re-stepped solution; NaN if none."""
+    a, b = lo, hi
+    if a > 0.0:
+        dop853_step(p, y[0], y[1], y[2], y[3], k, a, scratch)
+        fa = scratch[N_STAGES, ch]
+    else:
+        fa = k[ch]
+    if b > 0.0:
+        dop853_step(p, y[0], y[1], y[2], y[3], k, b, scratch)
+        fb = scratch[N_STAGES, ch]
+    else:
+        fb = k[ch]
+    if fa * fb > 0.0:
+        return math.nan
+    side = 0
+    c = a
+    for _ in range(100):  # Illinois: regula falsi that halves a stuck end's value; bracketed
+        c_prev = c
+        c = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if c > 0.0:
+            dop853_step(p, y[0], y[1], y[2], y[3], k, c, scratch)
+            fc = scratch[N_STAGES, ch]
+        else:
+            fc = k[ch]
+        if fc == 0.0 or abs(c - c_prev) < 1e-14 or b - a < 1e-13:
+            break
+        if fc * fb > 0.0:
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+    return c
+
+
+@kernel
+def abs_power_integral(
+    p: Array, y: Array, k: Array, h: float, ks: Array, dq0: float, dq1: float, scratch: Array
+) -> float:
+    """int_0^h |p_ankle| + |p_hip| dt over one step, split at the powers' zeros."""
+    total = 0.0
+    cs = np.empty(N_ROWS)
+    vs = np.empty(N_ROWS)
+    roots = np.empty(N_ROWS)
+    for ch in (4, 5):
+        signed = dq0 if ch == 4 else dq1
+        lo = hi = ks[0, ch]
+        for r in range(N_ROWS):
+            v = ks[r, ch]
+            if v < lo:
+                lo = v
+            elif v > hi:
+                hi = v
+        if lo >= 0.0 or hi <= 0.0:  # one sign throughout the step (the common case): no kink
+            total += abs(signed)
+            continue
+        # the stage values sorted by (node, value), as Python sorts the pairs
+        for r in range(N_ROWS):
+            c, v = TAB_C[r], ks[r, ch]
+            i = r
+            while i > 0 and (cs[i - 1] > c or (cs[i - 1] == c and vs[i - 1] > v)):
+                cs[i] = cs[i - 1]
+                vs[i] = vs[i - 1]
+                i -= 1
+            cs[i] = c
+            vs[i] = v
+        n_roots = 0
+        n_brackets = 0
+        for r in range(N_ROWS - 1):
+            ca, va, cb, vb = cs[r], vs[r], cs[r + 1], vs[r + 1]
+            if va * vb < 0.0 and cb > ca:
+                n_brackets += 1
+                root = power_root(p, y, k, ch, ca * h, cb * h, scratch)
+                if not math.isnan(root):
+                    i = n_roots
+                    while i > 0 and roots[i - 1] > root:
+                        roots[i] = roots[i - 1]
+                        i -= 1
+                    roots[i] = root
+                    n_roots += 1
+        if n_brackets == 0:
+            total += abs(signed)
+            continue
+        prev_tau, prev_int = 0.0, 0.0
+        for r in range(n_roots + 1):
+            tau = roots[r] if r < n_roots else h
+            if tau == h:
+                integral = signed
+            else:
+                qd = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, scratch)
+                integral = qd[ch]  # (y_new (4), q_ankle, q_hip, q_virtual): ch 4, 5 -> index 4, 5
+            if tau > prev_tau:
+                total += abs(integral - prev_int)
+            prev_tau, prev_int = tau, integral
+    return total
+
+
+@kernel
+def locate(
+    p: Array, y: Array, k: Array, h: float, g_lo: float, g_hi: float, use_rate: bool, ks: Array, y_ev: Array
+) -> tuple[float, float, float, float]:
+    """Solve guard(step(y, tau)) = 0 for tau in (0, h]: Newton, bracketed by bisection.
+
+    The located state goes to y_ev, the stages of the step of length tau to ks; returns
+    (tau, the three power channels over it)."""
+    lo, hi = 0.0, h
+    tau = h * (-g_lo) / (g_hi - g_lo)
+    done = -1.0
+    q = (0.0, 0.0, 0.0)
+    for _ in range(60):
+        st = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, ks)
+        q = (st[4], st[5], st[6])
+        for i in range(4):
+            y_ev[i] = st[i]
+        done = tau
+        g = st[0] + st[1]
+        if g < 0.0:
+            lo = tau
+        else:
+            hi = tau
+        if abs(g) < 1e-15 or hi - lo < 1e-13:
+            break
+        rate = ks[N_STAGES, 0] + ks[N_STAGES, 1] if use_rate else 0.0
+        step = -g / rate if rate != 0.0 else 0.5 * (hi - lo)
+        nxt = tau + step
+        if not lo < nxt < hi:
+            nxt = 0.5 * (lo + hi)
+        if abs(nxt - tau) < 1e-14:
+            tau = nxt
+            break
+        tau = nxt
+    if done != tau:
+        st = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, ks)
+        q = (st[4], st[5], st[6])
+        for i in range(4):
+            y_ev[i] = st[i]
+    return tau, q[0], q[1], q[2]
+
+
+@kernel
+def watch(p: Array, y0: float, y1: float, y2: float, y3: float) -> tuple[int, bool]:
+    """simulate_step's check at every accepted point: (failure code or 0, torque limit hit)."""
+    saturated = law_torque(p, y0, y1, y2, y3)[2]
+    if saturated and p[FAIL_ON_SATURATION] != 0.0:
+        return SINGULARITY, True
+    hip_z = p[R] + (p[L] - p[R]) * math.cos(y0)
+    if hip_z < p[FALL_HEIGHT] * p[L] or abs(y0) > p[MAX_LEG_ANGLE]:
+        return FALL, saturated
+    if y2 <= 0.0:
+        return _BACKWARD, saturated
+    return 0, saturated
+
+
+@kernel
+def record(traj: Array, n_traj: int, t: float, y0: float, y1: float, y2: float, y3: float) -> int:
+    """Append (t, y) to the trajectory buffer; the count, or -1 when it is full."""
+    if n_traj < 0 or n_traj >= traj.shape[0]:
+        return -1
+    traj[n_traj, 0] = t
+    traj[n_traj, 1] = y0
+    traj[n_traj, 2] = y1
+    traj[n_traj, 3] = y2
+    traj[n_traj, 4] = y3
+    return n_traj + 1
+
+
+@kernel
+def integrate(
+    p: Array,
+    t0: float,
+    y_start: Array,
+    t_end: float,
+    h_guess: float,
+    event_mode: int,
+    use_rate: bool,
+    watching: bool,
+    traj: Array,
+    res: Array,
+) -> tuple[int, int]:
+    """Integrate from (t0, y_start) to t_end, stopping exactly at the first event crossing.
+
+    With ``watching``, the walker is checked at every accepted point (law at its torque limit,
+    fall, stance leg backwards) and the integration stops at a failure; with a non-empty
+    ``traj`` (rows t, theta1, theta2, dtheta1, dtheta2) the accepted points are recorded
+    (the caller records the start). Fills ``res`` (RES_*) and returns (status, points recorded):
+    status REACHED_END, EVENT, STOPPED (res[RES_KIND] the failure), UNDERFLOW or TRAJECTORY_FULL.
+    """
+    rtol, atol, max_step = p[RTOL], p[ATOL], p[MAX_STEP]
+    ks = np.empty((N_ROWS, 7))
+    ks_ev = np.empty((N_ROWS, 7))
+    scratch = np.empty((N_ROWS, 7))
+    y = y_start.copy()
+    y_new = np.empty(4)
+    y_ev = np.empty(4)
+    k = np.empty(7)
+    d = stance_rhs(p, y[0], y[1], y[2], y[3])
+    for c in range(7):
+        k[c] = d[c]
+    n_traj = 1 if traj.shape[0] > 0 else 0
+    t = t0
+    h = min(h_guess, max_step)
+    steps = 0
+    w0 = w1 = w2 = 0.0
+    saturated = False
+    g_old = y[0] + y[1] if event_mode != EVENT_NONE else 0.0
+    res[RES_KIND] = 0.0
+    while t < t_end:
+        h = min(h, t_end - t)
+        last = h >= t_end - t
+        st = dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks)
+        for i in range(4):
+            y_new[i] = st[i]
+        err = error_norm(ks, y, y_new, h, rtol, atol)
+        if err > 1.0 or not math.isfinite(err):
+            factor = MIN_FACTOR if not math.isfinite(err) else max(MIN_FACTOR, SAFETY * err**ORDER_EXP)
+            h *= factor
+            if h < 1e-14:
+                res[RES_T] = t
+                for i in range(4):
+                    res[RES_Y + i] = y[i]
+                res[RES_H] = h_guess
+                return UNDERFLOW, n_traj
+            continue
+        steps += 1
+        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ORDER_EXP)
+        if event_mode != EVENT_NONE:
+            g_new = y_new[0] + y_new[1]
+            if g_old < 0.0 <= g_new and (event_mode == EVENT_UNARMED or y_new[0] > 0.0):
+                tau, e0, e1, e2 = locate(p, y, k, h, g_old, g_new, use_rate, ks_ev, y_ev)
+                w0 += abs_power_integral(p, y, k, tau, ks_ev, e0, e1, scratch)
+                w1 = w1 + e0 + e1  # (w1 + e0) + e1, as the reference sums it
+                w2 += e2
+                res[RES_T] = t + tau
+                for i in range(4):
+                    res[RES_Y + i] = y_ev[i]
+                res[RES_QUAD] = w0
+                res[RES_QUAD + 1] = w1
+                res[RES_QUAD + 2] = w2
+                res[RES_STEPS] = steps
+                res[RES_H] = h
+                status = EVENT
+                if n_traj > 0:
+                    n_traj = record(traj, n_traj, t + tau, y_ev[0], y_ev[1], y_ev[2], y_ev[3])
+                    if n_traj < 0:
+                        return TRAJECTORY_FULL, 0
+                if watching:
+                    kind, sat = watch(p, y_ev[0], y_ev[1], y_ev[2], y_ev[3])
+                    saturated = saturated or sat
+                    if kind != 0:
+                        res[RES_KIND] = kind
+                        status = STOPPED
+                res[RES_SATURATED] = 1.0 if saturated else 0.0
+                return status, n_traj
+            g_old = g_new
+        w0 += abs_power_integral(p, y, k, h, ks, st[4], st[5], scratch)
+        w1 += st[4] + st[5]
+        w2 += st[6]
+        t = t_end if last else t + h
+        for i in range(4):
+            y[i] = y_new[i]
+        for c in range(7):
+            k[c] = ks[N_STAGES, c]
+        h = min(h * factor, max_step)
+        if n_traj > 0:
+            n_traj = record(traj, n_traj, t, y[0], y[1], y[2], y[3])
+            if n_traj < 0:
+                return TRAJECTORY_FULL, 0
+        if watching:
+            kind, sat = watch(p, y[0], y[1], y[2], y[3])
+            saturated = saturated or sat
+            if kind != 0:
+                res[RES_KIND] = kind
+                break
+    res[RES_T] = t
+    for i in range(4):
+        res[RES_Y + i] = y[i]
+    res[RES_QUAD] = w0
+    res[RES_QUAD + 1] = w1
+    res[RES_QUAD + 2] = w2
+    res[RES_STEPS] = steps
+    res[RES_H] = h
+    res[RES_SATURATED] = 1.0 if saturated else 0.0
+    return (STOPPED if res[RES_KIND] != 0.0 else REACHED_END), n_traj

@@ -1,0 +1,139 @@
+"""The parameter array every kernel reads: slot names, codes, and its builder.
+
+One float64 array carries the model (derived constants of Eq. 1/21 included), the control law
+(code and gains), the simulation limits and the tolerances, so a kernel needs no closure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def kernel(fn: F) -> F:
+    """``numba.njit(cache=True)``, typed for mypy (the kernel keeps its Python signature)."""
+    return cast(F, numba.njit(cache=True)(fn))
+
+
+def parallel_kernel(fn: F) -> F:
+    """``numba.njit(cache=True, parallel=True)``: a kernel with ``numba.prange`` loops."""
+    return cast(F, numba.njit(cache=True, parallel=True)(fn))
+
+
+# --- slots -------------------------------------------------------------------------------------
+FEET = 0  # FEET_FLAT, FEET_SEMICIRCULAR, FEET_VIRTUAL_FLAT
+R = 1  # rolling radius of the dynamics (0 for flat and virtual-flat feet)
+R_IMPACT = 2  # radius of the heel-strike model (the foot radius)
+M_HIP = 3
+M_LEG = 4
+A = 5
+B = 6
+L = 7  # l = a + b
+M_TOTAL = 8  # M = m_H + 2 m
+G = 9
+G_N = 10  # g cos(slope)
+G_T = 11  # g sin(slope)
+K0 = 12  # m_H l + m a + m l (Eq. 6, 33)
+K = 13  # K0 - M R
+A0 = 14  # M11 = A0 + A1 cos(theta1) (Eq. 21)
+A1 = 15
+MB = 16  # m b
+M22 = 17  # m b^2
+VGAIN = 18  # M R g_n of the virtual ankle torque (Eq. 30), virtual-flat only
+LAW = 19  # LAW_* code
+FORCE = 20  # M g tan(phi) (Eq. 9-11)
+MU = 21  # CTR torque ratio
+TORQUE_LIMIT = 22
+U1 = 23  # the held torques of LAW_HELD (zero-order hold, the simulator's tick)
+U2 = 24
+FALL_HEIGHT = 25
+MAX_LEG_ANGLE = 26
+MAX_STEP_TIME = 27
+FAIL_ON_SATURATION = 28
+RTOL = 29
+ATOL = 30
+MAX_STEP = 31
+SIZE = 32
+
+FEET_FLAT = 0.0
+FEET_SEMICIRCULAR = 1.0
+FEET_VIRTUAL_FLAT = 2.0
+
+LAW_PASSIVE = 0.0
+LAW_VPDW = 1.0
+LAW_CTR = 2.0
+LAW_UVPDW = 3.0
+LAW_HELD = 4.0
+
+# Outcome codes of a step (walker_sim.hybrid.FailureKind by code; 0 = a heel strike).
+OK = 0
+FALL = 1
+BACKWARD = 2
+SINGULARITY = 3
+NO_HEEL_STRIKE = 4
+NO_LIFT_OFF = 5
+UNDERFLOW = 6  # step size underflow: FloatingPointError in the Python API
+SINGULAR_IMPACT = 7  # singular impact equations: ZeroDivisionError in the Python API
+TRAJECTORY_FULL = 8  # the trajectory buffer is full: the wrapper retries with a larger one
+
+_FEET_CODES = {"flat": FEET_FLAT, "semicircular": FEET_SEMICIRCULAR, "virtual-flat": FEET_VIRTUAL_FLAT}
+LAW_CODES = {"passive": LAW_PASSIVE, "vpdw": LAW_VPDW, "ctr": LAW_CTR, "uvpdw": LAW_UVPDW}
+
+
+def model_array(model: Any) -> Array:
+    """The model slots of a :class:`walker_sim.model.WalkerModel` (law: passive; limits/tolerances 0)."""
+    p = np.zeros(SIZE)
+    p[FEET] = _FEET_CODES[model.feet.value]
+    p[R] = model.R
+    p[R_IMPACT] = model.params.impact_radius
+    p[M_HIP] = model.m_h
+    p[M_LEG] = model.m
+    p[A] = model.a
+    p[B] = model.b
+    p[L] = model.l
+    p[M_TOTAL] = model.M
+    p[G] = model.g
+    p[G_N] = model.g_n
+    p[G_T] = model.g_t
+    p[K0] = model.K0
+    p[K] = model.K
+    p[A0] = model.A0
+    p[A1] = model.A1
+    p[MB] = model.mb
+    p[M22] = model.M22
+    p[VGAIN] = model.virtual_gain
+    p[LAW] = LAW_PASSIVE
+    p[TORQUE_LIMIT] = math.inf
+    return p
+
+
+def set_law(
+    p: Array, code: float, force: float = 0.0, mu: float = 0.0, torque_limit: float = math.inf
+) -> None:
+    p[LAW] = code
+    p[FORCE] = force
+    p[MU] = mu
+    p[TORQUE_LIMIT] = torque_limit
+
+
+def set_limits(
+    p: Array, fall_height: float, max_leg_angle: float, max_step_time: float, fail_on_saturation: bool
+) -> None:
+    p[FALL_HEIGHT] = fall_height
+    p[MAX_LEG_ANGLE] = max_leg_angle
+    p[MAX_STEP_TIME] = max_step_time
+    p[FAIL_ON_SATURATION] = 1.0 if fail_on_saturation else 0.0
+
+
+def set_tolerances(p: Array, rtol: float, atol: float, max_step: float) -> None:
+    p[RTOL] = rtol
+    p[ATOL] = atol
+    p[MAX_STEP] = max_step

@@ -9,6 +9,9 @@ Two drivers, both thin wrappers over the compiled engine (walker_sim.engine.walk
   which is what the ROS simulator node does between controller commands. Heel strikes inside a
   tick are located, reset, and the tick continues.
 
+Disturbances (walker_sim.disturbances): a push at the hip during a step (at midstance or a given
+time after the heel strike), and ground steps at the heel strikes (a terrain), compiled too.
+
 A law is passed as its ``torque_flagged`` bound method; the engine runs the law's compiled twin,
 named by the law's ``engine_law()`` (walker_control.laws.ControlLaw): (code, M g tan(phi), mu,
 torque limit).
@@ -18,20 +21,27 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from walker_sim.disturbances import Push, PushResult, Terrain, apply_push, hit_riser, push_result
 from walker_sim.engine import walking as _w
 from walker_sim.engine.layout import (
     BACKWARD,
     FALL,
+    GROUND_STEP,
     LAW_HELD,
     NO_HEEL_STRIKE,
     NO_LIFT_OFF,
     OK,
+    PUSH_AT,
+    PUSH_ON,
+    PUSH_PX,
+    PUSH_PZ,
+    RISER,
     SINGULAR_IMPACT,
     SINGULARITY,
     TRAJECTORY_FULL,
@@ -84,6 +94,9 @@ class StepRecord:
     impact_loss: float  # kinetic energy lost at the heel strike [J]
     saturated: bool  # the torque limit was hit during the step
     impact: ImpactResult = field(repr=False)
+    z_offset: float = 0.0  # world z of the ground under this step's stance foot [m]
+    ground_step: float = 0.0  # h: the ground beyond this step's heel strike is h lower [m]
+    push: PushResult | None = None  # the push that acted during this step
 
     @property
     def speed(self) -> float:
@@ -124,6 +137,7 @@ def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_a
 
 _KINDS = {
     FALL: FailureKind.FALL,
+    RISER: FailureKind.FALL,
     BACKWARD: FailureKind.BACKWARD,
     SINGULARITY: FailureKind.SINGULARITY,
     NO_HEEL_STRIKE: FailureKind.NO_HEEL_STRIKE,
@@ -158,7 +172,9 @@ def engine_params(
     return p
 
 
-def _failure(model: WalkerModel, code: int, v: list[float], limits: SimulationLimits) -> Failure:
+def _failure(
+    model: WalkerModel, code: int, v: list[float], limits: SimulationLimits, ground_step: float = 0.0
+) -> Failure:
     """The Failure of a step whose kernel returned ``code`` with out[] values ``v``."""
     t = v[_w.S_TIME]
     st = WalkerState(v[1], v[2], v[3], v[4])
@@ -167,7 +183,9 @@ def _failure(model: WalkerModel, code: int, v: list[float], limits: SimulationLi
     if code == SINGULAR_IMPACT:
         raise ZeroDivisionError("singular matrix in impact solve")
     kind = _KINDS[code]
-    if kind is FailureKind.FALL:
+    if code == RISER:
+        message = f"the swing foot hit the riser of the {-ground_step:.4g} m step up (it did not clear it)"
+    elif kind is FailureKind.FALL:
         message = fall_reason(model, st.theta1, limits.fall_height, limits.max_leg_angle) or "fell"
     elif kind is FailureKind.SINGULARITY:
         message = "the control law hit its torque limit (singularity)"
@@ -180,7 +198,34 @@ def _failure(model: WalkerModel, code: int, v: list[float], limits: SimulationLi
     return Failure(kind, t, st, message)
 
 
-def _record(v: list[float], start: WalkerState, t_start: float, x_offset: float) -> StepRecord:
+def _set_disturbances(p: NDArray[np.float64], push: Push | None, ground_step: float) -> None:
+    on = push is not None and not push.is_zero
+    p[PUSH_ON] = 1.0 if on else 0.0
+    p[PUSH_PX] = push.px if push is not None else 0.0
+    p[PUSH_PZ] = push.pz if push is not None else 0.0
+    p[PUSH_AT] = math.nan if push is None or push.at is None else push.at
+    p[GROUND_STEP] = ground_step
+
+
+def _push_record(model: WalkerModel, v: list[float], push: Push | None) -> PushResult | None:
+    if push is None or v[_w.S_PUSHED] == 0.0:
+        return None
+    b, a = _w.S_PUSH_BEFORE, _w.S_PUSH_AFTER
+    before = WalkerState(v[b], v[b + 1], v[b + 2], v[b + 3])
+    after = WalkerState(v[a], v[a + 1], v[a + 2], v[a + 3])
+    return push_result(model, v[_w.S_PUSH_TIME], push.px, push.pz, before, after)
+
+
+def _record(
+    model: WalkerModel,
+    v: list[float],
+    start: WalkerState,
+    t_start: float,
+    x_offset: float,
+    z_offset: float = 0.0,
+    ground_step: float = 0.0,
+    push: Push | None = None,
+) -> StepRecord:
     nxt = WalkerState(v[5], v[6], v[7], v[8])
     impact = ImpactResult(nxt, v[_w.S_ADVANCE], (v[10], v[11]), v[_w.S_LOSS], v[_w.S_LIFTS] != 0.0)
     return StepRecord(
@@ -197,6 +242,9 @@ def _record(v: list[float], start: WalkerState, t_start: float, x_offset: float)
         impact_loss=v[_w.S_LOSS],
         saturated=v[_w.S_SATURATED] != 0.0,
         impact=impact,
+        z_offset=z_offset,
+        ground_step=ground_step,
+        push=_push_record(model, v, push),
     )
 
 
@@ -215,14 +263,21 @@ def simulate_step(
     limits: SimulationLimits | None = None,
     tolerances: Tolerances | None = None,
     trajectory: list[tuple[float, WalkerState]] | None = None,
+    push: Push | None = None,
+    ground_step: float = 0.0,
+    z_offset: float = 0.0,
 ) -> StepRecord | Failure:
     """Integrate one step from just after a heel strike (``start``) to the next heel strike.
 
     ``torque_flagged`` is a law's :meth:`~walker_control.laws.ControlLaw.torque_flagged`.
-    If ``trajectory`` is a list, the accepted integration points are appended to it.
+    If ``trajectory`` is a list, the accepted integration points are appended to it. ``push``
+    acts during the step (a zero push is no push at all); the ground beyond the heel strike is
+    ``ground_step`` lower (see :mod:`walker_sim.disturbances`); ``z_offset`` is the world z of the
+    current ground, for the record.
     """
     lim = limits or SimulationLimits()
     p = engine_params(model, torque_flagged, lim, tolerances)
+    _set_disturbances(p, push, float(ground_step))
     st, y0 = _state(start)
     out = np.empty(_w.STEP_SIZE)
     cap = 256 if trajectory is not None else 0
@@ -236,8 +291,8 @@ def simulate_step(
         trajectory.extend((row[0], WalkerState(row[1], row[2], row[3], row[4])) for row in traj[:n].tolist())
     v: list[float] = out.tolist()
     if code != OK:
-        return _failure(model, code, v, lim)
-    return _record(v, st, float(t_start), float(x_offset))
+        return _failure(model, code, v, lim, ground_step)
+    return _record(model, v, st, float(t_start), float(x_offset), float(z_offset), float(ground_step), push)
 
 
 def simulate(
@@ -247,24 +302,44 @@ def simulate(
     steps: int,
     limits: SimulationLimits | None = None,
     tolerances: Tolerances | None = None,
+    pushes: Mapping[int, Push] | None = None,
+    terrain: Terrain | None = None,
 ) -> tuple[list[StepRecord], Failure | None]:
-    """Walk ``steps`` steps from ``start`` (one compiled call); stops at the first failure."""
+    """Walk ``steps`` steps from ``start`` (one compiled call); stops at the first failure.
+
+    ``pushes[i]`` acts during step i; ``terrain.height(i)`` is the ground step at the heel strike
+    ending step i. The stance frame's world origin (x_offset, z_offset) follows the heel strikes.
+    """
     lim = limits or SimulationLimits()
     p = engine_params(model, torque_flagged, lim, tolerances)
     st, y0 = _state(start)
+    n_push = max(pushes) + 1 if pushes else 0
+    push_rows = np.zeros((max(0, min(n_push, steps)), 4))
+    for i, push in (pushes or {}).items():
+        if 0 <= i < push_rows.shape[0]:
+            push_rows[i] = (
+                0.0 if push.is_zero else 1.0,
+                push.px,
+                push.pz,
+                math.nan if push.at is None else push.at,
+            )
+    heights = [terrain.height(i) for i in range(steps)] if terrain is not None else []
     rows = np.empty((steps, _w.STEP_SIZE))
     fail = np.empty(_w.STEP_SIZE)
-    done, code = _w.walk(p, y0, int(steps), rows, fail)
+    done, code = _w.walk(p, y0, int(steps), push_rows, np.array(heights, dtype=np.float64), rows, fail)
     records: list[StepRecord] = []
-    t, x_offset = 0.0, 0.0
-    for v in rows[:done].tolist():
-        rec = _record(v, st, t, x_offset)
+    t, x_offset, z_offset = 0.0, 0.0, 0.0
+    for i, v in enumerate(rows[:done].tolist()):
+        h = heights[i] if heights else 0.0
+        rec = _record(model, v, st, t, x_offset, z_offset, h, pushes.get(i) if pushes else None)
         records.append(rec)
         t += rec.period
         x_offset += rec.impact.x_offset_advance
+        z_offset -= h
         st = rec.next_start
     if code != OK:
-        return records, _failure(model, code, fail.tolist(), lim)
+        h = heights[done] if heights else 0.0
+        return records, _failure(model, code, fail.tolist(), lim, h)
     return records, None
 
 
@@ -276,16 +351,20 @@ class TickResult:
     input_energy: float
     input_work: float
     virtual_ankle_work: float
+    ground_steps: list[float] = field(default_factory=list)  # h at each heel strike [m]
 
 
 _MAX_STRIKES_PER_TICK = 64
+_LEVEL = np.zeros(_MAX_STRIKES_PER_TICK)
 
 
 class TickSimulator:
     """Fixed-tick hybrid integration under zero-order-hold torques (the simulator node's core).
 
-    The state (theta, x_offset, time) is only replaced when a tick completes without error, so a
-    bad command or a numerical failure never corrupts it.
+    The state (theta, x_offset, z_offset, time) is only replaced when a tick completes without
+    error, so a bad command or a numerical failure never corrupts it. Disturbances: a push
+    (:meth:`apply_push`, between ticks) and ground steps at the heel strikes (``terrain``, and
+    ``ground_steps`` for single heel strikes by index, which take precedence).
     """
 
     def __init__(self, model: WalkerModel, state: WalkerState, tolerances: Tolerances | None = None) -> None:
@@ -293,7 +372,12 @@ class TickSimulator:
         self.state = WalkerState(*(float(v) for v in state))
         self.time = 0.0
         self.x_offset = 0.0
+        self.z_offset = 0.0  # world z of the stance ground [m]
         self.steps = 0
+        self.terrain: Terrain | None = None
+        self.ground_steps: dict[int, float] = {}
+        self.tripped: str | None = None  # the swing foot hit a step up's riser
+        self._level_passed = False  # a step down's first stage is behind (see disturbances)
         self._p = model.engine_array.copy()
         set_law(self._p, LAW_HELD)
         (tolerances or DEFAULT_TOLERANCES).apply(self._p)
@@ -305,10 +389,27 @@ class TickSimulator:
         self.state = WalkerState(*(float(v) for v in state))
         self.time = 0.0
         self.x_offset = 0.0
+        self.z_offset = 0.0
         self.steps = 0
+        self.ground_steps.clear()
+        self.tripped = None
+        self._level_passed = False
 
     def applied_torque(self, command: tuple[float, float]) -> tuple[float, float]:
         return self.model.applied_torque(self.state, command)
+
+    def next_ground_step(self, index: int | None = None) -> float:
+        """h at heel strike ``index`` (default: the next one)."""
+        i = self.steps if index is None else index
+        if i in self.ground_steps:
+            return self.ground_steps[i]
+        return self.terrain.height(i) if self.terrain is not None else 0.0
+
+    def apply_push(self, px: float, pz: float) -> PushResult:
+        """An impulse at the hip now (validate it first: :func:`walker_sim.disturbances.check_push`)."""
+        res = apply_push(self.model, self.state, px, pz, self.time)
+        self.state = res.after
+        return res
 
     def advance(self, dt: float, command: tuple[float, float]) -> TickResult:
         """Advance by dt with the command held; locate, reset and continue at heel strikes."""
@@ -316,17 +417,31 @@ class TickSimulator:
         p[U1] = command[0]
         p[U2] = command[1]
         out = self._out
-        code, n = _w.tick(
-            p,
-            np.array(self.state),
-            self.time,
-            float(dt),
-            self.x_offset,
-            self.steps,
-            self._h_guess,
-            self._strikes,
-            out,
-        )
+        level = self.terrain is None and not self.ground_steps
+        n_heights = 4
+        while True:
+            heights = (
+                _LEVEL
+                if level
+                else np.array([self.next_ground_step(self.steps + i) for i in range(n_heights)])
+            )
+            code, n = _w.tick(
+                p,
+                np.array(self.state),
+                self.time,
+                float(dt),
+                self.x_offset,
+                self.z_offset,
+                self.steps,
+                self._level_passed,
+                self._h_guess,
+                heights,
+                self._strikes,
+                out,
+            )
+            if code != _w.NEED_HEIGHTS or n_heights >= _MAX_STRIKES_PER_TICK:
+                break
+            n_heights = _MAX_STRIKES_PER_TICK
         v: list[float] = out.tolist()
         self._h_guess = v[_w.T_H]
         if code == UNDERFLOW:
@@ -336,11 +451,23 @@ class TickSimulator:
             raise FloatingPointError(f"non-finite state at t={v[_w.T_ERROR_T]:.6f} s")
         if code == SINGULAR_IMPACT:
             raise ZeroDivisionError("singular matrix in impact solve")
-        if code == _w.TOO_MANY_STRIKES:
+        if code in (_w.TOO_MANY_STRIKES, _w.NEED_HEIGHTS):
             raise FloatingPointError(f"more than {_MAX_STRIKES_PER_TICK} heel strikes in one tick")
         strikes = [(row[0], ImpactResult.from_values(row[1:])) for row in self._strikes[:n].tolist()]
-        self.state = WalkerState(v[0], v[1], v[2], v[3])
+        heights_used = [0.0] * n if level else [self.next_ground_step(self.steps + i) for i in range(n)]
+        y = WalkerState(v[0], v[1], v[2], v[3])
+        steps = int(v[_w.T_STEPS])
+        next_h = self.ground_steps.get(steps) if steps in self.ground_steps else None
+        if next_h is None:
+            next_h = self.terrain.height(steps) if self.terrain is not None else 0.0
+        if next_h < 0.0 and hit_riser((y.theta1, y.theta2, y.dtheta1, y.dtheta2)):
+            self.tripped = f"the swing foot hit the riser of a {-next_h:.4g} m step up"
+        self.state = y
         self.time = self.time + float(dt)
         self.x_offset = v[_w.T_X_OFFSET]
-        self.steps = int(v[_w.T_STEPS])
-        return TickResult(strikes, v[_w.T_WORK], v[_w.T_WORK + 1], v[_w.T_WORK + 2])
+        self.z_offset = v[_w.T_Z_OFFSET]
+        self.steps = steps
+        self._level_passed = v[_w.T_LEVEL_PASSED] != 0.0
+        for i in [i for i in self.ground_steps if i < steps]:
+            del self.ground_steps[i]
+        return TickResult(strikes, v[_w.T_WORK], v[_w.T_WORK + 1], v[_w.T_WORK + 2], heights_used)

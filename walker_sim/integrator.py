@@ -78,7 +78,17 @@ def integrate(
         if trajectory:
             traj[0] = (float(t0), *y0)
         status, n = _k.integrate(
-            p, float(t0), y0, float(t_end), float(h_guess), EVENTS[event], use_rate, False, traj, res
+            p,
+            float(t0),
+            y0,
+            float(t_end),
+            float(h_guess),
+            EVENTS[event],
+            use_rate,
+            False,
+            traj,
+            1 if trajectory else 0,
+            res,
         )
         if status != TRAJECTORY_FULL:
             break

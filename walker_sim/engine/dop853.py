@@ -28,8 +28,10 @@ from walker_sim.engine.layout import (
     FAIL_ON_SATURATION,
     FALL,
     FALL_HEIGHT,
+    GROUND_STEP,
     MAX_LEG_ANGLE,
     MAX_STEP,
+    RISER,
     RTOL,
     SINGULARITY,
     TRAJECTORY_FULL,
@@ -57,10 +59,16 @@ TAB_C = np.array((*_C, 1.0))  # the node of each row of ks
 TAB_E3 = np.array(E3)
 TAB_E5 = np.array(E5)
 
-# Event modes: the heel-strike guard armed once theta1 > 0 (the walker), unarmed, or none.
+# Event modes: the heel-strike guard theta1 + theta2 = 0 armed once theta1 > 0 (the walker),
+# unarmed, or none; midstance (theta1 crossing 0 upwards); and the ground-step guard
+# -((l - R)(cos theta1 - cos theta2) + h) of walker_sim.disturbances, unarmed (the second stage
+# of a step down) or armed once the swing foot is ahead (theta1 > 0, theta2 < theta1: a step up).
 EVENT_NONE = 0
 EVENT_ARMED = 1
 EVENT_UNARMED = 2
+EVENT_MIDSTANCE = 3
+EVENT_STEP_DOWN = 4
+EVENT_STEP_UP = 5
 
 # integrate() status
 REACHED_END = 0
@@ -75,6 +83,37 @@ RES_H = 9
 RES_KIND = 10
 RES_SATURATED = 11
 RES_SIZE = 12
+
+
+@kernel
+def event_value(p: Array, mode: int, y0: float, y1: float) -> float:
+    """The event function of ``mode``: it crosses 0 upwards at the event."""
+    if mode == EVENT_MIDSTANCE:
+        return y0
+    if mode >= EVENT_STEP_DOWN:  # EVENT_STEP_DOWN, EVENT_STEP_UP
+        v: float = -((p[L] - p[R]) * (math.cos(y0) - math.cos(y1)) + p[GROUND_STEP])
+        return v
+    return y0 + y1
+
+
+@kernel
+def event_rate(p: Array, mode: int, y0: float, y1: float, dy0: float, dy1: float) -> float:
+    """d/dt of :func:`event_value`, for Newton's method in the event location."""
+    if mode == EVENT_MIDSTANCE:
+        return dy0
+    if mode >= EVENT_STEP_DOWN:  # EVENT_STEP_DOWN, EVENT_STEP_UP
+        v: float = -(p[L] - p[R]) * (-math.sin(y0) * dy0 + math.sin(y1) * dy1)
+        return v
+    return dy0 + dy1
+
+
+@kernel
+def event_armed(mode: int, y0: float, y1: float) -> bool:
+    if mode == EVENT_ARMED:
+        return y0 > 0.0
+    if mode == EVENT_STEP_UP:
+        return y0 > 0.0 and y1 < y0
+    return True
 
 
 @kernel
@@ -239,9 +278,18 @@ def abs_power_integral(
 
 @kernel
 def locate(
-    p: Array, y: Array, k: Array, h: float, g_lo: float, g_hi: float, use_rate: bool, ks: Array, y_ev: Array
+    p: Array,
+    mode: int,
+    y: Array,
+    k: Array,
+    h: float,
+    g_lo: float,
+    g_hi: float,
+    use_rate: bool,
+    ks: Array,
+    y_ev: Array,
 ) -> tuple[float, float, float, float]:
-    """Solve guard(step(y, tau)) = 0 for tau in (0, h]: Newton, bracketed by bisection.
+    """Solve event(step(y, tau)) = 0 for tau in (0, h]: Newton, bracketed by bisection.
 
     The located state goes to y_ev, the stages of the step of length tau to ks; returns
     (tau, the three power channels over it)."""
@@ -255,14 +303,14 @@ def locate(
         for i in range(4):
             y_ev[i] = st[i]
         done = tau
-        g = st[0] + st[1]
+        g = event_value(p, mode, st[0], st[1])
         if g < 0.0:
             lo = tau
         else:
             hi = tau
         if abs(g) < 1e-15 or hi - lo < 1e-13:
             break
-        rate = ks[N_STAGES, 0] + ks[N_STAGES, 1] if use_rate else 0.0
+        rate = event_rate(p, mode, st[0], st[1], ks[N_STAGES, 0], ks[N_STAGES, 1]) if use_rate else 0.0
         step = -g / rate if rate != 0.0 else 0.5 * (hi - lo)
         nxt = tau + step
         if not lo < nxt < hi:
@@ -290,6 +338,8 @@ def watch(p: Array, y0: float, y1: float, y2: float, y3: float) -> tuple[int, bo
         return FALL, saturated
     if y2 <= 0.0:
         return _BACKWARD, saturated
+    if p[GROUND_STEP] < 0.0 and y0 > 0.0 and y0 + y1 >= 0.0:  # a step up's riser hit
+        return RISER, saturated
     return 0, saturated
 
 
@@ -317,14 +367,16 @@ def integrate(
     use_rate: bool,
     watching: bool,
     traj: Array,
+    n_traj: int,
     res: Array,
 ) -> tuple[int, int]:
     """Integrate from (t0, y_start) to t_end, stopping exactly at the first event crossing.
 
     With ``watching``, the walker is checked at every accepted point (law at its torque limit,
     fall, stance leg backwards) and the integration stops at a failure; with a non-empty
-    ``traj`` (rows t, theta1, theta2, dtheta1, dtheta2) the accepted points are recorded
-    (the caller records the start). Fills ``res`` (RES_*) and returns (status, points recorded):
+    ``traj`` (rows t, theta1, theta2, dtheta1, dtheta2) the accepted points are recorded after
+    its first ``n_traj`` rows (the caller records the start). Fills ``res`` (RES_*) and returns
+    (status, points recorded):
     status REACHED_END, EVENT, STOPPED (res[RES_KIND] the failure), UNDERFLOW or TRAJECTORY_FULL.
     """
     rtol, atol, max_step = p[RTOL], p[ATOL], p[MAX_STEP]
@@ -338,13 +390,12 @@ def integrate(
     d = stance_rhs(p, y[0], y[1], y[2], y[3])
     for c in range(7):
         k[c] = d[c]
-    n_traj = 1 if traj.shape[0] > 0 else 0
     t = t0
     h = min(h_guess, max_step)
     steps = 0
     w0 = w1 = w2 = 0.0
     saturated = False
-    g_old = y[0] + y[1] if event_mode != EVENT_NONE else 0.0
+    g_old = event_value(p, event_mode, y[0], y[1]) if event_mode != EVENT_NONE else 0.0
     res[RES_KIND] = 0.0
     while t < t_end:
         h = min(h, t_end - t)
@@ -366,9 +417,9 @@ def integrate(
         steps += 1
         factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ORDER_EXP)
         if event_mode != EVENT_NONE:
-            g_new = y_new[0] + y_new[1]
-            if g_old < 0.0 <= g_new and (event_mode == EVENT_UNARMED or y_new[0] > 0.0):
-                tau, e0, e1, e2 = locate(p, y, k, h, g_old, g_new, use_rate, ks_ev, y_ev)
+            g_new = event_value(p, event_mode, y_new[0], y_new[1])
+            if g_old < 0.0 <= g_new and event_armed(event_mode, y_new[0], y_new[1]):
+                tau, e0, e1, e2 = locate(p, event_mode, y, k, h, g_old, g_new, use_rate, ks_ev, y_ev)
                 w0 += abs_power_integral(p, y, k, tau, ks_ev, e0, e1, scratch)
                 w1 = w1 + e0 + e1  # (w1 + e0) + e1, as the reference sums it
                 w2 += e2
@@ -384,7 +435,7 @@ def integrate(
                 if n_traj > 0:
                     n_traj = record(traj, n_traj, t + tau, y_ev[0], y_ev[1], y_ev[2], y_ev[3])
                     if n_traj < 0:
-                        return TRAJECTORY_FULL, 0
+                        return TRAJECTORY_FULL, -1
                 if watching:
                     kind, sat = watch(p, y_ev[0], y_ev[1], y_ev[2], y_ev[3])
                     saturated = saturated or sat
@@ -406,7 +457,7 @@ def integrate(
         if n_traj > 0:
             n_traj = record(traj, n_traj, t, y[0], y[1], y[2], y[3])
             if n_traj < 0:
-                return TRAJECTORY_FULL, 0
+                return TRAJECTORY_FULL, -1
         if watching:
             kind, sat = watch(p, y[0], y[1], y[2], y[3])
             saturated = saturated or sat

@@ -61,7 +61,12 @@ FAIL_ON_SATURATION = 28
 RTOL = 29
 ATOL = 30
 MAX_STEP = 31
-SIZE = 32
+GROUND_STEP = 32  # h: the ground beyond the next heel strike is h lower [m] (walker_sim.disturbances)
+PUSH_ON = 33  # 1: a push acts during this step
+PUSH_PX = 34  # the push's impulse [N s]
+PUSH_PZ = 35
+PUSH_AT = 36  # s after the step's heel strike; NaN: at midstance (theta1 crossing 0)
+SIZE = 37
 
 FEET_FLAT = 0.0
 FEET_SEMICIRCULAR = 1.0
@@ -83,6 +88,7 @@ NO_LIFT_OFF = 5
 UNDERFLOW = 6  # step size underflow: FloatingPointError in the Python API
 SINGULAR_IMPACT = 7  # singular impact equations: ZeroDivisionError in the Python API
 TRAJECTORY_FULL = 8  # the trajectory buffer is full: the wrapper retries with a larger one
+RISER = 9  # a fall: the swing foot hit the riser of a step up
 
 _FEET_CODES = {"flat": FEET_FLAT, "semicircular": FEET_SEMICIRCULAR, "virtual-flat": FEET_VIRTUAL_FLAT}
 LAW_CODES = {"passive": LAW_PASSIVE, "vpdw": LAW_VPDW, "ctr": LAW_CTR, "uvpdw": LAW_UVPDW}
@@ -112,6 +118,7 @@ def model_array(model: Any) -> Array:
     p[VGAIN] = model.virtual_gain
     p[LAW] = LAW_PASSIVE
     p[TORQUE_LIMIT] = math.inf
+    p[PUSH_AT] = math.nan
     return p
 
 

@@ -7,11 +7,13 @@ its fixed-point value. Each cell is walked from its state for up to ``--steps`` 
 
 * ``converged``: the post-impact state came within ``--tol`` (max norm over the three coordinates)
   of the fixed point; ``steps`` = heel strikes completed until then (0: the cell starts there);
-* ``fell``: a step failed (:func:`walker_sim.hybrid.simulate_step`), with the reason;
+* ``fell``: a step failed (as :func:`walker_sim.hybrid.simulate_step` fails), with the reason;
 * ``undecided``: neither within ``--steps``.
 
 The cells run in coarse chunks (:func:`run_chunks`) on any ``concurrent.futures.Executor``
-(local processes by default, ``--workers N``), in the grid's order whatever the completion order.
+(local processes by default, ``--workers N``), in the grid's order whatever the completion order;
+each chunk is one compiled batch (:func:`walker_sim.batch.simulate_batch`), not a Python call per
+cell.
 """
 
 from __future__ import annotations
@@ -30,8 +32,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
-from walker_sim.hybrid import Failure, simulate_step
+from walker_sim.batch import simulate_batch
+from walker_sim.hybrid import Failure, engine_params, simulate_step
 from walker_sim.state import WalkerState
 
 AXES = ("theta1", "dtheta1", "dtheta2")
@@ -153,11 +158,18 @@ def _model_and_law(items: tuple[tuple[str, Any], ...]) -> tuple[Any, Any]:
     return model, law.torque_flagged
 
 
-def run_chunk(job: BasinJob, cells: Sequence[Cell]) -> list[CellResult]:
-    """Walk the cells of one chunk (a module-level function: picklable for any executor)."""
+def run_chunk(job: BasinJob, cells: Sequence[Cell], parallel: bool = False) -> list[CellResult]:
+    """Walk the cells of one chunk in one compiled batch (a module-level function: picklable for
+    any executor); the same outcomes, steps and reasons as :func:`walk_cell` cell by cell."""
     model, law = _model_and_law(tuple(sorted(job.model_args.items())))
+    if not cells:
+        return []
+    starts = np.array([(z[0], -z[0], z[1], z[2]) for _, _, z in cells])
+    res = simulate_batch(engine_params(model, law), starts, job.steps, job.fixed_point, job.tol, parallel)
+    outcomes, steps = res.outcome.tolist(), res.steps.tolist()
     return [
-        (ix, iy, z, *walk_cell(model, law, z, job.fixed_point, job.steps, job.tol)) for ix, iy, z in cells
+        (ix, iy, z, res.outcome_name(i), steps[i], res.reason(i, model) if outcomes[i] == 2 else "")
+        for i, (ix, iy, z) in enumerate(cells)
     ]
 
 

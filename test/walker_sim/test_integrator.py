@@ -172,7 +172,8 @@ def test_method_watch_stops_the_integration_at_a_failure(monkeypatch: pytest.Mon
     traj = np.empty((400, 5))
     res = np.empty(dop853.RES_SIZE)
     traj[0] = (0.0, 0.0, 0.0, 1.0, 0.0)
-    status, n = dop853.integrate(p, 0.0, np.array([0.0, 0.0, 1.0, 0.0]), 10.0, 1e-3, 0, True, True, traj, 1, res)
+    y0 = np.array([0.0, 0.0, 1.0, 0.0])
+    status, n = dop853.integrate(p, 0.0, y0, 10.0, 1e-3, 0, True, True, traj, 1, res)
     assert status == dop853.STOPPED and int(res[dop853.RES_KIND]) == 2  # BACKWARD
     assert 1.0 <= res[dop853.RES_T] < 1.1
     assert res[dop853.RES_T] == traj[n - 1, 0]

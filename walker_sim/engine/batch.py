@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from walker_sim.engine.layout import OK, Array, kernel, parallel_kernel
 from walker_sim.engine.walking import S_END, S_NEXT, S_PERIOD, STEP_SIZE, step
+
+IntArray = NDArray[np.int64]
 
 CONVERGED = 0
 UNDECIDED = 1  # walked all N heel strikes without converging (or without a convergence test)
@@ -22,7 +25,8 @@ FELL = 2  # a step failed: codes[] holds its failure code (walker_sim.engine.lay
 
 @kernel
 def _deviation(s0: float, s1: float, s2: float, fp: Array) -> float:
-    return max(abs(s0 - fp[0]), abs(s1 - fp[1]), abs(s2 - fp[2]))
+    d: float = max(abs(s0 - fp[0]), abs(s1 - fp[1]), abs(s2 - fp[2]))
+    return d
 
 
 @kernel
@@ -60,9 +64,9 @@ def walk_batch(
     n_steps: int,
     fixed_points: Array,
     tol: float,
-    outcome: Array,
-    steps: Array,
-    codes: Array,
+    outcome: IntArray,
+    steps: IntArray,
+    codes: IntArray,
     final: Array,
 ) -> None:
     """Row i walks with params[i] (or params[0] if there is one row) from starts[i]; see walk_one."""
@@ -82,9 +86,9 @@ def walk_batch_parallel(
     n_steps: int,
     fixed_points: Array,
     tol: float,
-    outcome: Array,
-    steps: Array,
-    codes: Array,
+    outcome: IntArray,
+    steps: IntArray,
+    codes: IntArray,
     final: Array,
 ) -> None:
     """walk_batch over all cores (numba.prange); identical results, row by row."""

@@ -15,6 +15,7 @@ $(STAMP): requirements.txt requirements-dev.txt setup.py setup.cfg package.xml
 	$(PY) -m pip install --quiet --upgrade pip setuptools==79.0.1 wheel==0.45.1
 	$(PY) -m pip install --quiet -r requirements.txt -r requirements-dev.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(PY) -m walker_sim.engine.warm
 	@touch $(STAMP)
 
 demo: venv

@@ -34,6 +34,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from walker_analysis import distributed
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
 from walker_sim.batch import simulate_batch
 from walker_sim.hybrid import Failure, engine_params, simulate_step
@@ -178,28 +179,12 @@ def run_chunks(
     chunks: Sequence[T],
     executor: cf.Executor | None,
     on_done: Callable[[int, R], None] | None = None,
+    make_executor: Callable[[], cf.Executor] | None = None,
 ) -> list[R]:
-    """fn over the chunks, on ``executor`` (None: in this process), results in the chunks' order.
-
-    ``on_done(index, result)`` is called as each chunk completes (progress)."""
-    results: list[R | None] = [None] * len(chunks)
-    if executor is None:
-        for i, chunk in enumerate(chunks):
-            results[i] = fn(chunk)
-            if on_done is not None:
-                on_done(i, results[i])  # type: ignore[arg-type]
-    else:
-        futures = {executor.submit(fn, chunk): i for i, chunk in enumerate(chunks)}
-        for fut in cf.as_completed(futures):
-            i = futures[fut]
-            results[i] = fut.result()
-            if on_done is not None:
-                on_done(i, results[i])  # type: ignore[arg-type]
-    done: list[R] = []
-    for r in results:
-        assert r is not None  # every future either returned or raised
-        done.append(r)
-    return done
+    """fn over the chunks, on ``executor`` (None: in this process), results in the chunks' order;
+    ``on_done(index, result)`` as each chunk completes; lost chunks rerun
+    (:func:`walker_analysis.distributed.run_chunks`)."""
+    return distributed.run_chunks(fn, chunks, executor, on_done, make_executor)
 
 
 def split(cells: Sequence[Cell], workers: int, chunk_size: int | None = None) -> list[list[Cell]]:
@@ -245,6 +230,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument("--out", default=".", metavar="DIR", help="where basin.csv and basin.png go (default .)")
     p.add_argument("--workers", default=None, help="local worker processes (default: the CPU count)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the chunks on this dask.distributed scheduler's workers instead of local processes",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
@@ -284,6 +275,8 @@ def run(args: argparse.Namespace) -> int:
     if x.n * y.n > MAX_CELLS:
         raise UsageError(f"--x/--y: {x.n} x {y.n} = {x.n * y.n} cells: expected at most {MAX_CELLS}")
     steps = _int_flag("--steps", args.steps, 1, MAX_STEPS)
+    if args.scheduler is not None:
+        distributed.check_scheduler_address(args.scheduler)
     tol = parse_tol(args.tol)
     workers = (
         _int_flag("--workers", args.workers, 1, 256) if args.workers is not None else (os.cpu_count() or 1)
@@ -305,11 +298,8 @@ def run(args: argparse.Namespace) -> int:
     chunks = split(cells, workers)
     progress = Progress(len(cells), not args.no_progress)
     fn = functools.partial(run_chunk, job)
-    if workers == 1:
-        parts = run_chunks(fn, chunks, None, progress)
-    else:
-        with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-            parts = run_chunks(fn, chunks, pool, progress)
+    with distributed.open_executor(workers, args.scheduler) as ex:
+        parts = run_chunks(fn, chunks, ex, progress, lambda: cf.ProcessPoolExecutor(max_workers=workers))
     results = [r for part in parts for r in part]
     wall = time.monotonic() - t0
     csv_path, png_path = out / "basin.csv", out / "basin.png"

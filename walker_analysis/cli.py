@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
+from walker_analysis.distributed import DistributedError
 from walker_analysis.model_args import UsageError
 
 # subcommand -> (module, function adding its parser(s) to the subparsers, help)
@@ -71,11 +72,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     func = getattr(args, "func", None)
     if func is None:
         parser.error(f"{command}: choose a subcommand (see `walker {command} --help`)")
+    from walker_sim.engine.warm import note_if_cold
+
+    note_if_cold()
     try:
         return int(func(args))
     except UsageError as exc:
         print(f"walker {command}: error: {exc}", file=sys.stderr)
         return 2
+    except DistributedError as exc:
+        print(f"walker {command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # `walker ... | head`: the reader left; stay quiet as Unix tools do

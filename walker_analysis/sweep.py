@@ -3,36 +3,47 @@
 At each value the period-1 fixed point of the heel-strike Poincare map is found by Newton's
 method (:func:`walker_analysis.limit_cycle.find_limit_cycle`), continued from the previous value's
 fixed point (a secant predictor once two are known); where continuation fails, a fresh grid
-search is tried. The values are split into contiguous chunks, one per worker process, each
-continuing along its own chunk. Every value gets a CSV row -- unconverged ones with the reason --
+search is tried. The values are split into contiguous chunks of CHUNK_VALUES, each continuing
+along itself, run on local worker processes (``--workers``) or a Dask cluster (``--scheduler``)
+through :mod:`walker_analysis.distributed`: the chunking does not depend on where they run, so
+the rows are the same either way. Every value gets a CSV row -- unconverged ones with the reason --
 and a PNG plots speed, period, specific resistance (Eq. 24) and the largest Floquet multiplier.
+
+Two parameters (``--param2 NAME --values2 ...``): one chunk per value of the second parameter,
+continued along the first; one CSV and heat maps of speed, specific resistance and the largest
+Floquet multiplier (and the max forward push with ``--metrics robustness``).
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
 import copy
 import csv
+import functools
 import math
-import multiprocessing as mp
 import os
-import queue
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from walker_analysis import distributed
 from walker_analysis.model_args import UsageError, add_model_arguments, controller_name, model_and_law
 from walker_sim.errors import WalkerSimError
 from walker_sim.parameters import Feet
 
 MAX_POINTS = 1000
+MAX_CELLS = 10_000  # of a two-parameter map
+CHUNK_VALUES = 16  # values per chunk of a one-parameter sweep
 PARAMS = ("mu", "phi", "radius")
 CSV_FIELDS = (
     "index",
     "param",
     "value",
+    "param2",
+    "value2",
     "converged",
     "stable",
     "period",
@@ -83,9 +94,11 @@ def parse_values(text: str) -> list[float]:
     return [round(start + i * step, 12) for i in range(count)]  # 0.3, not 0.30000000000000004
 
 
-def _args_for(args: argparse.Namespace, value: float) -> argparse.Namespace:
+def _args_for(args: argparse.Namespace, value: float, value2: float | None = None) -> argparse.Namespace:
     a = copy.copy(args)
     setattr(a, args.param, value)
+    if value2 is not None:
+        setattr(a, args.param2, value2)
     return a
 
 
@@ -102,21 +115,38 @@ def check_args(args: argparse.Namespace) -> None:
     model_and_law(args)  # the base model and law must be valid
 
 
-def _row(index: int, param: str, value: float) -> dict[str, Any]:
-    return {"index": index, "param": param, "value": value, "converged": False, "stable": False}
+def _row(
+    index: int, param: str, value: float, param2: str | None = None, value2: float | None = None
+) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "index": index,
+        "param": param,
+        "value": value,
+        "converged": False,
+        "stable": False,
+    }
+    if param2 is not None:
+        row.update(param2=param2, value2=value2)
+    return row
 
 
 def solve_point(
-    args: argparse.Namespace, index: int, value: float, guesses: Sequence[Sequence[float]]
+    args: argparse.Namespace,
+    index: int,
+    value: float,
+    guesses: Sequence[Sequence[float]],
+    value2: float | None = None,
 ) -> dict[str, Any]:
     """The limit cycle at one value: Newton from each guess in turn, then a grid search."""
     from walker_analysis.limit_cycle import find_limit_cycle
 
-    row = _row(index, args.param, value)
+    param2 = getattr(args, "param2", None)
+    row = _row(index, args.param, value, param2, value2)
     try:
-        model, law = model_and_law(_args_for(args, value))
+        model, law = model_and_law(_args_for(args, value, value2))
     except (UsageError, WalkerSimError, ValueError) as exc:
-        row["reason"] = f"invalid model at {args.param}={value:g}: {exc}"
+        at = f"{args.param}={value:g}" + (f", {param2}={value2:g}" if param2 is not None else "")
+        row["reason"] = f"invalid model at {at}: {exc}"
         return row
     reasons = []
     cycle = None
@@ -158,13 +188,18 @@ def solve_point(
     return row
 
 
+Point = tuple[int, float, float | None]  # (index, value, value2 or None)
+
+
 def sweep_chunk(
-    args: argparse.Namespace, chunk: Sequence[tuple[int, float]], out: Any | None = None
+    args: argparse.Namespace, chunk: Sequence[Point] | Sequence[tuple[int, float]], out: Any | None = None
 ) -> list[dict[str, Any]]:
     """Continue along one contiguous chunk; each row is also put on ``out`` (a queue) when given."""
     rows = []
     known: list[tuple[float, tuple[float, float, float]]] = []  # (value, fixed point) of the last successes
-    for index, value in chunk:
+    for point in chunk:
+        index, value = point[0], point[1]
+        value2 = point[2] if len(point) > 2 else None
         guesses: list[tuple[float, ...]] = []
         if len(known) >= 2:
             (v0, z0), (v1, z1) = known[-2], known[-1]
@@ -173,7 +208,7 @@ def sweep_chunk(
                 guesses.append(tuple(b + f * (b - a) for a, b in zip(z0, z1, strict=True)))  # secant
         if known:
             guesses.append(known[-1][1])
-        row = solve_point(args, index, value, guesses)
+        row = solve_point(args, index, value, guesses, value2)
         if row["converged"]:
             known = [*known[-1:], (value, (row["theta1"], row["dtheta1"], row["dtheta2"]))]
         rows.append(row)
@@ -182,14 +217,28 @@ def sweep_chunk(
     return rows
 
 
-def _worker(args: argparse.Namespace, chunk: list[tuple[int, float]], out: Any) -> None:
+def safe_sweep_chunk(args: argparse.Namespace, chunk: Sequence[Point]) -> list[dict[str, Any]]:
+    """sweep_chunk that reports an exception in every row of its chunk instead of raising."""
     try:
-        sweep_chunk(args, chunk, out)
-    except Exception as exc:  # report, never hang the parent
-        for index, value in chunk:
-            row = _row(index, args.param, value)
+        return sweep_chunk(args, chunk)
+    except Exception as exc:
+        param2 = getattr(args, "param2", None)
+        rows = []
+        for index, value, value2 in chunk:
+            row = _row(index, args.param, value, param2, value2)
             row["reason"] = f"worker failed: {exc!r}"
-            out.put(row)
+            rows.append(row)
+        return rows
+
+
+def make_chunks(values: Sequence[float], values2: Sequence[float] | None = None) -> list[list[Point]]:
+    """Contiguous chunks of CHUNK_VALUES values; with a second parameter one chunk per value2
+    (index = i2 * len(values) + i). The same chunks wherever they run."""
+    if values2 is None:
+        pts: list[Point] = [(i, v, None) for i, v in enumerate(values)]
+        return [pts[i : i + CHUNK_VALUES] for i in range(0, len(pts), CHUNK_VALUES)]
+    n = len(values)
+    return [[(j * n + i, v, v2) for i, v in enumerate(values)] for j, v2 in enumerate(values2)]
 
 
 def split_chunks(values: Sequence[float], jobs: int) -> list[list[tuple[int, float]]]:
@@ -227,43 +276,24 @@ class Progress:
 
 
 def run_sweep(
-    args: argparse.Namespace, values: Sequence[float], jobs: int, progress: Progress
+    args: argparse.Namespace,
+    values: Sequence[float],
+    jobs: int,
+    progress: Progress,
+    values2: Sequence[float] | None = None,
 ) -> list[dict[str, Any]]:
-    chunks = split_chunks(values, jobs)
-    if len(chunks) == 1:
-        rows = []
-        for row in sweep_chunk(args, chunks[0]):
+    """Every point's row, in index order; chunks on local processes or --scheduler's cluster."""
+    chunks = make_chunks(values, values2)
+    fn = functools.partial(safe_sweep_chunk, args)
+    workers = min(jobs, len(chunks))
+
+    def done(_i: int, rows: list[dict[str, Any]]) -> None:
+        for row in rows:
             progress.update(row)
-            rows.append(row)
-        return rows
-    ctx: Any = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    out = ctx.Queue()
-    procs = [ctx.Process(target=_worker, args=(args, c, out), daemon=True) for c in chunks]
-    for p in procs:
-        p.start()
-    rows = []
-    try:
-        while len(rows) < len(values):
-            try:
-                row = out.get(timeout=0.5)
-            except queue.Empty:
-                if not any(p.is_alive() for p in procs) and out.empty():
-                    break
-                continue
-            rows.append(row)
-            progress.update(row)
-    finally:
-        for p in procs:
-            p.join(timeout=5)
-            if p.is_alive():
-                p.terminate()
-    seen = {r["index"] for r in rows}
-    for i, v in enumerate(values):  # a worker that died without reporting
-        if i not in seen:
-            row = _row(i, args.param, v)
-            row["reason"] = "worker process died"
-            rows.append(row)
-    return sorted(rows, key=lambda r: r["index"])
+
+    with distributed.open_executor(workers, getattr(args, "scheduler", None)) as ex:
+        parts = distributed.run_chunks(fn, chunks, ex, done, lambda: cf.ProcessPoolExecutor(workers))
+    return sorted((r for part in parts for r in part), key=lambda r: r["index"])
 
 
 def write_csv(rows: Sequence[dict[str, Any]], path: Path, fields: Sequence[str] = CSV_FIELDS) -> None:
@@ -375,7 +405,24 @@ def _configure(p: argparse.ArgumentParser) -> None:
         "--values", required=True, metavar="START:STOP:STEP", help="inclusive range, e.g. 2.5:8:0.5"
     )
     p.add_argument("--out", required=True, help="output directory (sweep_<param>.csv, sweep_<param>.png)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the CPU count)")
+    p.add_argument(
+        "--param2", choices=PARAMS, default=None, help="a second swept parameter: a two-parameter map"
+    )
+    p.add_argument("--values2", default=None, metavar="START:STOP:STEP", help="the second parameter's range")
+    p.add_argument(
+        "--jobs",
+        "--workers",
+        dest="jobs",
+        type=int,
+        default=None,
+        help="local worker processes (default: the CPU count)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the chunks on this dask.distributed scheduler's workers instead of local processes",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument(
         "--metrics",
@@ -387,12 +434,39 @@ def _configure(p: argparse.ArgumentParser) -> None:
     p.set_defaults(func=run)
 
 
+def _check_param2(args: argparse.Namespace, n_values: int) -> list[float] | None:
+    if args.param2 is None:
+        if args.values2 is not None:
+            raise UsageError("--values2 needs --param2 NAME (the second swept parameter)")
+        return None
+    if args.values2 is None:
+        raise UsageError(f"--param2 {args.param2} needs --values2 START:STOP:STEP")
+    if args.param2 == args.param:
+        raise UsageError(f"--param2 {args.param2}: expected a parameter other than --param {args.param}")
+    try:
+        values2 = parse_values(args.values2)
+    except UsageError as exc:
+        raise UsageError(str(exc).replace("--values ", "--values2 ", 1)) from None
+    check_args(argparse.Namespace(**{**vars(args), "param": args.param2}))
+    if n_values * len(values2) > MAX_CELLS:
+        raise UsageError(
+            f"--values/--values2: {n_values} x {len(values2)} = {n_values * len(values2)} cells: "
+            f"expected at most {MAX_CELLS}"
+        )
+    return values2
+
+
 def run(args: argparse.Namespace) -> int:
     values = parse_values(args.values)
     check_args(args)
+    values2 = _check_param2(args, len(values))
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
         raise UsageError(f"--jobs {jobs}: expected at least 1")
+    if args.scheduler is not None:
+        distributed.check_scheduler_address(args.scheduler)
+    if values2 is not None:
+        return _run_map(args, values, values2, jobs)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -421,6 +495,78 @@ def run(args: argparse.Namespace) -> int:
         written = f"{csv_path}, {png_path} and {robustness_path}"
     n_ok = sum(1 for r in rows if r["converged"])
     print(f"{n_ok}/{len(rows)} limit cycles found; wrote {written}")
+    return 0 if n_ok else 1
+
+
+MAP_PANELS = (
+    ("speed", "walking speed v [m/s]"),
+    ("specific_resistance", "specific resistance p/(Mgv) [-]"),
+    ("max_multiplier", "largest |Floquet multiplier| [-]"),
+)
+
+
+def plot_map(
+    rows: Sequence[dict[str, Any]],
+    param: str,
+    values: Sequence[float],
+    param2: str,
+    values2: Sequence[float],
+    path: Path,
+    title: str,
+    robust: bool,
+) -> None:
+    """Heat maps over (param, param2); cells without a cycle are blank."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    panels = [*MAP_PANELS, *((("max_push_forward", "max forward push [N s]"),) if robust else ())]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4.2), squeeze=False)
+
+    def edges(v: Sequence[float]) -> Any:
+        a = np.asarray(v, dtype=float)
+        if a.size == 1:
+            return np.array([a[0] - 0.5, a[0] + 0.5])
+        mid = 0.5 * (a[1:] + a[:-1])
+        return np.concatenate([[2 * a[0] - mid[0]], mid, [2 * a[-1] - mid[-1]]])
+
+    for ax, (key, label) in zip(axes[0], panels, strict=True):
+        grid = np.full((len(values2), len(values)), np.nan)
+        for r in rows:
+            v = r.get(key)
+            if r["converged"] and isinstance(v, int | float) and math.isfinite(v):
+                grid[r["index"] // len(values), r["index"] % len(values)] = v
+        mesh = ax.pcolormesh(edges(values), edges(values2), grid, shading="flat", cmap="viridis")
+        fig.colorbar(mesh, ax=ax, label=label)
+        ax.set_xlabel(PARAM_LABEL[param])
+        ax.set_ylabel(PARAM_LABEL[param2])
+        ax.set_title(label.split(" [")[0])
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _run_map(args: argparse.Namespace, values: list[float], values2: list[float], jobs: int) -> int:
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"walker sweep: cannot create {out}: {exc.strerror}", file=sys.stderr)
+        return 1
+    progress = Progress(len(values) * len(values2), not args.no_progress)
+    rows = run_sweep(args, values, jobs, progress, values2)
+    stem = f"sweep_{args.param}_{args.param2}"
+    csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
+    robust = args.metrics == "robustness"
+    write_csv(rows, csv_path, (*CSV_FIELDS, *ROBUSTNESS_FIELDS) if robust else CSV_FIELDS)
+    ctrl = controller_name(args, Feet.parse(args.feet))
+    title = f"{ctrl} on {args.feet} feet: limit cycles over {args.param} and {args.param2}"
+    plot_map(rows, args.param, values, args.param2, values2, png_path, title, robust)
+    n_ok = sum(1 for r in rows if r["converged"])
+    print(f"{n_ok}/{len(rows)} limit cycles found; wrote {csv_path} and {png_path}")
     return 0 if n_ok else 1
 
 

@@ -1,0 +1,219 @@
+"""walker_analysis.distributed against a real local Dask cluster (a scheduler and two worker
+processes started here with the venv's ``dask scheduler`` / ``dask worker`` on 127.0.0.1, free
+ports): a two-parameter sweep and a basin give the local run's CSVs byte for byte, a worker killed
+mid-run loses no chunk, a dead local pool worker's chunk is rerun, an unreachable scheduler is
+one error line, a malformed address a usage error."""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import functools
+import io
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from walker_analysis import basin, distributed
+from walker_analysis.cli import main as walker_main
+
+BIN = Path(sys.executable).parent
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+@dataclass
+class Cluster:
+    address: str
+    workers: list[subprocess.Popen[bytes]]
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    log = tmp_path_factory.mktemp("dask")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    procs: list[subprocess.Popen[bytes]] = []
+
+    def start(args: list[str], name: str) -> subprocess.Popen[bytes]:
+        with open(log / f"{name}.log", "wb") as out:
+            p = subprocess.Popen([str(BIN / "dask"), *args], stdout=out, stderr=subprocess.STDOUT, env=env)
+        procs.append(p)
+        return p
+
+    start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], "scheduler")
+    workers = [
+        start(
+            [
+                "worker",
+                address,
+                "--host",
+                "127.0.0.1",
+                "--nthreads",
+                "1",
+                "--no-nanny",
+                "--no-dashboard",
+                "--name",
+                f"w{i}",
+            ],
+            f"worker{i}",
+        )
+        for i in range(2)
+    ]
+    try:
+        client = distributed.connect(address, timeout=60.0)
+        try:
+            client.wait_for_workers(2, timeout=120)
+        finally:
+            client.close()
+        yield Cluster(address, workers)
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def _walker(*argv: str) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        code = walker_main(list(argv))
+    return code, out.getvalue(), err.getvalue()
+
+
+MAP = ("sweep", "--param", "phi", "--values", "0.01:0.02:0.005", "--param2", "radius",
+       "--values2", "0.3:0.5:0.2", "--no-progress")  # fmt: skip
+BASIN = ("basin", "--x", "theta1:-0.36:-0.24:5", "--y", "dtheta2:0.3:1.4:4", "--steps", "15", "--no-progress")
+
+
+def test_two_parameter_sweep_on_dask_equals_the_local_run(cluster: Cluster, tmp_path: Path) -> None:
+    code, _, err = _walker(*MAP, "--workers", "1", "--out", str(tmp_path / "local"))
+    assert code == 0, err
+    code, _, err = _walker(*MAP, "--scheduler", cluster.address, "--out", str(tmp_path / "dask"))
+    assert code == 0, err
+    local = (tmp_path / "local" / "sweep_phi_radius.csv").read_text()
+    assert (tmp_path / "dask" / "sweep_phi_radius.csv").read_text() == local
+    rows = local.splitlines()
+    assert len(rows) == 1 + 3 * 2 and rows[0].startswith("index,param,value,param2,value2")
+    assert (tmp_path / "local" / "sweep_phi_radius.png").stat().st_size > 10_000
+
+
+def test_basin_on_dask_equals_the_local_run(cluster: Cluster, tmp_path: Path) -> None:
+    code, _, err = _walker(*BASIN, "--workers", "1", "--out", str(tmp_path / "local"))
+    assert code == 0, err
+    code, _, err = _walker(*BASIN, "--scheduler", cluster.address, "--out", str(tmp_path / "dask"))
+    assert code == 0, err
+    local = (tmp_path / "local" / "basin.csv").read_text()
+    assert (tmp_path / "dask" / "basin.csv").read_text() == local
+    assert len(local.splitlines()) == 1 + 20
+
+
+def _basin_job() -> tuple[basin.BasinJob, list[list[basin.Cell]]]:
+    # 160 cells that never count as converged (tol 1e-12), 60 heel strikes each unless they fall:
+    # 16 chunks of 10 cells, long enough that a worker is killed while chunks are in flight.
+    import argparse
+
+    from walker_analysis.model_args import add_model_arguments
+
+    p = argparse.ArgumentParser()
+    add_model_arguments(p)
+    args = p.parse_args([])
+    fp = (-0.3001310130093143, 1.1185826004828414, 0.8408012079056443)
+    cells = basin.grid(basin.Axis("theta1", -0.34, -0.26, 16), basin.Axis("dtheta2", 0.7, 1.0, 10), fp)
+    job = basin.BasinJob(basin._model_dict(args), fp, 60, 1e-12)
+    return job, basin.split(cells, 1, chunk_size=10)
+
+
+def test_a_worker_killed_mid_run_loses_no_cell(cluster: Cluster) -> None:
+    job, chunks = _basin_job()
+    fn = functools.partial(basin.run_chunk, job)
+    local = distributed.run_chunks(fn, chunks, None)
+    victim = cluster.workers[1]
+    done: list[int] = []
+
+    def kill_after_first(i: int, _r: object) -> None:
+        done.append(i)
+        if len(done) == 1:
+            victim.send_signal(signal.SIGKILL)
+
+    with distributed.open_executor(scheduler=cluster.address) as ex:
+        remote = distributed.run_chunks(fn, chunks, ex, kill_after_first)
+    assert victim.wait(timeout=10) == -signal.SIGKILL
+    assert remote == local  # every cell, in order, the same outcome
+    assert sorted(done) == list(range(len(chunks)))
+
+
+def _die_once(marker: str, chunk: list[int]) -> int:
+    """A chunk function whose first call on chunk [3] kills its worker process."""
+    if chunk == [3] and not os.path.exists(marker):
+        Path(marker).write_text("died")
+        os._exit(1)
+    return sum(chunk)
+
+
+def test_a_dead_local_worker_is_replaced_and_its_chunk_rerun(tmp_path: Path) -> None:
+    chunks = [[1], [2], [3], [4], [5]]
+    fn = functools.partial(_die_once, str(tmp_path / "marker"))
+    with cf.ProcessPoolExecutor(2) as pool:
+        out = distributed.run_chunks(fn, chunks, pool, make_executor=lambda: cf.ProcessPoolExecutor(2))
+    assert out == [1, 2, 3, 4, 5]
+    assert (tmp_path / "marker").exists()
+
+
+def test_unreachable_scheduler_is_one_error_line(tmp_path: Path) -> None:
+    port = _free_port()  # nobody listens there
+    t0 = time.monotonic()
+    code, out, err = _walker(*MAP, "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path))
+    elapsed = time.monotonic() - t0
+    assert code == 1 and out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "no Dask scheduler answered" in lines[0] and str(port) in lines[0], err
+    assert elapsed < 60  # not a hang (the connect timeout is 5 s; generous for a loaded machine)
+    assert not (tmp_path / "sweep_phi_radius.csv").exists()
+
+
+@pytest.mark.parametrize("command", [MAP, BASIN])
+@pytest.mark.parametrize("address", ["localhost:8786", "tcp://host", "tcp://h:99999", "http://h:1"])
+def test_malformed_scheduler_address_is_a_usage_error(
+    command: tuple[str, ...], address: str, tmp_path: Path
+) -> None:
+    code, _, err = _walker(*command, "--scheduler", address, "--out", str(tmp_path))
+    assert code == 2
+    assert f"--scheduler {address!r}: expected tcp://HOST:PORT" in err
+
+
+def test_sweep_two_parameter_flags_bad_input(tmp_path: Path) -> None:
+    base = ("sweep", "--param", "phi", "--values", "0.01:0.02:0.005", "--out", str(tmp_path))
+    cases = [
+        ((*base, "--values2", "0.3:0.5:0.1"), "--values2 needs --param2"),
+        ((*base, "--param2", "radius"), "--param2 radius needs --values2"),
+        ((*base, "--param2", "phi", "--values2", "0.3:0.5:0.1"), "expected a parameter other than"),
+        (
+            (*base, "--param2", "radius", "--values2", "0.3:0.5:0"),
+            "--values2 '0.3:0.5:0': STEP must not be 0",
+        ),
+        ((*base, "--param2", "mu", "--values2", "2:3:1"), "--param mu needs --controller ctr"),
+        ((*base, "--param2", "radius", "--values2", "0.01:0.9:0.0001"), "at most 1000"),
+    ]
+    for argv, needle in cases:
+        code, _, err = _walker(*argv)
+        assert code == 2 and needle in err, (argv, err)
+    assert not any(tmp_path.iterdir())

@@ -1,9 +1,11 @@
 """Generalized virtual gravity and its projections, per sample, vectorised over arrays of samples.
 
-One set of numpy functions serves the analysis node (arrays of one sample), ``walker analyze``
-and ``walker figures`` (arrays of tens of thousands), so a number computed online and offline is
-the same number: every function here is element-wise, so the value for a sample does not depend
-on how many other samples were evaluated with it.
+One set of functions serves the analysis node (arrays of one sample), ``walker analyze`` and
+``walker figures`` (arrays of tens of thousands), so a number computed online and offline is the
+same number: every function here is element-wise, so the value for a sample does not depend on
+how many other samples were evaluated with it. The model terms (kinematics, energies, Eq. 21's
+accelerations) are the compiled engine's element-wise kernels (walker_sim.engine.vector): one
+model for the simulator and the analysis.
 
 Conventions (design.md): angles from the ground normal, positive forward; theta_H = theta1 -
 theta2; u = [u1 (ankle), u2 (hip)] with S = [[1, 1], [0, -1]] (Eq. 1). Vectors are [X, Z] in the
@@ -36,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from walker_sim.engine import vector as _v
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet
 
@@ -49,6 +52,13 @@ def _arr(x: ArrayLike) -> Array:
     return np.asarray(x, dtype=np.float64)
 
 
+def _flat(*xs: ArrayLike) -> tuple[tuple[int, ...], list[Array]]:
+    """Broadcast the inputs and flatten them to contiguous 1-d float64 arrays (for the kernels)."""
+    arrs = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in xs))
+    shape = arrs[0].shape
+    return shape, [np.ascontiguousarray(a.reshape(-1)) for a in arrs]
+
+
 def delta_ref(model: WalkerModel) -> float:
     """m b (m_H l + m a + m l) / M^2: the largest |Delta_g| of the flat model (Eq. 6)."""
     return model.mb * model.K0 / (model.M * model.M)
@@ -57,26 +67,20 @@ def delta_ref(model: WalkerModel) -> float:
 # --- kinematics: Eq. (33), J_g, Eq. (6) ----------------------------------------------------------
 def com_position(model: WalkerModel, theta1: ArrayLike, theta2: ArrayLike) -> tuple[Array, Array]:
     """r_g = [X_g, Z_g] in the stance frame, Eq. (33) (Z_g = R + (K cos theta1 - m b cos theta2)/M)."""
-    t1, t2 = _arr(theta1), _arr(theta2)
-    R, M = model.R, model.M
-    s1 = np.sin(t1)
-    x = R * (t1 - s1) + (model.K0 * s1 - model.mb * np.sin(t2)) / M
-    z = R + (model.K * np.cos(t1) - model.mb * np.cos(t2)) / M
-    return x, z
+    shape, (t1, t2) = _flat(theta1, theta2)
+    x, z = np.empty(t1.size), np.empty(t1.size)
+    _v.com_position_v(model.engine_array, t1, t2, x, z)
+    return x.reshape(shape), z.reshape(shape)
 
 
 def com_jacobian(
     model: WalkerModel, theta1: ArrayLike, theta2: ArrayLike
 ) -> tuple[Array, Array, Array, Array]:
     """(j11, j12, j21, j22) of J_g with r_g' = J_g theta' (the derivative of Eq. 33; Eq. 34 is row 1)."""
-    t1, t2 = _arr(theta1), _arr(theta2)
-    R, M = model.R, model.M
-    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-    j11 = R * (1.0 - c1) + (model.K0 / M) * c1
-    j12 = -(model.mb / M) * c2
-    j21 = -(model.K / M) * s1
-    j22 = (model.mb / M) * s2
-    return j11, j12, j21, j22
+    shape, (t1, t2) = _flat(theta1, theta2)
+    js = [np.empty(t1.size) for _ in range(4)]
+    _v.com_jacobian_v(model.engine_array, t1, t2, *js)
+    return js[0].reshape(shape), js[1].reshape(shape), js[2].reshape(shape), js[3].reshape(shape)
 
 
 def delta_g(model: WalkerModel, theta1: ArrayLike, theta2: ArrayLike) -> Array:
@@ -127,31 +131,22 @@ def accelerations(
 ) -> tuple[Array, Array]:
     """theta'' = M^-1 (S u - C theta' - g) of Eq. (21) (Eq. 1 for R = 0), u the applied torques.
 
-    The same expression as :meth:`walker_sim.model.WalkerModel.make_rhs`, element-wise.
+    The engine's own kernel (walker_sim.engine.dynamics.accelerations), element-wise.
     """
-    t1, t2, d1, d2 = _arr(theta1), _arr(theta2), _arr(dtheta1), _arr(dtheta2)
-    ua, uh = _arr(u1), _arr(u2)
-    R, lR, A1, mb, M22 = model.R, model.l - model.R, model.A1, model.mb, model.M22
-    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
-    sh, ch = np.sin(t1 - t2), np.cos(t1 - t2)
-    m11 = model.A0 + A1 * c1
-    m12 = -mb * (R * c2 + lR * ch)
-    r1 = (ua + uh) + 0.5 * A1 * s1 * d1 * d1 - mb * (R * s2 - lR * sh) * d2 * d2
-    r1 = r1 + model.K * model.g_n * s1 + model.g_t * (model.M * R * (1.0 - c1) + model.K0 * c1)
-    r2 = -uh - mb * lR * sh * d1 * d1 - mb * model.g_n * s2 - model.g_t * mb * c2
-    det = m11 * M22 - m12 * m12
-    return (M22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+    shape, (t1, t2, d1, d2, ua, uh) = _flat(theta1, theta2, dtheta1, dtheta2, u1, u2)
+    dd1, dd2 = np.empty(t1.size), np.empty(t1.size)
+    _v.accelerations_v(model.engine_array, t1, t2, d1, d2, ua, uh, dd1, dd2)
+    return dd1.reshape(shape), dd2.reshape(shape)
 
 
 def kinetic_energy(
     model: WalkerModel, theta1: ArrayLike, theta2: ArrayLike, dtheta1: ArrayLike, dtheta2: ArrayLike
 ) -> Array:
     """1/2 theta'^T M(theta) theta' (Eq. 2)."""
-    t1, t2, d1, d2 = _arr(theta1), _arr(theta2), _arr(dtheta1), _arr(dtheta2)
-    m11 = model.A0 + model.A1 * np.cos(t1)
-    m12 = -model.mb * (model.R * np.cos(t2) + (model.l - model.R) * np.cos(t1 - t2))
-    out: Array = 0.5 * (m11 * d1 * d1 + 2.0 * m12 * d1 * d2 + model.M22 * d2 * d2)
-    return out
+    shape, (t1, t2, d1, d2) = _flat(theta1, theta2, dtheta1, dtheta2)
+    out = np.empty(t1.size)
+    _v.kinetic_energy_v(model.engine_array, t1, t2, d1, d2, out)
+    return out.reshape(shape)
 
 
 def potential_energy(

@@ -62,13 +62,6 @@ def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
     theta'' = M^-1 (S u - C theta' - g) (Eq. 21). The powers are the real actuators' theta1' u1
     and theta_H' u2 (their sum is theta'^T S u, Eq. 3) and the virtual ankle's theta1' u1 (Eq. 31).
     """
-    r = p[R]
-    lr = p[L] - r
-    mb = p[MB]
-    a1 = p[A1]
-    m22 = p[M22]
-    g_n = p[G_N]
-    g_t = p[G_T]
     s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
     th = t1 - t2
     sh, ch = math.sin(th), math.cos(th)
@@ -78,6 +71,33 @@ def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
         p_ankle, p_virt = 0.0, d1 * u1
     else:
         p_ankle, p_virt = d1 * u1, 0.0
+    dd1, dd2 = _accelerations(p, s1, c1, s2, c2, sh, ch, d1, d2, u1, u2)
+    return (d1, d2, dd1, dd2, p_ankle, (d1 - d2) * u2, p_virt)
+
+
+@kernel
+def _accelerations(
+    p: Array,
+    s1: float,
+    c1: float,
+    s2: float,
+    c2: float,
+    sh: float,
+    ch: float,
+    d1: float,
+    d2: float,
+    u1: float,
+    u2: float,
+) -> tuple[float, float]:
+    """theta'' = M^-1 (S u - C theta' - g) (Eq. 21) from the sines and cosines of theta1, theta2
+    and theta_H, u the applied torques."""
+    r = p[R]
+    lr = p[L] - r
+    mb = p[MB]
+    a1 = p[A1]
+    m22 = p[M22]
+    g_n = p[G_N]
+    g_t = p[G_T]
     m11 = p[A0] + a1 * c1
     m12 = -mb * (r * c2 + lr * ch)
     # S u - C theta' - g(theta), Eq. (21) with the slope terms of gravity.
@@ -85,15 +105,26 @@ def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
     r1 += p[K] * g_n * s1 + g_t * (p[M_TOTAL] * r * (1.0 - c1) + p[K0] * c1)
     r2 = -u2 - mb * lr * sh * d1 * d1 - mb * g_n * s2 - g_t * mb * c2
     det = m11 * m22 - m12 * m12
-    return (
-        d1,
-        d2,
-        (m22 * r1 - m12 * r2) / det,
-        (m11 * r2 - m12 * r1) / det,
-        p_ankle,
-        (d1 - d2) * u2,
-        p_virt,
+    return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+@kernel
+def accelerations(
+    p: Array, t1: float, t2: float, d1: float, d2: float, u1: float, u2: float
+) -> tuple[float, float]:
+    """theta'' of Eq. (21) for the applied torques u (as the equations of motion see them)."""
+    th = t1 - t2
+    return _accelerations(
+        p, math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2), math.sin(th), math.cos(th), d1, d2, u1, u2
     )
+
+
+@kernel
+def com_jacobian(p: Array, t1: float, t2: float) -> tuple[float, float, float, float]:
+    """(j11, j12, j21, j22) of J_g with r_g' = J_g theta' (the derivative of Eq. 33)."""
+    r, m = p[R], p[M_TOTAL]
+    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
+    return (r * (1.0 - c1) + (p[K0] / m) * c1, -(p[MB] / m) * c2, -(p[K] / m) * s1, (p[MB] / m) * s2)
 
 
 @kernel

@@ -26,6 +26,10 @@ ENTRY_POINTS = (
     "pushes.push_velocity_change",
     "laws.law_torque",
     "dynamics.stance_rhs",
+    "vector.accelerations_v",
+    "vector.kinetic_energy_v",
+    "vector.com_position_v",
+    "vector.com_jacobian_v",
 )
 
 
@@ -74,6 +78,12 @@ def warm() -> float:
     apply_push(model, start, 1.0, 0.0)
     law.torque_flagged(*start)
     model.make_rhs(lambda *_: (0.0, 0.0))(*start)
+    from walker_analysis import virtual_gravity
+
+    virtual_gravity.evaluate(
+        model, [start.theta1], [start.theta_h], [start.dtheta1], [start.dtheta_h], [0.0], [0.1]
+    )
+    virtual_gravity.mechanical_energy(model, [start.theta1], [start.theta2], [start.dtheta1], [start.dtheta2])
     return time.monotonic() - t0
 
 

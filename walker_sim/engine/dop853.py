@@ -220,9 +220,6 @@ def abs_power_integral(
 ) -> float:
     """int_0^h |p_ankle| + |p_hip| dt over one step, split at the powers' zeros."""
     total = 0.0
-    cs = np.empty(N_ROWS)
-    vs = np.empty(N_ROWS)
-    roots = np.empty(N_ROWS)
     for ch in (4, 5):
         signed = dq0 if ch == 4 else dq1
         lo = hi = ks[0, ch]
@@ -235,7 +232,11 @@ def abs_power_integral(
         if lo >= 0.0 or hi <= 0.0:  # one sign throughout the step (the common case): no kink
             total += abs(signed)
             continue
-        # the stage values sorted by (node, value), as Python sorts the pairs
+        # the stage values sorted by (node, value), as Python sorts the pairs (allocated only
+        # here: the common case above must not pay for it)
+        cs = np.empty(N_ROWS)
+        vs = np.empty(N_ROWS)
+        roots = np.empty(N_ROWS)
         for r in range(N_ROWS):
             c, v = TAB_C[r], ks[r, ch]
             i = r

@@ -3,7 +3,8 @@ replaced (commit 2019f3b, extracted with `git archive` into a temporary director
 there) and, when pydrake is installed in the venv, Drake's CompassGait.
 
 Reports, in one run so the ratios are measured under the same load:
-* heel strikes per second of a 200 x 200 `walker basin` (UVPDW, R = 0.5, 40 steps a cell, all
+* heel strikes per second of a 200 x 200 `walker basin` around the default gait (UVPDW, R = 0.5,
+  theta1 in [-0.40, -0.22], dtheta2 in [0.5, 1.2], 40 steps a cell, all
   cores), whole process, against the pure-Python engine's in-process rate on one core;
 * whole-process wall time of `walker simulate --steps 300` and `--steps 3000` (passive gait,
   slope 0.0525 rad, point feet), compiled and pure Python (medians);
@@ -167,10 +168,10 @@ def main() -> None:
         uvpdw_pure = pure_cpu["UVPDW, R = 0.5, phi = 0.01"]
         # --- the basin, whole process -------------------------------------------------------------
         out_dir = Path(tmp) / "basin"
-        cmd = [sys.executable, "-m", "walker_analysis.cli", "basin", "--x", "theta1:-0.45:-0.15:200"]
+        cmd = [sys.executable, "-m", "walker_analysis.cli", "basin", "--x", "theta1:-0.40:-0.22:200"]
         cmd += [
             "--y",
-            "dtheta2:0.2:1.6:200",
+            "dtheta2:0.5:1.2:200",
             "--steps",
             "40",
             "--no-progress",

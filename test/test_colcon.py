@@ -75,6 +75,14 @@ def install(tmp_path_factory: pytest.TempPathFactory) -> Path:
         timeout=300,
     )
     assert out.returncode == 0, out.stdout + out.stderr
+    # The engine's compiled cache, as `make venv` builds it for the venv: an installed copy has its
+    # own (the copies keep the sources' mtimes, so numba accepts the same cache files), and
+    # without it the first tick would compile the kernels (tens of seconds, uninterruptible).
+    cache = REPO / "walker_sim" / "engine" / "__pycache__"
+    for engine in (root / "install").glob("**/site-packages/walker_sim/engine"):
+        shutil.copytree(
+            cache, engine / "__pycache__", dirs_exist_ok=True, ignore=shutil.ignore_patterns("*.pyc")
+        )
     return root / "install"
 
 

@@ -7,7 +7,8 @@ its fixed-point value. Each cell is walked from its state for up to ``--steps`` 
 
 * ``converged``: the post-impact state came within ``--tol`` (max norm over the three coordinates)
   of the fixed point; ``steps`` = heel strikes completed until then (0: the cell starts there);
-* ``fell``: a step failed (as :func:`walker_sim.hybrid.simulate_step` fails), with the reason;
+* ``fell``: the walker fell as the simulator node defines it (:data:`walker_sim.hybrid.SIMULATOR_LIMITS`:
+  hip below 0.5 l, stance leg beyond 1.2 rad, no heel strike for 3 s), with the reason;
 * ``undecided``: neither within ``--steps``.
 
 The cells run in coarse chunks (:func:`run_chunks`) on any ``concurrent.futures.Executor``
@@ -37,7 +38,7 @@ import numpy as np
 from walker_analysis import distributed
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
 from walker_sim.batch import simulate_batch
-from walker_sim.hybrid import Failure, engine_params, simulate_step
+from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, engine_params, simulate_step
 from walker_sim.state import WalkerState
 
 AXES = ("theta1", "dtheta1", "dtheta2")
@@ -134,7 +135,7 @@ def walk_cell(
     state = WalkerState(z[0], -z[0], z[1], z[2])
     t = 0.0
     for k in range(steps):
-        out = simulate_step(model, law, state, t)
+        out = simulate_step(model, law, state, t, limits=SIMULATOR_LIMITS)
         if isinstance(out, Failure):
             return "fell", k, f"{out.kind.value}: {out.message}"
         state, t = out.next_start, t + out.period
@@ -166,10 +167,18 @@ def run_chunk(job: BasinJob, cells: Sequence[Cell], parallel: bool = False) -> l
     if not cells:
         return []
     starts = np.array([(z[0], -z[0], z[1], z[2]) for _, _, z in cells])
-    res = simulate_batch(engine_params(model, law), starts, job.steps, job.fixed_point, job.tol, parallel)
+    params = engine_params(model, law, SIMULATOR_LIMITS)
+    res = simulate_batch(params, starts, job.steps, job.fixed_point, job.tol, parallel)
     outcomes, steps = res.outcome.tolist(), res.steps.tolist()
     return [
-        (ix, iy, z, res.outcome_name(i), steps[i], res.reason(i, model) if outcomes[i] == 2 else "")
+        (
+            ix,
+            iy,
+            z,
+            res.outcome_name(i),
+            steps[i],
+            res.reason(i, model, SIMULATOR_LIMITS) if outcomes[i] == 2 else "",
+        )
         for i, (ix, iy, z) in enumerate(cells)
     ]
 

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from walker_sim.engine import batch as _b
-from walker_sim.engine.layout import RISER, SINGULAR_IMPACT, UNDERFLOW
+from walker_sim.engine.layout import RISER, SINGULAR_IMPACT, STALLED, UNDERFLOW
 from walker_sim.errors import WalkerSimError
 from walker_sim.hybrid import _KINDS, FailureKind, SimulationLimits, fall_reason
 from walker_sim.model import WalkerModel
@@ -52,7 +52,12 @@ class BatchResult:
         lim = limits or SimulationLimits()
         code = int(self.codes[i])
         theta1 = float(self.final[i, 0])
-        if code == RISER:
+        if code == STALLED:
+            message = (
+                f"the integration stalled ({lim.max_integration_steps} steps: "
+                "torques chattering at their limit)"
+            )
+        elif code == RISER:
             message = "the swing foot hit the riser of a step up (it did not clear it)"
         elif kind is FailureKind.FALL:
             message = fall_reason(model, theta1, lim.fall_height, lim.max_leg_angle) or "fell"

@@ -44,6 +44,7 @@ from walker_sim.engine.layout import (
     RISER,
     SINGULAR_IMPACT,
     SINGULARITY,
+    STALLED,
     TRAJECTORY_FULL,
     U1,
     U2,
@@ -120,9 +121,27 @@ class SimulationLimits:
     max_leg_angle: float = 1.2  # rad
     max_step_time: float = 5.0  # s without heel strike
     fail_on_saturation: bool = True
+    # The simulator node falls only by fall_reason and max_step_time (SIMULATOR_LIMITS): a stance
+    # leg turning back, or an impact that would not lift the trailing foot, do not stop it.
+    fail_on_backward: bool = True
+    fail_on_no_lift_off: bool = True
+    # Accepted integration steps per walking step (a few dozen normally): a law saturating on and
+    # off (fail_on_saturation False) can make the adaptive step crawl; then the step fails.
+    max_integration_steps: int = 20_000
 
 
 DEFAULT_TOLERANCES = Tolerances()
+# Falls exactly as the simulator node defines them (its default fall_height, max_leg_angle and
+# max_step_time; torques saturate rather than fail), for the robustness measures.
+# A step whose integration stalls (saturation chattering, see max_integration_steps) counts as
+# fallen too: in such states (stance leg rolling back, law at its limit) the walker is going down.
+SIMULATOR_LIMITS = SimulationLimits(
+    max_step_time=3.0,
+    fail_on_saturation=False,
+    fail_on_backward=False,
+    fail_on_no_lift_off=False,
+    max_integration_steps=1000,
+)
 
 
 def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_angle: float) -> str | None:
@@ -138,6 +157,7 @@ def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_a
 _KINDS = {
     FALL: FailureKind.FALL,
     RISER: FailureKind.FALL,
+    STALLED: FailureKind.SINGULARITY,
     BACKWARD: FailureKind.BACKWARD,
     SINGULARITY: FailureKind.SINGULARITY,
     NO_HEEL_STRIKE: FailureKind.NO_HEEL_STRIKE,
@@ -167,7 +187,16 @@ def engine_params(
     lim = limits or SimulationLimits()
     p = model.engine_array.copy()
     set_law(p, *law_spec(torque_flagged))
-    set_limits(p, lim.fall_height, lim.max_leg_angle, lim.max_step_time, lim.fail_on_saturation)
+    set_limits(
+        p,
+        lim.fall_height,
+        lim.max_leg_angle,
+        lim.max_step_time,
+        lim.fail_on_saturation,
+        lim.fail_on_backward,
+        lim.fail_on_no_lift_off,
+        lim.max_integration_steps,
+    )
     (tolerances or DEFAULT_TOLERANCES).apply(p)
     return p
 
@@ -183,7 +212,12 @@ def _failure(
     if code == SINGULAR_IMPACT:
         raise ZeroDivisionError("singular matrix in impact solve")
     kind = _KINDS[code]
-    if code == RISER:
+    if code == STALLED:
+        message = (
+            f"the integration stalled ({limits.max_integration_steps} steps: "
+            "torques chattering at their limit)"
+        )
+    elif code == RISER:
         message = f"the swing foot hit the riser of the {-ground_step:.4g} m step up (it did not clear it)"
     elif kind is FailureKind.FALL:
         message = fall_reason(model, st.theta1, limits.fall_height, limits.max_leg_angle) or "fell"

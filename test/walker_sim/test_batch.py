@@ -11,7 +11,7 @@ import pytest
 from walker_analysis.basin import walk_cell
 from walker_control.laws import make_law
 from walker_sim.batch import BatchError, simulate_batch
-from walker_sim.hybrid import engine_params, simulate
+from walker_sim.hybrid import SIMULATOR_LIMITS, engine_params, simulate
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState
@@ -30,7 +30,7 @@ def test_basin_rows_equal_walk_cell_and_parallel_equals_serial() -> None:
     ]
     cells.append(FP)
     starts = np.array([(z[0], -z[0], z[1], z[2]) for z in cells])
-    p = engine_params(model, law)
+    p = engine_params(model, law, SIMULATOR_LIMITS)  # as walker basin (and walk_cell) use them
     par = simulate_batch(p, starts, 12, FP, 1e-3, parallel=True)
     ser = simulate_batch(p, starts, 12, FP, 1e-3, parallel=False)
     assert np.array_equal(par.outcome, ser.outcome) and np.array_equal(par.steps, ser.steps)
@@ -38,7 +38,11 @@ def test_basin_rows_equal_walk_cell_and_parallel_equals_serial() -> None:
     seen = set()
     for i, z in enumerate(cells):
         outcome, steps, reason = walk_cell(model, law, z, FP, 12, 1e-3)
-        assert (par.outcome_name(i), int(par.steps[i]), par.reason(i, model)) == (outcome, steps, reason)
+        assert (par.outcome_name(i), int(par.steps[i]), par.reason(i, model, SIMULATOR_LIMITS)) == (
+            outcome,
+            steps,
+            reason,
+        )
         seen.add(outcome)
     assert seen == {"converged", "fell", "undecided"}
 

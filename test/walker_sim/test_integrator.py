@@ -169,8 +169,9 @@ def test_method_watch_stops_the_integration_at_a_failure(monkeypatch: pytest.Mon
     p = np.zeros(SIZE)
     Tolerances().apply(p)
     p[8], p[7], p[26], p[22] = 20.0, 1.0, 1.2, math.inf  # M, l, max_leg_angle, torque_limit
+    p[37], p[39] = 1.0, 20_000  # fail_on_backward, max_integration_steps
     traj = np.empty((400, 5))
-    res = np.empty(dop853.RES_SIZE)
+    res = np.zeros(dop853.RES_SIZE)
     traj[0] = (0.0, 0.0, 0.0, 1.0, 0.0)
     y0 = np.array([0.0, 0.0, 1.0, 0.0])
     status, n = dop853.integrate(p, 0.0, y0, 10.0, 1e-3, 0, True, True, traj, 1, res)

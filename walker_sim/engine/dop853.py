@@ -25,15 +25,18 @@ from walker_sim.engine.dynamics import stance_rhs
 from walker_sim.engine.laws import law_torque
 from walker_sim.engine.layout import (
     ATOL,
+    FAIL_ON_BACKWARD,
     FAIL_ON_SATURATION,
     FALL,
     FALL_HEIGHT,
     GROUND_STEP,
+    MAX_INTEGRATION_STEPS,
     MAX_LEG_ANGLE,
     MAX_STEP,
     RISER,
     RTOL,
     SINGULARITY,
+    STALLED,
     TRAJECTORY_FULL,
     UNDERFLOW,
     Array,
@@ -82,7 +85,8 @@ RES_STEPS = 8
 RES_H = 9
 RES_KIND = 10
 RES_SATURATED = 11
-RES_SIZE = 12
+RES_ACCEPTED = 12  # accepted points watched so far in this walking step (in and out)
+RES_SIZE = 13
 
 
 @kernel
@@ -329,15 +333,18 @@ def locate(
 
 
 @kernel
-def watch(p: Array, y0: float, y1: float, y2: float, y3: float) -> tuple[int, bool]:
-    """simulate_step's check at every accepted point: (failure code or 0, torque limit hit)."""
+def watch(p: Array, y0: float, y1: float, y2: float, y3: float, accepted: int) -> tuple[int, bool]:
+    """simulate_step's check at the ``accepted``-th accepted point of the walking step:
+    (failure code or 0, torque limit hit)."""
+    if accepted > p[MAX_INTEGRATION_STEPS]:
+        return STALLED, False
     saturated = law_torque(p, y0, y1, y2, y3)[2]
     if saturated and p[FAIL_ON_SATURATION] != 0.0:
         return SINGULARITY, True
     hip_z = p[R] + (p[L] - p[R]) * math.cos(y0)
     if hip_z < p[FALL_HEIGHT] * p[L] or abs(y0) > p[MAX_LEG_ANGLE]:
         return FALL, saturated
-    if y2 <= 0.0:
+    if y2 <= 0.0 and p[FAIL_ON_BACKWARD] != 0.0:
         return _BACKWARD, saturated
     if p[GROUND_STEP] < 0.0 and y0 > 0.0 and y0 + y1 >= 0.0:  # a step up's riser hit
         return RISER, saturated
@@ -377,7 +384,9 @@ def integrate(
     fall, stance leg backwards) and the integration stops at a failure; with a non-empty
     ``traj`` (rows t, theta1, theta2, dtheta1, dtheta2) the accepted points are recorded after
     its first ``n_traj`` rows (the caller records the start). Fills ``res`` (RES_*) and returns
-    (status, points recorded):
+    (status, points recorded). With ``watching``, res[RES_ACCEPTED] carries the count of accepted
+    points of the walking step in and out (the caller zeroes it at the step's start).
+    Returns (status, points recorded):
     status REACHED_END, EVENT, STOPPED (res[RES_KIND] the failure), UNDERFLOW or TRAJECTORY_FULL.
     """
     rtol, atol, max_step = p[RTOL], p[ATOL], p[MAX_STEP]
@@ -398,6 +407,7 @@ def integrate(
     saturated = False
     g_old = event_value(p, event_mode, y[0], y[1]) if event_mode != EVENT_NONE else 0.0
     res[RES_KIND] = 0.0
+    accepted = int(res[RES_ACCEPTED]) if watching else 0
     while t < t_end:
         h = min(h, t_end - t)
         last = h >= t_end - t
@@ -438,7 +448,9 @@ def integrate(
                     if n_traj < 0:
                         return TRAJECTORY_FULL, -1
                 if watching:
-                    kind, sat = watch(p, y_ev[0], y_ev[1], y_ev[2], y_ev[3])
+                    accepted += 1
+                    res[RES_ACCEPTED] = accepted
+                    kind, sat = watch(p, y_ev[0], y_ev[1], y_ev[2], y_ev[3], accepted)
                     saturated = saturated or sat
                     if kind != 0:
                         res[RES_KIND] = kind
@@ -460,7 +472,8 @@ def integrate(
             if n_traj < 0:
                 return TRAJECTORY_FULL, -1
         if watching:
-            kind, sat = watch(p, y[0], y[1], y[2], y[3])
+            accepted += 1
+            kind, sat = watch(p, y[0], y[1], y[2], y[3], accepted)
             saturated = saturated or sat
             if kind != 0:
                 res[RES_KIND] = kind
@@ -474,4 +487,5 @@ def integrate(
     res[RES_STEPS] = steps
     res[RES_H] = h
     res[RES_SATURATED] = 1.0 if saturated else 0.0
+    res[RES_ACCEPTED] = accepted
     return (STOPPED if res[RES_KIND] != 0.0 else REACHED_END), n_traj

@@ -66,7 +66,10 @@ PUSH_ON = 33  # 1: a push acts during this step
 PUSH_PX = 34  # the push's impulse [N s]
 PUSH_PZ = 35
 PUSH_AT = 36  # s after the step's heel strike; NaN: at midstance (theta1 crossing 0)
-SIZE = 37
+FAIL_ON_BACKWARD = 37  # 1: a stance leg turning back (theta1' <= 0) is a failure
+FAIL_ON_NO_LIFT_OFF = 38  # 1: an impact that does not lift the trailing foot is a failure
+MAX_INTEGRATION_STEPS = 39  # accepted integration steps per walking step before it counts as stalled
+SIZE = 40
 
 FEET_FLAT = 0.0
 FEET_SEMICIRCULAR = 1.0
@@ -89,6 +92,7 @@ UNDERFLOW = 6  # step size underflow: FloatingPointError in the Python API
 SINGULAR_IMPACT = 7  # singular impact equations: ZeroDivisionError in the Python API
 TRAJECTORY_FULL = 8  # the trajectory buffer is full: the wrapper retries with a larger one
 RISER = 9  # a fall: the swing foot hit the riser of a step up
+STALLED = 10  # the integration stalled (more than MAX_INTEGRATION_STEPS accepted steps)
 
 _FEET_CODES = {"flat": FEET_FLAT, "semicircular": FEET_SEMICIRCULAR, "virtual-flat": FEET_VIRTUAL_FLAT}
 LAW_CODES = {"passive": LAW_PASSIVE, "vpdw": LAW_VPDW, "ctr": LAW_CTR, "uvpdw": LAW_UVPDW}
@@ -132,12 +136,22 @@ def set_law(
 
 
 def set_limits(
-    p: Array, fall_height: float, max_leg_angle: float, max_step_time: float, fail_on_saturation: bool
+    p: Array,
+    fall_height: float,
+    max_leg_angle: float,
+    max_step_time: float,
+    fail_on_saturation: bool,
+    fail_on_backward: bool = True,
+    fail_on_no_lift_off: bool = True,
+    max_integration_steps: int = 20_000,
 ) -> None:
     p[FALL_HEIGHT] = fall_height
     p[MAX_LEG_ANGLE] = max_leg_angle
     p[MAX_STEP_TIME] = max_step_time
     p[FAIL_ON_SATURATION] = 1.0 if fail_on_saturation else 0.0
+    p[FAIL_ON_BACKWARD] = 1.0 if fail_on_backward else 0.0
+    p[FAIL_ON_NO_LIFT_OFF] = 1.0 if fail_on_no_lift_off else 0.0
+    p[MAX_INTEGRATION_STEPS] = max_integration_steps
 
 
 def set_tolerances(p: Array, rtol: float, atol: float, max_step: float) -> None:

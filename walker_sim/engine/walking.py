@@ -18,6 +18,7 @@ from walker_sim.engine.dop853 import (
     EVENT_MIDSTANCE,
     EVENT_STEP_DOWN,
     EVENT_STEP_UP,
+    RES_ACCEPTED,
     RES_H,
     RES_KIND,
     RES_QUAD,
@@ -31,6 +32,7 @@ from walker_sim.engine.dop853 import (
 from walker_sim.engine.dynamics import com_position
 from walker_sim.engine.impact import IMPACT_SIZE, heel_strike
 from walker_sim.engine.layout import (
+    FAIL_ON_NO_LIFT_OFF,
     GROUND_STEP,
     MAX_STEP_TIME,
     NO_HEEL_STRIKE,
@@ -121,6 +123,7 @@ def step(p: Array, start: Array, t_start: float, x_offset: float, traj: Array, o
     saturated = False
     h_guess = H_FIRST
     out[S_PUSHED] = 0.0
+    res[RES_ACCEPTED] = 0.0
     while True:
         if pending and at_midstance:  # run to midstance, where the push acts
             mode, final = EVENT_MIDSTANCE, False
@@ -176,7 +179,7 @@ def step(p: Array, start: Array, t_start: float, x_offset: float, traj: Array, o
     imp = np.empty(IMPACT_SIZE)
     if not heel_strike(p, y[0], y[1], y[2], y[3], imp):
         return SINGULAR_IMPACT, n_traj
-    if imp[8] == 0.0:
+    if imp[8] == 0.0 and p[FAIL_ON_NO_LIFT_OFF] != 0.0:
         return NO_LIFT_OFF, n_traj
     x_g0 = com_position(p, start[0], start[1])[0] + x_offset
     x_g1 = com_position(p, y[0], y[1])[0] + x_offset

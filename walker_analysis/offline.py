@@ -595,10 +595,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def load_disturbances(path: str, namespace: str | None) -> list[tuple[float, str]]:
-    """(heel-strike time, label) of the disturbed steps, from the bag's heel_strike events."""
+    """(heel-strike time, label) of the disturbed steps, from the bag's heel_strike events (a
+    second, quiet read: load_bag has warned about the bag already)."""
     from walker_analysis.bag.reader import BagReader
 
-    with BagReader(path) as reader:
+    with BagReader(path, warn=False) as reader:
         topics = {t.name: t.type for t in reader.topics()}
         hs = _pick_topic(topics, "heel_strike", STRING, namespace)
         if hs is None:

@@ -36,6 +36,7 @@ from std_msgs.msg import String
 
 from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
+from walker_sim.engine.warm import prime
 from walker_sim.errors import ParameterError
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
@@ -81,6 +82,7 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str | None = None, **kwargs: Any) -> None:
         super().__init__(node_name or f"{self.law_name}_controller", **kwargs)
+        prime()  # the compiled law loaded now, not at the first state it must answer
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
         self.lock = threading.RLock()
         self.fatal: str | None = None

@@ -18,6 +18,8 @@ def _invalidate_stale_cache() -> None:
     here = _Path(__file__).resolve().parent
     digest = _hashlib.sha256()
     for src in sorted(here.glob("*.py")):
+        if src.name == "warm.py":  # no kernels there
+            continue
         digest.update(src.name.encode())
         digest.update(src.read_bytes())
     tableau = here.parent / "_dop853_tableau.py"

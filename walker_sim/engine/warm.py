@@ -48,6 +48,26 @@ def note_if_cold(stream: TextIO | None = None) -> None:
         )
 
 
+def prime() -> None:
+    """Load the kernels a node calls per message before it starts serving (from the cache: about
+    0.4 s of CPU once per process, numba's own start-up), so its first answer is not late."""
+    import numpy as np
+
+    from walker_sim.engine.laws import law_torque
+    from walker_sim.hybrid import TickSimulator
+    from walker_sim.model import WalkerModel
+    from walker_sim.parameters import WalkerParameters
+    from walker_sim.state import WalkerState
+
+    model = WalkerModel(WalkerParameters())
+    law_torque(model.engine_array, -0.3, 0.3, 1.1, 0.8)
+    TickSimulator(model, WalkerState(-0.3, 0.3, 1.1, 0.8)).advance(1e-3, (0.0, 0.0))
+    from walker_analysis import virtual_gravity  # the analysis node's per-sample kernels
+
+    one = np.array([0.1])
+    virtual_gravity.evaluate(model, -one, 2 * one, one, one, 0 * one, one)
+
+
 def warm() -> float:
     """Call every entry point once; the seconds it took."""
     t0 = time.monotonic()

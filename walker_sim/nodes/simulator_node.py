@@ -40,6 +40,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from walker_sim.disturbances import check_step_height, validate_push
+from walker_sim.engine.warm import prime
 from walker_sim.hybrid import TickResult, TickSimulator, fall_reason
 from walker_sim.model import WalkerModel
 from walker_sim.nodes.ack_gate import ACK_EVERY, AckGate
@@ -118,6 +119,7 @@ class SimulatorNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
+        prime()  # the compiled tick loaded now, not at the first tick
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
         self.lock = threading.RLock()
         self.cfg = declare_and_read(self)

@@ -65,7 +65,6 @@ from visualization_msgs.msg import Marker, MarkerArray
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
 from walker_analysis.steps import StepMetrics, StepTracker, params_from_description, parse_heel_strike
-from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, spin_split
 
@@ -135,7 +134,6 @@ class AnalysisNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("analysis", **kwargs)
-        prime()  # the compiled per-sample kernels loaded now, not at the first joint state
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
         for name, (default, text) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))

@@ -12,7 +12,9 @@ its fixed-point value. Each cell is walked from its state for up to ``--steps`` 
 * ``undecided``: neither within ``--steps``.
 
 The cells run in coarse chunks (:func:`run_chunks`) on any ``concurrent.futures.Executor``
-(local processes by default, ``--workers N``), in the grid's order whatever the completion order.
+(local processes by default, ``--workers N``), in the grid's order whatever the completion order;
+each chunk is one compiled batch (:func:`walker_sim.batch.simulate_batch`), not a Python call per
+cell.
 """
 
 from __future__ import annotations
@@ -31,8 +33,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
+from walker_analysis import distributed
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
-from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, simulate_step
+from walker_sim.batch import simulate_batch
+from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, engine_params, simulate_step
 from walker_sim.state import WalkerState
 
 AXES = ("theta1", "dtheta1", "dtheta2")
@@ -154,11 +160,26 @@ def _model_and_law(items: tuple[tuple[str, Any], ...]) -> tuple[Any, Any]:
     return model, law.torque_flagged
 
 
-def run_chunk(job: BasinJob, cells: Sequence[Cell]) -> list[CellResult]:
-    """Walk the cells of one chunk (a module-level function: picklable for any executor)."""
+def run_chunk(job: BasinJob, cells: Sequence[Cell], parallel: bool = False) -> list[CellResult]:
+    """Walk the cells of one chunk in one compiled batch (a module-level function: picklable for
+    any executor); the same outcomes, steps and reasons as :func:`walk_cell` cell by cell."""
     model, law = _model_and_law(tuple(sorted(job.model_args.items())))
+    if not cells:
+        return []
+    starts = np.array([(z[0], -z[0], z[1], z[2]) for _, _, z in cells])
+    params = engine_params(model, law, SIMULATOR_LIMITS)
+    res = simulate_batch(params, starts, job.steps, job.fixed_point, job.tol, parallel)
+    outcomes, steps = res.outcome.tolist(), res.steps.tolist()
     return [
-        (ix, iy, z, *walk_cell(model, law, z, job.fixed_point, job.steps, job.tol)) for ix, iy, z in cells
+        (
+            ix,
+            iy,
+            z,
+            res.outcome_name(i),
+            steps[i],
+            res.reason(i, model, SIMULATOR_LIMITS) if outcomes[i] == 2 else "",
+        )
+        for i, (ix, iy, z) in enumerate(cells)
     ]
 
 
@@ -167,28 +188,12 @@ def run_chunks(
     chunks: Sequence[T],
     executor: cf.Executor | None,
     on_done: Callable[[int, R], None] | None = None,
+    make_executor: Callable[[], cf.Executor] | None = None,
 ) -> list[R]:
-    """fn over the chunks, on ``executor`` (None: in this process), results in the chunks' order.
-
-    ``on_done(index, result)`` is called as each chunk completes (progress)."""
-    results: list[R | None] = [None] * len(chunks)
-    if executor is None:
-        for i, chunk in enumerate(chunks):
-            results[i] = fn(chunk)
-            if on_done is not None:
-                on_done(i, results[i])  # type: ignore[arg-type]
-    else:
-        futures = {executor.submit(fn, chunk): i for i, chunk in enumerate(chunks)}
-        for fut in cf.as_completed(futures):
-            i = futures[fut]
-            results[i] = fut.result()
-            if on_done is not None:
-                on_done(i, results[i])  # type: ignore[arg-type]
-    done: list[R] = []
-    for r in results:
-        assert r is not None  # every future either returned or raised
-        done.append(r)
-    return done
+    """fn over the chunks, on ``executor`` (None: in this process), results in the chunks' order;
+    ``on_done(index, result)`` as each chunk completes; lost chunks rerun
+    (:func:`walker_analysis.distributed.run_chunks`)."""
+    return distributed.run_chunks(fn, chunks, executor, on_done, make_executor)
 
 
 def split(cells: Sequence[Cell], workers: int, chunk_size: int | None = None) -> list[list[Cell]]:
@@ -234,6 +239,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument("--out", default=".", metavar="DIR", help="where basin.csv and basin.png go (default .)")
     p.add_argument("--workers", default=None, help="local worker processes (default: the CPU count)")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the chunks on this dask.distributed scheduler's workers instead of local processes",
+    )
     p.add_argument("--json", action="store_true", help="print a JSON summary")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
@@ -273,6 +284,8 @@ def run(args: argparse.Namespace) -> int:
     if x.n * y.n > MAX_CELLS:
         raise UsageError(f"--x/--y: {x.n} x {y.n} = {x.n * y.n} cells: expected at most {MAX_CELLS}")
     steps = _int_flag("--steps", args.steps, 1, MAX_STEPS)
+    if args.scheduler is not None:
+        distributed.check_scheduler_address(args.scheduler)
     tol = parse_tol(args.tol)
     workers = (
         _int_flag("--workers", args.workers, 1, 256) if args.workers is not None else (os.cpu_count() or 1)
@@ -294,11 +307,8 @@ def run(args: argparse.Namespace) -> int:
     chunks = split(cells, workers)
     progress = Progress(len(cells), not args.no_progress)
     fn = functools.partial(run_chunk, job)
-    if workers == 1:
-        parts = run_chunks(fn, chunks, None, progress)
-    else:
-        with cf.ProcessPoolExecutor(max_workers=workers) as pool:
-            parts = run_chunks(fn, chunks, pool, progress)
+    with distributed.open_executor(workers, args.scheduler) as ex:
+        parts = run_chunks(fn, chunks, ex, progress, lambda: cf.ProcessPoolExecutor(max_workers=workers))
     results = [r for part in parts for r in part]
     wall = time.monotonic() - t0
     csv_path, png_path = out / "basin.csv", out / "basin.png"

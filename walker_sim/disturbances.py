@@ -26,8 +26,9 @@ swing foot that reaches the level strike point without having landed has hit the
 The impact map of :mod:`walker_sim.impact` holds for any configuration, so the asymmetric one needs
 nothing new; the stance frame's origin moves by the same advance, and its ground drops by h.
 
-Everything here is a module-level function of the model's scalars, the state and the
-disturbance's numbers, so a compiled engine can take them over one to one.
+The velocity jump of a push is the compiled kernel walker_sim.engine.pushes.push_velocity_change
+and the ground-step guards are the engine's event modes (walker_sim.engine.dop853); the Python
+functions here state them for the analysis and the tests.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from walker_sim.engine.pushes import push_velocity_change as _push_velocity_change
 from walker_sim.errors import WalkerSimError
 from walker_sim.model import Mat2, Vec2, WalkerModel
 from walker_sim.state import WalkerState
@@ -127,13 +129,11 @@ def hip_jacobian(model: WalkerModel, theta1: float) -> Mat2:
 
 
 def push_velocity_change(model: WalkerModel, state: WalkerState, px: float, pz: float) -> Vec2:
-    """dtheta' = M(theta)^-1 J_H(theta)^T P."""
-    (j11, j12), (j21, j22) = hip_jacobian(model, state.theta1)
-    f1 = j11 * px + j21 * pz
-    f2 = j12 * px + j22 * pz
-    (m11, m12), (_, m22) = model.mass_matrix(state.theta1, state.theta2)
-    det = m11 * m22 - m12 * m12
-    return ((m22 * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det)
+    """dtheta' = M(theta)^-1 J_H(theta)^T P (the engine's kernel)."""
+    d1, d2 = _push_velocity_change(
+        model.engine_array, float(state.theta1), float(state.theta2), float(px), float(pz)
+    )
+    return (d1, d2)
 
 
 def linear_momentum(model: WalkerModel, state: WalkerState) -> Vec2:
@@ -142,21 +142,28 @@ def linear_momentum(model: WalkerModel, state: WalkerState) -> Vec2:
     return (model.M * vx, model.M * vz)
 
 
+def push_result(
+    model: WalkerModel, time: float, px: float, pz: float, before: WalkerState, after: WalkerState
+) -> PushResult:
+    """What the push P did between ``before`` and ``after`` (energy change, contact impulse)."""
+    p0, p1 = linear_momentum(model, before), linear_momentum(model, after)
+    return PushResult(
+        time,
+        (px, pz),
+        before,
+        after,
+        model.kinetic_energy(after) - model.kinetic_energy(before),
+        (p1[0] - p0[0] - px, p1[1] - p0[1] - pz),
+    )
+
+
 def apply_push(model: WalkerModel, state: WalkerState, px: float, pz: float, time: float = 0.0) -> PushResult:
     """The state just after the push P at ``time``; a zero push returns ``state`` itself."""
     if px == 0.0 and pz == 0.0:
         return PushResult(time, (px, pz), state, state, 0.0, (0.0, 0.0))
     dd1, dd2 = push_velocity_change(model, state, px, pz)
     after = WalkerState(state.theta1, state.theta2, state.dtheta1 + dd1, state.dtheta2 + dd2)
-    p0, p1 = linear_momentum(model, state), linear_momentum(model, after)
-    return PushResult(
-        time,
-        (px, pz),
-        state,
-        after,
-        model.kinetic_energy(after) - model.kinetic_energy(state),
-        (p1[0] - p0[0] - px, p1[1] - p0[1] - pz),
-    )
+    return push_result(model, time, px, pz, state, after)
 
 
 def midstance_event(y: State4) -> float:

@@ -1,12 +1,20 @@
 """The hybrid system: stance phase, heel-strike guard and reset, step by step or tick by tick.
 
-Two drivers share the model, the guard, the reset map and the integrator:
+Two drivers, both thin wrappers over the compiled engine (walker_sim.engine.walking):
 
-* :func:`simulate_step` runs one walking step under a continuous state-feedback law (offline
-  analysis, limit cycles, the CLI), and returns a :class:`StepRecord` or a :class:`Failure`.
+* :func:`simulate_step` runs one walking step under a control law (offline analysis, limit
+  cycles, the CLI), and returns a :class:`StepRecord` or a :class:`Failure`; :func:`simulate`
+  walks N steps in one compiled call.
 * :class:`TickSimulator` advances a fixed tick with the torque held constant (zero-order hold),
   which is what the ROS simulator node does between controller commands. Heel strikes inside a
   tick are located, reset, and the tick continues.
+
+Disturbances (walker_sim.disturbances): a push at the hip during a step (at midstance or a given
+time after the heel strike), and ground steps at the heel strikes (a terrain), compiled too.
+
+A law is passed as its ``torque_flagged`` bound method; the engine runs the law's compiled twin,
+named by the law's ``engine_law()`` (walker_control.laws.ControlLaw): (code, M g tan(phi), mu,
+torque limit).
 """
 
 from __future__ import annotations
@@ -16,23 +24,40 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from walker_sim.disturbances import (
-    Push,
-    PushResult,
-    Terrain,
-    apply_push,
-    hit_riser,
-    midstance_event,
-    midstance_event_rate,
-    step_guard,
-    step_guard_rate,
-    step_up_armed,
+import numpy as np
+from numpy.typing import NDArray
+
+from walker_sim.disturbances import Push, PushResult, Terrain, apply_push, hit_riser, push_result
+from walker_sim.engine import walking as _w
+from walker_sim.engine.layout import (
+    BACKWARD,
+    FALL,
+    GROUND_STEP,
+    LAW_HELD,
+    NO_HEEL_STRIKE,
+    NO_LIFT_OFF,
+    OK,
+    PUSH_AT,
+    PUSH_ON,
+    PUSH_PX,
+    PUSH_PZ,
+    RISER,
+    SINGULAR_IMPACT,
+    SINGULARITY,
+    STALLED,
+    TRAJECTORY_FULL,
+    U1,
+    U2,
+    UNDERFLOW,
+    set_law,
+    set_limits,
 )
-from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
-from walker_sim.impact import ImpactResult, heel_strike_reset
-from walker_sim.integrator import Deriv, EventArmed, EventRate, EventValue, Integrator, State4, Tolerances
-from walker_sim.model import TorqueFn, WalkerModel
+from walker_sim.impact import ImpactResult
+from walker_sim.integrator import Tolerances
+from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
+
+TorqueFlagged = Callable[[float, float, float, float], tuple[float, float, bool]]
 
 
 class FailureKind(enum.Enum):
@@ -129,43 +154,143 @@ def fall_reason(model: WalkerModel, theta1: float, fall_height: float, max_leg_a
     return None
 
 
-def _flagged_torque(
-    law_torque: Callable[[float, float, float, float], tuple[float, float, bool]],
-) -> TorqueFn:
-    def torque(t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
-        u1, u2, _ = law_torque(t1, t2, d1, d2)
-        return (u1, u2)
-
-    return torque
-
-
-def _as_tuple(state: WalkerState) -> State4:
-    return (state.theta1, state.theta2, state.dtheta1, state.dtheta2)
+_KINDS = {
+    FALL: FailureKind.FALL,
+    RISER: FailureKind.FALL,
+    STALLED: FailureKind.SINGULARITY,
+    BACKWARD: FailureKind.BACKWARD,
+    SINGULARITY: FailureKind.SINGULARITY,
+    NO_HEEL_STRIKE: FailureKind.NO_HEEL_STRIKE,
+    NO_LIFT_OFF: FailureKind.NO_LIFT_OFF,
+}
 
 
-def _segment_event(
-    lR: float, ground_step: float, level_passed: bool
-) -> tuple[EventValue, EventRate, EventArmed | None, bool]:
-    """The heel-strike event for the ground step ahead: (value, rate, armed, final).
+def law_spec(torque_flagged: TorqueFlagged) -> tuple[float, float, float, float]:
+    """(law code, M g tan(phi), mu, torque limit) of a law's ``torque_flagged`` bound method."""
+    spec = getattr(getattr(torque_flagged, "__self__", None), "engine_law", None)
+    if spec is None:
+        raise TypeError(
+            f"{torque_flagged!r} is not a control law's torque_flagged: the engine runs the laws of "
+            "walker_control.laws (an object with engine_law() -> (code, force, mu, torque_limit))"
+        )
+    code, force, mu, limit = spec()
+    return (float(code), float(force), float(mu), float(limit))
 
-    ``final`` is False for the first stage of a step down (the level strike point is passed)."""
-    if ground_step == 0.0:
-        return heel_strike_guard, heel_strike_guard_rate, heel_strike_armed, True
-    if ground_step > 0.0 and not level_passed:
-        return heel_strike_guard, heel_strike_guard_rate, heel_strike_armed, False
 
-    def value(y: State4) -> float:
-        return step_guard(lR, ground_step, y)
+def engine_params(
+    model: WalkerModel,
+    torque_flagged: TorqueFlagged,
+    limits: SimulationLimits | None = None,
+    tolerances: Tolerances | None = None,
+) -> NDArray[np.float64]:
+    """The engine's parameter array for a model, a law, limits and tolerances."""
+    lim = limits or SimulationLimits()
+    p = model.engine_array.copy()
+    set_law(p, *law_spec(torque_flagged))
+    set_limits(
+        p,
+        lim.fall_height,
+        lim.max_leg_angle,
+        lim.max_step_time,
+        lim.fail_on_saturation,
+        lim.fail_on_backward,
+        lim.fail_on_no_lift_off,
+        lim.max_integration_steps,
+    )
+    (tolerances or DEFAULT_TOLERANCES).apply(p)
+    return p
 
-    def rate(y: State4, dy: Deriv) -> float:
-        return step_guard_rate(lR, y, dy)
 
-    return value, rate, (None if ground_step > 0.0 else step_up_armed), True
+def _failure(
+    model: WalkerModel, code: int, v: list[float], limits: SimulationLimits, ground_step: float = 0.0
+) -> Failure:
+    """The Failure of a step whose kernel returned ``code`` with out[] values ``v``."""
+    t = v[_w.S_TIME]
+    st = WalkerState(v[1], v[2], v[3], v[4])
+    if code == UNDERFLOW:
+        raise FloatingPointError(f"step size underflow at t={t:.9f} s, state={tuple(st)}")
+    if code == SINGULAR_IMPACT:
+        raise ZeroDivisionError("singular matrix in impact solve")
+    kind = _KINDS[code]
+    if code == STALLED:
+        message = (
+            f"the integration stalled ({limits.max_integration_steps} steps: "
+            "torques chattering at their limit)"
+        )
+    elif code == RISER:
+        message = f"the swing foot hit the riser of the {-ground_step:.4g} m step up (it did not clear it)"
+    elif kind is FailureKind.FALL:
+        message = fall_reason(model, st.theta1, limits.fall_height, limits.max_leg_angle) or "fell"
+    elif kind is FailureKind.SINGULARITY:
+        message = "the control law hit its torque limit (singularity)"
+    elif kind is FailureKind.BACKWARD:
+        message = "the stance leg rotates backwards (theta1' <= 0)"
+    elif kind is FailureKind.NO_HEEL_STRIKE:
+        message = f"no heel strike within {limits.max_step_time:g} s"
+    else:
+        message = "the trailing foot does not leave the ground"
+    return Failure(kind, t, st, message)
+
+
+def _set_disturbances(p: NDArray[np.float64], push: Push | None, ground_step: float) -> None:
+    on = push is not None and not push.is_zero
+    p[PUSH_ON] = 1.0 if on else 0.0
+    p[PUSH_PX] = push.px if push is not None else 0.0
+    p[PUSH_PZ] = push.pz if push is not None else 0.0
+    p[PUSH_AT] = math.nan if push is None or push.at is None else push.at
+    p[GROUND_STEP] = ground_step
+
+
+def _push_record(model: WalkerModel, v: list[float], push: Push | None) -> PushResult | None:
+    if push is None or v[_w.S_PUSHED] == 0.0:
+        return None
+    b, a = _w.S_PUSH_BEFORE, _w.S_PUSH_AFTER
+    before = WalkerState(v[b], v[b + 1], v[b + 2], v[b + 3])
+    after = WalkerState(v[a], v[a + 1], v[a + 2], v[a + 3])
+    return push_result(model, v[_w.S_PUSH_TIME], push.px, push.pz, before, after)
+
+
+def _record(
+    model: WalkerModel,
+    v: list[float],
+    start: WalkerState,
+    t_start: float,
+    x_offset: float,
+    z_offset: float = 0.0,
+    ground_step: float = 0.0,
+    push: Push | None = None,
+) -> StepRecord:
+    nxt = WalkerState(v[5], v[6], v[7], v[8])
+    impact = ImpactResult(nxt, v[_w.S_ADVANCE], (v[10], v[11]), v[_w.S_LOSS], v[_w.S_LIFTS] != 0.0)
+    return StepRecord(
+        t_start=t_start,
+        period=v[_w.S_PERIOD],
+        start=start,
+        end=WalkerState(v[1], v[2], v[3], v[4]),
+        next_start=nxt,
+        x_offset=x_offset,
+        step_length=v[_w.S_STEP_LENGTH],
+        input_energy=v[_w.S_INPUT_ENERGY],
+        input_work=v[_w.S_INPUT_WORK],
+        virtual_ankle_work=v[_w.S_VIRTUAL_WORK],
+        impact_loss=v[_w.S_LOSS],
+        saturated=v[_w.S_SATURATED] != 0.0,
+        impact=impact,
+        z_offset=z_offset,
+        ground_step=ground_step,
+        push=_push_record(model, v, push),
+    )
+
+
+def _state(start: WalkerState) -> tuple[WalkerState, NDArray[np.float64]]:
+    """The start as Python floats (a numpy float64 start would slow every Python op after it)."""
+    st = WalkerState(*(float(v) for v in start))
+    return st, np.array(st)
 
 
 def simulate_step(
     model: WalkerModel,
-    torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
+    torque_flagged: TorqueFlagged,
     start: WalkerState,
     t_start: float = 0.0,
     x_offset: float = 0.0,
@@ -185,142 +310,28 @@ def simulate_step(
     current ground, for the record.
     """
     lim = limits or SimulationLimits()
-    rhs = model.make_rhs(_flagged_torque(torque_flagged))
-    integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
-    failure: list[Failure] = []
-    saturated = [False]
-    step_up = ground_step < 0.0
-
-    accepted = [0]
-
-    def watch(t: float, y: State4, dy: Deriv) -> bool:
-        st = WalkerState(*y)
-        if trajectory is not None:
-            trajectory.append((t, st))
-        accepted[0] += 1
-        if accepted[0] > lim.max_integration_steps:
-            failure.append(
-                Failure(
-                    FailureKind.SINGULARITY,
-                    t,
-                    st,
-                    f"the integration stalled ({lim.max_integration_steps} steps: torques chattering at "
-                    "their limit)",
-                )
-            )
-            return True
-        if torque_flagged(*y)[2]:
-            saturated[0] = True
-            if lim.fail_on_saturation:
-                failure.append(
-                    Failure(
-                        FailureKind.SINGULARITY, t, st, "the control law hit its torque limit (singularity)"
-                    )
-                )
-                return True
-        fell = fall_reason(model, y[0], lim.fall_height, lim.max_leg_angle)
-        if fell is not None:
-            failure.append(Failure(FailureKind.FALL, t, st, fell))
-            return True
-        if y[2] <= 0.0 and lim.fail_on_backward:
-            failure.append(
-                Failure(FailureKind.BACKWARD, t, st, "the stance leg rotates backwards (theta1' <= 0)")
-            )
-            return True
-        if step_up and hit_riser(y):
-            failure.append(
-                Failure(
-                    FailureKind.FALL,
-                    t,
-                    st,
-                    f"the swing foot hit the riser of the {-ground_step:.4g} m step up (it did not clear it)",
-                )
-            )
-            return True
-        return False
-
-    if trajectory is not None:
-        trajectory.append((t_start, start))
-    pending = push if push is not None and not push.is_zero else None
-    pushed: PushResult | None = None
-    lR = model.l - model.R
-    t_limit = t_start + lim.max_step_time
-    t, y = t_start, _as_tuple(start)
-    quad: tuple[float, float, float] | None = None  # summed over the segments
-    level_passed = False
-    event: EventValue
-    rate: EventRate
-    armed: EventArmed | None
+    p = engine_params(model, torque_flagged, lim, tolerances)
+    _set_disturbances(p, push, float(ground_step))
+    st, y0 = _state(start)
+    out = np.empty(_w.STEP_SIZE)
+    cap = 256 if trajectory is not None else 0
     while True:
-        if pending is not None and pending.at is None:  # run to midstance, where the push acts
-            event, rate, armed, final = midstance_event, midstance_event_rate, None, False
-            t_stop = t_limit
-        else:
-            event, rate, armed, final = _segment_event(lR, ground_step, level_passed)
-            t_stop = t_limit if pending is None or pending.at is None else min(t_limit, t_start + pending.at)
-        res = integrator.integrate(
-            rhs,
-            t,
-            y,
-            t_stop,
-            event=event,
-            event_rate=rate,
-            armed=armed,
-            on_step=watch,
-        )
-        q = res.quad
-        quad = q if quad is None else (quad[0] + q[0], quad[1] + q[1], quad[2] + q[2])
-        if failure:
-            return failure[0]
-        t, y = res.t, res.y
-        if pending is not None and (res.event if pending.at is None else not res.event and t < t_limit):
-            pushed = apply_push(model, WalkerState(*y), pending.px, pending.pz, t)
-            y = _as_tuple(pushed.after)
-            pending = None
-            if trajectory is not None:
-                trajectory.append((t, pushed.after))
-            continue
-        if not res.event:
-            return Failure(
-                FailureKind.NO_HEEL_STRIKE,
-                res.t,
-                WalkerState(*res.y),
-                f"no heel strike within {lim.max_step_time:g} s",
-            )
-        if not final:
-            level_passed = True
-            continue
-        break
-    end = WalkerState(*y)
-    assert quad is not None
-    impact = heel_strike_reset(model, end)
-    if not impact.trailing_foot_lifts and lim.fail_on_no_lift_off:
-        return Failure(FailureKind.NO_LIFT_OFF, t, end, "the trailing foot does not leave the ground")
-    x_g0 = model.com_position(start.theta1, start.theta2)[0] + x_offset
-    x_g1 = model.com_position(end.theta1, end.theta2)[0] + x_offset
-    return StepRecord(
-        t_start=t_start,
-        period=t - t_start,
-        start=start,
-        end=end,
-        next_start=impact.state,
-        x_offset=x_offset,
-        step_length=x_g1 - x_g0,
-        input_energy=quad[0],
-        input_work=quad[1],
-        virtual_ankle_work=quad[2],
-        impact_loss=impact.energy_loss,
-        saturated=saturated[0],
-        impact=impact,
-        z_offset=z_offset,
-        ground_step=ground_step,
-        push=pushed,
-    )
+        traj = np.empty((cap, 5))
+        code, n = _w.step(p, y0, float(t_start), float(x_offset), traj, out)
+        if code != TRAJECTORY_FULL:
+            break
+        cap *= 4
+    if trajectory is not None:
+        trajectory.extend((row[0], WalkerState(row[1], row[2], row[3], row[4])) for row in traj[:n].tolist())
+    v: list[float] = out.tolist()
+    if code != OK:
+        return _failure(model, code, v, lim, ground_step)
+    return _record(model, v, st, float(t_start), float(x_offset), float(z_offset), float(ground_step), push)
 
 
 def simulate(
     model: WalkerModel,
-    torque_flagged: Callable[[float, float, float, float], tuple[float, float, bool]],
+    torque_flagged: TorqueFlagged,
     start: WalkerState,
     steps: int,
     limits: SimulationLimits | None = None,
@@ -328,35 +339,41 @@ def simulate(
     pushes: Mapping[int, Push] | None = None,
     terrain: Terrain | None = None,
 ) -> tuple[list[StepRecord], Failure | None]:
-    """Walk ``steps`` steps from ``start``; stops at the first failure.
+    """Walk ``steps`` steps from ``start`` (one compiled call); stops at the first failure.
 
     ``pushes[i]`` acts during step i; ``terrain.height(i)`` is the ground step at the heel strike
     ending step i. The stance frame's world origin (x_offset, z_offset) follows the heel strikes.
     """
+    lim = limits or SimulationLimits()
+    p = engine_params(model, torque_flagged, lim, tolerances)
+    st, y0 = _state(start)
+    n_push = max(pushes) + 1 if pushes else 0
+    push_rows = np.zeros((max(0, min(n_push, steps)), 4))
+    for i, push in (pushes or {}).items():
+        if 0 <= i < push_rows.shape[0]:
+            push_rows[i] = (
+                0.0 if push.is_zero else 1.0,
+                push.px,
+                push.pz,
+                math.nan if push.at is None else push.at,
+            )
+    heights = [terrain.height(i) for i in range(steps)] if terrain is not None else []
+    rows = np.empty((steps, _w.STEP_SIZE))
+    fail = np.empty(_w.STEP_SIZE)
+    done, code = _w.walk(p, y0, int(steps), push_rows, np.array(heights, dtype=np.float64), rows, fail)
     records: list[StepRecord] = []
-    t, x_offset, z_offset, state = 0.0, 0.0, 0.0, start
-    for i in range(steps):
-        h = terrain.height(i) if terrain is not None else 0.0
-        push = pushes.get(i) if pushes else None
-        out = simulate_step(
-            model,
-            torque_flagged,
-            state,
-            t,
-            x_offset,
-            limits,
-            tolerances,
-            push=push,
-            ground_step=h,
-            z_offset=z_offset,
-        )
-        if isinstance(out, Failure):
-            return records, out
-        records.append(out)
-        t += out.period
-        x_offset += out.impact.x_offset_advance
+    t, x_offset, z_offset = 0.0, 0.0, 0.0
+    for i, v in enumerate(rows[:done].tolist()):
+        h = heights[i] if heights else 0.0
+        rec = _record(model, v, st, t, x_offset, z_offset, h, pushes.get(i) if pushes else None)
+        records.append(rec)
+        t += rec.period
+        x_offset += rec.impact.x_offset_advance
         z_offset -= h
-        state = out.next_start
+        st = rec.next_start
+    if code != OK:
+        h = heights[done] if heights else 0.0
+        return records, _failure(model, code, fail.tolist(), lim, h)
     return records, None
 
 
@@ -371,6 +388,10 @@ class TickResult:
     ground_steps: list[float] = field(default_factory=list)  # h at each heel strike [m]
 
 
+_MAX_STRIKES_PER_TICK = 64
+_LEVEL = np.zeros(_MAX_STRIKES_PER_TICK)
+
+
 class TickSimulator:
     """Fixed-tick hybrid integration under zero-order-hold torques (the simulator node's core).
 
@@ -382,7 +403,7 @@ class TickSimulator:
 
     def __init__(self, model: WalkerModel, state: WalkerState, tolerances: Tolerances | None = None) -> None:
         self.model = model
-        self.state = state
+        self.state = WalkerState(*(float(v) for v in state))
         self.time = 0.0
         self.x_offset = 0.0
         self.z_offset = 0.0  # world z of the stance ground [m]
@@ -391,16 +412,15 @@ class TickSimulator:
         self.ground_steps: dict[int, float] = {}
         self.tripped: str | None = None  # the swing foot hit a step up's riser
         self._level_passed = False  # a step down's first stage is behind (see disturbances)
-        self._integrator = Integrator(tolerances or DEFAULT_TOLERANCES)
-        self._u = (0.0, 0.0)
-
-        def held(t1: float, t2: float, d1: float, d2: float) -> tuple[float, float]:
-            return self._u
-
-        self._rhs = model.make_rhs(held)
+        self._p = model.engine_array.copy()
+        set_law(self._p, LAW_HELD)
+        (tolerances or DEFAULT_TOLERANCES).apply(self._p)
+        self._h_guess = 1e-3
+        self._strikes = np.empty((_MAX_STRIKES_PER_TICK, 1 + 11))
+        self._out = np.empty(_w.TICK_SIZE)
 
     def reset(self, state: WalkerState) -> None:
-        self.state = state
+        self.state = WalkerState(*(float(v) for v in state))
         self.time = 0.0
         self.x_offset = 0.0
         self.z_offset = 0.0
@@ -427,48 +447,61 @@ class TickSimulator:
 
     def advance(self, dt: float, command: tuple[float, float]) -> TickResult:
         """Advance by dt with the command held; locate, reset and continue at heel strikes."""
-        self._u = command
-        t, t_end = self.time, self.time + dt
-        y: State4 = tuple(self.state)  # type: ignore[assignment]
-        x_offset, z_offset, steps = self.x_offset, self.z_offset, self.steps
-        level_passed = self._level_passed
-        lR = self.model.l - self.model.R
-        strikes: list[tuple[float, ImpactResult]] = []
-        heights: list[float] = []
-        w = [0.0, 0.0, 0.0]
+        p = self._p
+        p[U1] = command[0]
+        p[U2] = command[1]
+        out = self._out
+        level = self.terrain is None and not self.ground_steps
+        n_heights = 4
         while True:
-            h = self.next_ground_step(steps)
-            event, rate, armed, final = _segment_event(lR, h, level_passed)
-            res = self._integrator.integrate(
-                self._rhs, t, y, t_end, event=event, event_rate=rate, armed=armed
+            heights = (
+                _LEVEL
+                if level
+                else np.array([self.next_ground_step(self.steps + i) for i in range(n_heights)])
             )
-            w = [w[i] + res.quad[i] for i in range(3)]
-            if not all(math.isfinite(v) for v in res.y):
-                raise FloatingPointError(f"non-finite state at t={res.t:.6f} s")
-            if not res.event:
-                y = res.y
+            code, n = _w.tick(
+                p,
+                np.array(self.state),
+                self.time,
+                float(dt),
+                self.x_offset,
+                self.z_offset,
+                self.steps,
+                self._level_passed,
+                self._h_guess,
+                heights,
+                self._strikes,
+                out,
+            )
+            if code != _w.NEED_HEIGHTS or n_heights >= _MAX_STRIKES_PER_TICK:
                 break
-            if not final:  # a step down: past the level strike point, now down to -h
-                level_passed = True
-                t, y = res.t, res.y
-                if t_end - t <= 1e-12:
-                    break
-                continue
-            impact = heel_strike_reset(self.model, WalkerState(*res.y))
-            strikes.append((res.t, impact))
-            heights.append(h)
-            x_offset += impact.x_offset_advance
-            z_offset -= h
-            steps += 1
-            level_passed = False
-            t, y = res.t, tuple(impact.state)  # type: ignore[assignment]
-            if t_end - t <= 1e-12:
-                break
-        if self.next_ground_step(steps) < 0.0 and hit_riser(y):
-            self.tripped = f"the swing foot hit the riser of a {-self.next_ground_step(steps):.4g} m step up"
-        self.state = WalkerState(*y)
-        self.time, self.x_offset, self.z_offset, self.steps = t_end, x_offset, z_offset, steps
-        self._level_passed = level_passed
+            n_heights = _MAX_STRIKES_PER_TICK
+        v: list[float] = out.tolist()
+        self._h_guess = v[_w.T_H]
+        if code == UNDERFLOW:
+            st = tuple(v[_w.T_ERROR_Y : _w.T_ERROR_Y + 4])
+            raise FloatingPointError(f"step size underflow at t={v[_w.T_ERROR_T]:.9f} s, state={st}")
+        if code == _w.NON_FINITE:
+            raise FloatingPointError(f"non-finite state at t={v[_w.T_ERROR_T]:.6f} s")
+        if code == SINGULAR_IMPACT:
+            raise ZeroDivisionError("singular matrix in impact solve")
+        if code in (_w.TOO_MANY_STRIKES, _w.NEED_HEIGHTS):
+            raise FloatingPointError(f"more than {_MAX_STRIKES_PER_TICK} heel strikes in one tick")
+        strikes = [(row[0], ImpactResult.from_values(row[1:])) for row in self._strikes[:n].tolist()]
+        heights_used = [0.0] * n if level else [self.next_ground_step(self.steps + i) for i in range(n)]
+        y = WalkerState(v[0], v[1], v[2], v[3])
+        steps = int(v[_w.T_STEPS])
+        next_h = self.ground_steps.get(steps) if steps in self.ground_steps else None
+        if next_h is None:
+            next_h = self.terrain.height(steps) if self.terrain is not None else 0.0
+        if next_h < 0.0 and hit_riser((y.theta1, y.theta2, y.dtheta1, y.dtheta2)):
+            self.tripped = f"the swing foot hit the riser of a {-next_h:.4g} m step up"
+        self.state = y
+        self.time = self.time + float(dt)
+        self.x_offset = v[_w.T_X_OFFSET]
+        self.z_offset = v[_w.T_Z_OFFSET]
+        self.steps = steps
+        self._level_passed = v[_w.T_LEVEL_PASSED] != 0.0
         for i in [i for i in self.ground_steps if i < steps]:
             del self.ground_steps[i]
-        return TickResult(strikes, w[0], w[1], w[2], heights)
+        return TickResult(strikes, v[_w.T_WORK], v[_w.T_WORK + 1], v[_w.T_WORK + 2], heights_used)

@@ -46,10 +46,16 @@ def parse_disturbance(text: str) -> tuple[float, str] | None:
     if not isinstance(data, dict):
         return None
     t = data.get("time")
-    if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+    if isinstance(t, bool) or not isinstance(t, int | float):
+        return None
+    try:
+        t = float(t)  # a JSON integer may be too large for a float
+    except OverflowError:
+        return None
+    if not math.isfinite(t):
         return None
     label = disturbance_label(data)
-    return (float(t), label) if label else None
+    return (t, label) if label else None
 
 
 def recovered_after(

@@ -94,7 +94,8 @@ TRAJECTORY_FULL = 8  # the trajectory buffer is full: the wrapper retries with a
 RISER = 9  # a fall: the swing foot hit the riser of a step up
 STALLED = 10  # the integration stalled (more than MAX_INTEGRATION_STEPS accepted steps)
 
-_FEET_CODES = {"flat": FEET_FLAT, "semicircular": FEET_SEMICIRCULAR, "virtual-flat": FEET_VIRTUAL_FLAT}
+# keyed by the Feet value ("virtual_flat" is the one spelling printed; see walker_sim.parameters.Feet)
+_FEET_CODES = {"flat": FEET_FLAT, "semicircular": FEET_SEMICIRCULAR, "virtual_flat": FEET_VIRTUAL_FLAT}
 LAW_CODES = {"passive": LAW_PASSIVE, "vpdw": LAW_VPDW, "ctr": LAW_CTR, "uvpdw": LAW_UVPDW}
 
 

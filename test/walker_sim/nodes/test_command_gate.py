@@ -132,4 +132,6 @@ def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: 
     warnings = [e for e in stack.events("rejected") if e["reason"] == "foreign_publisher"]
     assert 1 <= len(warnings) <= finished["wall_time"] + 2.0, "rejections are reported at most once a second"
     log = stack.log_text("simulator")
-    assert "foreign_publisher" in log and "/walker/rogue" in log + str(warnings)
+    # The (rate-limited) warning names the stranger that was refused first: the rogue or the flooder.
+    assert "foreign_publisher" in log
+    assert any(f"published by /walker/{who} " in log + str(warnings) for who in ("rogue", "flooder"))

@@ -45,6 +45,9 @@ def test_reset_restarts_the_numbering_in_events_and_analysis(make_stack: Any) ->
     result = future.result()
     assert result is not None and result.success
     reset = stack.wait_event("reset", 10.0)
+    # The reset event (status) may overtake the last heel_strike before it (another topic): count
+    # the strikes before the reset once one after it has arrived (heel_strike is in order).
+    assert stack.spin_until(lambda: any(s["time"] >= reset["time"] for s in stack.strikes), 60.0)
     n_before = len([s for s in stack.strikes if s["time"] < reset["time"]])
     assert stack.spin_until(lambda: len(steps) >= n_before + 2, 60.0), steps
     stack.stop("simulator")

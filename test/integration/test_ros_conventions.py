@@ -154,8 +154,14 @@ def test_no_two_nodes_share_a_name(make_stack: Any) -> None:
     stack.start("uvpdw_controller", name="other")
     _lockstep(stack, 0.0)
     stack.wait_event("started", 60.0)
-    stack.spin_for(1.0)
-    names = [f"{ns.rstrip('/')}/{n}" for n, ns in stack.node.get_node_names_and_namespaces()]
+    wanted = (f"{NS}/simulator", f"{NS}/uvpdw_controller", f"{NS}/other", f"{NS}/tester")
+
+    def graph() -> list[str]:
+        return [f"{ns.rstrip('/')}/{n}" for n, ns in stack.node.get_node_names_and_namespaces()]
+
+    assert stack.spin_until(lambda: all(w in graph() for w in wanted), 30.0), graph()
+    stack.spin_for(1.0)  # a twin, if there were one, would be discovered with its original
+    names = graph()
     for expected in (f"{NS}/simulator", f"{NS}/uvpdw_controller", f"{NS}/other", f"{NS}/tester"):
         assert names.count(expected) == 1, names
 

@@ -228,12 +228,3 @@ def spin(
             on_stop()
     if ok(context=node.context):
         flush_publishers([node])
-
-
-def spin_split(
-    node: Node, hot: Node | None, stop: StopRequest, until: Callable[[], bool] | None = None
-) -> None:
-    """Former two-executor spin; every node now runs on one EventsExecutor (:func:`spin`)."""
-    if hot is not None and hot is not node:
-        raise ValueError("spin_split: per-tick twin nodes are gone; spin one node with spin()")
-    spin(node, stop, until)

@@ -94,7 +94,7 @@ from walker_sim.ros_contract import (
     parse_model_description,
     shorten,
 )
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin_split
+from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -523,7 +523,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
                     print(f"analysis: error: {exc}", file=sys.stderr)
                     return 2
-                spin_split(node, None, stop)
+                spin(node, stop)
                 return 0
             finally:
                 if node is not None:

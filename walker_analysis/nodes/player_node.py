@@ -17,12 +17,15 @@ Exits 0 when done (1 when the bag cannot be read: one line naming the file and, 
 chunk, its offset and topics; 2 on bad parameters); SIGINT/SIGTERM stop. What the bag layer
 could work around (a garbage metadata.yaml) is logged as a warning. Split bags play as one.
 /diagnostics (1 Hz, from the playing loop): state, published, topics, rate, dropped; WARN after
-a dropped message, ERROR when the bag turns out unreadable.
+a dropped message, ERROR when the bag turns out unreadable. The playing loop runs in the main
+thread; an executor spins the node in a second one the whole time, so its services (parameters,
+type description) answer while it plays, as ``ros2 param list /player`` expects.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,6 +39,7 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -151,7 +155,7 @@ class PlayerNode(Node):
         self.dropped = 0
         self.state = "waiting for subscribers"
         self.error: BagError | None = None
-        # Published from the playing loop (the player does not spin an executor).
+        # Published from the playing loop (the executor thread only serves the node's services).
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
         self._diagnostics_due = time.monotonic()
         self._players: dict[str, Publisher] = {}
@@ -345,11 +349,36 @@ class PlayerNode(Node):
         self.reader.close()
 
 
+class ServiceThread:
+    """Spins the player's node in a daemon thread so its services answer while the main thread
+    plays (the node has no subscriptions: the executor serves parameter and type requests)."""
+
+    def __init__(self, node: Node) -> None:
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(node)
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="player-services", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            while not self._done.is_set() and self._executor.context.ok():
+                self._executor.spin_once(timeout_sec=0.1)
+        except (ExternalShutdownException, RCLError):  # the context went down under us
+            pass
+
+    def close(self) -> None:
+        self._done.set()
+        self._thread.join(timeout=2.0)
+        self._executor.shutdown(timeout_sec=1.0)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv if argv is None else argv)
     try:
         with RosSession(args) as stop:
             node: PlayerNode | None = None
+            services: ServiceThread | None = None
             try:
                 try:
                     node = PlayerNode()
@@ -359,6 +388,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except BagError as error:
                     print(f"player: error: {error}", file=sys.stderr)
                     return EXIT_BAG_ERROR
+                services = ServiceThread(node)
                 try:
                     node.play(stop)
                 except BagError as error:
@@ -366,6 +396,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     return EXIT_BAG_ERROR
                 return EXIT_OK
             finally:
+                if services is not None:
+                    services.close()
                 if node is not None:
                     node.close()
                     cast(Any, node).destroy_node()

@@ -185,3 +185,30 @@ def test_loop_replays_until_sigint(ros: Any, tmp_path: Path) -> None:
     assert player.returncode == 0, err
     received = [raw for _t, raw in sink.states]
     assert received[: 3 * n] == expected * 3
+
+
+def test_parameter_services_answer_while_playing(ros: Any, tmp_path: Path) -> None:
+    """`ros2 param get /player rate` while it plays: the player spins its services beside the loop
+    (it used to sleep between messages, so no service answered until it was done)."""
+    from rcl_interfaces.srv import GetParameters
+
+    n = 400  # 4 s of bag at rate 1
+    make_bag(tmp_path / "bag", ros.prefix, n)
+    sink = Sink(ros, clock=False)
+    player = ros.start([*PLAYER, "-p", f"bag:={tmp_path / 'bag'}", "-p", "rate:=1.0", "-p", "clock:=false"])
+    assert ros.spin_until(lambda: len(sink.states) >= 50, 60.0)
+    client = ros.node.create_client(GetParameters, "/player/get_parameters")
+    assert client.wait_for_service(timeout_sec=10.0)
+    answers = []
+    for _ in range(3):
+        future = client.call_async(GetParameters.Request(names=["rate", "bag"]))
+        assert ros.spin_until(future.done, 5.0), "the player's parameter service did not answer"
+        answers.append((len(sink.states), future.result()))
+    received_when_answered = answers[-1][0]
+    assert received_when_answered < n, "answered only after playing: the test proves nothing"
+    values = answers[-1][1].values
+    assert values[0].double_value == 1.0 and values[1].string_value == str(tmp_path / "bag")
+    assert ros.spin_until(lambda: player.poll() is not None, 30.0)
+    _out, err = player.communicate(timeout=10)
+    assert player.returncode == 0, err
+    assert len(sink.states) == n

@@ -98,6 +98,8 @@ class StepRecord:
     z_offset: float = 0.0  # world z of the ground under this step's stance foot [m]
     ground_step: float = 0.0  # h: the ground beyond this step's heel strike is h lower [m]
     push: PushResult | None = None  # the push that acted during this step
+    # run with the law sampled every SimulationLimits.stall_tick s: its integration had stalled
+    sampled: bool = False
 
     @property
     def speed(self) -> float:
@@ -126,21 +128,27 @@ class SimulationLimits:
     fail_on_backward: bool = True
     fail_on_no_lift_off: bool = True
     # Accepted integration steps per walking step (a few dozen normally): a law saturating on and
-    # off (fail_on_saturation False) can make the adaptive step crawl; then the step fails.
+    # off (fail_on_saturation False) can make the adaptive step crawl; then the step fails, or,
+    # with stall_tick > 0, is run again with the law sampled every stall_tick s and held between
+    # samples (the zero-order hold of the simulator node, which resolves the sliding mode).
     max_integration_steps: int = 20_000
+    stall_tick: float = 0.0  # s; 0: a stalled step is a failure
 
 
 DEFAULT_TOLERANCES = Tolerances()
 # Falls exactly as the simulator node defines them (its default fall_height, max_leg_angle and
 # max_step_time; torques saturate rather than fail), for the robustness measures.
-# A step whose integration stalls (saturation chattering, see max_integration_steps) counts as
-# fallen too: in such states (stance leg rolling back, law at its limit) the walker is going down.
+# A step whose integration stalls (the UVPDW/CTR torque flipping between +limit and -limit at
+# its singularity, a sliding mode) is run again with the law sampled at the simulator node's
+# default rate (500 Hz), as the node runs every step: whether the walker falls there is the
+# simulator's answer, not an artefact of the adaptive step size.
 SIMULATOR_LIMITS = SimulationLimits(
     max_step_time=3.0,
     fail_on_saturation=False,
     fail_on_backward=False,
     fail_on_no_lift_off=False,
     max_integration_steps=1000,
+    stall_tick=0.002,
 )
 
 
@@ -196,6 +204,7 @@ def engine_params(
         lim.fail_on_backward,
         lim.fail_on_no_lift_off,
         lim.max_integration_steps,
+        lim.stall_tick,
     )
     (tolerances or DEFAULT_TOLERANCES).apply(p)
     return p
@@ -279,6 +288,7 @@ def _record(
         z_offset=z_offset,
         ground_step=ground_step,
         push=_push_record(model, v, push),
+        sampled=v[_w.S_SAMPLED] != 0.0,
     )
 
 

@@ -69,7 +69,8 @@ PUSH_AT = 36  # s after the step's heel strike; NaN: at midstance (theta1 crossi
 FAIL_ON_BACKWARD = 37  # 1: a stance leg turning back (theta1' <= 0) is a failure
 FAIL_ON_NO_LIFT_OFF = 38  # 1: an impact that does not lift the trailing foot is a failure
 MAX_INTEGRATION_STEPS = 39  # accepted integration steps per walking step before it counts as stalled
-SIZE = 40
+STALL_TICK = 40  # > 0: a stalled step is run again with the law sampled every STALL_TICK s (walking.step)
+SIZE = 41
 
 FEET_FLAT = 0.0
 FEET_SEMICIRCULAR = 1.0
@@ -145,6 +146,7 @@ def set_limits(
     fail_on_backward: bool = True,
     fail_on_no_lift_off: bool = True,
     max_integration_steps: int = 20_000,
+    stall_tick: float = 0.0,
 ) -> None:
     p[FALL_HEIGHT] = fall_height
     p[MAX_LEG_ANGLE] = max_leg_angle
@@ -153,6 +155,7 @@ def set_limits(
     p[FAIL_ON_BACKWARD] = 1.0 if fail_on_backward else 0.0
     p[FAIL_ON_NO_LIFT_OFF] = 1.0 if fail_on_no_lift_off else 0.0
     p[MAX_INTEGRATION_STEPS] = max_integration_steps
+    p[STALL_TICK] = stall_tick
 
 
 def set_tolerances(p: Array, rtol: float, atol: float, max_step: float) -> None:

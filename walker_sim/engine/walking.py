@@ -2,8 +2,12 @@
 
 step(): from just after a heel strike to just after the next, under the law p[LAW], failing
 exactly as walker_sim.hybrid documents (torque limit, fall, stance leg backwards, no heel strike
-within max_step_time, no lift-off of the trailing foot). tick(): a fixed tick under the held
-torques p[U1], p[U2], heel strikes inside it located, reset and continued.
+within max_step_time, no lift-off of the trailing foot). A step whose integration stalls (a law
+switching between +limit and -limit at theta_H' = 0, Eq. 23's singularity: a sliding mode that no
+adaptive step can follow) is run again with the law sampled every p[STALL_TICK] s and held in
+between, as the simulator node's zero-order hold runs it, when p[STALL_TICK] > 0.
+tick(): a fixed tick under the held torques p[U1], p[U2], heel strikes inside it located, reset
+and continued.
 """
 
 from __future__ import annotations
@@ -31,9 +35,12 @@ from walker_sim.engine.dop853 import (
 )
 from walker_sim.engine.dynamics import com_position
 from walker_sim.engine.impact import IMPACT_SIZE, heel_strike
+from walker_sim.engine.laws import law_torque
 from walker_sim.engine.layout import (
     FAIL_ON_NO_LIFT_OFF,
     GROUND_STEP,
+    LAW,
+    LAW_HELD,
     MAX_STEP_TIME,
     NO_HEEL_STRIKE,
     NO_LIFT_OFF,
@@ -43,7 +50,11 @@ from walker_sim.engine.layout import (
     PUSH_PX,
     PUSH_PZ,
     SINGULAR_IMPACT,
+    STALL_TICK,
+    STALLED,
     TRAJECTORY_FULL,
+    U1,
+    U2,
     UNDERFLOW,
     Array,
     kernel,
@@ -70,7 +81,8 @@ S_PUSHED = 20  # 1 if the push acted
 S_PUSH_TIME = 21
 S_PUSH_BEFORE = 22  # (4)
 S_PUSH_AFTER = 26  # (4)
-STEP_SIZE = 30
+S_SAMPLED = 30  # 1 if the step was run sampled after its integration stalled
+STEP_SIZE = 31
 
 # tick() out[]
 T_Y = 0  # (4)
@@ -105,77 +117,114 @@ def step(p: Array, start: Array, t_start: float, x_offset: float, traj: Array, o
     (p[GROUND_STEP]) of walker_sim.disturbances; fills out[] (STEP_SIZE), returns (code, points
     in traj)."""
     res = np.empty(RES_SIZE)
-    n_traj = 0
-    if traj.shape[0] > 0:
-        traj[0, 0] = t_start
-        for i in range(4):
-            traj[0, 1 + i] = start[i]
-        n_traj = 1
     h = p[GROUND_STEP]
-    pending = p[PUSH_ON] != 0.0
     at = p[PUSH_AT]
     at_midstance = math.isnan(at)
     t_limit = t_start + p[MAX_STEP_TIME]
-    t = t_start
-    y = start.copy()
-    q0 = q1 = q2 = 0.0
-    level_passed = False
-    saturated = False
-    h_guess = H_FIRST
-    out[S_PUSHED] = 0.0
-    res[RES_ACCEPTED] = 0.0
-    while True:
-        if pending and at_midstance:  # run to midstance, where the push acts
-            mode, final = EVENT_MIDSTANCE, False
-            t_stop = t_limit
-        else:
-            mode, final = segment_event(h, level_passed)
-            t_stop = t_limit if not pending or at_midstance else min(t_limit, t_start + at)
-        status, n_traj = integrate(p, t, y, t_stop, h_guess, mode, True, True, traj, n_traj, res)
-        if status == TRAJECTORY_FULL:
-            return TRAJECTORY_FULL, 0
-        out[S_TIME] = res[RES_T]
-        for i in range(4):
-            out[S_END + i] = res[RES_Y + i]
-        if status == UNDERFLOW:
-            return UNDERFLOW, n_traj
-        h_guess = res[RES_H]
-        saturated = saturated or res[RES_SATURATED] != 0.0
-        out[S_SATURATED] = 1.0 if saturated else 0.0
-        q0 += res[RES_QUAD]
-        q1 += res[RES_QUAD + 1]
-        q2 += res[RES_QUAD + 2]
-        if status == STOPPED:
-            return int(res[RES_KIND]), n_traj
-        t = res[RES_T]
-        for i in range(4):
-            y[i] = res[RES_Y + i]
-        is_event = status == EVENT
-        if pending and (is_event if at_midstance else (not is_event and t < t_limit)):
-            dd1, dd2 = push_velocity_change(p, y[0], y[1], p[PUSH_PX], p[PUSH_PZ])
-            out[S_PUSHED] = 1.0
-            out[S_PUSH_TIME] = t
+    dt = p[STALL_TICK]
+    q = p  # what integrate() runs: p, or its copy with the sampled law's held torques
+    sampled = False
+    k_tick = 0
+    t_tick = t_start
+    while True:  # at most twice: continuous, then sampled if the continuous run stalled
+        n_traj = 0
+        if traj.shape[0] > 0:
+            traj[0, 0] = t_start
             for i in range(4):
-                out[S_PUSH_BEFORE + i] = y[i]
-            y[2] = y[2] + dd1
-            y[3] = y[3] + dd2
+                traj[0, 1 + i] = start[i]
+            n_traj = 1
+        pending = p[PUSH_ON] != 0.0
+        t = t_start
+        y = start.copy()
+        q0 = q1 = q2 = 0.0
+        level_passed = False
+        saturated = False
+        h_guess = H_FIRST
+        out[S_PUSHED] = 0.0
+        out[S_SAMPLED] = 1.0 if sampled else 0.0
+        res[RES_ACCEPTED] = 0.0
+        restart = False
+        while True:
+            if pending and at_midstance:  # run to midstance, where the push acts
+                mode, final = EVENT_MIDSTANCE, False
+                t_stop = t_limit
+            else:
+                mode, final = segment_event(h, level_passed)
+                t_stop = t_limit if not pending or at_midstance else min(t_limit, t_start + at)
+            if sampled:
+                if t >= t_tick:  # a sample instant: the law once, its torques held until the next
+                    u1, u2, sat = law_torque(p, y[0], y[1], y[2], y[3])
+                    q[U1] = u1
+                    q[U2] = u2
+                    saturated = saturated or sat
+                    k_tick += 1
+                    t_tick = t + dt  # as the simulator's tick: from its time to time + dt
+                t_stop = min(t_stop, t_tick)
+                res[RES_ACCEPTED] = 0.0  # a tick is a few integration steps, never a stall
+            status, n_traj = integrate(q, t, y, t_stop, h_guess, mode, True, True, traj, n_traj, res)
+            if status == TRAJECTORY_FULL:
+                return TRAJECTORY_FULL, 0
+            out[S_TIME] = res[RES_T]
             for i in range(4):
-                out[S_PUSH_AFTER + i] = y[i]
-            pending = False
-            if n_traj > 0:
-                if n_traj >= traj.shape[0]:
-                    return TRAJECTORY_FULL, 0
-                traj[n_traj, 0] = t
+                out[S_END + i] = res[RES_Y + i]
+            if status == UNDERFLOW:
+                return UNDERFLOW, n_traj
+            h_guess = res[RES_H]
+            saturated = saturated or res[RES_SATURATED] != 0.0
+            out[S_SATURATED] = 1.0 if saturated else 0.0
+            q0 += res[RES_QUAD]
+            q1 += res[RES_QUAD + 1]
+            q2 += res[RES_QUAD + 2]
+            if status == STOPPED:
+                kind = int(res[RES_KIND])
+                if kind == STALLED and dt > 0.0 and not sampled:
+                    restart = True
+                    break
+                return kind, n_traj
+            t = res[RES_T]
+            for i in range(4):
+                y[i] = res[RES_Y + i]
+            is_event = status == EVENT
+            # the push time reached (in a sampled run, t_stop may also be a sample instant)
+            push_time = not is_event and t < t_limit and (not sampled or t >= t_start + at)
+            if pending and (is_event if at_midstance else push_time):
+                dd1, dd2 = push_velocity_change(p, y[0], y[1], p[PUSH_PX], p[PUSH_PZ])
+                out[S_PUSHED] = 1.0
+                out[S_PUSH_TIME] = t
                 for i in range(4):
-                    traj[n_traj, 1 + i] = y[i]
-                n_traj += 1
-            continue
-        if not is_event:
-            return NO_HEEL_STRIKE, n_traj
-        if not final:
-            level_passed = True
-            continue
-        break
+                    out[S_PUSH_BEFORE + i] = y[i]
+                y[2] = y[2] + dd1
+                y[3] = y[3] + dd2
+                for i in range(4):
+                    out[S_PUSH_AFTER + i] = y[i]
+                pending = False
+                if n_traj > 0:
+                    if n_traj >= traj.shape[0]:
+                        return TRAJECTORY_FULL, 0
+                    traj[n_traj, 0] = t
+                    for i in range(4):
+                        traj[n_traj, 1 + i] = y[i]
+                    n_traj += 1
+                continue
+            if not is_event:
+                if sampled and t < t_limit:  # a sample instant; its time k dt, as the simulator's
+                    if t >= t_tick:
+                        t = t_start + k_tick * dt
+                        t_tick = t
+                    continue
+                return NO_HEEL_STRIKE, n_traj
+            if not final:
+                level_passed = True
+                continue
+            break
+        if not restart:
+            break
+        # The sliding mode: the same step again from its start, the law sampled and held.
+        sampled = True
+        q = p.copy()
+        q[LAW] = LAW_HELD
+        k_tick = 0
+        t_tick = t_start
     imp = np.empty(IMPACT_SIZE)
     if not heel_strike(p, y[0], y[1], y[2], y[3], imp):
         return SINGULAR_IMPACT, n_traj

@@ -106,9 +106,10 @@ def run(args: argparse.Namespace) -> int:
         write_table(steps, sys.stdout)
         if not steps:
             print(f"(no heel strike among {len(run_.samples)} joint-state samples)")
-        for i, r in enumerate(recs):
+        for r in recs:  # numbered as the table (walker_analysis.steps), not by list position
             if r.get("disturbance"):
-                print(f"step {i}: {r['disturbance']}; recovered_after {_fmt(r.get('recovered_after'))} steps")
+                after = _fmt(r.get("recovered_after"))
+                print(f"step {r['step']}: {r['disturbance']}; recovered_after {after} steps")
     return 0
 
 

@@ -65,6 +65,7 @@ def step_row(model: WalkerModel, index: int, rec: StepRecord) -> dict[str, Any]:
         "dtheta1": rec.start.dtheta1,
         "dtheta2": rec.start.dtheta2,
         "saturated": rec.saturated,
+        "sampled": rec.sampled,  # run at 500 Hz zero-order hold: its integration stalled (hybrid)
         "z_offset": rec.z_offset,
         "ground_step": rec.ground_step,
         "push_time": rec.push.time if rec.push else None,
@@ -219,6 +220,7 @@ _FIELDS = [
     "dtheta1",
     "dtheta2",
     "saturated",
+    "sampled",
     "z_offset",
     "ground_step",
     "push_time",

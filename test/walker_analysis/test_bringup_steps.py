@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from walker_analysis.bringup import _step_label, analysis_rows, format_table, step_rows
+from walker_analysis.bringup_tables import analysis_rows, format_table, step_label, step_rows
 
 
 def _strike(step: int, t: float, partial: bool, controller: str = "uvpdw_controller") -> dict[str, Any]:
@@ -28,8 +28,8 @@ STRIKES = [_strike(1, 0.824, True), _strike(2, 1.648, False), _strike(1, 2.9, Tr
 
 
 def test_live_line_label_is_the_events_step() -> None:
-    assert [_step_label(ev) for ev in STRIKES] == ["   1*", "   2 ", "   1*"]
-    assert _step_label({"time": 1.0}) == "   ? "
+    assert [step_label(ev) for ev in STRIKES] == ["   1*", "   2 ", "   1*"]
+    assert step_label({"time": 1.0}) == "   ? "
 
 
 def test_table_from_heel_strike_events_keeps_the_partial_step() -> None:

@@ -1,0 +1,227 @@
+"""``walker bringup``'s plan: which processes with which ROS arguments, from the flags.
+
+:func:`make_plan` checks every flag (``UsageError``) before anything is started; :func:`node_argv`
+is one node's command line. ``walker_analysis.bringup`` is the command, ``bringup_run`` starts and
+watches the plan's processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+from walker_analysis import executables
+
+BRINGUP_NODE = "walker_bringup"
+
+
+@dataclass
+class NodeSpec:
+    name: str  # node name (inside the namespace)
+    exe: str  # executable of the package
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Plan:
+    nodes: list[NodeSpec]
+    controllers: list[str]  # node names, the first one active
+    swap_to: str | None
+    namespace: str
+    params_file: str | None
+    notes: list[str] = field(default_factory=list)
+    push: tuple[float, float, float] | None = None  # (sim time, P_x, P_z)
+
+    def simulator(self) -> NodeSpec:
+        return next(n for n in self.nodes if n.exe == "simulator")
+
+
+class UsageError(ValueError):
+    pass
+
+
+def _ros_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_ros_value(x) for x in v) + "]"
+    return str(v)
+
+
+def make_plan(args: argparse.Namespace, available: Any = executables.available) -> Plan:
+    """The nodes to start; checks the flags (UsageError) before anything is started."""
+    from walker_control.errors import ControlError
+    from walker_control.laws import make_law
+    from walker_sim.errors import ParameterError
+    from walker_sim.model import WalkerModel
+    from walker_sim.parameters import Feet, WalkerParameters
+
+    if args.duration < 0 or not math.isfinite(args.duration):
+        raise UsageError(f"--duration={args.duration}: expected seconds of sim time >= 0")
+    if args.rate is not None and not 0.0 < args.rate <= 10000.0:
+        raise UsageError(f"--rate={args.rate}: expected a tick rate in (0, 10000] Hz")
+    if args.params_file is not None and not os.path.isfile(args.params_file):
+        raise UsageError(f"--params-file {args.params_file}: no such file")
+    sim: dict[str, Any] = {}
+    if args.feet is not None:
+        sim["feet"] = args.feet
+    radius = args.radius
+    if radius is None and args.feet == "flat":
+        radius = 0.0
+    for key, value in (("radius", radius), ("slope", args.slope), ("rate", args.rate)):
+        if value is not None:
+            sim[key] = float(value)
+    if args.mode is not None:
+        sim["mode"] = args.mode
+    gains: dict[str, Any] = {}
+    if args.phi is not None and args.controller in ("vpdw", "ctr", "uvpdw"):
+        gains["phi"] = float(args.phi)
+    if args.mu is not None and args.controller == "ctr":
+        gains["mu"] = float(args.mu)
+    # The simulator starts on the limit cycle of the controller's gait.
+    sim["initial_gait.law"] = args.controller
+    if args.phi is not None:
+        sim["initial_gait.phi"] = float(args.phi)
+    if args.mu is not None:
+        sim["initial_gait.mu"] = float(args.mu)
+    sim["duration"] = float(args.duration)
+    if args.params_file is None:
+        # Without a params file every value is known here: check them before starting anything.
+        try:
+            params = WalkerParameters(
+                feet=Feet.parse(args.feet or "semicircular"),
+                radius=0.5 if radius is None else radius,
+                slope=args.slope or 0.0,
+            )
+            model = WalkerModel(params)
+            phi = 0.01 if args.phi is None else args.phi
+            mu = 2.5 if args.mu is None else args.mu
+            make_law(args.controller, model, phi=phi, mu=mu)
+            if args.swap_phi is not None or args.swap_mu is not None:
+                make_law(
+                    args.controller,
+                    model,
+                    phi=phi if args.swap_phi is None else args.swap_phi,
+                    mu=mu if args.swap_mu is None else args.swap_mu,
+                )
+        except (ParameterError, ControlError) as exc:
+            raise UsageError(str(exc)) from None
+    first = f"{args.controller}_controller"
+    nodes = [NodeSpec(first, f"{args.controller}_controller", gains)]
+    controllers = [first]
+    swap_to = None
+    if args.swap_at is not None or args.swap_phi is not None or args.swap_mu is not None:
+        if args.swap_at is None:
+            raise UsageError("--swap-phi/--swap-mu need --swap-at SECONDS")
+        if args.swap_phi is None and args.swap_mu is None:
+            raise UsageError("--swap-at needs --swap-phi and/or --swap-mu (the gains swapped in)")
+        swap_gains = dict(gains)
+        if args.swap_phi is not None:
+            swap_gains["phi"] = float(args.swap_phi)
+        if args.swap_mu is not None:
+            swap_gains["mu"] = float(args.swap_mu)
+        swap_to = f"{first}_b"
+        # bringup follows sim time through the status events: 10 per wall second make the swap
+        # land within a fraction of a step of --swap-at (mid-stride, not at the next heel strike).
+        sim["stats_period"] = 0.1
+        nodes.append(NodeSpec(swap_to, f"{args.controller}_controller", swap_gains))
+        controllers.append(swap_to)
+    notes: list[str] = []
+    waits = [BRINGUP_NODE, *controllers]
+    if not args.no_analysis:
+        if available("analysis"):
+            nodes.append(NodeSpec("analysis", "analysis"))
+            waits.append("analysis")
+        else:
+            notes.append("analysis node not available: not started")
+    if args.record:
+        if not available("recorder"):
+            raise UsageError("--record: the recorder node is not available in this build")
+        nodes.append(NodeSpec("recorder", "recorder", {"output": str(args.record)}))
+        waits.append("recorder")
+    if args.foxglove_port is not None and not args.foxglove:
+        raise UsageError("--foxglove-port needs --foxglove")
+    if args.foxglove:
+        if not available("foxglove_bridge"):
+            raise UsageError("--foxglove: the foxglove_bridge node is not available in this build")
+        bridge: dict[str, Any] = {}
+        if args.foxglove_port is not None:
+            if not 0 <= args.foxglove_port <= 65535:
+                raise UsageError(f"--foxglove-port {args.foxglove_port}: expected a TCP port, 0 to 65535")
+            bridge["port"] = int(args.foxglove_port)
+        nodes.append(NodeSpec("foxglove_bridge", "foxglove_bridge", bridge))
+    sim["controller"] = first
+    sim["controllers"] = controllers
+    sim["wait_for_nodes"] = waits
+    sim["startup_timeout"] = float(args.startup_timeout)
+    push = _disturbance_plan(args, sim)
+    nodes.append(NodeSpec("simulator", "simulator", sim))
+    return Plan(nodes, controllers, swap_to, args.namespace, args.params_file, notes, push)
+
+
+def _disturbance_plan(args: argparse.Namespace, sim: dict[str, Any]) -> tuple[float, float, float] | None:
+    """Checks the disturbance flags; puts the terrain and max_push into the simulator's parameters."""
+    from walker_sim.disturbances import MAX_PUSH
+
+    push = None
+    if (args.push_at is None) != (args.push_impulse is None):
+        raise UsageError("--push-at SIM_SECONDS and --push-impulse NS go together (the push's time and size)")
+    if args.push_at is None and args.push_normal != 0.0:
+        raise UsageError("--push-normal needs --push-at and --push-impulse")
+    if args.push_at is not None:
+        if args.push_at < 0.0 or (args.duration > 0.0 and args.push_at >= args.duration):
+            end = f"{args.duration:g}" if args.duration > 0.0 else "inf"
+            raise UsageError(f"--push-at={args.push_at:g}: expected sim seconds in [0, {end}) (--duration)")
+        size = math.hypot(args.push_impulse, args.push_normal)
+        if size > MAX_PUSH:
+            raise UsageError(
+                f"--push-impulse/--push-normal: |P| = {size:g} N s: expected at most {MAX_PUSH:g} N s"
+            )
+        sim["max_push"] = max(50.0, float(size))
+        push = (float(args.push_at), float(args.push_impulse), float(args.push_normal))
+    leg = 1.0  # the default model's l = a + b (bringup has no --a/--b)
+    if args.terrain_sigma is not None:
+        if args.step_down:
+            raise UsageError("--terrain-sigma and --step-down: expected one of them (random, or given steps)")
+        if not 0.0 < args.terrain_sigma < leg / 6.0:
+            raise UsageError(
+                f"--terrain-sigma={args.terrain_sigma:g}: expected a number in (0, {leg / 6:g}) m"
+            )
+        sim["terrain_sigma"] = float(args.terrain_sigma)
+    if args.terrain_seed is not None:
+        if args.terrain_sigma is None:
+            raise UsageError("--terrain-seed needs --terrain-sigma M")
+        if not 0 <= args.terrain_seed < 2**63:
+            raise UsageError(f"--terrain-seed={args.terrain_seed}: expected an integer in [0, 2**63)")
+        sim["terrain_seed"] = int(args.terrain_seed)
+    if args.step_down:
+        from walker_analysis.disturbance_args import parse_step
+        from walker_analysis.model_args import UsageError as ArgsError
+
+        heights: dict[int, float] = {}
+        for text in args.step_down:
+            try:
+                index, h = parse_step(text, 100_000, leg)
+            except ArgsError as exc:
+                raise UsageError(str(exc).replace("; --steps 100000", "")) from None
+            if index in heights:
+                raise UsageError(f"--step-down: heel strike {index + 1} is given twice")
+            heights[index] = h
+        sim["terrain"] = [heights.get(i, 0.0) for i in range(max(heights) + 1)]
+    return push
+
+
+def node_argv(spec: NodeSpec, plan: Plan, log_level: str | None) -> list[str]:
+    ros = ["--ros-args", "-r", f"__ns:={plan.namespace}", "-r", f"__node:={spec.name}"]
+    if plan.params_file:
+        ros += ["--params-file", plan.params_file]
+    for k, v in spec.params.items():
+        ros += ["-p", f"{k}:={_ros_value(v)}"]
+    if log_level:
+        ros += ["--log-level", log_level]
+    return executables.command(spec.exe, ros)

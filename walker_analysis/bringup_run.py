@@ -1,0 +1,267 @@
+"""``walker bringup``'s run: start the plan's processes, follow the simulator's status and heel
+strikes, swap and push as planned, and stop everything in order (the recorder last).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+from walker_analysis import executables
+from walker_analysis.bringup_plan import BRINGUP_NODE, NodeSpec, Plan, node_argv
+from walker_analysis.bringup_tables import brief, is_number, json_object, number, step_label
+from walker_sim.ros_runtime import FLUSH_TIMEOUT
+
+EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
+
+
+@dataclass
+class Child:
+    spec: NodeSpec
+    proc: subprocess.Popen[bytes]
+    stopping: bool = False
+
+
+@dataclass
+class RunState:
+    started: bool = False
+    finished: dict[str, Any] | None = None
+    fall: dict[str, Any] | None = None
+    strikes: list[dict[str, Any]] = field(default_factory=list)
+    swapped: bool = False
+    swap_sent_at: float | None = None
+    sim_time: float = 0.0
+    model: dict[str, Any] | None = None
+    events: list[dict[str, Any]] = field(default_factory=list)
+    analysis_steps: list[dict[str, Any]] = field(default_factory=list)  # analysis/steps records
+    push_sent: bool = False
+
+
+def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
+    """SIGINT in order (simulator first, recorder last); escalate to SIGTERM/SIGKILL if needed."""
+    rank = {"simulator": 0, "recorder": 2}
+    order = sorted(children, key=lambda c: rank.get(c.spec.exe, 1))
+    for i, c in enumerate(order):
+        if c.proc.poll() is None:
+            c.stopping = True
+            c.proc.send_signal(signal.SIGINT)
+        # Each rank flushes its last messages (ros_runtime.flush_publishers) while the ranks after
+        # it, the recorder last, still take them.
+        nxt = order[i + 1] if i + 1 < len(order) else None
+        if nxt is not None and rank.get(nxt.spec.exe, 1) != rank.get(c.spec.exe, 1):
+            for d in order[: i + 1]:
+                _wait(d, FLUSH_TIMEOUT + 2.0)
+    for c in order:
+        if not _wait(c, timeout):
+            print(f"bringup: {c.spec.name} ignored SIGINT for {timeout:g} s: terminating", file=out)
+            c.proc.terminate()
+            if not _wait(c, 5.0):
+                c.proc.kill()
+                c.proc.wait()
+
+
+def _wait(c: Child, timeout: float) -> bool:
+    try:
+        c.proc.wait(timeout=timeout)
+        return True
+    except subprocess.TimeoutExpired:
+        return False
+
+
+def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> tuple[int, RunState]:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import String
+
+    from walker_sim.ros_contract import latched_qos, stream_qos
+    from walker_sim.ros_gid_subscription import subscribe_from
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = executables.child_env()
+    state = RunState()
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = Node(BRINGUP_NODE, namespace=plan.namespace, context=context)
+    select_pub = node.create_publisher(String, "select_controller", stream_qos(10))
+    from geometry_msgs.msg import Vector3Stamped
+
+    push_pub = node.create_publisher(Vector3Stamped, "push", stream_qos(10))
+
+    def on_status(msg: String) -> None:
+        ev = json_object(msg.data)
+        if ev is None:
+            return
+        kind = ev.get("event")
+        if is_number(ev.get("time")):
+            state.sim_time = float(ev["time"])
+        if kind == "started":
+            state.started = True
+            rate = ev.get("rate")
+            rate_text = f" at {rate:g} Hz" if is_number(rate) else ""
+            print(f"bringup: simulator started ({ev.get('mode')}{rate_text})", file=out)
+        elif kind == "finished":
+            state.finished = ev
+        elif kind == "fall":
+            state.fall = ev
+        elif kind == "push":
+            state.events.append(ev)
+            imp = ev.get("impulse", [0.0, 0.0])
+            print(
+                f"bringup: push ({imp[0]:g}, {imp[1]:g}) N s at t = {ev.get('time', 0.0):.3f} s (tick "
+                f"{ev.get('tick')}): {ev.get('energy_change', 0.0):+.4g} J",
+                file=out,
+            )
+        elif kind in ("push_rejected", "ground_step_rejected"):
+            print(f"bringup: {kind}: {ev.get('reason')}", file=out)
+        elif kind in ("controller_swap", "swap_refused", "watchdog", "watchdog_cleared", "reset"):
+            state.events.append(ev)
+            print(f"bringup: {kind}: {brief(ev)}", file=out)
+            if kind == "controller_swap":
+                state.swapped = True
+
+    def on_strike(msg: String) -> None:
+        ev = json_object(msg.data)
+        if ev is None or not is_number(ev.get("time")):
+            return
+        state.strikes.append(ev)
+        state.sim_time = float(ev["time"])
+        if not args.quiet:
+            x_m, v = number(ev.get("com_x")), number(ev.get("speed"))
+            v_text = None if v is None else round(v, 4)
+            print(
+                f"  t = {ev['time']:8.3f} s  step {step_label(ev)}  x = {x_m or 0.0:7.3f} m"
+                f"  v = {v_text} m/s  [{ev.get('controller', '')}]",
+                file=out,
+                flush=True,
+            )
+
+    def on_model(msg: String) -> None:
+        model = json_object(msg.data)
+        if model is not None:
+            state.model = model
+
+    # Only the simulator's own status and heel strikes (and the analysis node's steps) count: anyone
+    # can publish on these topics, and a stranger's "fall" or "finished" would end the run.
+    ns = plan.namespace.rstrip("/")
+    sim_node = f"{ns}/{next((n.name for n in plan.nodes if n.exe == 'simulator'), 'simulator')}"
+    subscribe_from(node, String, "status", stream_qos(100), sim_node, on_status)
+    subscribe_from(node, String, "heel_strike", stream_qos(1000), sim_node, on_strike)
+
+    def on_analysis_step(msg: String) -> None:
+        rec = json_object(msg.data)
+        if rec is not None:
+            state.analysis_steps.append(rec)
+
+    node.create_subscription(String, "model_description", on_model, latched_qos())
+    subscribe_from(node, String, "analysis/steps", stream_qos(100), f"{ns}/analysis", on_analysis_step)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+
+    children: list[Child] = []
+    log_level = None if args.verbose else "warn"
+    rc = EXIT_OK
+    interrupted = False
+    previous = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for note in plan.notes:
+            print(f"bringup: {note}", file=out)
+        for spec in plan.nodes:
+            argv = node_argv(spec, plan, log_level)
+            proc = subprocess.Popen(argv, env=env, start_new_session=True)
+            children.append(Child(spec, proc))
+        names = ", ".join(c.spec.name for c in children)
+        print(f"bringup: started {names} in {plan.namespace}; waiting for discovery", file=out, flush=True)
+        t0 = time.monotonic()
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+            dead = [c for c in children if c.proc.poll() is not None and not c.stopping]
+            sim_done = [c for c in dead if c.spec.exe == "simulator" and c.proc.returncode == 0]
+            if sim_done and state.finished is None:
+                # At --duration the simulator flushes and exits 0 on its own: its 'finished' event
+                # was acknowledged before it exited, so it is here or arrives within a spin.
+                end = time.monotonic() + 2.0
+                while state.finished is None and time.monotonic() < end:
+                    executor.spin_once(timeout_sec=0.05)
+            if state.finished is not None:
+                for c in sim_done:
+                    c.stopping = True
+                dead = [c for c in dead if c not in sim_done]
+            if dead:
+                for c in dead:
+                    print(f"bringup: node {c.spec.name} died (exit code {c.proc.returncode})", file=out)
+                rc = EXIT_DIED
+                break
+            if state.fall is not None:
+                ev = state.fall
+                print(
+                    f"bringup: the walker FELL at t = {ev.get('time', 0.0):.3f} s: {ev.get('reason')}",
+                    file=out,
+                )
+                rc = EXIT_FELL
+                break
+            if state.finished is not None:
+                break
+            if not state.started and time.monotonic() - t0 > args.startup_timeout + 30.0:
+                print("bringup: the simulator did not start in time", file=out)
+                rc = EXIT_DIED
+                break
+            if plan.push is not None and not state.push_sent and push_pub.get_subscription_count() > 0:
+                # sent as soon as the simulator subscribes (before its first tick, in lockstep):
+                # it waits in the simulator's queue for the first tick stamped at or after it
+                msg = Vector3Stamped()
+                push_ns = round(plan.push[0] * 1e9)
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(push_ns, 1_000_000_000)
+                msg.header.frame_id = "world"
+                msg.vector.x, msg.vector.z = plan.push[1], plan.push[2]
+                push_pub.publish(msg)
+                state.push_sent = True
+            if (
+                plan.swap_to is not None
+                and args.swap_at is not None
+                and state.swap_sent_at is None
+                and state.sim_time >= args.swap_at
+            ):
+                select_pub.publish(String(data=plan.swap_to))
+                state.swap_sent_at = state.sim_time
+                print(f"bringup: selecting {plan.swap_to} at t ~ {state.sim_time:.3f} s", file=out)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("\nbringup: Ctrl-C: stopping the nodes", file=out)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _stop(children, out)
+        # A little more spinning collects the last events before the node goes away.
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        executor.shutdown()
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        rclpy.try_shutdown(context=context)  # type: ignore[attr-defined]
+    for c in children:
+        code = c.proc.returncode
+        if c.stopping and code not in (0, -signal.SIGINT, 130) and rc == EXIT_OK:
+            print(f"bringup: node {c.spec.name} exited with code {code} while stopping", file=out)
+            rc = EXIT_DIED
+    if interrupted and rc == EXIT_OK:
+        rc = EXIT_OK
+    if state.finished is not None:
+        f = state.finished
+        rtf = f.get("rtf")
+        print(
+            f"bringup: done: {f.get('time', 0.0):.3f} s of sim time in {f.get('wall_time', 0.0):.2f} s "
+            f"({rtf:.2f}x real time)"
+            if isinstance(rtf, float)
+            else "bringup: done",
+            file=out,
+        )
+    return rc, state

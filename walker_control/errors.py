@@ -1,7 +1,7 @@
-"""Errors of the control layer."""
+"""Errors of the control layer (defined in walker_sim.errors, the bottom layer, where the laws are)."""
 
 from __future__ import annotations
 
+from walker_sim.errors import ControlError
 
-class ControlError(ValueError):
-    """A control law cannot be used as asked (wrong feet, bad gain); the message says why."""
+__all__ = ["ControlError"]

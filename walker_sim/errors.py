@@ -23,3 +23,11 @@ class ParameterError(WalkerSimError, ValueError):
 
 class StateError(WalkerSimError, ValueError):
     """A state vector is malformed (wrong length, NaN/inf) or physically impossible."""
+
+
+class ControlError(ValueError):
+    """A control law cannot be used as asked (wrong feet, bad gain); the message says why.
+
+    Raised by :mod:`walker_sim.laws` (re-exported as ``walker_control.errors.ControlError``). Not a
+    WalkerSimError: the control layer's errors are told apart from the physics layer's.
+    """

@@ -13,7 +13,7 @@ Disturbances (walker_sim.disturbances): a push at the hip during a step (at mids
 time after the heel strike), and ground steps at the heel strikes (a terrain), compiled too.
 
 A law is passed as its ``torque_flagged`` bound method; the engine runs the law's compiled twin,
-named by the law's ``engine_law()`` (walker_control.laws.ControlLaw): (code, M g tan(phi), mu,
+named by the law's ``engine_law()`` (walker_sim.laws.ControlLaw): (code, M g tan(phi), mu,
 torque limit).
 """
 
@@ -303,7 +303,7 @@ def simulate_step(
 ) -> StepRecord | Failure:
     """Integrate one step from just after a heel strike (``start``) to the next heel strike.
 
-    ``torque_flagged`` is a law's :meth:`~walker_control.laws.ControlLaw.torque_flagged`.
+    ``torque_flagged`` is a law's :meth:`~walker_sim.laws.ControlLaw.torque_flagged`.
     If ``trajectory`` is a list, the accepted integration points are appended to it. ``push``
     acts during the step (a zero push is no push at all); the ground beyond the heel strike is
     ``ground_step`` lower (see :mod:`walker_sim.disturbances`); ``z_offset`` is the world z of the

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from walker_analysis.basin import walk_cell
-from walker_control.laws import make_law
 from walker_sim.batch import BatchError, simulate_batch
 from walker_sim.hybrid import SIMULATOR_LIMITS, engine_params, simulate
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState

@@ -16,8 +16,6 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import pytest
 
-from walker_analysis.limit_cycle import find_limit_cycle, to_section
-from walker_control.laws import make_law
 from walker_sim.disturbances import (
     DisturbanceError,
     Push,
@@ -32,6 +30,8 @@ from walker_sim.disturbances import (
 )
 from walker_sim.hybrid import Failure, StepRecord, TickResult, TickSimulator, simulate, simulate_step
 from walker_sim.impact import heel_strike_reset
+from walker_sim.laws import make_law
+from walker_sim.limit_cycle import find_limit_cycle, to_section
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

@@ -16,9 +16,9 @@ import numba
 import numpy as np
 import pytest
 
-from walker_control.laws import make_law
 from walker_sim.engine import walking
 from walker_sim.hybrid import StepRecord, TickSimulator, simulate_step
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

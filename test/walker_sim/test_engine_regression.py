@@ -17,9 +17,9 @@ from typing import Any
 
 import pytest
 
-from walker_analysis.limit_cycle import find_limit_cycle
-from walker_control.laws import make_law
 from walker_sim.hybrid import StepRecord, simulate
+from walker_sim.laws import make_law
+from walker_sim.limit_cycle import find_limit_cycle
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 
 import pytest
 
-from walker_control.laws import make_law
 from walker_sim.hybrid import (
     Failure,
     FailureKind,
@@ -28,6 +27,7 @@ from walker_sim.hybrid import (
 )
 from walker_sim.impact import ImpactResult
 from walker_sim.integrator import State4, integrate
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

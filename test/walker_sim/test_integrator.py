@@ -20,12 +20,12 @@ import numba
 import numpy as np
 import pytest
 
-from walker_control.laws import make_law
 from walker_sim.engine import dop853
 from walker_sim.engine.layout import SIZE
 from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
 from walker_sim.hybrid import StepRecord, simulate_step
 from walker_sim.integrator import Deriv, IntegrationResult, State4, Tolerances, integrate
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

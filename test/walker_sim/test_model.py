@@ -21,9 +21,9 @@ from collections.abc import Callable, Sequence
 
 import pytest
 
-from walker_control.laws import make_law
 from walker_sim.hybrid import engine_params
 from walker_sim.integrator import integrate
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

@@ -36,9 +36,9 @@ def default_initial_state(
     params: WalkerParameters, law: str, phi: float, mu: float, limit: float
 ) -> WalkerState:
     """The post-impact state of the gait's limit cycle (raises ConfigError when there is none)."""
-    from walker_analysis.limit_cycle import find_limit_cycle
-    from walker_control.errors import ControlError
-    from walker_control.laws import make_law
+    from walker_sim.errors import ControlError
+    from walker_sim.laws import make_law
+    from walker_sim.limit_cycle import find_limit_cycle
 
     model = WalkerModel(params)
     try:

@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from walker_analysis.limit_cycle import find_limit_cycle
-from walker_control.laws import make_law
 from walker_sim.hybrid import simulate
+from walker_sim.laws import make_law
+from walker_sim.limit_cycle import find_limit_cycle
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

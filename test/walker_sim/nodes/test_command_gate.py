@@ -12,8 +12,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from walker_control.laws import make_law
 from walker_sim.command_gate import UNKNOWN_NAMESPACE, UNKNOWN_NODE, PublisherGate, ReportLimiter
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 from walker_sim.ros_contract import REJECT_REASONS, saturate

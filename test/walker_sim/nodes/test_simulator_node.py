@@ -47,10 +47,10 @@ def test_validate_command() -> None:
 
 
 def test_impact_pre_state_recovers_the_pre_impact_velocities() -> None:
-    from walker_analysis.limit_cycle import find_limit_cycle
-    from walker_control.laws import make_law
     from walker_sim.hybrid import StepRecord, simulate_step
     from walker_sim.impact import impact_pre_state
+    from walker_sim.laws import make_law
+    from walker_sim.limit_cycle import find_limit_cycle
 
     model = WalkerModel(WalkerParameters())
     law = make_law("uvpdw", model, phi=0.01)

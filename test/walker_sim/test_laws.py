@@ -1,4 +1,5 @@
-"""The torque laws (walker_control.laws) against the paper's defining equations.
+"""The torque laws (walker_sim.laws; walker_control.laws re-exports them) against the paper's
+defining equations.
 
 X_g' and the Jacobians J_Xi are computed here by finite differences of the point masses'
 positions (geometry written out from Fig. 1 / Fig. 7; 5-point stencil, ~1e-12 relative), not by
@@ -13,8 +14,8 @@ from collections.abc import Callable
 
 import pytest
 
-from walker_control.errors import ControlError
-from walker_control.laws import LAWS, CTRLaw, UVPDWLaw, feet_support, make_law
+from walker_sim.errors import ControlError
+from walker_sim.laws import LAWS, CTRLaw, UVPDWLaw, feet_support, make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

@@ -1,4 +1,4 @@
-"""Limit cycles (walker_analysis.limit_cycle) and the paper's gait-level claims.
+"""Limit cycles (walker_sim.limit_cycle) and the paper's gait-level claims.
 
 Each limit-cycle search costs 0.1-0.5 s, so the cycles are module-scoped fixtures shared by the
 tests. The passive slope gait and the UVPDW gait are also re-derived end to end by an
@@ -16,7 +16,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from walker_analysis.limit_cycle import (
+from walker_sim.hybrid import Failure, StepRecord, simulate_step
+from walker_sim.laws import make_law
+from walker_sim.limit_cycle import (
     RESIDUAL_TOLERANCE,
     LimitCycle,
     PoincareMap,
@@ -24,8 +26,6 @@ from walker_analysis.limit_cycle import (
     to_section,
     to_state,
 )
-from walker_control.laws import make_law
-from walker_sim.hybrid import Failure, StepRecord, simulate_step
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState

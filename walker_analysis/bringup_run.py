@@ -74,6 +74,16 @@ def _wait(c: Child, timeout: float) -> bool:
         return False
 
 
+def reaches(node: Any, publisher: Any, namespace: str, name: str) -> bool:
+    """Whether a one-off message on ``publisher`` reaches node ``name``: its subscription is in the
+    graph and every subscription of the topic there is matched to the publisher. (The recorder
+    subscribes to every topic, often first: "any subscriber matched" let the push go to it alone.)"""
+    infos = node.get_subscriptions_info_by_topic(publisher.topic_name)
+    if not any(i.node_name == name and i.node_namespace == namespace for i in infos):
+        return False
+    return bool(publisher.get_subscription_count() >= len(infos))
+
+
 def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> tuple[int, RunState]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -215,9 +225,13 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 print("bringup: the simulator did not start in time", file=out)
                 rc = EXIT_DIED
                 break
-            if plan.push is not None and not state.push_sent and push_pub.get_subscription_count() > 0:
-                # sent as soon as the simulator subscribes (before its first tick, in lockstep):
-                # it waits in the simulator's queue for the first tick stamped at or after it
+            if (
+                plan.push is not None
+                and not state.push_sent
+                and reaches(node, push_pub, plan.namespace, plan.simulator().name)
+            ):
+                # sent as soon as the simulator's subscription is matched (before its first tick, in
+                # lockstep): it waits in the simulator's queue for the first tick stamped at or after it
                 msg = Vector3Stamped()
                 push_ns = round(plan.push[0] * 1e9)
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(push_ns, 1_000_000_000)

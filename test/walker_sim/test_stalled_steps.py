@@ -13,8 +13,6 @@ import dataclasses
 import functools
 from collections.abc import Callable
 
-from walker_analysis.limit_cycle import find_limit_cycle
-from walker_control.laws import make_law
 from walker_sim.disturbances import Push
 from walker_sim.hybrid import (
     SIMULATOR_LIMITS,
@@ -26,6 +24,8 @@ from walker_sim.hybrid import (
     simulate,
     simulate_step,
 )
+from walker_sim.laws import make_law
+from walker_sim.limit_cycle import find_limit_cycle
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from walker_analysis.limit_cycle import find_limit_cycle
@@ -47,31 +48,37 @@ def _lockstep(stack: Any, duration: float, controller: str = "uvpdw_controller",
     stack.start("simulator", params=params)
 
 
-def test_realtime_rate_within_2_percent(make_stack: Any) -> None:
+def test_realtime_keeps_the_wall_clock_pace_or_reports_its_late_ticks(make_stack: Any) -> None:
+    """Realtime mode: tick k is published at its deadline t_0 + k / rate, never before; when load
+    makes it late, its stats count the late ticks. Read from the DDS source timestamps (when the
+    simulator published each state), so the test process's own delays do not enter; no bound on
+    the rate itself (the machine is shared: the measured rates are in the README's benchmarks)."""
     stack = make_stack(31)
-    stack.record_states()
+    sent: list[tuple[int, int]] = []  # (stamp ns, source timestamp ns)
+    stack.node.create_subscription(
+        JointState,
+        "joint_states",
+        lambda msg, info: sent.append(
+            (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, info["source_timestamp"])
+        ),
+        stream_qos(10000),
+    )
     stack.start("uvpdw_controller")
     stack.start(
         "simulator",
         params={"mode": "realtime", "controller": "uvpdw_controller", "wait_for_nodes": ["tester"]},
     )
     stack.wait_event("started", 30.0)
-    stack.spin_for(0.5)  # let the first callbacks settle
-    n0, t0 = len(stack.states), stack.states[-1][0]
-    import time
-
-    w0 = time.monotonic()
-    stack.spin_for(3.0)
-    w1 = time.monotonic()
-    n1, t1 = len(stack.states), stack.states[-1][0]
-    rate = (n1 - n0) / (w1 - w0)
-    assert rate == pytest.approx(500.0, rel=0.02), f"measured {rate:.1f} Hz"
-    # sim time tracks wall time as well
-    assert (t1 - t0) * 1e-9 / (w1 - w0) == pytest.approx(1.0, rel=0.02)
-    stack.spin_until(lambda: bool(stack.events("stats")), 5.0)
+    assert stack.spin_until(lambda: len(sent) >= 1500 and len(stack.events("stats")) >= 4, 60.0)
+    stamps = [k for k, _ in sent]
+    assert stamps == [k * 2_000_000 for k in range(len(stamps))]  # the tick grid, none lost
+    t0 = sent[0][1]
+    lag = [(src - t0) - stamp for stamp, src in sent]  # wall time behind the tick's deadline [ns]
+    assert min(lag) > -1_000_000, "a tick was published more than 1 ms before its deadline"
     stats = stack.events("stats")[-1]
-    assert stats["lateness_ms"] is not None and "late_ticks" in stats
-    assert stats["command_latency_ms"] is not None
+    assert stats["lateness_ms"] is not None and stats["command_latency_ms"] is not None
+    if max(lag) > 4_000_000:  # two ticks behind at some point: the simulator must have said so
+        assert stats["late_ticks"] > 0, (max(lag), stats)
     assert not stack.events("fall")
 
 

@@ -206,10 +206,19 @@ def test_watchdog_zero_torque_then_recovers(make_stack: Any) -> None:
     assert all(s[3] == (0.0, 0.0) for s in stack.states[7:20])
     # The controller answers the current tick again: lockstep resumes, the warning clears.
     k = len(stack.states) - 1
-    stack.spin_for(0.0)
-    latest = stack.states[-1][0] // 2_000_000
-    ctl.send(latest * 2_000_000, ["hip"], [0.5])
-    stack.wait_event("watchdog_cleared", 5.0)
+    answered = -1
+
+    def answering() -> bool:
+        # as a controller does: answer each new state (under load, one answer may arrive after
+        # the paced simulator moved on, and is rejected as stale; the next one lands)
+        nonlocal answered
+        latest = stack.states[-1][0]
+        if latest != answered:
+            ctl.send(latest, ["hip"], [0.5])
+            answered = latest
+        return bool(stack.events("watchdog_cleared"))
+
+    assert stack.spin_until(answering, 20.0), "the watchdog did not clear"
     assert k >= 20
 
 

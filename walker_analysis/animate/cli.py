@@ -2,7 +2,9 @@
 
 From a bag (what the stack recorded) or, without one, from an offline run of the engine with the
 model and controller flags of ``walker gait`` (``--duration`` s of sim time from the law's limit
-cycle, optionally ``--swap-at T --swap-phi PHI2 [--swap-mu MU2]`` as ``walker bringup`` does).
+cycle, optionally ``--swap-at T --swap-phi PHI2 [--swap-mu MU2]`` as ``walker bringup`` does, and
+the disturbances of ``walker simulate``: ``--push STEP:PX[,PZ]`` at the midstance of step STEP,
+``--step-down STEP:H`` at the heel strike ending step STEP, ``--terrain-sigma M --terrain-seed N``).
 Plays in real time by default (``--speed 2`` plays twice as fast), ``--fps`` frames per second
 (25), ``--start/--end`` cut the sim-time window. Exit 0 written, 1 the run or the writer failed,
 2 bad arguments or input (one line).
@@ -21,11 +23,13 @@ from walker_analysis.animate.errors import AnimateError
 from walker_analysis.animate.track import Track
 from walker_analysis.animate.writers import MAX_FPS, MIN_FPS, SUFFIXES, open_writer
 from walker_analysis.model_args import UsageError, add_model_arguments, finite_float
+from walker_sim.disturbances import Terrain
 
 MIN_WIDTH, MAX_WIDTH = 640, 1920
 DEFAULT_FPS = 25.0
 DEFAULT_DURATION = 10.0  # s of sim time, offline
 MAX_FRAMES = 20_000
+DISTURBANCES = ("push", "step_down", "terrain_sigma", "terrain_seed")
 MODEL_DESTS = (
     "feet",
     "radius",
@@ -137,6 +141,16 @@ def _configure(p: argparse.ArgumentParser) -> None:
     o.add_argument("--swap-at", type=finite_float, default=None, help="swap the gains at this sim time")
     o.add_argument("--swap-phi", type=finite_float, default=None, help="phi after the swap")
     o.add_argument("--swap-mu", type=finite_float, default=None, help="mu after the swap (ctr)")
+    o.add_argument(
+        "--push", action="append", default=None, metavar="STEP:PX[,PZ]",
+        help="impulse at the hip at the midstance of step STEP [N s] (repeatable)",
+    )  # fmt: skip
+    o.add_argument(
+        "--step-down", action="append", default=None, metavar="STEP:H",
+        help="the ground beyond the heel strike ending step STEP is H lower [m] (H < 0: up; repeatable)",
+    )  # fmt: skip
+    o.add_argument("--terrain-sigma", default=None, metavar="M", help="random ground steps ~ N(0, M^2) [m]")
+    o.add_argument("--terrain-seed", default=None, metavar="N", help="seed of the random terrain (0)")
     add_model_arguments(p)
     p.set_defaults(func=run, _defaults={d: p.get_default(d) for d in MODEL_DESTS})
 
@@ -161,7 +175,7 @@ def check_args(args: argparse.Namespace) -> Path:
         raise UsageError(f"--start {args.start:g} must be before --end {args.end:g}")
     offline_only = [
         f"--{n.replace('_', '-')}"
-        for n in ("duration", "swap_at", "swap_phi", "swap_mu")
+        for n in ("duration", "swap_at", "swap_phi", "swap_mu", *DISTURBANCES)
         if getattr(args, n) is not None
     ]
     if args.bag is not None:
@@ -192,6 +206,7 @@ def offline_track(args: argparse.Namespace) -> Track:
         return f"{name} phi={phi:g}" + (f" mu={mu:g}" if name == "ctr" else "")
 
     duration = DEFAULT_DURATION if args.duration is None else args.duration
+    pushes, terrain, last_step = disturbances(args, duration, model.l)
     swap: tuple[float, Any, str] | None = None
     if args.swap_at is not None:
         phi2 = args.phi if args.swap_phi is None else args.swap_phi
@@ -201,7 +216,56 @@ def offline_track(args: argparse.Namespace) -> Track:
         except ControlError as exc:
             raise UsageError(f"--swap-phi/--swap-mu: {exc}") from None
         swap = (args.swap_at, law2.torque_flagged, label(phi2, mu2))
-    return simulate_track(model, law.torque_flagged, label(args.phi, args.mu), duration, swap=swap)
+    track = simulate_track(
+        model,
+        law.torque_flagged,
+        label(args.phi, args.mu),
+        duration,
+        swap=swap,
+        pushes=pushes,
+        terrain=terrain,
+    )
+    reached = len(track.strike_times) + 1  # the step under way at the end
+    if last_step is not None and last_step[0] > reached:
+        raise UsageError(
+            f"{last_step[1]}: step {last_step[0]} is not reached in --duration {duration:g} s "
+            f"(the run ends in step {reached})"
+        )
+    return track
+
+
+def disturbances(
+    args: argparse.Namespace, duration: float, leg_length: float
+) -> tuple[dict[int, tuple[float, float]], Terrain | None, tuple[int, str] | None]:
+    """The offline run's pushes (by 0-based step), terrain, and the last step a flag names."""
+    from walker_analysis.disturbance_args import pushes_from_args, terrain_from_args
+
+    count = int(duration * 20.0) + 20  # heel strikes a terrain covers (a step takes > 0.05 s)
+    last: tuple[int, str] | None = None
+    for flag, texts in (("--push", args.push or ()), ("--step-down", args.step_down or ())):
+        for text in texts:
+            head = text.partition(":")[0].strip()
+            try:
+                step = int(head)
+            except ValueError:
+                raise UsageError(
+                    f"{flag} {text!r}: STEP={head!r} is not an integer: expected a step >= 1"
+                ) from None
+            if not 1 <= step <= count:
+                raise UsageError(
+                    f"{flag} {text!r}: STEP={step}: expected a step in [1, {count}] "
+                    f"for --duration {duration:g} s"
+                )
+            if last is None or step > last[0]:
+                last = (step, f"{flag} {text!r}")
+    ns = argparse.Namespace(
+        push=args.push or [],
+        step_down=args.step_down or [],
+        terrain_sigma=args.terrain_sigma,
+        terrain_seed=args.terrain_seed,
+    )
+    pushes = {i: (p.px, p.pz) for i, p in pushes_from_args(ns, count).items()}
+    return pushes, terrain_from_args(ns, count, leg_length), last
 
 
 def run(args: argparse.Namespace) -> int:

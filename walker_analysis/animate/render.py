@@ -10,6 +10,8 @@ centre lies l - R down the leg from the hip, so the stance foot's centre is R ab
 point X = R theta1 (Sec. IV-C, ``WalkerModel.hip_position``); a flat foot is a sole across the
 leg's end, lying on the ground while it stands; virtual-flat feet show the virtual sole of radius R
 dashed (Sec. V-B). The stance leg is drawn thicker; the legs keep their colours across steps.
+The ground is the track's profile: level, with a riser at each ground step (:class:`GroundEdge`),
+the walker standing on the level of its stance foot (the track's z_offset).
 """
 
 from __future__ import annotations
@@ -19,13 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from walker_analysis.animate.track import Track
+from walker_analysis.animate.track import GroundEdge, Track
 from walker_sim.parameters import Feet
 
 LEG_COLORS = ("#1f4e9c", "#e07b00")  # the two physical legs
 SWAP_COLOR = "#c0152f"
 PUSH_COLOR = "#7b1fa2"
 BANNER_S = 2.0  # sim seconds a swap banner stays up
+STEP_BANNER_S = 1.0  # sim seconds a ground-step banner stays up
+GROUND_FILL = "0.88"
 PUSH_SHOW_S = 0.6  # sim seconds a push arrow stays up (at least)
 TRAIL_S = 4.0  # sim seconds of CoM path shown
 SOLE_HALF_ANGLE = 0.5  # rad each side of the leg axis drawn of a round sole
@@ -78,6 +82,7 @@ class Renderer:
         ax.set_axis_off()
         self.view_h = self.l + GROUND_MARGIN + 0.7
         self.view_w = self.view_h * (self.width / self.height)
+        self.ground_fill = ax.fill([0.0], [0.0], color=GROUND_FILL, lw=0)[0]
         self.ground = ax.plot([], [], color="0.25", lw=1.5)[0]
         self.hatch = ax.plot([], [], color="0.55", lw=0.8)[0]
         self.swap_marks = ax.plot([], [], color=SWAP_COLOR, lw=1.0, ls="--", alpha=0.8)[0]
@@ -179,8 +184,9 @@ class Renderer:
         t = self.track
         k = t.index_at(time)
         t1, t2, x_off = float(t.theta1[k]), float(t.theta2[k]), float(t.x_offset[k])
+        z_off = float(t.z_offset[k]) if t.z_offset is not None else 0.0
         hx, hz = self.model.hip_position(t1)
-        hip = (hx + x_off, hz)
+        hip = (hx + x_off, hz + z_off)
         steps = t.steps_at(time)
         stance_leg = steps % 2  # leg 0 stands first; the legs swap roles at every heel strike
         for leg, theta, stance in ((stance_leg, t1, True), (1 - stance_leg, t2, False)):
@@ -211,22 +217,32 @@ class Renderer:
         else:
             self.fg_arrow.set_visible(False)
             self.fg_label.set_visible(False)
-        # the camera follows the CoM along the ground
-        center, _ = self.to_view(cx, 0.0)
-        ground_z = -(cx * self.sin_g)
+        # the camera follows the CoM along the ground, at the level of the stance foot
+        center, ground_z = self.to_view(cx, z_off)
         self.ax.set_xlim(center - self.view_w / 2, center + self.view_w / 2)
         self.ax.set_ylim(ground_z - GROUND_MARGIN, ground_z - GROUND_MARGIN + self.view_h)
-        gx = np.array([cx - self.view_w, cx + self.view_w])
-        self._set(self.ground, (gx, np.zeros(2)))
+        edges = t.ground_at(time)
+        gx, gz = ground_profile(edges, cx - self.view_w, cx + self.view_w, z_off)
+        self._set(self.ground, (gx, gz))
+        bottom = float(np.min(gz)) - self.view_h
+        self.ground_fill.set_xy(
+            np.column_stack(self.to_view(np.r_[gx, gx[-1], gx[0]], np.r_[gz, bottom, bottom]))
+        )
         marks = np.arange(math.floor((cx - self.view_w) / 0.2), math.ceil((cx + self.view_w) / 0.2)) * 0.2
+        mz = level_at(edges, marks, z_off)
         hx_ = np.stack([marks, marks - 0.05, np.full_like(marks, np.nan)], axis=1).ravel()
-        hz_ = np.tile([0.0, -0.06, np.nan], len(marks))
+        hz_ = np.stack([mz, mz - 0.06, np.full_like(marks, np.nan)], axis=1).ravel()
         self._set(self.hatch, (hx_, hz_))
         past = [s for s in t.swaps if s.time <= time]
-        sx = [float(t.com_x[t.index_at(s.time)]) for s in past]
+        at = [t.index_at(s.time) for s in past]
+        sx = [float(t.com_x[i]) for i in at]
+        sz = [float(t.z_offset[i]) if t.z_offset is not None else 0.0 for i in at]
         self._set(
             self.swap_marks,
-            (np.repeat(sx, 3).astype(float), np.tile([0.0, self.l + 0.15, np.nan], len(sx))),
+            (
+                np.repeat(sx, 3).astype(float),
+                (np.repeat(sz, 3) + np.tile([0.0, self.l + 0.15, np.nan], len(sx))).astype(float),
+            ),
         )
         # pushes: an arrow at the hip while it acts (at least PUSH_SHOW_S)
         push = next((p for p in t.pushes if p.time <= time <= p.time + max(p.duration, PUSH_SHOW_S)), None)
@@ -247,14 +263,22 @@ class Renderer:
         ctrl = t.controller_at(time)
         self.ctrl.set_text(f"controller: {ctrl}" if ctrl else "")
         recent = [s for s in past if time - s.time <= BANNER_S]
-        if recent:
+        fell = t.fall_at(time)
+        if fell is not None:
+            text = f"fell: {fell}"
+            self.banner.set_text(text if len(text) <= 56 else text[:55] + "\u2026")
+        elif recent:
             s = recent[-1]
             self.banner.set_text(f"controller swap: {s.before} \u2192 {s.after}")
         elif push is not None:
             self.banner.set_text(push.label)
         else:
-            self.banner.set_text("")
-        self.banner.set_color(SWAP_COLOR if recent else PUSH_COLOR)
+            stepped = [g for g in t.ground if g.time <= time <= g.time + STEP_BANNER_S]
+            h = stepped[-1].height if stepped else 0.0
+            self.banner.set_text(f"step {'down' if h > 0 else 'up'} {abs(h) * 100:.1f} cm" if stepped else "")
+        self.banner.set_color(
+            "k" if fell else SWAP_COLOR if recent else PUSH_COLOR if push is not None else "0.2"
+        )
         self.cursor.set_xdata([time, time])
         self._set_speed_dot(time, v)
         self.canvas.draw()
@@ -269,3 +293,26 @@ class Renderer:
 
     def close(self) -> None:
         self.fig.clear()
+
+
+def level_at(edges: list[GroundEdge], x: Any, level: float) -> Any:
+    """The ground's z at world x (array) for the edges in x order; ``level`` without edges."""
+    x = np.asarray(x, dtype=np.float64)
+    if not edges:
+        return np.full(x.shape, level)
+    xs = np.array([g.x for g in edges])
+    levels = np.array([edges[0].z_before, *(g.z_after for g in edges)])
+    return levels[np.searchsorted(xs, x, side="right")]
+
+
+def ground_profile(edges: list[GroundEdge], x0: float, x1: float, level: float) -> tuple[Any, Any]:
+    """The ground line from x0 to x1: level stretches joined by vertical risers at the edges."""
+    xs: list[float] = [x0]
+    zs: list[float] = [float(level_at(edges, [x0], level)[0])]
+    for g in edges:
+        if x0 < g.x < x1:
+            xs += [g.x, g.x]
+            zs += [g.z_before, g.z_after]
+    xs.append(x1)
+    zs.append(float(level_at(edges, [x1], level)[0]))
+    return np.asarray(xs), np.asarray(zs)

@@ -1,7 +1,8 @@
 """The two sources of a :class:`~walker_analysis.animate.track.Track`: a recorded bag, the engine.
 
 From a bag: the simulator's ``joint_states``, ``com_pose`` (the world CoM, hence the stance
-frame's world x), ``heel_strike`` (exact strike times, per-step speed, controller), latched
+frame's world x and z: the ground under the stance foot), ``heel_strike`` (exact strike times,
+per-step speed, controller, the ground step h at the strike), ``status`` resets, latched
 ``model_description`` (via :func:`walker_analysis.run_bag.load_bag`),
 then the analysis node's ``analysis/virtual_gravity`` (f_g), the simulator's ``status`` events
 (``controller_swap``, ``stats``' active controller, ``push``) and, if a bag has one, a ``push``
@@ -10,7 +11,9 @@ sim times (log times are wall clock unless the recorder ran with use_sim_time).
 
 Offline: the simulator node's tick loop (:class:`walker_sim.hybrid.TickSimulator`, the law
 evaluated once per tick and held, as :func:`walker_analysis.sampled_run.simulate_samples`) from the
-law's limit cycle, with an optional swap of gains at a sim time, stopping at a fall.
+law's limit cycle, with an optional swap of gains at a sim time, pushes at the midstance of given
+steps (theta1 crossing 0, at the first tick after it, as the node applies a push at a tick) and a
+terrain (ground steps at the heel strikes), stopping at a fall.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import numpy as np
 from walker_analysis.animate.errors import AnimateError
 from walker_analysis.animate.track import Push, Swap, Track, track_from_samples
 from walker_analysis.steps import JointSamples
+from walker_sim.disturbances import Terrain
 
 VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 STRING = "std_msgs/msg/String"
@@ -85,7 +89,9 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
         fg: list[tuple[float, float, float]] = []
         swaps: list[Swap] = []
         pushes: list[Push] = []
+        falls: list[tuple[float, str]] = []
         speeds: dict[float, float] = {}
+        heights: dict[float, float] = {}
         seen: list[tuple[float, str]] = []  # (sim time, active controller) reported along the run
         wanted = [*vg_topics[:1], *events]
         for msg in reader.messages(topics=wanted) if wanted else ():
@@ -102,12 +108,17 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
                 speed = _float(event.get("speed"))
                 if speed is not None:  # the first step too: it began at the start state
                     speeds[t] = speed
+                h = _float(event.get("ground_step"))
+                if h is not None:
+                    heights[t] = h
                 if isinstance(event.get("controller"), str):
                     seen.append((t, event["controller"]))
             elif kind == "push" or name == "push":
                 p = _push(event)
                 if p is not None:
                     pushes.append(p)
+            elif name == "fall" and t is not None:
+                falls.append((t, str(event.get("reason", ""))))
             elif name == "controller_swap" and t is not None:
                 swaps.append(Swap(t, str(event.get("from", "")), str(event.get("to", ""))))
             elif (
@@ -127,6 +138,9 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
         f_g=(f[:, 0].copy(), f[:, 1].copy(), f[:, 2].copy()) if len(f) else None,
         com=(run.com_t, run.com_x, run.com_z),
         step_speeds=speeds,
+        ground_steps=heights,
+        resets=run.reset_times,
+        falls=falls,
         controllers=controllers if first or swaps else (),
         swaps=swaps,
         pushes=pushes,
@@ -141,8 +155,12 @@ def simulate_track(
     duration: float,
     rate: float = 500.0,
     swap: tuple[float, TorqueFlagged, str] | None = None,
+    pushes: dict[int, tuple[float, float]] | None = None,
+    terrain: Terrain | None = None,
 ) -> Track:
-    """Walk ``duration`` s of sim time from the law's limit cycle; ``swap`` = (time, law, label).
+    """Walk ``duration`` s of sim time from the law's limit cycle; ``swap`` = (time, law, label);
+    ``pushes[i]`` = (P_x, P_z) [N s] at the midstance of step i (0-based: step 1 is index 0);
+    ``terrain.height(i)``: the ground step at the heel strike ending step i.
 
     Raises AnimateError when the law has no limit cycle to start from.
     """
@@ -157,8 +175,14 @@ def simulate_track(
     dt = 1.0 / rate
     n_ticks = round(duration * rate)
     sim = Sim(model, cycle.fixed_point)
+    sim.terrain = terrain
+    todo = dict(pushes or {})
     rows = np.zeros((n_ticks + 1, 7))
+    com = np.zeros((n_ticks + 1, 2))  # the world CoM, as the simulator publishes com_pose
     strikes: list[float] = []
+    heights: dict[float, float] = {}
+    done: list[Push] = []
+    falls: list[tuple[float, str]] = []
     first_speed: dict[float, float] = {}
     active, active_label = law, label
     controllers: list[tuple[float, str]] = [(-math.inf, label)]
@@ -167,14 +191,17 @@ def simulate_track(
     applied = sim.applied_torque(cmd)
     s = sim.state
     rows[0] = (0.0, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, applied[0], applied[1])
+    com[0] = _world_com(model, sim)
     n = 1
     for k in range(1, n_ticks + 1):
         applied = sim.applied_torque(cmd)
         try:
             res = sim.advance(dt, cmd)
-        except (FloatingPointError, ArithmeticError):
+        except (FloatingPointError, ArithmeticError) as exc:
+            falls.append((k * dt, f"the integration failed: {exc}"))
             break
-        for t, impact in res.heel_strikes:
+        for (t, impact), h in zip(res.heel_strikes, res.ground_steps, strict=False):
+            heights[t] = h
             if not strikes:
                 # the run starts on the fixed point, just after a strike: over this first step the
                 # CoM advances as much as the stance origin does (the state repeats), Eq. (26)
@@ -184,9 +211,16 @@ def simulate_track(
         sim.time = t_k
         s = sim.state
         rows[k] = (t_k, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, applied[0], applied[1])
+        com[k] = _world_com(model, sim)
         n = k + 1
-        if fall_reason(model, s.theta1, limits.fall_height, limits.max_leg_angle) is not None:
+        fell = sim.tripped or fall_reason(model, s.theta1, limits.fall_height, limits.max_leg_angle)
+        if fell:
+            falls.append((t_k, fell))
             break
+        if sim.steps in todo and not res.heel_strikes and rows[k - 1, 1] < 0.0 <= s.theta1:
+            px, pz = todo.pop(sim.steps)  # midstance of this step: at this tick, as the node would
+            pushed = sim.apply_push(px, pz)
+            done.append(Push(t_k, (px, pz), 0.0, f"push {px:g}, {pz:g} N s ({pushed.energy_change:+.3g} J)"))
         if swap is not None and active is not swap[1] and t_k >= swap[0]:
             swaps.append(Swap(t_k, active_label, swap[2]))
             controllers.append((t_k, swap[2]))
@@ -194,12 +228,22 @@ def simulate_track(
         cmd = active(*sim.state)[:2]
     samples = JointSamples(*(np.ascontiguousarray(rows[:n, i]) for i in range(7)))
     p = model.params
+    ground = "" if terrain is None or not any(terrain.steps) else ", ground steps"
     return track_from_samples(
         p,
         samples,
         strikes,
+        com=(samples.t, np.ascontiguousarray(com[:n, 0]), np.ascontiguousarray(com[:n, 1])),
         step_speeds=first_speed,
+        ground_steps=heights,
         controllers=controllers,
         swaps=swaps,
-        title=f"offline: {p.feet.value} feet, R = {p.radius:g} m, slope {p.slope:g} rad",
+        pushes=done,
+        falls=falls,
+        title=f"offline: {p.feet.value} feet, R = {p.radius:g} m, slope {p.slope:g} rad{ground}",
     )
+
+
+def _world_com(model: Any, sim: Any) -> tuple[float, float]:
+    x_g, z_g = model.com_position(sim.state.theta1, sim.state.theta2)
+    return (sim.x_offset + x_g, sim.z_offset + z_g)

@@ -21,13 +21,24 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <!-- Python runtime dependencies (requirements.txt pins the tested versions): rosdistro keys
+       where rosdistro has one, else the *-pip keys of rosdep/compass_walker.yaml (add that file
+       as a rosdep source: README, "Installing as a ROS 2 package"). llvmlite comes with numba. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-imageio-ffmpeg-pip</exec_depend>
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

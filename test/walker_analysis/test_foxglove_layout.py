@@ -2,14 +2,28 @@
 configured, and every topic and field it plots exists in the stack (the names in ros_contract, the
 analysis node's publications, the bridge's ``<topic>/json`` twins of the JSON topics). The live
 check (every layout topic advertised by a running bridge) is in test/integration/test_foxglove_stack.py.
+
+The app's export ("Layouts" -> "Export...", read back by "Import from file...") is the object
+``{configById, globalVariables, userNodes, playbackConfig, layout}``: ``layout`` a tree of
+``{first, second, direction, splitPercentage}`` whose leaves are panel ids ``<PanelType>!<id>``, and
+``configById[id]`` that panel's config, its title as ``foxglovePanelTitle`` (the format of the
+layouts in foxglove-sdk's own examples, e.g. python/foxglove-sdk-examples/so101-visualization). The
+config keys and enumerated values are checked against foxglove-sdk's ``foxglove.layouts`` (the
+pinned runtime dependency): its config classes are generated from the app's panel schemas, and
+each of our configs must rebuild from them key for key.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
+import typing
 from pathlib import Path
 from typing import Any
+
+import foxglove.layouts as fl
+import pytest
 
 from walker_analysis.foxglove_server import JSON_SUFFIX
 from walker_analysis.steps import STEP_FIELDS
@@ -85,3 +99,104 @@ def test_layout_names_topics_and_fields_that_exist() -> None:
 def test_layout_is_installed() -> None:
     setup = (REPO / "setup.py").read_text()
     assert 'glob("config/*.json")' in setup  # share/compass_walker/config/foxglove_layout.json
+
+
+# classic panel type -> the SDK's config class; keys the app writes beside the schema's (the panel
+# title of the classic format, and the 3D panel's empty image mode, as in the SDK's example layouts)
+PANEL_CONFIGS: dict[str, type] = {
+    "3D": fl.ThreeDeeConfig,
+    "Plot": fl.PlotConfig,
+    "DiagnosticSummary": fl.DiagnosticsSummaryConfig,
+    "RawMessages": fl.RawMessagesConfig,
+}
+APP_KEYS = {"3D": {"foxglovePanelTitle", "imageMode"}}
+NESTED: dict[tuple[type, str], type] = {
+    (fl.ThreeDeeConfig, "cameraState"): fl.ThreeDeeCameraState,
+    (fl.ThreeDeeConfig, "publish"): fl.ThreeDeePublishSettings,
+    (fl.ThreeDeeConfig, "scene"): fl.BaseRendererSceneSettings,
+    (fl.PlotConfig, "paths"): fl.PlotSeries,
+}
+ENTRIES: dict[tuple[type, str], type] = {  # dicts of settings: layers by instanceId, topics by name
+    (fl.ThreeDeeConfig, "layers"): fl.BaseRendererGridLayerSettings,
+    (fl.ThreeDeeConfig, "topics"): fl.BaseRendererRosMarkerTopicSettings,
+}
+
+
+def _snake(key: str) -> str:
+    return re.sub(r"(?<!^)([A-Z])", r"_\1", key).lower()
+
+
+def _allowed(hint: Any) -> set[Any] | None:
+    """The string values a field may take when its type is Literal strings (alone or in a union
+    with non-string types, e.g. ``Literal["all", "none"] | dict[...] | None``); None otherwise."""
+    members = typing.get_args(hint) if typing.get_origin(hint) is not typing.Literal else (hint,)
+    literals = {v for m in members if typing.get_origin(m) is typing.Literal for v in typing.get_args(m)}
+    return literals if literals and str not in members else None
+
+
+def rebuild(
+    cls: type, config: dict[str, Any], where: str, extra: frozenset[str] | set[str] = frozenset()
+) -> Any:
+    """The SDK object for ``config``; fails naming a key the app's schema lacks or a bad value."""
+    fields = {f.name for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for key, value in config.items():
+        if key in extra:
+            continue
+        name = _snake(key)
+        assert name in fields, f"{where}: {key!r} is not a key of {cls.__name__} (the app's schema)"
+        allowed = _allowed(hints[name])
+        if allowed is not None and isinstance(value, str):
+            assert value in allowed, f"{where}.{key} = {value!r}: expected one of {sorted(allowed)}"
+        if (cls, key) in NESTED:
+            sub = NESTED[cls, key]
+            if isinstance(value, list):
+                value = [rebuild(sub, v, f"{where}.{key}[{i}]") for i, v in enumerate(value)]
+            else:
+                value = rebuild(sub, value, f"{where}.{key}")
+        elif (cls, key) in ENTRIES:
+            value = {k: rebuild(ENTRIES[cls, key], v, f"{where}.{key}[{k!r}]") for k, v in value.items()}
+        kwargs[name] = value
+    return cls(**kwargs)
+
+
+def test_every_panel_config_is_the_apps_schema() -> None:
+    layout = json.loads(LAYOUT.read_text())
+    for panel_id, config in layout["configById"].items():
+        kind = panel_id.split("!", 1)[0]
+        extra = APP_KEYS.get(kind, {"foxglovePanelTitle"})
+        built = rebuild(PANEL_CONFIGS[kind], config, panel_id, extra)
+        # and back: the SDK writes exactly our keys and values (nothing dropped or renamed)
+        again = json.loads(built.to_json())
+        assert again == {k: v for k, v in config.items() if k not in extra}, panel_id
+        if kind == "Plot":
+            assert config["foxglovePanelTitle"] and "title" not in config  # the app's title key
+
+
+def test_panel_titles_and_the_markers_topic() -> None:
+    layout = json.loads(LAYOUT.read_text())
+    configs = layout["configById"]
+    three_d = configs["3D!walker"]
+    assert three_d["topics"] == {f"{NS}/analysis/markers": {"visible": True}}
+    assert three_d["followTf"] == "world" and three_d["layers"]["grid"]["frameId"] == "world"
+    assert configs["DiagnosticSummary!diagnostics"]["topicToRender"] == "/diagnostics"
+    titles = [c.get("foxglovePanelTitle") for i, c in configs.items() if i.startswith("Plot!")]
+    assert all(titles) and len(set(titles)) == len(titles)
+
+
+@pytest.mark.parametrize(
+    ("panel", "key", "value", "needle"),
+    [
+        ("Plot!speed", "title", "x", "'title' is not a key of PlotConfig"),
+        ("Plot!speed", "xAxisVal", "time", "expected one of"),
+        ("RawMessages!status", "expansion", "some", "expected one of"),
+        ("3D!walker", "followMode", "follow", "expected one of"),
+    ],
+)
+def test_the_schema_check_catches_a_wrong_key_or_value(panel: str, key: str, value: Any, needle: str) -> None:
+    config = dict(json.loads(LAYOUT.read_text())["configById"][panel])
+    config[key] = value
+    kind = panel.split("!", 1)[0]
+    with pytest.raises(AssertionError, match=re.escape(needle)):
+        rebuild(PANEL_CONFIGS[kind], config, panel, APP_KEYS.get(kind, {"foxglovePanelTitle"}))

@@ -131,7 +131,7 @@ def test_swap_is_visible_and_speed_changes(swap_track: Track) -> None:
     assert r.banner.get_text() == ""
     assert "uvpdw phi=0.01" in r.ctrl.get_text()
     r.draw(1.5)
-    assert r.banner.get_text() == "controller swap: uvpdw phi=0.01 \u2192 uvpdw phi=0.03"
+    assert r.banner.get_text() == "controller swap:\nuvpdw phi=0.01 \u2192 uvpdw phi=0.03"
     assert "uvpdw phi=0.03" in r.ctrl.get_text()
     r.close()
     speeds = swap_track.step_speeds[np.isfinite(swap_track.step_speeds)]

@@ -17,6 +17,7 @@ the walker standing on the level of its stance foot (the track's z_offset).
 from __future__ import annotations
 
 import math
+import textwrap
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ LEG_COLORS = ("#1f4e9c", "#e07b00")  # the two physical legs
 SWAP_COLOR = "#c0152f"
 PUSH_COLOR = "#7b1fa2"
 BANNER_S = 2.0  # sim seconds a swap banner stays up
+BANNER_CHARS = 40  # characters per banner line: at 640 px the lines end left of the speed plot
 STEP_BANNER_S = 1.0  # sim seconds a ground-step banner stays up
 GROUND_FILL = "0.88"
 PUSH_SHOW_S = 0.6  # sim seconds a push arrow stays up (at least)
@@ -101,7 +103,7 @@ class Renderer:
         fig.text(0.01, 0.955, t.title, fontsize=9, va="center", color="0.3")
         self.info = fig.text(0.01, 0.89, "", fontsize=11, va="top", family="monospace")
         self.ctrl = fig.text(0.01, 0.82, "", fontsize=10, va="top", family="monospace")
-        self.banner = fig.text(0.01, 0.73, "", fontsize=12, va="top", color=SWAP_COLOR, weight="bold")
+        self.banner = fig.text(0.01, 0.75, "", fontsize=11, va="top", color=SWAP_COLOR, weight="bold")
         # speed of each step over the whole run, with a cursor: a speed-up is a rising line
         ins = fig.add_axes((0.70, 0.58, 0.28, 0.27))
         ins.tick_params(labelsize=7, length=2, pad=1)
@@ -265,11 +267,10 @@ class Renderer:
         recent = [s for s in past if time - s.time <= BANNER_S]
         fell = t.fall_at(time)
         if fell is not None:
-            text = f"fell: {fell}"
-            self.banner.set_text(text if len(text) <= 56 else text[:55] + "\u2026")
+            self.banner.set_text(banner_text("fell:", fell))
         elif recent:
             s = recent[-1]
-            self.banner.set_text(f"controller swap: {s.before} \u2192 {s.after}")
+            self.banner.set_text(banner_text("controller swap:", f"{s.before} \u2192 {s.after}"))
         elif push is not None:
             self.banner.set_text(push.label)
         else:
@@ -293,6 +294,14 @@ class Renderer:
 
     def close(self) -> None:
         self.fig.clear()
+
+
+def banner_text(head: str, detail: str) -> str:
+    """``head`` over at most two lines of ``detail`` of BANNER_CHARS each (cut with an ellipsis)."""
+    lines = textwrap.wrap(detail, BANNER_CHARS, break_on_hyphens=False) or [""]
+    if len(lines) > 2:
+        lines = [lines[0], lines[1][: BANNER_CHARS - 1] + "\u2026"]
+    return "\n".join([head, *lines])
 
 
 def level_at(edges: list[GroundEdge], x: Any, level: float) -> Any:

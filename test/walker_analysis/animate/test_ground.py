@@ -5,28 +5,19 @@ walker meets them, a random terrain; from a bag (heel_strike ground_step, com_po
 from __future__ import annotations
 
 import io
-import json
 import math
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import numpy as np
 import pytest
+from animate_bags import write_track_bag
 
 from walker_analysis.animate import cli as animate_cli
 from walker_analysis.animate.render import Renderer, level_at
 from walker_analysis.animate.sources import simulate_track, track_from_bag
 from walker_analysis.animate.track import Track
-from walker_analysis.bag.writer import BagWriter
 from walker_analysis.cli import build_parser
-from walker_analysis.codec import (
-    JOINT_STATE,
-    POSE_STAMPED,
-    STRING,
-    encode_joint_state,
-    encode_pose_stamped,
-    encode_string,
-)
 from walker_control.laws import make_law
 from walker_sim.disturbances import Terrain, random_terrain
 from walker_sim.model import WalkerModel
@@ -91,7 +82,7 @@ def test_steps_are_edges_between_the_feet_and_the_walker_stands_on_them(stepped:
 def _top_of_ground(rgba: np.ndarray, column: int) -> int:
     """The first image row (from the top, in the lower half) of the ground line (0.25 grey) in a
     pixel column: legs and soles are coloured, the text is in the upper half."""
-    half = rgba.shape[0] // 2
+    half = int(rgba.shape[0]) // 2
     px = rgba[half:, column, :3].astype(int)
     grey = (px[:, 0] == px[:, 1]) & (px[:, 1] == px[:, 2]) & (px[:, 0] < 110)
     rows = np.flatnonzero(grey)
@@ -122,45 +113,8 @@ def test_frame_pixels_show_the_step_down_and_up(stepped: Track) -> None:
 
 
 def _bag_of(tr: Track, path: Path, with_heights: bool, fall: tuple[float, str] | None = None) -> Path:
-    """The run as the simulator records it: joint_states, com_pose (world, with the stance
-    ground's z), heel_strike events (with their ground_step unless not with_heights)."""
-    ns = "/walker"
-    with BagWriter(path) as w:
-        for name, type_name in (
-            ("model_description", STRING),
-            ("joint_states", JOINT_STATE),
-            ("com_pose", POSE_STAMPED),
-            ("heel_strike", STRING),
-            ("status", STRING),
-        ):
-            w.add_topic(f"{ns}/{name}", type_name)
-        if fall is not None:
-            event = {"event": "fall", "time": fall[0], "reason": fall[1]}
-            w.write(f"{ns}/status", encode_string(json.dumps(event)), round(fall[0] * 1e9))
-        w.write(f"{ns}/model_description", encode_string(json.dumps(tr.params.to_dict())), 0)
-        for ts, h in zip(
-            tr.strike_times, tr.ground_steps if tr.ground_steps is not None else (), strict=True
-        ):
-            event = {
-                "event": "heel_strike",
-                "time": float(ts),
-                **({"ground_step": float(h)} if with_heights else {}),
-            }
-            w.write(f"{ns}/heel_strike", encode_string(json.dumps(event)), round(float(ts) * 1e9))
-        for k in range(len(tr.t)):
-            t_ns = round(float(tr.t[k]) * 1e9)
-            th = float(tr.theta1[k] - tr.theta2[k])
-            w.write(
-                f"{ns}/joint_states",
-                encode_joint_state(t_ns, (float(tr.theta1[k]), th), (0.0, 0.0), (0.0, 0.0)),
-                t_ns,
-            )
-            w.write(
-                f"{ns}/com_pose",
-                encode_pose_stamped(t_ns, (float(tr.com_x[k]), 0.0, float(tr.com_z[k]))),
-                t_ns,
-            )
-    return path
+    status = [{"event": "fall", "time": fall[0], "reason": fall[1]}] if fall is not None else []
+    return write_track_bag(tr, path, with_heights=with_heights, status=status)
 
 
 @pytest.mark.parametrize("with_heights", [True, False], ids=["heel_strike_ground_step", "com_pose_only"])
@@ -191,7 +145,7 @@ def test_a_fall_at_a_step_is_shown_as_such(tmp_path: Path) -> None:
     r.draw(t_fall - 0.5)
     assert not r.banner.get_text().startswith("fell")
     r.draw(t_fall)
-    assert r.banner.get_text().startswith("fell: ")
+    assert r.banner.get_text().startswith("fell:\n")
     r.close()
     bag = _bag_of(tr, tmp_path / "bag", True, fall=(t_fall, reason))
     assert track_from_bag(bag).falls == [(t_fall, reason)]

@@ -60,7 +60,16 @@ def _push(event: dict[str, Any]) -> Push | None:
     fx, fz = 0.0, 0.0
     if isinstance(force, list | tuple) and len(force) >= 2:
         fx, fz = _float(force[0]) or 0.0, _float(force[-1]) or 0.0
-    return Push(t, (fx, fz), _float(event.get("duration")) or 0.0, str(event.get("label", "push")))
+    label = event.get("label")
+    if not isinstance(label, str):
+        label = push_label(fx, fz, _float(event.get("energy_change")))
+    return Push(t, (fx, fz), _float(event.get("duration")) or 0.0, label)
+
+
+def push_label(px: float, pz: float, energy_change: float | None) -> str:
+    """``push 3, 0 N s (+2.36 J)``: the impulse and the kinetic energy it added (the push event's)."""
+    energy = f" ({energy_change:+.3g} J)" if energy_change is not None else ""
+    return f"push {px:g}, {pz:g} N s{energy}"
 
 
 def _in_namespace(name: str, namespace: str | None) -> bool:
@@ -220,7 +229,7 @@ def simulate_track(
         if sim.steps in todo and not res.heel_strikes and rows[k - 1, 1] < 0.0 <= s.theta1:
             px, pz = todo.pop(sim.steps)  # midstance of this step: at this tick, as the node would
             pushed = sim.apply_push(px, pz)
-            done.append(Push(t_k, (px, pz), 0.0, f"push {px:g}, {pz:g} N s ({pushed.energy_change:+.3g} J)"))
+            done.append(Push(t_k, (px, pz), 0.0, push_label(px, pz, pushed.energy_change)))
         if swap is not None and active is not swap[1] and t_k >= swap[0]:
             swaps.append(Swap(t_k, active_label, swap[2]))
             controllers.append((t_k, swap[2]))

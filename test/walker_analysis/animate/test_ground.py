@@ -208,3 +208,45 @@ def test_disturbance_flags_are_refused_with_a_bag(stepped: Track, tmp_path: Path
     bag = _bag_of(stepped, tmp_path / "bag", True)
     code, _out, err = _animate(str(bag), "--out", str(tmp_path / "x.gif"), "--step-down", "2:0.01")
     assert code == 2 and "--step-down: only for offline runs" in err
+
+
+def test_offline_push_acts_at_the_midstance_of_its_step_and_is_drawn() -> None:
+    """--push 3:4: at the first tick with theta1 >= 0 in step 3 (between heel strikes 2 and 3)."""
+    args = build_parser("animate").parse_args(
+        ["animate", "--out", "x.gif", "--duration", "4", "--push", "3:4"]
+    )
+    tr = animate_cli.offline_track(args)
+    (push,) = tr.pushes
+    assert push.force == (4.0, 0.0) and push.label.startswith("push 4, 0 N s (+")
+    assert tr.strike_times[1] < push.time < tr.strike_times[2]
+    k = tr.index_at(push.time)
+    assert tr.theta1[k - 1] < 0.0 <= tr.theta1[k]  # midstance: the stance leg upright
+    r = Renderer(tr, 640)
+    r.draw(push.time + 0.1)
+    assert r.push_arrow.get_visible() and r.banner.get_text().startswith("push 4, 0 N s")
+    r.draw(push.time - 0.1)
+    assert not r.push_arrow.get_visible()
+    r.close()
+
+
+def test_a_bag_push_event_is_labelled_with_its_impulse_and_energy(stepped: Track, tmp_path: Path) -> None:
+    event = {"event": "push", "time": 1.0, "impulse": [2.5, -1.0], "energy_change": 1.234}
+    bag = write_track_bag(stepped, tmp_path / "bag", status=[event])
+    (push,) = track_from_bag(bag).pushes
+    assert (push.time, push.force, push.label) == (1.0, (2.5, -1.0), "push 2.5, -1 N s (+1.23 J)")
+
+
+def test_defaults_are_real_time_25_fps_800_px(tmp_path: Path) -> None:
+    from PIL import Image
+
+    out = tmp_path / "default.gif"
+    code, stdout, err = _animate("--out", str(out), "--duration", "1", "--no-progress")
+    assert code == 0, err
+    with Image.open(out) as im:
+        assert im.size == (800, 400) and im.n_frames == 25
+        delays = []
+        for i in range(im.n_frames):
+            im.seek(i)
+            delays.append(int(im.info["duration"]))
+    assert set(delays) == {40}  # 4 cs: 25 fps exactly, 1 s of sim time in 1 s
+    assert "25 frames, 1.00 s at 25 fps (sim 0.00 to 1.00 s at 1x)" in stdout

@@ -250,3 +250,16 @@ def test_defaults_are_real_time_25_fps_800_px(tmp_path: Path) -> None:
             delays.append(int(im.info["duration"]))
     assert set(delays) == {40}  # 4 cs: 25 fps exactly, 1 s of sim time in 1 s
     assert "25 frames, 1.00 s at 25 fps (sim 0.00 to 1.00 s at 1x)" in stdout
+
+
+def test_a_reset_starts_a_new_ground_and_clears_the_fall(stepped: Track) -> None:
+    """After the simulator's reset the walker is back at the world origin on level ground: the
+    steps and the fall of the episode before are not drawn in the next one."""
+    import dataclasses
+
+    down, up = stepped.ground
+    reset = 0.5 * (down.time + up.time)
+    tr = dataclasses.replace(stepped, resets=[reset], falls=[(reset - 0.1, "fell before the reset")])
+    assert tr.ground_at(reset - 0.2) == [down] and tr.ground_at(reset + 0.01) == [up]
+    assert tr.fall_at(reset - 0.05) == "fell before the reset" and tr.fall_at(reset + 0.01) is None
+    assert stepped.ground_at(reset) == [down, up]  # without the reset: one ground

@@ -13,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -149,16 +150,25 @@ def test_installed_simulator_short_start_via_walker_run(install: Path) -> None:
         cwd="/",
         start_new_session=True,
     )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)
+    reader.start()
     try:
-        time.sleep(4.0)
-        assert proc.poll() is None, proc.communicate()[0]
+        # until it says it started (a loaded machine may take a while), not a fixed wait
+        deadline = time.monotonic() + 90.0
+        while not any("started: realtime" in line for line in lines) and time.monotonic() < deadline:
+            assert proc.poll() is None, "".join(lines)
+            time.sleep(0.1)
+        assert proc.poll() is None, "".join(lines)
     finally:
         os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal: the whole process group
         try:
-            output, _ = proc.communicate(timeout=15)
+            proc.wait(timeout=15)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
-            output, _ = proc.communicate()
+            proc.wait()
+        reader.join(timeout=5)
+    output = "".join(lines)
     assert proc.returncode == 0, output
     assert "started: realtime" in output, output
 

@@ -25,7 +25,10 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.proc_cpu import CpuSampler
 from walker_analysis import bringup
+
+STEADY = (0.2, 0.8)  # per-tick CPU is measured over this part of the run's wall time
 
 
 def run_once(mode: str, duration: float, record: bool, analysis: bool) -> dict[str, Any]:
@@ -37,12 +40,24 @@ def run_once(mode: str, duration: float, record: bool, analysis: bool) -> dict[s
             argv.append("--no-analysis")
         args = bringup.build_parser().parse_args(argv)
         plan = bringup.make_plan(args)
-        with open(os.devnull, "w") as quiet:
+        names = [n.name for n in plan.nodes]
+        with CpuSampler(names) as cpu, open(os.devnull, "w") as quiet:
             rc, state = bringup.run_plan(plan, args, out=quiet)
         if rc != 0 or state.finished is None:
             raise RuntimeError(f"{mode} run failed (exit code {rc})")
         f = state.finished
+        # The simulator exits right after its last tick (and a flush): its run is the wall_time
+        # before it was last seen; per-tick CPU over the middle of that span.
+        end = cpu.last_seen.get("simulator", 0.0)
+        start = end - f["wall_time"]
+        t0, t1 = start + STEADY[0] * f["wall_time"], start + STEADY[1] * f["wall_time"]
+        ticks = f["ticks"] * (STEADY[1] - STEADY[0])
+        per_tick = {}
+        for name in names:
+            used = cpu.cpu_between(name, t0, t1)
+            per_tick[name] = None if used is None or ticks <= 0 else used / ticks * 1e6
         return {
+            "cpu_us_per_tick": per_tick,
             "nodes": [n.name for n in plan.nodes],
             "rtf": f["rtf"],
             "wall_time": f["wall_time"],
@@ -67,21 +82,34 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--realtime-duration", type=float, default=6.0, help="seconds per realtime run")
     p.add_argument("--no-record", action="store_true", help="leave the recorder out")
     p.add_argument("--no-analysis", action="store_true", help="leave the analysis node out")
+    p.add_argument("--lockstep-only", action="store_true", help="skip the realtime runs")
     p.add_argument("--json", action="store_true", help="print the raw runs as JSON too")
     args = p.parse_args(argv)
     os.environ.setdefault("ROS_DOMAIN_ID", "99")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     record, analysis = not args.no_record, not args.no_analysis
     lock = [run_once("lockstep", args.duration, record, analysis) for _ in range(args.repeats)]
-    real = [run_once("realtime", args.realtime_duration, record, analysis) for _ in range(args.repeats)]
+    real = (
+        []
+        if args.lockstep_only
+        else [run_once("realtime", args.realtime_duration, record, analysis) for _ in range(args.repeats)]
+    )
     print(f"stack: {', '.join(lock[0]['nodes'])} (500 Hz, medians of {args.repeats} runs)")
     print(
         f"lockstep  real-time factor      {median(lock, 'rtf'):6.2f} x   (target >= 2; runs: "
         + ", ".join(f"{r['rtf']:.2f}" for r in lock)
         + ")"
     )
+    for name in lock[0]["nodes"]:
+        us = [r["cpu_us_per_tick"][name] for r in lock if r["cpu_us_per_tick"].get(name) is not None]
+        if us:
+            print(f"lockstep  CPU per tick {name:18s} {statistics.median(us):6.0f} us")
     print(f"lockstep  command latency p50  {median(lock, 'command_latency_ms', 'p50'):6.3f} ms")
     print(f"lockstep  command latency p99  {median(lock, 'command_latency_ms', 'p99'):6.3f} ms")
+    if args.json:
+        print(json.dumps({"lockstep": lock, "realtime": real}, indent=2))
+    if not real:
+        return 0
     print(f"realtime  tick lateness  p50   {median(real, 'lateness_ms', 'p50'):6.3f} ms")
     print(f"realtime  tick lateness  p99   {median(real, 'lateness_ms', 'p99'):6.3f} ms")
     print(f"realtime  command latency p50  {median(real, 'command_latency_ms', 'p50'):6.3f} ms")
@@ -89,8 +117,6 @@ def main(argv: list[str] | None = None) -> int:
         f"realtime  command latency p99  {median(real, 'command_latency_ms', 'p99'):6.3f} ms   (target < 2)"
     )
     print(f"realtime  late ticks           {median(real, 'late_ticks'):6.0f} of {median(real, 'ticks'):.0f}")
-    if args.json:
-        print(json.dumps({"lockstep": lock, "realtime": real}, indent=2))
     return 0
 
 

@@ -67,13 +67,24 @@ FASTDDS_PROFILE = Path(__file__).resolve().parent / "data" / "fastdds_profile.xm
 PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 
 
+PUBLICATION_MODE = "RMW_FASTRTPS_PUBLICATION_MODE"
+
+
 def use_fastdds_profile() -> None:
-    """Load walker_sim/data/fastdds_profile.xml (5 ms heartbeats) unless the user chose a profile.
+    """Load walker_sim/data/fastdds_profile.xml (5 ms heartbeats) unless the user chose a profile,
+    and publish synchronously unless the user chose a mode (RMW_FASTRTPS_PUBLICATION_MODE).
+
+    Synchronous: ``publish()`` hands the sample to the transport in the calling thread, not to
+    rmw_fastrtps's asynchronous flow-controller thread (the default), which costs a thread
+    wake-up per message; measured on the stack (bench/stack_bench.py): the controller's CPU per
+    tick 370-400 -> 195-225 us, the simulator's 530-800 -> 355-410 us. The stack's messages are
+    small (no fragmentation, which is what asynchronous mode is for).
 
     Must run before the process's first DDS participant exists (rclpy.init).
     """
     if not any(os.environ.get(v) for v in PROFILE_VARIABLES) and FASTDDS_PROFILE.is_file():
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
+    os.environ.setdefault(PUBLICATION_MODE, "SYNCHRONOUS")
 
 
 class RosSession:

@@ -17,7 +17,6 @@ with code 1.
 
 from __future__ import annotations
 
-import array
 import math
 import sys
 import threading
@@ -27,9 +26,11 @@ from collections.abc import Sequence
 from typing import Any, ClassVar
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -43,6 +44,7 @@ from walker_sim.ros_contract import (
     COMMAND_SUFFIX,
     ERROR,
     HIP,
+    JOINT_NAMES,
     OK,
     TOPIC_JOINT_STATES,
     TOPIC_MODEL,
@@ -65,11 +67,15 @@ from walker_sim.ros_runtime import (
     locked,
     spin,
 )
+from walker_sim.wire import JointStateLayout
 
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
 STALE_S = 2.0  # s without a joint state before /diagnostics warns
 BOOTSTRAP_BURST = 0.15  # s: after its first message, the time the history takes to arrive
+# The simulator's joint_states (walker_sim.wire): read at fixed offsets; any other shape is
+# deserialized by rclpy.
+STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
 
 
 def _stamp_ns(msg: JointState) -> int:
@@ -112,15 +118,22 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         explain_undeclared_parameters(self)
 
-        self._cmd = JointState()
-        self._cmd_eff = array.array("d", [0.0, 0.0])
-        self._cmd_stamp = self._cmd.header.stamp
+        # The command as pre-serialized CDR (walker_sim.wire): stamp and torques patched per tick.
+        self._cmd_layout = JointStateLayout((ANKLE, HIP), 0, 0, 2)
         self._hip_index = 1
         self._pending: JointState | None = None
-        # joint_states in (volatile: any publisher matches), effort_command out.
+        # joint_states in (volatile: any publisher matches; raw CDR, parsed at fixed offsets),
+        # effort_command out (pre-serialized CDR).
         self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
         self.create_subscription(String, TOPIC_MODEL, self._on_model, latched_qos())
-        lean_sub(self, JointState, TOPIC_JOINT_STATES, self._on_state, stream_qos())
+        self.create_subscription(
+            JointState,
+            TOPIC_JOINT_STATES,
+            self._on_state_raw,
+            stream_qos(),
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+            raw=True,
+        )
         # A controller that (re)starts while a lockstep run waits for it needs the state already
         # published: a transient_local keep-last(1) subscription gets it from the simulator's
         # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
@@ -203,10 +216,8 @@ class ControllerNode(Node):
             self._die(str(exc))
             return
         hip_only = not params.feet.has_ankle_actuator
-        names = [HIP] if hip_only else [ANKLE, HIP]
-        self._cmd.name = names
-        self._cmd.effort = array.array("d", [0.0] * len(names))
-        self._cmd_eff = self._cmd.effort  # the message's own array (the setter may copy)
+        names = (HIP,) if hip_only else (ANKLE, HIP)
+        self._cmd_layout = JointStateLayout(names, 0, 0, len(names))
         self._hip_index = len(names) - 1
         gains = ", ".join(f"{k}={v:g}" for k, v in self.values.items())
         self.log.info(f"{self.law_name} law on {params.feet.value} feet (R={params.radius:g} m): {gains}")
@@ -273,23 +284,46 @@ class ControllerNode(Node):
         self.log.error(f"{self.get_name()}: {message}")
 
     @locked
+    def _on_state_raw(self, data: bytes) -> None:
+        """joint_states as CDR bytes: the simulator's layout at fixed offsets, anything else via
+        rclpy.serialization (a message that does not deserialize is ignored, with a warning)."""
+        parsed = STATE_LAYOUT.parse(data)
+        if parsed is not None and self.law is not None:
+            sec, nanosec, v = parsed
+            self._answer(sec, nanosec, v[0], v[1], v[2], v[3])
+            return
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception as exc:  # rclpy raises a bare RuntimeError-like _rclpy error
+            self._warn(
+                "state", f"ignored joint_states bytes that do not deserialize: {shorten(str(exc), 120)}"
+            )
+            return
+        self._on_state(msg)
+
+    @locked
     def _on_state(self, msg: JointState) -> None:
-        law = self.law
-        if law is None:
+        if self.law is None:
             # Before the model: keep the latest state and answer it once the law exists (in
             # lockstep the simulator is waiting for exactly that answer).
             self.ignored += 1
             self._pending = msg
             return
-        ns = _stamp_ns(msg)
-        if ns in self._recent:
-            return  # the same state from both subscriptions (bootstrap overlap): answered once
         pos, vel = msg.position, msg.velocity
         if len(pos) < 2 or len(vel) < 2:
             self._warn("state", f"ignored a joint_states with {len(pos)} positions, {len(vel)} velocities")
             return
-        t1, d1 = pos[0], vel[0]
-        t2, d2 = t1 - pos[1], d1 - vel[1]  # theta2 = theta1 - theta_H
+        st = msg.header.stamp
+        self._answer(int(st.sec), int(st.nanosec), pos[0], pos[1], vel[0], vel[1])
+
+    def _answer(self, sec: int, nanosec: int, t1: float, th: float, d1: float, dh: float) -> None:
+        """Publish the law's command for the state stamped (sec, nanosec), once per stamp."""
+        law = self.law
+        assert law is not None
+        ns = sec * 1_000_000_000 + nanosec
+        if ns in self._recent:
+            return  # the same state from both subscriptions (bootstrap overlap): answered once
+        t2, d2 = t1 - th, d1 - dh  # theta2 = theta1 - theta_H
         if not (math.isfinite(t1) and math.isfinite(t2) and math.isfinite(d1) and math.isfinite(d2)):
             self._warn("state", "ignored a joint_states with a non-finite position or velocity")
             return
@@ -303,16 +337,8 @@ class ControllerNode(Node):
         self._recent.append(ns)
         if clipped:
             self.clipped += 1
-        eff = self._cmd_eff
-        if self._hip_index:
-            eff[0] = u1
-            eff[1] = u2
-        else:
-            eff[0] = u2
-        st = self._cmd_stamp
-        st.sec = msg.header.stamp.sec
-        st.nanosec = msg.header.stamp.nanosec
-        self.pub.publish(self._cmd)
+        effort = (u1, u2) if self._hip_index else (u2,)
+        self.pub.publish(self._cmd_layout.pack(sec, nanosec, effort))
         self.answered += 1
         self._rx_wall = time.monotonic()
 

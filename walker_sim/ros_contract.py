@@ -26,11 +26,14 @@ from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallba
 from rclpy.exceptions import InvalidNodeNameException, InvalidTopicNameException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.validate_node_name import validate_node_name
+from sensor_msgs.msg import JointState
 
 from walker_sim.errors import ParameterError
 from walker_sim.parameters import WalkerParameters
+from walker_sim.wire import JointStateLayout
 
 # --- names ---------------------------------------------------------------------------------------
 JOINT_NAMES = ("stance_ankle", "hip")
@@ -156,7 +159,27 @@ REJECT_REASONS = (
     "bad_stamp",  # stamp that is not on the tick grid
     "flood",  # more than one command for the same stamp from the same controller
     "foreign_publisher",  # published on a controller's topic by another node than the controller
+    "malformed",  # bytes that do not deserialize as a sensor_msgs/JointState
 )
+
+# The commands this package's controllers send (walker_sim.wire): hip only, or ankle and hip,
+# effort only. Read at fixed offsets; a command of any other shape is deserialized by rclpy.
+COMMAND_LAYOUTS = (JointStateLayout((HIP,), 0, 0, 1), JointStateLayout((ANKLE, HIP), 0, 0, 2))
+
+
+def parse_command(data: bytes) -> tuple[int, Sequence[str], Sequence[float]] | None:
+    """(stamp in ns, joint names, efforts) of a serialized JointState command; None if the bytes
+    do not deserialize. Validate the result with :func:`validate_command`."""
+    for layout in COMMAND_LAYOUTS:
+        parsed = layout.parse(data)
+        if parsed is not None:
+            return parsed[0] * 1_000_000_000 + parsed[1], layout.names, parsed[2]
+    try:
+        msg = deserialize_message(data, JointState)
+    except Exception:  # rclpy raises _rclpy.RMWError (a RuntimeError) for bytes that are no message
+        return None
+    st = msg.header.stamp
+    return int(st.sec) * 1_000_000_000 + int(st.nanosec), msg.name, msg.effort
 
 
 def validate_command(

@@ -8,12 +8,12 @@ with a few fields at fixed offsets. ``Publisher.publish`` takes ``bytes`` (``pub
 
 Encoding: OMG CDR (XCDR1) little endian, as rmw_fastrtps writes it: a 4-byte encapsulation header
 (0x00 0x01 0x00 0x00), then the fields, each aligned to its size relative to the end of the
-header; a string is a uint32 length that counts a trailing NUL, the bytes and the NUL; a sequence
-is a uint32 count and its elements. Alignment padding is never compared when reading (a writer
-may leave it uninitialised).
+header (an empty sequence's elements are not aligned); a string is a uint32 length that counts a
+trailing NUL, the bytes and the NUL; a sequence is a uint32 count and its elements. Alignment
+padding is never compared when reading (rclpy's serializer leaves it uninitialised).
 
 Reading is strict: :meth:`JointStateLayout.parse` returns None for anything that is not exactly
-the layout (another shape, other names, a truncation, trailing bytes); the caller then falls back
+the layout (another shape, other names, a truncation); the caller then falls back
 to ``rclpy.serialization.deserialize_message``, so a message of any other valid shape still works
 and malformed bytes are judged by rclpy as before. test/walker_sim/test_wire.py round-trips every
 layout against rclpy.serialization and fuzzes the parser.
@@ -35,7 +35,7 @@ class _Writer:
 
     def __init__(self) -> None:
         self.buf = bytearray(ENCAPSULATION)
-        self.fixed: list[tuple[int, int]] = []  # (start, end) of bytes that are not padding
+        self.fixed: list[tuple[int, int]] = [(0, _HEADER)]  # (start, end) of bytes that are not padding
 
     def _align(self, n: int) -> None:
         while (len(self.buf) - _HEADER) % n:
@@ -63,11 +63,10 @@ class _Writer:
     def doubles(self, values: Sequence[float]) -> int:
         """A sequence<double>; returns the offset of its first element."""
         self.u32(len(values))
+        if not values:  # Fast CDR aligns the elements only when there are some
+            return len(self.buf)
         self._align(8)
-        start = len(self.buf)
-        if values:
-            self._put(struct.pack(f"<{len(values)}d", *values))
-        return start
+        return self._put(struct.pack(f"<{len(values)}d", *values))
 
     def double_array(self, values: Sequence[float]) -> int:
         """Fixed-size doubles (struct fields); returns the offset of the first."""
@@ -95,7 +94,9 @@ class _Template:
         self.checks = tuple((s, e, self.template[s:e]) for s, e in pieces)
 
     def matches(self, data: bytes) -> bool:
-        if len(data) != self.size:
+        """The fixed bytes are there. Trailing bytes are ignored, as rclpy's deserializer does
+        (its own serializer leaves a few: a command it serializes is 60 bytes, 52 of them CDR)."""
+        if len(data) < self.size:
             return False
         for s, e, fixed in self.checks:  # noqa: SIM110 (a loop: faster than all() of a generator)
             if data[s:e] != fixed:

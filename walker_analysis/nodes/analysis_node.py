@@ -66,18 +66,20 @@ from typing import Any, cast
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import Point, Vector3Stamped
+from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, String
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
+from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
 from walker_analysis.steps import (
     StepMetrics,
     StepTracker,
@@ -87,6 +89,7 @@ from walker_analysis.steps import (
 from walker_sim.command_gate import ReportLimiter
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
+    JOINT_NAMES,
     OK,
     WARN,
     Diagnostics,
@@ -95,6 +98,7 @@ from walker_sim.ros_contract import (
     shorten,
 )
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin
+from walker_sim.wire import JointStateLayout
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -105,6 +109,9 @@ EARLY_LIMIT = 2000
 MAX_ABS_SAMPLE = 1e6
 STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them all
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
+# The simulator's joint_states, read at fixed offsets from the raw CDR (walker_sim.wire); a joint
+# state of any other shape is deserialized by rclpy and judged as before.
+STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -158,10 +165,6 @@ def validate_parameter(name: str, value: Any) -> str | None:
     return None
 
 
-def _stamp_seconds(stamp: Any) -> float:
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
-
-
 class AnalysisNode(Node):
     """Subscribes to the simulator, publishes virtual gravity, scalars, step records and markers."""
 
@@ -209,7 +212,7 @@ class AnalysisNode(Node):
         # status before joint_states: of a reset event and its state, ready together, the event
         # is taken first
         self.create_subscription(String, "status", self._on_status, reliable)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state, reliable)
+        self.create_subscription(JointState, "joint_states", self._on_joint_state_raw, reliable, raw=True)
         self.create_subscription(String, "heel_strike", self._on_heel_strike, reliable)
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)
         self.pub_f1 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_ankle", out)
@@ -223,7 +226,7 @@ class AnalysisNode(Node):
             v.header.frame_id = "world"
         self._scalars = JointState()
         self._scalars.name = list(SCALAR_NAMES)
-        self._markers = self._make_markers()
+        self._markers = make_markers()
         self._started_wall = time.monotonic()
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
 
@@ -303,10 +306,24 @@ class AnalysisNode(Node):
         if marked is not None:
             self._disturbances.append(marked)
 
+    def _on_joint_state_raw(self, data: bytes) -> None:
+        """joint_states as CDR bytes: the simulator's layout at fixed offsets, else rclpy's."""
+        parsed = STATE_LAYOUT.parse(data) if self.tracker is not None else None
+        if parsed is not None:
+            self._last_sample_wall = time.monotonic()
+            sec, nanosec, v = parsed
+            self._sample(sec, nanosec, v)
+            return
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception as exc:  # rclpy's RMWError: bytes that are no JointState
+            self._drop("bytes", f"joint_states bytes that do not deserialize ({shorten(str(exc), 120)})")
+            return
+        self._on_joint_state(msg)
+
     def _on_joint_state(self, msg: JointState) -> None:
         self._last_sample_wall = time.monotonic()
-        tracker, model = self.tracker, self.model
-        if tracker is None or model is None:
+        if self.tracker is None or self.model is None:
             if len(self._early) == EARLY_LIMIT:
                 self.dropped += 1
                 if self.dropped in (1, 100, 10_000):
@@ -317,8 +334,15 @@ class AnalysisNode(Node):
         if len(p) != 2 or len(v) != 2 or len(e) != 2:
             self.dropped += 1
             return
-        t = _stamp_seconds(msg.header.stamp)
-        t1, th, d1, dh, u1, u2 = float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(e[0]), float(e[1])
+        st = msg.header.stamp
+        self._sample(int(st.sec), int(st.nanosec), (p[0], p[1], v[0], v[1], e[0], e[1]))
+
+    def _sample(self, sec: int, nanosec: int, values: Sequence[float]) -> None:
+        """Analyse one joint state: (theta1, theta_H, theta1', theta_H', u1, u2) stamped (sec, nanosec)."""
+        tracker, model = self.tracker, self.model
+        assert tracker is not None and model is not None
+        t = float(sec) + float(nanosec) * 1e-9
+        t1, th, d1, dh, u1, u2 = (float(x) for x in values)
         if not all(math.isfinite(x) and abs(x) <= MAX_ABS_SAMPLE for x in (t1, th, d1, dh, u1, u2)):
             self._drop("value", "a joint state with a non-finite or implausibly large value")
             return
@@ -328,7 +352,8 @@ class AnalysisNode(Node):
             self._count += 1
             if self._count >= self.publish_every:
                 self._count = 0
-                self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+                stamp = TimeMsg(sec=sec, nanosec=nanosec)
+                self._publish(stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
         except (ArithmeticError, ValueError) as exc:
             # Samples no walker produces (a stranger's): start the step bookkeeping afresh.
             self.tracker = StepTracker(model, self.strike_wait)
@@ -410,57 +435,11 @@ class AnalysisNode(Node):
         self._orbit.append(com)
         if self.marker_period > 0.0 and t >= self._next_marker:
             self._next_marker = t + self.marker_period
-            self._publish_markers(
-                stamp, model, s, x_off, com, None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
+            f_g = None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
+            markers = fill_markers(
+                self._markers, stamp, model, s, x_off, com, f_g, self._orbit, self.force_scale
             )
-
-    def _make_markers(self) -> MarkerArray:
-        arr = MarkerArray()
-        specs = (
-            (0, "legs", Marker.LINE_LIST, (0.1, 0.1, 0.1, 1.0), (0.02, 0.0, 0.0)),
-            (1, "masses", Marker.SPHERE_LIST, (0.2, 0.3, 0.8, 1.0), (0.08, 0.08, 0.08)),
-            (2, "com_orbit", Marker.LINE_STRIP, (0.0, 0.6, 0.0, 1.0), (0.01, 0.0, 0.0)),
-            (3, "virtual_gravity", Marker.ARROW, (0.85, 0.1, 0.1, 1.0), (0.015, 0.04, 0.05)),
-            (4, "ground", Marker.LINE_LIST, (0.4, 0.4, 0.4, 1.0), (0.01, 0.0, 0.0)),
-        )
-        for mid, ns, kind, rgba, scale in specs:
-            m = Marker()
-            m.header.frame_id = "world"
-            m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
-            m.pose.orientation.w = 1.0
-            m.scale.x, m.scale.y, m.scale.z = scale
-            m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-            arr.markers.append(m)
-        return arr
-
-    def _publish_markers(
-        self,
-        stamp: TimeMsg,
-        model: WalkerModel,
-        s: Sequence[float],
-        x_off: float,
-        com: tuple[float, float],
-        f_g: tuple[float, float] | None,
-    ) -> None:
-        legs, masses, orbit, arrow, ground = self._markers.markers
-        for m in self._markers.markers:
-            m.header.stamp = stamp
-        pts = stick_figure(model, s[0], s[0] - s[1], x_off)
-        legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
-        masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
-        orbit.points = [Point(x=x, y=0.0, z=z) for x, z in self._orbit]
-        ground.points = [Point(x=com[0] - 2.0, y=0.0, z=0.0), Point(x=com[0] + 2.0, y=0.0, z=0.0)]
-        if f_g is None:
-            arrow.action = Marker.DELETE
-            arrow.points = []
-        else:
-            arrow.action = Marker.ADD
-            k = self.force_scale
-            arrow.points = [
-                Point(x=com[0], y=0.0, z=com[1]),
-                Point(x=com[0] + k * f_g[0], y=0.0, z=com[1] + k * f_g[1]),
-            ]
-        self.pub_markers.publish(self._markers)
+            self.pub_markers.publish(markers)
 
 
 def scalar_values(
@@ -496,20 +475,6 @@ def scalar_values(
         float(r.com_vz[i]),
         float(r.eq13_residual[i]),
     ]
-
-
-def stick_figure(
-    model: WalkerModel, theta1: float, theta2: float, x_offset: float
-) -> dict[str, list[tuple[float, float]]]:
-    """World-frame points: legs as segment pairs (hip to each leg's end), the three point masses."""
-    (sx, sz), (hx, hz), (wx, wz) = model.point_masses(theta1, theta2)
-    l = model.l
-    tip1 = (hx - l * math.sin(theta1), hz - l * math.cos(theta1))
-    tip2 = (hx - l * math.sin(theta2), hz - l * math.cos(theta2))
-    hip = (hx + x_offset, hz)
-    legs = [hip, (tip1[0] + x_offset, tip1[1]), hip, (tip2[0] + x_offset, tip2[1])]
-    masses = [(sx + x_offset, sz), hip, (wx + x_offset, wz)]
-    return {"legs": legs, "masses": masses}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -39,7 +39,6 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import partial
 from typing import Any, cast
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -55,7 +54,6 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from walker_analysis.bag.errors import BagError, BagWriteError, MessageDefinitionError
@@ -74,6 +72,7 @@ from walker_analysis.bag.ticks import (
     stamp_ns,
 )
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, MIN_BAG_SIZE, BagWriter
+from walker_analysis.nodes.batched_takes import BatchedTakes
 from walker_sim.ros_contract import ERROR, OK, WARN, Diagnostics
 from walker_sim.ros_runtime import (
     RosArgumentsError,
@@ -90,6 +89,7 @@ DEFAULT_EXCLUDED = frozenset({"/rosout", "/parameter_events"})
 DRAIN_TIMEOUT_S = 2.0
 EXECUTORS = ("events", "single")
 LOSS_WARNING_PERIOD_S = 1.0
+BATCH_S = 0.002  # s: the longest a message waits before the recorder takes it (spin_batched)
 
 
 @dataclass(frozen=True)
@@ -205,7 +205,7 @@ class RecorderNode(Node):
         self._descriptions: set[str] = set()
         self._unreported: dict[str, int] = {}
         self._flushed_at = 0
-        self._recorded: dict[str, Subscription] = {}
+        self._recorded = BatchedTakes(self)  # raw subscriptions, taken in batches (take_all)
         self._skipped: set[str] = set()
         self._wanted = {normalize_topic(t) for t in self.settings.topics}
         self._discover()
@@ -295,12 +295,19 @@ class RecorderNode(Node):
             self._stamped.add(topic)
         if is_model_description(topic, type_name):
             self._descriptions.add(topic)
-        self._recorded[topic] = self.create_subscription(
-            message_type, topic, partial(self._on_message, topic), request_qos(publishers), raw=True
-        )
+        self._recorded.add(topic, message_type, request_qos(publishers))
         self.log.info(f"subscribed to {topic} [{type_name}]")
 
     # -- recording ------------------------------------------------------------------------------
+    def take_all(self) -> int:
+        """Write every message waiting on the subscriptions (in reception order); how many."""
+        if self.failure is not None:
+            return 0
+        batch = self._recorded.take_all()
+        for topic, data in batch:
+            self._on_message(topic, data)
+        return len(batch)
+
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.failure is not None:
             return
@@ -370,9 +377,11 @@ class RecorderNode(Node):
         if self.failure is None:
             self.failure = error
             self.log.error(str(error))
-            for subscription in self._recorded.values():
-                self.destroy_subscription(subscription)
-            self._recorded.clear()
+            self._recorded.close()
+
+    def close_subscriptions(self) -> None:
+        """Release the raw subscriptions (before destroy_node: the node does not know them)."""
+        self._recorded.close()
 
     def finish(self) -> int:
         """Close the bag; returns the exit status."""
@@ -401,14 +410,19 @@ def make_executor(kind: str) -> Executor:
     return SingleThreadedExecutor()
 
 
+def spin_batched(executor: Executor, node: RecorderNode, batch: float = BATCH_S) -> int:
+    """Run the executor's due events (timers, services) for up to ``batch`` s, then write every
+    message that arrived meanwhile (BatchedTakes); how many."""
+    executor.spin_once(timeout_sec=batch)
+    return node.take_all()
+
+
 def _drain(executor: Executor, node: RecorderNode) -> None:
     """Take what is still queued after the stop request, until nothing more arrives."""
     deadline = time.monotonic() + DRAIN_TIMEOUT_S
     idle_rounds = 0
     while time.monotonic() < deadline and idle_rounds < 3 and node.failure is None:
-        before = node.received
-        executor.spin_once(timeout_sec=0.02)
-        idle_rounds = idle_rounds + 1 if node.received == before else 0
+        idle_rounds = idle_rounds + 1 if spin_batched(executor, node, 0.02) == 0 else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -429,13 +443,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 executor = make_executor(node.settings.executor)
                 executor.add_node(node)
                 while not stop.requested and node.failure is None:
-                    executor.spin_once(timeout_sec=0.1)
+                    spin_batched(executor, node)
                 _drain(executor, node)
                 return node.finish()
             finally:
                 if executor is not None:
                     executor.shutdown()
                 if node is not None:
+                    node.close_subscriptions()
                     cast(Any, node).destroy_node()
     except RosArgumentsError as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)

@@ -54,7 +54,6 @@ from walker_sim.ros_contract import (
     controller_state_qos,
     latched_qos,
     lean_pub,
-    lean_sub,
     parse_model_description,
     shorten,
     stream_qos,
@@ -139,8 +138,13 @@ class ControllerNode(Node):
         # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
-        self._bootstrap: Any = lean_sub(
-            self, JointState, TOPIC_JOINT_STATES, self._on_bootstrap, controller_state_qos()
+        self._bootstrap: Any = self.create_subscription(
+            JointState,
+            TOPIC_JOINT_STATES,
+            self._on_bootstrap_raw,
+            controller_state_qos(),
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+            raw=True,
         )
         self._bootstrap_best: JointState | None = None  # the newest state it delivered
         self._bootstrap_first = math.inf  # monotonic time of its first message
@@ -230,6 +234,21 @@ class ControllerNode(Node):
         n = self._ignored.count(reason, time.perf_counter())
         if n is not None:
             self.log.warning(f"{message} ({n} so far)")
+
+    def _on_bootstrap_raw(self, data: bytes) -> None:
+        msg = self._deserialize(data)
+        if msg is not None:
+            self._on_bootstrap(msg)
+
+    def _deserialize(self, data: bytes) -> JointState | None:
+        """rclpy's deserialization of joint_states bytes; None (and a warning) if they are none."""
+        try:
+            return deserialize_message(data, JointState)
+        except Exception as exc:  # rclpy's RMWError (a RuntimeError): bytes that are no JointState
+            self._warn(
+                "state", f"ignored joint_states bytes that do not deserialize: {shorten(str(exc), 120)}"
+            )
+            return None
 
     @locked
     def _on_bootstrap(self, msg: JointState) -> None:

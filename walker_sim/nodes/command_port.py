@@ -11,7 +11,9 @@ Why not ordinary subscriptions on the node's executor:
 
 The subscriptions are real rcl subscriptions of the simulator node (they appear in the graph and
 obey remapping); the executor does not know them. Callbacks run in this port's thread under the
-node's lock (``walker_sim.ros_runtime.locked``).
+node's lock (``walker_sim.ros_runtime.locked``). They get the CDR bytes, not a message: the
+simulator judges the publisher (GID) first and reads the command at fixed offsets
+(``walker_sim.ros_contract.parse_command``), deserializing only commands of another shape.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from walker_sim.nodes.take_with_gid import GidTaker
 
 WAIT_TIMEOUT_NS = 100_000_000  # the thread notices a stop request within 0.1 s
 
-# callback(message, publisher GID as bytes)
-CommandCallback = Callable[[Any, bytes], None]
+# callback(CDR bytes of the message, publisher GID as bytes)
+CommandCallback = Callable[[bytes, bytes], None]
 
 
 @dataclass
@@ -43,7 +45,7 @@ class _Port:
 
 class CommandPort:
     """Raw subscriptions served by one thread: ``add(topic, type, qos, callback)``, ``start()``,
-    ``close()``. ``callback(msg, gid)`` gets the publisher's GID with every message."""
+    ``close()``. ``callback(data, gid)`` gets the serialized message and its publisher's GID."""
 
     def __init__(self, node: Node) -> None:
         self._node = node
@@ -99,7 +101,7 @@ class CommandPort:
                     # Drain: a ready subscription may hold several messages (a flood); each take
                     # is one message and its info.
                     while not self._stop.is_set():
-                        taken = taker.take(port.handle, port.msg_type)
+                        taken = taker.take_serialized(port.handle)
                         if taken is None:
                             break
                         port.callback(*taken)

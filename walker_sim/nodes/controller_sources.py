@@ -24,6 +24,7 @@ from walker_sim.ros_contract import (
     JOINT_STATE_TYPE,
     controller_name_error,
     format_stamp,
+    parse_command,
     shorten,
     stream_qos,
     validate_command,
@@ -80,8 +81,8 @@ class ControllerSources:
         resolved = node.resolve_topic_name(topic)
         src.gate = PublisherGate(src.node, lambda: publisher_endpoints(node, resolved), GRAPH_REFRESH)
 
-        def on_command(msg: JointState, gid: bytes) -> None:
-            self.on_command(src, msg, gid)
+        def on_command(data: bytes, gid: bytes) -> None:
+            self.on_command(src, data, gid)
 
         src.sub = node.port.add(topic, JointState, stream_qos(node.cfg.queue_depth), on_command)
         self.by_name[name] = src
@@ -183,7 +184,7 @@ class ControllerSources:
 
     # --- commands ---------------------------------------------------------------------------
     @locked
-    def on_command(self, src: Source, msg: JointState, gid: bytes) -> None:
+    def on_command(self, src: Source, data: bytes, gid: bytes) -> None:
         node = self.node
         if not self._is_own(src, gid):
             sender = src.gate.owner_of(gid) or "a node the graph does not know (yet)"
@@ -191,12 +192,15 @@ class ControllerSources:
                 "foreign_publisher", src, f"published by {shorten(sender)} ({gid.hex()}), not {src.node}"
             )
             return
-        out = validate_command(msg.name, msg.effort, node.has_ankle)
+        parsed = parse_command(data)
+        if parsed is None:
+            self._reject("malformed", src, f"{len(data)} bytes that are no sensor_msgs/JointState")
+            return
+        ns, names, efforts = parsed
+        out = validate_command(names, efforts, node.has_ankle)
         if type(out) is str:
             self._reject(out, src)
             return
-        st = msg.header.stamp
-        ns = st.sec * 1_000_000_000 + st.nanosec
         period_ns = node.period_ns
         tick, rem = divmod(ns, period_ns)
         if rem:

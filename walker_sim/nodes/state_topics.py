@@ -1,10 +1,14 @@
-"""The simulator's per-tick topics: ``joint_states``, ``com_pose``, ``/clock`` and ``heel_strike``,
-published from preallocated messages that are reused every tick (docs/topics.md).
+"""The simulator's per-tick topics: ``joint_states``, ``com_pose``, ``/clock`` and ``heel_strike``
+(docs/topics.md).
+
+The three per-tick messages go out as pre-serialized CDR (walker_sim.wire: a template with the
+stamp and the values patched in), not as rclpy messages: no Python -> C conversion and
+serialization per message. joint_states goes first: it is on the critical path (the controller
+answers it); /clock and com_pose follow while the controller computes.
 """
 
 from __future__ import annotations
 
-import array
 import json
 import time
 from typing import Any
@@ -27,6 +31,12 @@ from walker_sim.ros_contract import (
     stream_qos,
 )
 from walker_sim.state import WalkerState
+from walker_sim.wire import ClockLayout, JointStateLayout, PoseStampedLayout
+
+JOINT_STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)  # frame_id empty
+POSE_LAYOUT = PoseStampedLayout("world")
+CLOCK_LAYOUT = ClockLayout()
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
 class StateTopics:
@@ -34,21 +44,6 @@ class StateTopics:
 
     def __init__(self, node: Node, model: WalkerModel, depth: int) -> None:
         self._model = model
-        self._js = JointState()
-        self._js.name = list(JOINT_NAMES)
-        # The setters may copy (they do unless field checks are on): keep the message's own arrays.
-        self._js.position = array.array("d", [0.0, 0.0])
-        self._js.velocity = array.array("d", [0.0, 0.0])
-        self._js.effort = array.array("d", [0.0, 0.0])
-        self._js_pos, self._js_vel, self._js_eff = self._js.position, self._js.velocity, self._js.effort
-        self._js_stamp = self._js.header.stamp
-        self._pose = PoseStamped()
-        self._pose.header.frame_id = "world"
-        self._pose.pose.orientation.w = 1.0
-        self._pose_stamp = self._pose.header.stamp
-        self._pose_pos = self._pose.pose.position
-        self._clock_msg = Clock()
-        self._clock_stamp = self._clock_msg.clock
         self._event = String()
         # One node on one EventsExecutor (ros_runtime.spin): no per-tick twin, one name in the graph.
         self.js: Any = lean_pub(node, JointState, TOPIC_JOINT_STATES, state_qos(depth))
@@ -61,29 +56,13 @@ class StateTopics:
     ) -> float:
         """Publish state ``s`` stamped ``stamp_ns``; the perf_counter at which joint_states went out."""
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
-        st = self._js_stamp
-        st.sec = sec
-        st.nanosec = nsec
-        pos, vel, eff = self._js_pos, self._js_vel, self._js_eff
-        pos[0] = s.theta1
-        pos[1] = s.theta1 - s.theta2
-        vel[0] = s.dtheta1
-        vel[1] = s.dtheta1 - s.dtheta2
-        eff[0], eff[1] = effort
+        t1, d1 = s.theta1, s.dtheta1
+        data = JOINT_STATE_LAYOUT.pack(sec, nsec, (t1, t1 - s.theta2, d1, d1 - s.dtheta2, *effort))
         t_published = time.perf_counter()
-        self.js.publish(self._js)
-        c = self._clock_stamp
-        c.sec = sec
-        c.nanosec = nsec
-        self.clock.publish(self._clock_msg)
-        x_g, z_g = self._model.com_position(s.theta1, s.theta2)
-        p = self._pose_stamp
-        p.sec = sec
-        p.nanosec = nsec
-        pp = self._pose_pos
-        pp.x = x_offset + x_g
-        pp.z = z_offset + z_g
-        self.pose.publish(self._pose)
+        self.js.publish(data)
+        self.clock.publish(CLOCK_LAYOUT.pack(sec, nsec))
+        x_g, z_g = self._model.com_position(t1, s.theta2)
+        self.pose.publish(POSE_LAYOUT.pack(sec, nsec, (x_offset + x_g, 0.0, z_offset + z_g), _IDENTITY))
         return t_published
 
     def heel_strike(self, event: dict[str, Any]) -> None:

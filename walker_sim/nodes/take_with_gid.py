@@ -135,6 +135,20 @@ class GidTaker:
         data = ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
         return data, bytes(self._info.publisher_gid.data)
 
+    def take_stamped(self, handle: Any) -> tuple[int, bytes] | None:
+        """(reception time in ns on the system clock, CDR bytes) or None when nothing is there."""
+        with handle:
+            ret = _rcl.rcl_take_serialized_message(
+                ctypes.c_void_p(handle.pointer), ctypes.byref(self._buffer), ctypes.byref(self._info), None
+            )
+        if ret == RCL_RET_SUBSCRIPTION_TAKE_FAILED:
+            return None
+        if ret != RCL_RET_OK:
+            raise TakeError(f"rcl_take_serialized_message returned {ret}")
+        return self._info.received_timestamp, ctypes.string_at(
+            self._buffer.buffer, self._buffer.buffer_length
+        )
+
     def close(self) -> None:
         if self._buffer.buffer_capacity:
             _rcutils.rcutils_uint8_array_fini(ctypes.byref(self._buffer))

@@ -1,0 +1,82 @@
+"""The analysis node's ``analysis/markers``: stick figure, CoM orbit and the f_g arrow at the CoM
+(Fig. 3), frame world, as one visualization_msgs/MarkerArray (docs/topics.md)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from walker_sim.model import WalkerModel
+
+
+def make_markers() -> MarkerArray:
+    """The marker array, reused at every publication: legs, masses, com_orbit, virtual_gravity, ground."""
+    arr = MarkerArray()
+    specs = (
+        (0, "legs", Marker.LINE_LIST, (0.1, 0.1, 0.1, 1.0), (0.02, 0.0, 0.0)),
+        (1, "masses", Marker.SPHERE_LIST, (0.2, 0.3, 0.8, 1.0), (0.08, 0.08, 0.08)),
+        (2, "com_orbit", Marker.LINE_STRIP, (0.0, 0.6, 0.0, 1.0), (0.01, 0.0, 0.0)),
+        (3, "virtual_gravity", Marker.ARROW, (0.85, 0.1, 0.1, 1.0), (0.015, 0.04, 0.05)),
+        (4, "ground", Marker.LINE_LIST, (0.4, 0.4, 0.4, 1.0), (0.01, 0.0, 0.0)),
+    )
+    for mid, ns, kind, rgba, scale in specs:
+        m = Marker()
+        m.header.frame_id = "world"
+        m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = scale
+        m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+        arr.markers.append(m)
+    return arr
+
+
+def fill_markers(
+    markers: MarkerArray,
+    stamp: TimeMsg,
+    model: WalkerModel,
+    s: Sequence[float],
+    x_off: float,
+    com: tuple[float, float],
+    f_g: tuple[float, float] | None,
+    orbit_points: Iterable[tuple[float, float]],
+    force_scale: float,
+) -> MarkerArray:
+    """Set ``markers`` (from :func:`make_markers`) to the sample ``s`` = (theta1, theta_H, ...)."""
+    legs, masses, orbit, arrow, ground = markers.markers
+    for m in markers.markers:
+        m.header.stamp = stamp
+    pts = stick_figure(model, s[0], s[0] - s[1], x_off)
+    legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
+    masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
+    orbit.points = [Point(x=x, y=0.0, z=z) for x, z in orbit_points]
+    ground.points = [Point(x=com[0] - 2.0, y=0.0, z=0.0), Point(x=com[0] + 2.0, y=0.0, z=0.0)]
+    if f_g is None:
+        arrow.action = Marker.DELETE
+        arrow.points = []
+    else:
+        arrow.action = Marker.ADD
+        k = force_scale
+        arrow.points = [
+            Point(x=com[0], y=0.0, z=com[1]),
+            Point(x=com[0] + k * f_g[0], y=0.0, z=com[1] + k * f_g[1]),
+        ]
+    return markers
+
+
+def stick_figure(
+    model: WalkerModel, theta1: float, theta2: float, x_offset: float
+) -> dict[str, list[tuple[float, float]]]:
+    """World-frame points: legs as segment pairs (hip to each leg's end), the three point masses."""
+    (sx, sz), (hx, hz), (wx, wz) = model.point_masses(theta1, theta2)
+    l = model.l
+    tip1 = (hx - l * math.sin(theta1), hz - l * math.cos(theta1))
+    tip2 = (hx - l * math.sin(theta2), hz - l * math.cos(theta2))
+    hip = (hx + x_offset, hz)
+    legs = [hip, (tip1[0] + x_offset, tip1[1]), hip, (tip2[0] + x_offset, tip2[1])]
+    masses = [(sx + x_offset, sz), hip, (wx + x_offset, wz)]
+    return {"legs": legs, "masses": masses}

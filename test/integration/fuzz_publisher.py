@@ -9,7 +9,10 @@ Finds, in the graph, every topic with a subscriber in the namespace (other than 
   -0.0, random integers over the whole range, random-length arrays, random unicode and byte
   strings, random JSON for std_msgs/String, random stamps), with the subscribers' durability;
 * messages of a wrong type on the same name (a String on a JointState topic and the reverse):
-  DDS does not match them with the subscribers, but the graph and the recorder see the names.
+  DDS does not match them with the subscribers, but the graph and the recorder see the names;
+* on JointState topics, raw CDR bytes that are no valid message or a mutated one (random bytes,
+  truncations, flipped bytes of a real message): the nodes read joint_states as raw bytes at fixed
+  offsets (walker_sim.wire) and must refuse them without dying.
 
 Prints one line per topic fuzzed, then the counts.
 """
@@ -29,6 +32,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -158,6 +162,19 @@ class Fuzz:
 OUT_OF_RANGE = (math.nan, math.inf, -math.inf, 1e308, -1e308, 7.5, -3.0)
 
 
+def garbage(msg: Any, rng: random.Random) -> bytes:
+    """Bytes that are at most almost a message: random, a truncation or a mutation of ``msg``."""
+    data = bytearray(serialize_message(msg))
+    kind = rng.randrange(3)
+    if kind == 0:
+        return rng.randbytes(rng.randrange(0, 160))
+    if kind == 1:
+        return bytes(data[: rng.randrange(len(data))])
+    for _ in range(rng.randrange(1, 6)):
+        data[rng.randrange(len(data))] = rng.randrange(256)
+    return bytes(data)
+
+
 def disarm(topic: str, msg: Any, rng: Any) -> Any:
     if topic.endswith("/ground_step") and hasattr(msg, "data") and isinstance(msg.data, float):
         msg.data = rng.choice(OUT_OF_RANGE)
@@ -234,7 +251,11 @@ def main() -> int:
     next_t = time.monotonic()
     while time.monotonic() < end and publishers:
         topic, pub, msg_type = fuzz.rng.choice(publishers)
-        pub.publish(disarm(topic, fuzz.message(msg_type), fuzz.rng))
+        msg = disarm(topic, fuzz.message(msg_type), fuzz.rng)
+        if msg_type is JointState and fuzz.rng.random() < 0.5:
+            pub.publish(garbage(msg, fuzz.rng))
+        else:
+            pub.publish(msg)
         sent += 1
         next_t += period
         delay = next_t - time.monotonic()

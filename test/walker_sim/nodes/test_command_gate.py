@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +105,7 @@ def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: 
     stack.record_states()
     model = stack.latched("model_description")
     topic = f"{CTL}/effort_command"
+    flood_start = time.monotonic()
     start_rogue(stack, "rogue", topic, "--answer", "--flood", "3000")
     stack.start(CTL)
     stack.start(
@@ -130,7 +132,9 @@ def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: 
     assert rejected["foreign_publisher"] > 100, rejected
     assert all(rejected[r] == 0 for r in REJECT_REASONS if r != "foreign_publisher"), rejected
     warnings = [e for e in stack.events("rejected") if e["reason"] == "foreign_publisher"]
-    assert 1 <= len(warnings) <= finished["wall_time"] + 2.0, "rejections are reported at most once a second"
+    # At most one a second from the first: the flood lasts from before the start-up wait on.
+    span = time.monotonic() - flood_start
+    assert 1 <= len(warnings) <= span + 1.0, f"{len(warnings)} rejection reports in {span:.1f} s"
     log = stack.log_text("simulator")
     # The (rate-limited) warning names the stranger that was refused first: the rogue or the flooder.
     assert "foreign_publisher" in log

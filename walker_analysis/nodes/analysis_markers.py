@@ -43,7 +43,7 @@ def fill_markers(
     x_off: float,
     com: tuple[float, float],
     f_g: tuple[float, float] | None,
-    orbit_points: Iterable[tuple[float, float]],
+    orbit_points: Iterable[Point],
     force_scale: float,
 ) -> MarkerArray:
     """Set ``markers`` (from :func:`make_markers`) to the sample ``s`` = (theta1, theta_H, ...)."""
@@ -53,7 +53,7 @@ def fill_markers(
     pts = stick_figure(model, s[0], s[0] - s[1], x_off)
     legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
     masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
-    orbit.points = [Point(x=x, y=0.0, z=z) for x, z in orbit_points]
+    orbit.points = list(orbit_points)  # the caller's Points (rclpy copies them into C at publish)
     ground.points = [Point(x=com[0] - 2.0, y=0.0, z=0.0), Point(x=com[0] + 2.0, y=0.0, z=0.0)]
     if f_g is None:
         arrow.action = Marker.DELETE

@@ -66,8 +66,10 @@ from typing import Any, cast
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import Point, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -80,6 +82,7 @@ from visualization_msgs.msg import MarkerArray
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
 from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
+from walker_analysis.nodes.batched_takes import BatchedTakes
 from walker_analysis.steps import (
     StepMetrics,
     StepTracker,
@@ -112,6 +115,7 @@ STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 # The simulator's joint_states, read at fixed offsets from the raw CDR (walker_sim.wire); a joint
 # state of any other shape is deserialized by rclpy and judged as before.
 STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
+BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -197,7 +201,9 @@ class AnalysisNode(Node):
         self._recovery = RecoveryTracker()
         self._count = 0
         self._next_marker = -math.inf
-        self._orbit: deque[tuple[float, float]] = deque(maxlen=self.orbit_length)
+        # CoM orbit as the marker's own Point objects: one made per analysed sample, not
+        # orbit_length of them per marker array
+        self._orbit: deque[Point] = deque(maxlen=self.orbit_length)
         latched = _QOS(
             depth=1,
             history=HistoryPolicy.KEEP_LAST,
@@ -209,11 +215,18 @@ class AnalysisNode(Node):
         reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(String, "model_description", self._on_model, latched)
-        # status before joint_states: of a reset event and its state, ready together, the event
-        # is taken first
-        self.create_subscription(String, "status", self._on_status, reliable)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state_raw, reliable, raw=True)
-        self.create_subscription(String, "heel_strike", self._on_heel_strike, reliable)
+        # The per-tick inputs are taken in batches every BATCH_S (walker_analysis.nodes.batched_takes:
+        # no executor wake-up per message) and handled in the order DDS received them, as a
+        # per-message executor would: a reset event before its state, a heel strike after its tick.
+        self._inputs = BatchedTakes(self)
+        self._handlers = {
+            "status": self._on_status_raw,
+            "joint_states": self._on_joint_state_raw,
+            "heel_strike": self._on_heel_strike_raw,
+        }
+        for topic in self._handlers:
+            self._inputs.add(topic, JointState if topic == "joint_states" else String, reliable)
+        self.create_timer(BATCH_S, self.take_inputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)
         self.pub_f1 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_ankle", out)
         self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
@@ -280,6 +293,32 @@ class AnalysisNode(Node):
         handlers = {"joint_states": self._on_joint_state, "heel_strike": self._on_heel_strike}
         for kind, item in early:
             handlers.get(kind, self._on_status)(item)
+
+    def take_inputs(self) -> None:
+        """Handle every joint state and event waiting, oldest reception first."""
+        for topic, data in self._inputs.take_all():
+            self._handlers[topic](data)
+
+    def destroy_node(self) -> None:
+        self._inputs.close()  # the node does not know these subscriptions
+        super().destroy_node()  # type: ignore[no-untyped-call]
+
+    def _event_text(self, data: bytes) -> String | None:
+        try:
+            return deserialize_message(data, String)
+        except Exception as exc:  # rclpy's RMWError: bytes that are no String
+            self._drop("bytes", f"event bytes that do not deserialize ({shorten(str(exc), 120)})")
+            return None
+
+    def _on_status_raw(self, data: bytes) -> None:
+        msg = self._event_text(data)
+        if msg is not None:
+            self._on_status(msg)
+
+    def _on_heel_strike_raw(self, data: bytes) -> None:
+        msg = self._event_text(data)
+        if msg is not None:
+            self._on_heel_strike(msg)
 
     def _on_status(self, msg: String) -> None:
         if self.tracker is None:
@@ -432,7 +471,7 @@ class AnalysisNode(Node):
         self._scalars.position = values
         self.pub_scalars.publish(self._scalars)
         com = (x_off + float(r.com_x[0]), float(r.com_z[0]))
-        self._orbit.append(com)
+        self._orbit.append(Point(x=com[0], y=0.0, z=com[1]))
         if self.marker_period > 0.0 and t >= self._next_marker:
             self._next_marker = t + self.marker_period
             f_g = None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))

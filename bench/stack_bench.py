@@ -67,6 +67,7 @@ def run_once(mode: str, duration: float, record: bool, analysis: bool) -> dict[s
             "command_latency_ms": f["command_latency_ms"],
             "rejected": sum(f["rejected"].values()),
             "watchdog": f["watchdog"],
+            "ack_s": f.get("ack_blocked_s", 0.0) + f.get("ack_wait_total_s", 0.0),
         }
 
 
@@ -104,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         us = [r["cpu_us_per_tick"][name] for r in lock if r["cpu_us_per_tick"].get(name) is not None]
         if us:
             print(f"lockstep  CPU per tick {name:18s} {statistics.median(us):6.0f} us")
+    ack, wall = median(lock, "ack_s"), median(lock, "wall_time")
+    print(f"lockstep  at ack points        {ack:6.3f} s of {wall:.2f} s wall")
     print(f"lockstep  command latency p50  {median(lock, 'command_latency_ms', 'p50'):6.3f} ms")
     print(f"lockstep  command latency p99  {median(lock, 'command_latency_ms', 'p99'):6.3f} ms")
     if args.json:

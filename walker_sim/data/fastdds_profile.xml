@@ -16,4 +16,11 @@
       <heartbeatPeriod><sec>0</sec><nanosec>5000000</nanosec></heartbeatPeriod>
     </times>
   </publisher>
+  <!-- A reader answers a heartbeat at once (default: after 5 ms), so an acknowledgement point of
+       the lockstep simulator waits about half a heartbeat period, not a heartbeat period more. -->
+  <subscriber profile_name="compass_walker_subscriber" is_default_profile="true">
+    <times>
+      <heartbeatResponseDelay><sec>0</sec><nanosec>0</nanosec></heartbeatResponseDelay>
+    </times>
+  </subscriber>
 </profiles>

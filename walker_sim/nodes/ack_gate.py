@@ -34,6 +34,7 @@ class AckGate:
         self.waits = 0  # acknowledgement points that had to defer a tick
         self.waited = 0.0  # s, total time spent deferred
         self.longest = 0.0  # s, longest single deferral
+        self.blocked = 0.0  # s, total time ready() blocked in its first wait at acknowledgement points
         self._first = Duration(nanoseconds=int(FIRST_WAIT * 1e9))
 
     def _acked(self, timeout: Duration) -> bool:
@@ -45,7 +46,10 @@ class AckGate:
         if k % self.every != 0:
             return True
         if self.waiting_since is None:
-            if self._acked(self._first):
+            t0 = time.perf_counter()
+            acked = self._acked(self._first)
+            self.blocked += time.perf_counter() - t0
+            if acked:
                 return True
             self.waiting_since = time.perf_counter()
             self.waits += 1

@@ -82,6 +82,9 @@ class SimulatorStatus:
             "rejected": dict(node.counters),
             "lateness_ms": ms(node.lateness),
             "command_latency_ms": ms(node.latency),
+            # lockstep flow control (walker_sim.nodes.ack_gate): time spent at acknowledgement points
+            "ack_blocked_s": node.ack_gate.blocked,
+            "ack_wait_total_s": node.ack_gate.waited,
             **node.stats,
         }
 

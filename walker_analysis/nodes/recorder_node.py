@@ -13,10 +13,12 @@ Parameters (all read-only once started):
   max_bag_duration  split the bag when a file spans this many seconds of log time (default 0 = no
                     split), as ``ros2 bag record --max-bag-duration``
   fsync             fsync every chunk (default false)
-  executor          ``events`` (rclpy's C++ EventsExecutor, ~10x the message rate; default) or
-                    ``single`` (SingleThreadedExecutor)
+  executor          ``events`` (rclpy's C++ EventsExecutor; default) or ``single``
+                    (SingleThreadedExecutor): the timers' and services' executor
 
-Subscriptions are raw (no deserialization), with QoS adapted to the publishers as rosbag2 does:
+Subscriptions are raw (no deserialization; taken every BATCH_S = 2 ms, in the order DDS received
+them, by walker_analysis.nodes.batched_takes, not one executor wake-up per message; the executor
+runs the timers and services), with QoS adapted to the publishers as rosbag2 does:
 reliable when every publisher is reliable, transient_local when every publisher is (so latched
 topics such as the model description are recorded), KEEP_ALL history so no tick is dropped. Log
 times come from the node's clock (``use_sim_time`` is honoured); the MCAP publish time equals the

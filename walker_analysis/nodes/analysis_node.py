@@ -190,7 +190,9 @@ class AnalysisNode(Node):
         self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
         self.pub_scalars = self.create_publisher(JointState, "analysis/scalars", out)
         self.pub_steps = self.create_publisher(String, "analysis/steps", out)
-        self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", _QOS(depth=10))
+        # depth 100 like the other outputs: a stalled subscriber misses none of the ~18 marker
+        # arrays the simulator's ack gate lets through (450 ticks)
+        self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
         # Messages reused at every publication (no per-tick allocation of message objects).
         self._vec = [Vector3Stamped(), Vector3Stamped(), Vector3Stamped()]
         for v in self._vec:

@@ -19,7 +19,19 @@ from typing import Any
 
 from rclpy.duration import Duration
 
-ACK_EVERY = 250  # ticks between two acknowledgement points (0.5 s at 500 Hz; QUEUE_DEPTH = 1000)
+# Ticks between two acknowledgement points (0.9 s at 500 Hz), below half of QUEUE_DEPTH = 1000
+# (ack_every: smaller for a smaller queue_depth). Each point costs a wait of about a round trip
+# when every subscriber keeps up (more when the machine is loaded): 450 rather than 250 saves
+# 44 % of them.
+ACK_EVERY = 450
+
+
+def ack_every(depth: int) -> int:
+    """Ticks between acknowledgement points for per-tick queues of ``depth``: ACK_EVERY, or less
+    than half the depth."""
+    return max(1, min(ACK_EVERY, (depth - 1) // 2))
+
+
 FIRST_WAIT = 0.02  # s: blocking wait at an acknowledgement point before the tick is deferred
 _ZERO = Duration(nanoseconds=0)
 

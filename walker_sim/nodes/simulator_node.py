@@ -43,7 +43,7 @@ from std_srvs.srv import Trigger
 from walker_sim.engine.warm import prime
 from walker_sim.hybrid import TickResult, TickSimulator, fall_reason
 from walker_sim.model import WalkerModel
-from walker_sim.nodes.ack_gate import ACK_EVERY, AckGate
+from walker_sim.nodes.ack_gate import AckGate, ack_every
 from walker_sim.nodes.command_port import CommandPort
 from walker_sim.nodes.controller_sources import DISCOVERY_PERIOD, ControllerSources, Source
 from walker_sim.nodes.disturbance_inputs import DisturbanceInputs
@@ -126,7 +126,9 @@ class SimulatorNode(Node):
         self.pub_js, self.pub_pose, self.pub_clock = self.topics.js, self.topics.pose, self.topics.clock
         self.status = SimulatorStatus(self, cfg.queue_depth)
         # Lockstep never runs more than ack_every ticks ahead of its slowest reliable subscriber.
-        self.ack_gate = AckGate((self.pub_js, self.pub_pose, self.pub_clock), every=ACK_EVERY)
+        self.ack_gate = AckGate(
+            (self.pub_js, self.pub_pose, self.pub_clock), every=ack_every(cfg.queue_depth)
+        )
         self.pub_model = self.create_publisher(String, "model_description", latched_qos())
         self.pub_active = self.create_publisher(String, "active_controller", latched_qos())
         self.create_service(Trigger, "reset", self._on_reset)

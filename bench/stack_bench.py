@@ -2,14 +2,17 @@
 `walker bringup` runs it.
 
 * lockstep: real-time factor at 500 Hz = sim seconds / wall seconds from the first tick to the end
-  of --duration (target >= 2 on the 2-core machine);
+  of --duration (target >= 5, issue 10); CPU time per tick of every node (utime + stime of the
+  whole process from /proc/<pid>/stat over the middle 60 % of the run: less load-sensitive than
+  the real-time factor on a shared machine); time spent at the ack gate's acknowledgement points;
 * realtime: tick lateness (wall time a tick ran after it was due) p50/p99, and command latency
   (joint_states k published -> the active controller's command for stamp k received) p50/p99
   (target p99 < 2 ms), from the simulator's own measurements (its `finished` status event).
 
 Each figure is the median over --repeats runs. Usage:
 
-    python bench/stack_bench.py [--repeats 3] [--duration 10] [--no-record] [--no-analysis] [--json]
+    python bench/stack_bench.py [--repeats 3] [--duration 10] [--no-record] [--no-analysis]
+                                [--lockstep-only | --realtime-only] [--json]
 """
 
 from __future__ import annotations
@@ -76,28 +79,9 @@ def median(runs: list[dict[str, Any]], key: str, sub: str | None = None) -> floa
     return float(statistics.median(values)) if values else float("nan")
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--duration", type=float, default=10.0, help="sim seconds per lockstep run")
-    p.add_argument("--realtime-duration", type=float, default=6.0, help="seconds per realtime run")
-    p.add_argument("--no-record", action="store_true", help="leave the recorder out")
-    p.add_argument("--no-analysis", action="store_true", help="leave the analysis node out")
-    p.add_argument("--lockstep-only", action="store_true", help="skip the realtime runs")
-    p.add_argument("--json", action="store_true", help="print the raw runs as JSON too")
-    args = p.parse_args(argv)
-    os.environ.setdefault("ROS_DOMAIN_ID", "99")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    record, analysis = not args.no_record, not args.no_analysis
-    lock = [run_once("lockstep", args.duration, record, analysis) for _ in range(args.repeats)]
-    real = (
-        []
-        if args.lockstep_only
-        else [run_once("realtime", args.realtime_duration, record, analysis) for _ in range(args.repeats)]
-    )
-    print(f"stack: {', '.join(lock[0]['nodes'])} (500 Hz, medians of {args.repeats} runs)")
+def print_lockstep(lock: list[dict[str, Any]]) -> None:
     print(
-        f"lockstep  real-time factor      {median(lock, 'rtf'):6.2f} x   (target >= 2; runs: "
+        f"lockstep  real-time factor      {median(lock, 'rtf'):6.2f} x   (target >= 5; runs: "
         + ", ".join(f"{r['rtf']:.2f}" for r in lock)
         + ")"
     )
@@ -109,6 +93,41 @@ def main(argv: list[str] | None = None) -> int:
     print(f"lockstep  at ack points        {ack:6.3f} s of {wall:.2f} s wall")
     print(f"lockstep  command latency p50  {median(lock, 'command_latency_ms', 'p50'):6.3f} ms")
     print(f"lockstep  command latency p99  {median(lock, 'command_latency_ms', 'p99'):6.3f} ms")
+
+
+def load() -> str:
+    one, five, _ = os.getloadavg()
+    return f"load average {one:.1f} (5 min {five:.1f})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--duration", type=float, default=10.0, help="sim seconds per lockstep run")
+    p.add_argument("--realtime-duration", type=float, default=6.0, help="seconds per realtime run")
+    p.add_argument("--no-record", action="store_true", help="leave the recorder out")
+    p.add_argument("--no-analysis", action="store_true", help="leave the analysis node out")
+    p.add_argument("--lockstep-only", action="store_true", help="skip the realtime runs")
+    p.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
+    p.add_argument("--json", action="store_true", help="print the raw runs as JSON too")
+    args = p.parse_args(argv)
+    os.environ.setdefault("ROS_DOMAIN_ID", "99")
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    record, analysis = not args.no_record, not args.no_analysis
+    lock = (
+        []
+        if args.realtime_only
+        else [run_once("lockstep", args.duration, record, analysis) for _ in range(args.repeats)]
+    )
+    real = (
+        []
+        if args.lockstep_only
+        else [run_once("realtime", args.realtime_duration, record, analysis) for _ in range(args.repeats)]
+    )
+    runs = lock or real
+    print(f"stack: {', '.join(runs[0]['nodes'])} (500 Hz, medians of {args.repeats} runs; {load()})")
+    if lock:
+        print_lockstep(lock)
     if args.json:
         print(json.dumps({"lockstep": lock, "realtime": real}, indent=2))
     if not real:

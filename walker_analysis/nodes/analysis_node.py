@@ -11,6 +11,9 @@ Subscriptions (relative names; bringup puts them in ``/walker``):
                      replay) are kept, up to EARLY_LIMIT, and analysed once it is there.
   joint_states       sensor_msgs/JointState, reliable, KEEP_ALL: names [stance_ankle, hip],
                      position [theta1, theta_H], velocity [theta1', theta_H'], effort [u1, u2].
+                     Taken raw with heel_strike and status every BATCH_S (2 ms), in reception
+                     order (batched_takes.py); the simulator's layout is read at fixed offsets
+                     (walker_sim.wire), any other shape is deserialized by rclpy.
   heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]);
                      the simulator publishes it just after the joint state of the tick, so a
                      detected strike waits up to ``strike_wait`` samples for it.
@@ -68,16 +71,27 @@ import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Point, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA, String
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
+from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
+from walker_analysis.nodes.analysis_parameters import (
+    PARAMETERS,
+    SCALAR_NAMES,
+    scalar_values,
+    validate_parameter,
+)
+from walker_analysis.nodes.batched_takes import BatchedTakes
 from walker_analysis.steps import (
     StepMetrics,
     StepTracker,
@@ -87,6 +101,7 @@ from walker_analysis.steps import (
 from walker_sim.command_gate import ReportLimiter
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
+    JOINT_NAMES,
     OK,
     WARN,
     Diagnostics,
@@ -95,6 +110,7 @@ from walker_sim.ros_contract import (
     shorten,
 )
 from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin
+from walker_sim.wire import JointStateLayout
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -105,61 +121,10 @@ EARLY_LIMIT = 2000
 MAX_ABS_SAMPLE = 1e6
 STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them all
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
-
-SCALAR_NAMES = (
-    "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
-    "pf_2",  # theta_H' u2 / |r_g'| [N] (Eq. 18)
-    "pf_g",  # dE/dt / |r_g'| [N] (Eq. 18)
-    "pf_g_perp_norm",  # |f_g - pf_g| [N] (Eq. 20, Fig. 5); NaN if singular
-    "f1_f2_ratio",  # |f_1| / |f_2| [-] (Eq. 7)
-    "energy",  # E [J] (Eq. 2), slope potential in world x
-    "energy_rate",  # dE/dt = theta'^T S u [W] (Eq. 3)
-    "energy_restored",  # E(0+) + int theta_H' u_H dt [J] (Eq. 32)
-    "hip_work",  # int theta_H' u_H dt since the step's first sample [J]
-    "virtual_ankle_torque",  # -M R g sin(theta1) [N m] (Eq. 30)
-    "virtual_ankle_work",  # M R g (cos theta1 - cos theta1(0+)) [J] (Eq. 31)
-    "zmp_x",  # ZMP, world x [m]: R theta1 (semicircular), -u1/N (flat feet)
-    "contact_x",  # stance contact point, world x [m]
-    "normal_force",  # M (Z_g'' + g_n) [N]
-    "delta_g",  # det J_g [m^2] (Eq. 6)
-    "singular",  # 1.0 where |Delta_g| < SINGULAR_RATIO * Delta_ref, else 0.0
-    "com_x",  # CoM world x [m]
-    "com_z",  # CoM height [m]
-    "com_vx",  # X_g' [m/s]
-    "com_vz",  # Z_g' [m/s]
-    "eq13_residual",  # r_g'^T f_g - dE/dt [W] (Eq. 13); NaN if singular
-)
-
-PARAMETERS: dict[str, tuple[Any, str]] = {
-    "publish_every": (10, "analyse and publish every N-th joint state (int >= 1)"),
-    "marker_period": (0.05, "s of sim time between marker arrays (>= 0; 0 = off)"),
-    "strike_wait": (3, "joint states to wait for a heel_strike event (int >= 0)"),
-    "force_scale": (0.02, "marker arrow length per newton [m/N] (> 0)"),
-    "orbit_length": (400, "CoM orbit points in the marker (int >= 2)"),
-}
-
-
-def validate_parameter(name: str, value: Any) -> str | None:
-    """None if ``value`` is valid for ``name``, else the reason."""
-    if name not in PARAMETERS:
-        return None
-    is_int = isinstance(value, int) and not isinstance(value, bool)
-    is_num = (is_int or isinstance(value, float)) and math.isfinite(float(value))
-    if name == "publish_every":
-        return None if is_int and value >= 1 else f"publish_every={value!r}: expected an integer >= 1"
-    if name == "strike_wait":
-        return None if is_int and value >= 0 else f"strike_wait={value!r}: expected an integer >= 0"
-    if name == "orbit_length":
-        return None if is_int and 2 <= value <= 100_000 else f"orbit_length={value!r}: expected 2..100000"
-    if name == "marker_period":
-        return None if is_num and value >= 0.0 else f"marker_period={value!r}: expected a number >= 0 s"
-    if name == "force_scale":
-        return None if is_num and value > 0.0 else f"force_scale={value!r}: expected a number > 0 m/N"
-    return None
-
-
-def _stamp_seconds(stamp: Any) -> float:
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+# The simulator's joint_states, read at fixed offsets from the raw CDR (walker_sim.wire); a joint
+# state of any other shape is deserialized by rclpy and judged as before.
+STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
+BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 
 
 class AnalysisNode(Node):
@@ -194,7 +159,9 @@ class AnalysisNode(Node):
         self._recovery = RecoveryTracker()
         self._count = 0
         self._next_marker = -math.inf
-        self._orbit: deque[tuple[float, float]] = deque(maxlen=self.orbit_length)
+        # CoM orbit as the marker's own Point objects: one made per analysed sample, not
+        # orbit_length of them per marker array
+        self._orbit: deque[Point] = deque(maxlen=self.orbit_length)
         latched = _QOS(
             depth=1,
             history=HistoryPolicy.KEEP_LAST,
@@ -206,24 +173,33 @@ class AnalysisNode(Node):
         reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(String, "model_description", self._on_model, latched)
-        # status before joint_states: of a reset event and its state, ready together, the event
-        # is taken first
-        self.create_subscription(String, "status", self._on_status, reliable)
-        self.create_subscription(JointState, "joint_states", self._on_joint_state, reliable)
-        self.create_subscription(String, "heel_strike", self._on_heel_strike, reliable)
+        # The per-tick inputs are taken in batches every BATCH_S (walker_analysis.nodes.batched_takes:
+        # no executor wake-up per message) and handled in the order DDS received them, as a
+        # per-message executor would: a reset event before its state, a heel strike after its tick.
+        self._inputs = BatchedTakes(self)
+        self._handlers = {
+            "status": self._on_status_raw,
+            "joint_states": self._on_joint_state_raw,
+            "heel_strike": self._on_heel_strike_raw,
+        }
+        for topic in self._handlers:
+            self._inputs.add(topic, JointState if topic == "joint_states" else String, reliable)
+        self.create_timer(BATCH_S, self.take_inputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)
         self.pub_f1 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_ankle", out)
         self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
         self.pub_scalars = self.create_publisher(JointState, "analysis/scalars", out)
         self.pub_steps = self.create_publisher(String, "analysis/steps", out)
-        self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", _QOS(depth=10))
+        # depth 100 like the other outputs: a stalled subscriber misses none of the ~18 marker
+        # arrays the simulator's ack gate lets through (450 ticks)
+        self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
         # Messages reused at every publication (no per-tick allocation of message objects).
         self._vec = [Vector3Stamped(), Vector3Stamped(), Vector3Stamped()]
         for v in self._vec:
             v.header.frame_id = "world"
         self._scalars = JointState()
         self._scalars.name = list(SCALAR_NAMES)
-        self._markers = self._make_markers()
+        self._markers = make_markers()
         self._started_wall = time.monotonic()
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
 
@@ -278,6 +254,32 @@ class AnalysisNode(Node):
         for kind, item in early:
             handlers.get(kind, self._on_status)(item)
 
+    def take_inputs(self) -> None:
+        """Handle every joint state and event waiting, oldest reception first."""
+        for topic, data in self._inputs.take_all():
+            self._handlers[topic](data)
+
+    def destroy_node(self) -> None:
+        self._inputs.close()  # the node does not know these subscriptions
+        super().destroy_node()  # type: ignore[no-untyped-call]
+
+    def _event_text(self, data: bytes) -> String | None:
+        try:
+            return deserialize_message(data, String)
+        except Exception as exc:  # rclpy's RMWError: bytes that are no String
+            self._drop("bytes", f"event bytes that do not deserialize ({shorten(str(exc), 120)})")
+            return None
+
+    def _on_status_raw(self, data: bytes) -> None:
+        msg = self._event_text(data)
+        if msg is not None:
+            self._on_status(msg)
+
+    def _on_heel_strike_raw(self, data: bytes) -> None:
+        msg = self._event_text(data)
+        if msg is not None:
+            self._on_heel_strike(msg)
+
     def _on_status(self, msg: String) -> None:
         if self.tracker is None:
             self._early.append(("status", msg))
@@ -303,10 +305,24 @@ class AnalysisNode(Node):
         if marked is not None:
             self._disturbances.append(marked)
 
+    def _on_joint_state_raw(self, data: bytes) -> None:
+        """joint_states as CDR bytes: the simulator's layout at fixed offsets, else rclpy's."""
+        parsed = STATE_LAYOUT.parse(data) if self.tracker is not None else None
+        if parsed is not None:
+            self._last_sample_wall = time.monotonic()
+            sec, nanosec, v = parsed
+            self._sample(sec, nanosec, v)
+            return
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception as exc:  # rclpy's RMWError: bytes that are no JointState
+            self._drop("bytes", f"joint_states bytes that do not deserialize ({shorten(str(exc), 120)})")
+            return
+        self._on_joint_state(msg)
+
     def _on_joint_state(self, msg: JointState) -> None:
         self._last_sample_wall = time.monotonic()
-        tracker, model = self.tracker, self.model
-        if tracker is None or model is None:
+        if self.tracker is None or self.model is None:
             if len(self._early) == EARLY_LIMIT:
                 self.dropped += 1
                 if self.dropped in (1, 100, 10_000):
@@ -317,8 +333,15 @@ class AnalysisNode(Node):
         if len(p) != 2 or len(v) != 2 or len(e) != 2:
             self.dropped += 1
             return
-        t = _stamp_seconds(msg.header.stamp)
-        t1, th, d1, dh, u1, u2 = float(p[0]), float(p[1]), float(v[0]), float(v[1]), float(e[0]), float(e[1])
+        st = msg.header.stamp
+        self._sample(int(st.sec), int(st.nanosec), (p[0], p[1], v[0], v[1], e[0], e[1]))
+
+    def _sample(self, sec: int, nanosec: int, values: Sequence[float]) -> None:
+        """Analyse one joint state: (theta1, theta_H, theta1', theta_H', u1, u2) stamped (sec, nanosec)."""
+        tracker, model = self.tracker, self.model
+        assert tracker is not None and model is not None
+        t = float(sec) + float(nanosec) * 1e-9
+        t1, th, d1, dh, u1, u2 = (float(x) for x in values)
         if not all(math.isfinite(x) and abs(x) <= MAX_ABS_SAMPLE for x in (t1, th, d1, dh, u1, u2)):
             self._drop("value", "a joint state with a non-finite or implausibly large value")
             return
@@ -328,7 +351,8 @@ class AnalysisNode(Node):
             self._count += 1
             if self._count >= self.publish_every:
                 self._count = 0
-                self._publish(msg.header.stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
+                stamp = TimeMsg(sec=sec, nanosec=nanosec)
+                self._publish(stamp, t, model, tracker, (t1, th, d1, dh, u1, u2))
         except (ArithmeticError, ValueError) as exc:
             # Samples no walker produces (a stranger's): start the step bookkeeping afresh.
             self.tracker = StepTracker(model, self.strike_wait)
@@ -407,109 +431,14 @@ class AnalysisNode(Node):
         self._scalars.position = values
         self.pub_scalars.publish(self._scalars)
         com = (x_off + float(r.com_x[0]), float(r.com_z[0]))
-        self._orbit.append(com)
+        self._orbit.append(Point(x=com[0], y=0.0, z=com[1]))
         if self.marker_period > 0.0 and t >= self._next_marker:
             self._next_marker = t + self.marker_period
-            self._publish_markers(
-                stamp, model, s, x_off, com, None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
+            f_g = None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
+            markers = fill_markers(
+                self._markers, stamp, model, s, x_off, com, f_g, self._orbit, self.force_scale
             )
-
-    def _make_markers(self) -> MarkerArray:
-        arr = MarkerArray()
-        specs = (
-            (0, "legs", Marker.LINE_LIST, (0.1, 0.1, 0.1, 1.0), (0.02, 0.0, 0.0)),
-            (1, "masses", Marker.SPHERE_LIST, (0.2, 0.3, 0.8, 1.0), (0.08, 0.08, 0.08)),
-            (2, "com_orbit", Marker.LINE_STRIP, (0.0, 0.6, 0.0, 1.0), (0.01, 0.0, 0.0)),
-            (3, "virtual_gravity", Marker.ARROW, (0.85, 0.1, 0.1, 1.0), (0.015, 0.04, 0.05)),
-            (4, "ground", Marker.LINE_LIST, (0.4, 0.4, 0.4, 1.0), (0.01, 0.0, 0.0)),
-        )
-        for mid, ns, kind, rgba, scale in specs:
-            m = Marker()
-            m.header.frame_id = "world"
-            m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
-            m.pose.orientation.w = 1.0
-            m.scale.x, m.scale.y, m.scale.z = scale
-            m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
-            arr.markers.append(m)
-        return arr
-
-    def _publish_markers(
-        self,
-        stamp: TimeMsg,
-        model: WalkerModel,
-        s: Sequence[float],
-        x_off: float,
-        com: tuple[float, float],
-        f_g: tuple[float, float] | None,
-    ) -> None:
-        legs, masses, orbit, arrow, ground = self._markers.markers
-        for m in self._markers.markers:
-            m.header.stamp = stamp
-        pts = stick_figure(model, s[0], s[0] - s[1], x_off)
-        legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
-        masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
-        orbit.points = [Point(x=x, y=0.0, z=z) for x, z in self._orbit]
-        ground.points = [Point(x=com[0] - 2.0, y=0.0, z=0.0), Point(x=com[0] + 2.0, y=0.0, z=0.0)]
-        if f_g is None:
-            arrow.action = Marker.DELETE
-            arrow.points = []
-        else:
-            arrow.action = Marker.ADD
-            k = self.force_scale
-            arrow.points = [
-                Point(x=com[0], y=0.0, z=com[1]),
-                Point(x=com[0] + k * f_g[0], y=0.0, z=com[1] + k * f_g[1]),
-            ]
-        self.pub_markers.publish(self._markers)
-
-
-def scalar_values(
-    r: vg.VirtualGravity,
-    i: int,
-    x_offset: float,
-    energy: float,
-    hip_work: float,
-    restored: float,
-    virtual_work: float,
-) -> list[float]:
-    """The ``analysis/scalars`` vector (SCALAR_NAMES order) of sample ``i`` of an evaluation."""
-    return [
-        float(r.pf_1[i]),
-        float(r.pf_2[i]),
-        float(r.pf_g[i]),
-        float(r.pf_g_perp_norm[i]),
-        float(r.f1_f2_ratio[i]),
-        energy,
-        float(r.energy_rate[i]),
-        restored,
-        hip_work,
-        float(r.rolling_torque[i]),
-        virtual_work,
-        x_offset + float(r.zmp_x[i]),
-        x_offset + float(r.contact_x[i]),
-        float(r.normal_force[i]),
-        float(r.delta_g[i]),
-        1.0 if bool(r.singular[i]) else 0.0,
-        x_offset + float(r.com_x[i]),
-        float(r.com_z[i]),
-        float(r.com_vx[i]),
-        float(r.com_vz[i]),
-        float(r.eq13_residual[i]),
-    ]
-
-
-def stick_figure(
-    model: WalkerModel, theta1: float, theta2: float, x_offset: float
-) -> dict[str, list[tuple[float, float]]]:
-    """World-frame points: legs as segment pairs (hip to each leg's end), the three point masses."""
-    (sx, sz), (hx, hz), (wx, wz) = model.point_masses(theta1, theta2)
-    l = model.l
-    tip1 = (hx - l * math.sin(theta1), hz - l * math.cos(theta1))
-    tip2 = (hx - l * math.sin(theta2), hz - l * math.cos(theta2))
-    hip = (hx + x_offset, hz)
-    legs = [hip, (tip1[0] + x_offset, tip1[1]), hip, (tip2[0] + x_offset, tip2[1])]
-    masses = [(sx + x_offset, sz), hip, (wx + x_offset, wz)]
-    return {"legs": legs, "masses": masses}
+            self.pub_markers.publish(markers)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -107,15 +107,20 @@ def test_basin_end_to_end_same_with_one_or_two_workers(
     assert code == 0
     s1, s2 = json.loads(out1), json.loads(out2)
     assert s1["cells"] == 9 == s1["converged"] + s1["fell"] + s1["undecided"]
-    assert s1["fixed_point"] == dict(zip(basin.AXES, FP, strict=True))
+    assert s1["fixed_point"] == s2["fixed_point"]
+    # the default gait's fixed point, to the engine regression's 1e-10
+    assert list(s1["fixed_point"]) == list(basin.AXES)
+    assert all(abs(s1["fixed_point"][k] - v) < 1e-10 for k, v in zip(basin.AXES, FP, strict=True))
     for key in ("cells", "converged", "fell", "undecided", "heel_strikes"):
         assert s1[key] == s2[key]
     assert (tmp_path / "a" / "basin.csv").read_text() == (tmp_path / "b" / "basin.csv").read_text()
     rows = basin.read_csv(tmp_path / "a" / "basin.csv")
     assert [r[:2] for r in rows] == [(ix, iy) for iy in range(3) for ix in range(3)]
-    assert rows[4][2] == (FP[0], 1.1, 0.8) and rows[4][3] == "converged"  # full precision round trip
+    fp0 = s1["fixed_point"]["theta1"]
+    assert rows[4][2] == (fp0, 1.1, 0.8) and rows[4][3] == "converged"  # full precision round trip
+    fp = (fp0, s1["fixed_point"]["dtheta1"], s1["fixed_point"]["dtheta2"])
     cells = basin.grid(
-        basin.parse_axis("--x", "dtheta1:0.9:1.3:3"), basin.parse_axis("--y", "dtheta2:0.6:1.0:3"), FP
+        basin.parse_axis("--x", "dtheta1:0.9:1.3:3"), basin.parse_axis("--y", "dtheta2:0.6:1.0:3"), fp
     )
     assert [r[2] for r in rows] == [c[2] for c in cells]
     assert (tmp_path / "a" / "basin.png").stat().st_size > 10_000

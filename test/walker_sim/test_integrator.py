@@ -22,7 +22,7 @@ import pytest
 
 from walker_control.laws import make_law
 from walker_sim.engine import dop853
-from walker_sim.engine.layout import SIZE
+from walker_sim.engine.layout import LAW, LAW_HELD, SIZE
 from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
 from walker_sim.hybrid import StepRecord, simulate_step
 from walker_sim.integrator import Deriv, IntegrationResult, State4, Tolerances, integrate
@@ -84,6 +84,9 @@ def _integrate(
 ) -> IntegrationResult:
     _swap(monkeypatch, rhs)
     p = np.zeros(SIZE)
+    # a non-passive law: the engine then integrates the power channels (it skips them for the
+    # passive law on point feet, whose powers are exactly zero; the swapped rhs has its own)
+    p[LAW] = LAW_HELD
     (tol or Tolerances()).apply(p)
     return integrate(p, 0.0, y, t_end, event=event, use_rate=use_rate)
 

@@ -29,7 +29,11 @@ from walker_sim.engine.layout import (
     FAIL_ON_SATURATION,
     FALL,
     FALL_HEIGHT,
+    FEET,
+    FEET_VIRTUAL_FLAT,
     GROUND_STEP,
+    LAW,
+    LAW_PASSIVE,
     MAX_INTEGRATION_STEPS,
     MAX_LEG_ANGLE,
     MAX_STEP,
@@ -42,6 +46,7 @@ from walker_sim.engine.layout import (
     Array,
     L,
     R,
+    inline_kernel,
     kernel,
 )
 from walker_sim.engine.layout import BACKWARD as _BACKWARD
@@ -89,7 +94,7 @@ RES_ACCEPTED = 12  # accepted points watched so far in this walking step (in and
 RES_SIZE = 13
 
 
-@kernel
+@inline_kernel
 def event_value(p: Array, mode: int, y0: float, y1: float) -> float:
     """The event function of ``mode``: it crosses 0 upwards at the event."""
     if mode == EVENT_MIDSTANCE:
@@ -100,7 +105,7 @@ def event_value(p: Array, mode: int, y0: float, y1: float) -> float:
     return y0 + y1
 
 
-@kernel
+@inline_kernel
 def event_rate(p: Array, mode: int, y0: float, y1: float, dy0: float, dy1: float) -> float:
     """d/dt of :func:`event_value`, for Newton's method in the event location."""
     if mode == EVENT_MIDSTANCE:
@@ -111,7 +116,7 @@ def event_rate(p: Array, mode: int, y0: float, y1: float, dy0: float, dy1: float
     return dy0 + dy1
 
 
-@kernel
+@inline_kernel
 def event_armed(mode: int, y0: float, y1: float) -> bool:
     if mode == EVENT_ARMED:
         return y0 > 0.0
@@ -120,7 +125,7 @@ def event_armed(mode: int, y0: float, y1: float) -> bool:
     return True
 
 
-@kernel
+@inline_kernel
 def set_row(ks: Array, row: int, d: tuple[float, float, float, float, float, float, float]) -> None:
     for c in range(7):
         ks[row, c] = d[c]
@@ -128,10 +133,11 @@ def set_row(ks: Array, row: int, d: tuple[float, float, float, float, float, flo
 
 @kernel
 def dop853_step(
-    p: Array, y0: float, y1: float, y2: float, y3: float, k: Array, h: float, ks: Array
+    p: Array, y0: float, y1: float, y2: float, y3: float, k: Array, h: float, ks: Array, quad: bool = True
 ) -> tuple[float, float, float, float, float, float, float]:
     """One DOP853 step of size h from y with k = rhs(y) (7 values); the stages go to ks (13 x 7),
-    rhs(y_new) to ks[12]. Returns (y_new, the three power channels integrated over the step)."""
+    rhs(y_new) to ks[12]. Returns (y_new, the three power channels integrated over the step; 0
+    without ``quad``: see :func:`needs_quadrature`)."""
     for c in range(7):
         ks[0, c] = k[c]
     for s in range(1, N_STAGES):
@@ -152,15 +158,24 @@ def dop853_step(
             s1 += bj * ks[j, 1]
             s2 += bj * ks[j, 2]
             s3 += bj * ks[j, 3]
-            q0 += bj * ks[j, 4]
-            q1 += bj * ks[j, 5]
-            q2 += bj * ks[j, 6]
+            if quad:
+                q0 += bj * ks[j, 4]
+                q1 += bj * ks[j, 5]
+                q2 += bj * ks[j, 6]
     n0, n1, n2, n3 = y0 + h * s0, y1 + h * s1, y2 + h * s2, y3 + h * s3
     set_row(ks, N_STAGES, stance_rhs(p, n0, n1, n2, n3))
     return n0, n1, n2, n3, h * q0, h * q1, h * q2
 
 
-@kernel
+@inline_kernel
+def needs_quadrature(p: Array) -> bool:
+    """Whether any power channel can be non-zero: not for the passive law on feet without the
+    virtual ankle (every stage's powers are then exactly 0, and so are the step's |p|, p and
+    virtual-ankle integrals, which the integration then skips)."""
+    return not (p[LAW] == LAW_PASSIVE and p[FEET] != FEET_VIRTUAL_FLAT)
+
+
+@inline_kernel
 def error_norm(ks: Array, y: Array, y_new: Array, h: float, rtol: float, atol: float) -> float:
     """Hairer's combined 5th/3rd-order error estimate of DOP853 (as in SciPy's DOP853)."""
     e5n = e3n = 0.0
@@ -281,6 +296,36 @@ def abs_power_integral(
     return total
 
 
+@inline_kernel
+def hermite_root(g0: float, g1: float, d0: float, d1: float) -> float:
+    """s in [0, 1] where the cubic Hermite interpolant of an event function (values g0 < 0 <= g1
+    and time derivatives times h, d0 and d1, at the ends of a step) vanishes: the start of the
+    event location, O(h^4) from the root instead of the secant's O(h^2)."""
+    s = -g0 / (g1 - g0)
+    for _ in range(8):
+        s2 = s * s
+        s3 = s2 * s
+        v = (2.0 * s3 - 3.0 * s2 + 1.0) * g0 + (s3 - 2.0 * s2 + s) * d0
+        v += (3.0 * s2 - 2.0 * s3) * g1 + (s3 - s2) * d1
+        dv = (6.0 * s2 - 6.0 * s) * (g0 - g1) + (3.0 * s2 - 4.0 * s + 1.0) * d0 + (3.0 * s2 - 2.0 * s) * d1
+        if dv == 0.0 or not math.isfinite(dv):
+            break
+        nxt = s - v / dv
+        if not 0.0 < nxt < 1.0:
+            break
+        if abs(nxt - s) < 1e-15:
+            s = nxt
+            break
+        s = nxt
+    return s
+
+
+# Newton's last correction: once it is below this [s], it is applied to the step already taken
+# as a first-order Taylor step (state, powers) instead of re-taking the step; the neglected
+# second-order term, dt^2 |y''| / 2 < 1e-17, is below the rounding of the state.
+LOCATE_TOL = 1e-9
+
+
 @kernel
 def locate(
     p: Array,
@@ -293,17 +338,25 @@ def locate(
     use_rate: bool,
     ks: Array,
     y_ev: Array,
+    rate_lo: float,
+    rate_hi: float,
+    quad: bool,
 ) -> tuple[float, float, float, float]:
-    """Solve event(step(y, tau)) = 0 for tau in (0, h]: Newton, bracketed by bisection.
+    """Solve event(step(y, tau)) = 0 for tau in (0, h]: Newton, bracketed by bisection, from the
+    root of the cubic Hermite interpolant of the event over the step (its rates at the ends:
+    rate_lo, rate_hi; NaN for the secant).
 
     The located state goes to y_ev, the stages of the step of length tau to ks; returns
     (tau, the three power channels over it)."""
     lo, hi = 0.0, h
-    tau = h * (-g_lo) / (g_hi - g_lo)
+    if use_rate and math.isfinite(rate_lo) and math.isfinite(rate_hi):
+        tau = h * hermite_root(g_lo, g_hi, h * rate_lo, h * rate_hi)
+    else:
+        tau = h * (-g_lo) / (g_hi - g_lo)
     done = -1.0
     q = (0.0, 0.0, 0.0)
     for _ in range(60):
-        st = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, ks)
+        st = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, ks, quad)
         q = (st[4], st[5], st[6])
         for i in range(4):
             y_ev[i] = st[i]
@@ -317,6 +370,18 @@ def locate(
             break
         rate = event_rate(p, mode, st[0], st[1], ks[N_STAGES, 0], ks[N_STAGES, 1]) if use_rate else 0.0
         step = -g / rate if rate != 0.0 else 0.5 * (hi - lo)
+        if rate != 0.0 and abs(step) < LOCATE_TOL:
+            for i in range(4):
+                y_ev[i] += step * ks[N_STAGES, i]
+            if quad:
+                q = (
+                    q[0] + step * ks[N_STAGES, 4],
+                    q[1] + step * ks[N_STAGES, 5],
+                    q[2] + step * ks[N_STAGES, 6],
+                )
+            tau += step
+            done = tau
+            break
         nxt = tau + step
         if not lo < nxt < hi:
             nxt = 0.5 * (lo + hi)
@@ -325,14 +390,14 @@ def locate(
             break
         tau = nxt
     if done != tau:
-        st = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, ks)
+        st = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, ks, quad)
         q = (st[4], st[5], st[6])
         for i in range(4):
             y_ev[i] = st[i]
     return tau, q[0], q[1], q[2]
 
 
-@kernel
+@inline_kernel
 def watch(p: Array, y0: float, y1: float, y2: float, y3: float, accepted: int) -> tuple[int, bool]:
     """simulate_step's check at the ``accepted``-th accepted point of the walking step:
     (failure code or 0, torque limit hit)."""
@@ -351,7 +416,7 @@ def watch(p: Array, y0: float, y1: float, y2: float, y3: float, accepted: int) -
     return 0, saturated
 
 
-@kernel
+@inline_kernel
 def record(traj: Array, n_traj: int, t: float, y0: float, y1: float, y2: float, y3: float) -> int:
     """Append (t, y) to the trajectory buffer; the count, or -1 when it is full."""
     if n_traj < 0 or n_traj >= traj.shape[0]:
@@ -406,12 +471,14 @@ def integrate(
     w0 = w1 = w2 = 0.0
     saturated = False
     g_old = event_value(p, event_mode, y[0], y[1]) if event_mode != EVENT_NONE else 0.0
+    rate_old = event_rate(p, event_mode, y[0], y[1], k[0], k[1]) if event_mode != EVENT_NONE else 0.0
+    quad = needs_quadrature(p)
     res[RES_KIND] = 0.0
     accepted = int(res[RES_ACCEPTED]) if watching else 0
     while t < t_end:
         h = min(h, t_end - t)
         last = h >= t_end - t
-        st = dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks)
+        st = dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks, quad)
         for i in range(4):
             y_new[i] = st[i]
         err = error_norm(ks, y, y_new, h, rtol, atol)
@@ -430,8 +497,12 @@ def integrate(
         if event_mode != EVENT_NONE:
             g_new = event_value(p, event_mode, y_new[0], y_new[1])
             if g_old < 0.0 <= g_new and event_armed(event_mode, y_new[0], y_new[1]):
-                tau, e0, e1, e2 = locate(p, event_mode, y, k, h, g_old, g_new, use_rate, ks_ev, y_ev)
-                w0 += abs_power_integral(p, y, k, tau, ks_ev, e0, e1, scratch)
+                rate_new = event_rate(p, event_mode, y_new[0], y_new[1], ks[N_STAGES, 0], ks[N_STAGES, 1])
+                tau, e0, e1, e2 = locate(
+                    p, event_mode, y, k, h, g_old, g_new, use_rate, ks_ev, y_ev, rate_old, rate_new, quad
+                )
+                if quad:
+                    w0 += abs_power_integral(p, y, k, tau, ks_ev, e0, e1, scratch)
                 w1 = w1 + e0 + e1  # (w1 + e0) + e1, as the reference sums it
                 w2 += e2
                 res[RES_T] = t + tau
@@ -458,7 +529,9 @@ def integrate(
                 res[RES_SATURATED] = 1.0 if saturated else 0.0
                 return status, n_traj
             g_old = g_new
-        w0 += abs_power_integral(p, y, k, h, ks, st[4], st[5], scratch)
+            rate_old = event_rate(p, event_mode, y_new[0], y_new[1], ks[N_STAGES, 0], ks[N_STAGES, 1])
+        if quad:
+            w0 += abs_power_integral(p, y, k, h, ks, st[4], st[5], scratch)
         w1 += st[4] + st[5]
         w2 += st[6]
         t = t_end if last else t + h

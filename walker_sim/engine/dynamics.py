@@ -29,13 +29,14 @@ from walker_sim.engine.layout import (
     K,
     L,
     R,
+    inline_kernel,
     kernel,
 )
 
 Deriv = tuple[float, float, float, float, float, float, float]
 
 
-@kernel
+@inline_kernel
 def mass_matrix(p: Array, t1: float, t2: float) -> tuple[float, float, float]:
     """(M11, M12, M22) of Eq. (21); R = 0 gives Eq. (1)."""
     m12 = -p[MB] * (p[R] * math.cos(t2) + (p[L] - p[R]) * math.cos(t1 - t2))
@@ -55,7 +56,7 @@ def bias_term(p: Array, t1: float, t2: float, d1: float, d2: float) -> tuple[flo
     return h1 + g1, h2 + g2
 
 
-@kernel
+@inline_kernel
 def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
     """(theta', theta'', p_ankle, p_hip, p_virtual) under the law p[LAW].
 
@@ -78,7 +79,7 @@ def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
     return (d1, d2, dd1, dd2, p_ankle, (d1 - d2) * u2, p_virt)
 
 
-@kernel
+@inline_kernel
 def _accelerations(
     p: Array,
     s1: float,
@@ -130,14 +131,14 @@ def com_jacobian(p: Array, t1: float, t2: float) -> tuple[float, float, float, f
     return (r * (1.0 - c1) + (p[K0] / m) * c1, -(p[MB] / m) * c2, -(p[K] / m) * s1, (p[MB] / m) * s2)
 
 
-@kernel
+@inline_kernel
 def kinetic_energy(p: Array, t1: float, t2: float, d1: float, d2: float) -> float:
     """1/2 theta'^T M(theta) theta' (Eq. 2)."""
     m11, m12, m22 = mass_matrix(p, t1, t2)
     return 0.5 * (m11 * d1 * d1 + 2.0 * m12 * d1 * d2 + m22 * d2 * d2)
 
 
-@kernel
+@inline_kernel
 def com_position(p: Array, t1: float, t2: float) -> tuple[float, float]:
     """r_g = [X_g, Z_g] in the stance frame (origin: the contact point at theta1 = 0), Eq. (33)."""
     r, m = p[R], p[M_TOTAL]

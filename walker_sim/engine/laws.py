@@ -26,11 +26,11 @@ from walker_sim.engine.layout import (
     U2,
     Array,
     R,
-    kernel,
+    inline_kernel,
 )
 
 
-@kernel
+@inline_kernel
 def clip(value: float, limit: float) -> tuple[float, bool]:
     if value > limit:
         return limit, True
@@ -39,20 +39,20 @@ def clip(value: float, limit: float) -> tuple[float, bool]:
     return value, False
 
 
-@kernel
+@inline_kernel
 def com_velocity_x_cos(p: Array, c1: float, c2: float, d1: float, d2: float) -> float:
     """X_g' of Eq. (34) from cos(theta1), cos(theta2)."""
     v: float = p[R] * d1 * (1.0 - c1) + (p[K0] * d1 * c1 - p[MB] * d2 * c2) / p[M_TOTAL]
     return v
 
 
-@kernel
+@inline_kernel
 def law_torque(p: Array, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
     """[u1, u2] commanded by the law p[LAW], and whether its torque limit was hit."""
     return law_torque_cos(p, math.cos(t1), math.cos(t2), d1, d2)
 
 
-@kernel
+@inline_kernel
 def law_torque_cos(p: Array, c1: float, c2: float, d1: float, d2: float) -> tuple[float, float, bool]:
     """:func:`law_torque` from cos(theta1), cos(theta2) (the laws need no other function of theta;
     the right-hand side has them already)."""

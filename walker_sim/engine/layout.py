@@ -23,6 +23,13 @@ def kernel(fn: F) -> F:
     return cast(F, numba.njit(cache=True)(fn))
 
 
+def inline_kernel(fn: F) -> F:
+    """``numba.njit(cache=True, inline="always")``: a small kernel on the per-derivative path,
+    inlined into its callers at numba's IR level (a call between compiled functions costs an
+    atomic incref/decref of every array argument, more than the arithmetic of these kernels)."""
+    return cast(F, numba.njit(cache=True, inline="always")(fn))
+
+
 def parallel_kernel(fn: F) -> F:
     """``numba.njit(cache=True, parallel=True)``: a kernel with ``numba.prange`` loops."""
     return cast(F, numba.njit(cache=True, parallel=True)(fn))

@@ -1,20 +1,28 @@
-"""Compiled-engine benchmark (issue 10): the numba engine against the pure-Python engine it
-replaced (commit 2019f3b, extracted with `git archive` into a temporary directory and run from
-there) and, when pydrake is installed in the venv, Drake's CompassGait.
+"""Compiled-engine benchmark (issue 10): the engine (ahead-of-time module, and its JIT fallback)
+against the pure-Python engine it replaced (commit 2019f3b, extracted with `git archive` into a
+temporary directory and run from there) and Drake's CompassGait, all measured in this one run.
 
-Reports, in one run so the ratios are measured under the same load:
-* heel strikes per second of a 200 x 200 `walker basin` around the default gait (UVPDW, R = 0.5,
-  theta1 in [-0.40, -0.22], dtheta2 in [0.5, 1.2], 40 steps a cell, all
-  cores), whole process, against the pure-Python engine's in-process rate on one core;
-* whole-process wall time of `walker simulate --steps 300` and `--steps 3000` (passive gait,
-  slope 0.0525 rad, point feet), compiled and pure Python (medians);
-* the in-process cost per heel strike of both engines (median of 5 runs of 300 steps);
-* Drake's CompassGait stepping the same passive gait (in-process rate, and whole processes of 300
-  and 3000 steps), if `import pydrake` works; otherwise it says so.
+Drake is pydrake (`pip install drake==1.51.1` into the venv, for this bench only; not a
+requirement): without it the Drake rows say so and the rest runs. It steps the passive gait its
+CompassGait models (Table I masses and legs, point feet, slope 0.0525 rad) with its default
+integrator (RK3) at accuracy 1e-6, in process, on one thread.
+
+Reported (medians of ``--runs`` runs, 3 by default, with the load average before and after; the
+machine is shared, so the CPU times are the figures to compare, and wall rates are measured
+interleaved with Drake's so both see the same load):
+* heel strikes per second of a 200 x 200 ``walker basin`` of the passive point-foot gait (the gait
+  Drake steps), 40 steps a cell, default workers (the CPU count), whole process, wall and CPU
+  (all processes), against Drake's in-process single-thread rate of the same gait; the same for
+  the UVPDW gait on round feet (2x costlier per step, no Drake model);
+* the in-process cost per heel strike: the compiled kernel alone (walker_sim.engine.walking.walk),
+  ``walker_sim.hybrid.simulate`` (records included), the pure-Python engine, Drake;
+* whole-process CPU of ``walker simulate --steps 300`` and ``--steps 3000`` (passive gait):
+  ahead-of-time module, JIT (WALKER_ENGINE=jit, cached), pure Python, Drake.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import statistics
@@ -22,15 +30,18 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PURE_COMMIT = "2019f3b"  # the last commit with the pure-Python engine
 PASSIVE = (-0.27127461799231717, 0.27127461799231717, 1.0928668105488477, 0.3761345933977209)
 UVPDW = (-0.3001310130093143, 0.3001310130093143, 1.1185826004828414, 0.8408012079056443)
+PERIOD = 0.7344606213968882  # of the passive gait, s
 
 IN_PROCESS = """
 import statistics, sys, time
+import numpy as np
 from walker_control.laws import make_law
 from walker_sim.hybrid import simulate
 from walker_sim.model import WalkerModel
@@ -42,59 +53,87 @@ model = WalkerModel(WalkerParameters(feet=Feet.parse(feet), radius=radius, slope
 law = make_law(law, model, phi=0.01)
 st = WalkerState(*map(float, start))
 simulate(model, law.torque_flagged, st, 5)
-runs, cpus = [], []
+api, kernel = [], []
 for _ in range(5):
-    t0, c0 = time.perf_counter(), time.process_time()
+    c0 = time.process_time()
     recs, fail = simulate(model, law.torque_flagged, st, 300)
-    runs.append((time.perf_counter() - t0) / len(recs))
-    cpus.append((time.process_time() - c0) / len(recs))
-print(statistics.median(runs), statistics.median(cpus))
+    api.append((time.process_time() - c0) / len(recs))
+try:
+    from walker_sim.engine import walking
+    from walker_sim.hybrid import engine_params
+except ImportError:  # the pure-Python engine
+    kernel = [float("nan")]
+else:
+    p = engine_params(model, law.torque_flagged)
+    rows, fail = np.empty((1000, walking.STEP_SIZE)), np.empty(walking.STEP_SIZE)
+    y0, no_push, level = np.array(st), np.zeros((0, 4)), np.zeros(0)
+    for _ in range(5):
+        c0 = time.process_time()
+        done, code = walking.walk(p, y0, 1000, no_push, level, rows, fail)
+        kernel.append((time.process_time() - c0) / done)
+print(statistics.median(api), statistics.median(kernel))
 """
 
+# pydrake.systems first: `from pydrake.examples import CompassGait` alone fails to initialize
 DRAKE = """
 import sys, time
-from pydrake.examples import CompassGait
 from pydrake.systems.analysis import Simulator
-steps = int(sys.argv[1])
+from pydrake.examples import CompassGait
+steps, period = int(sys.argv[1]), float(sys.argv[2])
 plant = CompassGait()  # Table I's masses and legs; slope 0.0525 rad by default
 ctx = plant.CreateDefaultContext()
-state = ctx.get_mutable_continuous_state_vector()
-state.SetFromVector([0.0, 0.0, 0.4, -2.0])
+ctx.get_mutable_continuous_state_vector().SetFromVector([0.0, 0.0, 0.4, -2.0])
 ctx.SetAccuracy(1e-6)  # the default integrator (RK3) at accuracy 1e-6
 sim = Simulator(plant, ctx)
 sim.Initialize()
-period = 0.7344606213968882
 t0, c0 = time.perf_counter(), time.process_time()
 sim.AdvanceTo(steps * period)
 print(time.perf_counter() - t0, time.process_time() - c0)
 """
 
+BASINS = {
+    # the gait Drake steps: passive, point feet, slope 0.0525 rad
+    "passive": [
+        *("--feet", "flat", "--controller", "passive", "--slope", "0.0525"),
+        *("--x", "theta1:-0.36:-0.18:200", "--y", "dtheta2:0.0:0.75:200"),
+    ],
+    # the default gait: UVPDW, R = 0.5, phi = 0.01
+    "uvpdw": ["--x", "theta1:-0.40:-0.22:200", "--y", "dtheta2:0.5:1.2:200"],
+}
 
-def _env(pythonpath: Path) -> dict[str, str]:
-    env = dict(os.environ, PYTHONPATH=str(pythonpath))
+
+def _env(pythonpath: Path, **extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "WALKER_ENGINE"}
+    env["PYTHONPATH"] = str(pythonpath)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.update(extra)
     return env
 
 
-def _wall(cmd: list[str], env: dict[str, str], runs: int, cwd: Path) -> tuple[float, float]:
-    """Median wall time and median CPU time (user + system) of whole processes."""
+def _load() -> str:
+    return "load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
+def _timed(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float, str]:
+    """(wall, CPU of the process and its children, stdout) of one whole process."""
+    t0, before = time.perf_counter(), os.times()
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env, cwd=cwd)
+    wall, after = time.perf_counter() - t0, os.times()
+    cpu = after.children_user - before.children_user + after.children_system - before.children_system
+    return wall, cpu, out.stdout
+
+
+def _median_process(cmd: list[str], env: dict[str, str], runs: int, cwd: Path) -> tuple[float, float]:
     walls, cpus = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
-        before = os.times()
-        subprocess.run(
-            cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True, env=env, cwd=cwd
-        )
-        after = os.times()
-        walls.append(time.perf_counter() - t0)
-        cpus.append(
-            after.children_user - before.children_user + after.children_system - before.children_system
-        )
+        wall, cpu, _ = _timed(cmd, env, cwd)
+        walls.append(wall)
+        cpus.append(cpu)
     return statistics.median(walls), statistics.median(cpus)
 
 
 def _per_step(pythonpath: Path, args: list[str]) -> tuple[float, float]:
-    """(wall, CPU) seconds per heel strike in process; cwd = the tree, so it is the one imported."""
+    """(simulate, kernel) CPU seconds per heel strike in process; cwd = the tree imported."""
     out = subprocess.run(
         [sys.executable, "-c", IN_PROCESS, *args],
         capture_output=True,
@@ -103,8 +142,8 @@ def _per_step(pythonpath: Path, args: list[str]) -> tuple[float, float]:
         env=_env(pythonpath),
         cwd=pythonpath,
     )
-    wall, cpu = out.stdout.split()
-    return float(wall), float(cpu)
+    api, kernel = out.stdout.split()
+    return float(api), float(kernel)
 
 
 def _simulate_cmd(steps: int) -> list[str]:
@@ -112,110 +151,155 @@ def _simulate_cmd(steps: int) -> list[str]:
     return [*cmd, "--controller", "passive", "--slope", "0.0525", "--initial", *map(str, PASSIVE), "--json"]
 
 
-def _drake() -> dict[str, float] | None:
+def _has_drake() -> bool:
     probe = subprocess.run(
-        [sys.executable, "-c", "import pydrake.examples"], capture_output=True, check=False
+        [sys.executable, "-c", "import pydrake.systems.analysis, pydrake.examples"],
+        capture_output=True,
+        check=False,
+        cwd=tempfile.gettempdir(),
     )
-    if probe.returncode != 0:
-        return None
-    out: dict[str, float] = {}
-    for steps in (300, 3000):
-        r = subprocess.run(
-            [sys.executable, "-c", DRAKE, str(steps)], capture_output=True, text=True, check=True
-        )
-        wall_s, cpu_s = r.stdout.split()
-        out[f"in_process_{steps}"], out[f"in_process_cpu_{steps}"] = float(wall_s), float(cpu_s)
-        wall, cpu = _wall(
-            [sys.executable, "-c", DRAKE, str(steps)], dict(os.environ), 3, Path(tempfile.gettempdir())
-        )
-        out[f"whole_{steps}"], out[f"whole_cpu_{steps}"] = wall, cpu
-    return out
+    return probe.returncode == 0
 
 
-def main() -> None:
-    with tempfile.TemporaryDirectory() as tmp:
-        pure = Path(tmp) / "pure"
-        pure.mkdir()
-        archive = subprocess.run(
-            [
-                "git",
-                "-C",
-                str(ROOT),
-                "archive",
-                PURE_COMMIT,
-                "walker_sim",
-                "walker_control",
-                "walker_analysis",
-            ],
-            capture_output=True,
-            check=True,
-        )
-        subprocess.run(["tar", "-x", "-C", str(pure)], input=archive.stdout, check=True)
-        # --- per heel strike, in process ---------------------------------------------------------
-        gaits = {
-            "passive, point feet, slope 0.0525": ["flat", "0", "0.0525", "passive", *map(str, PASSIVE)],
-            "UVPDW, R = 0.5, phi = 0.01": ["semicircular", "0.5", "0", "uvpdw", *map(str, UVPDW)],
-        }
-        pure_cpu = {}
-        for name, args in gaits.items():
-            (cw, cc), (pw, pc) = _per_step(ROOT, args), _per_step(pure, args)
-            pure_cpu[name] = pc
-            print(
-                f"one heel strike in process, {name}: compiled {cw * 1e6:.1f} us wall "
-                f"({cc * 1e6:.1f} us CPU), pure Python {pw * 1e6:.0f} us wall ({pc * 1e6:.0f} us CPU): "
-                f"x{pc / cc:.0f} in CPU"
-            )
-        uvpdw_pure = pure_cpu["UVPDW, R = 0.5, phi = 0.01"]
-        # --- the basin, whole process -------------------------------------------------------------
-        out_dir = Path(tmp) / "basin"
-        cmd = [sys.executable, "-m", "walker_analysis.cli", "basin", "--x", "theta1:-0.40:-0.22:200"]
-        cmd += [
-            "--y",
-            "dtheta2:0.5:1.2:200",
-            "--steps",
-            "40",
-            "--no-progress",
-            "--json",
-            "--out",
-            str(out_dir),
-        ]
-        t0, before = time.perf_counter(), os.times()
-        res = subprocess.run(cmd, capture_output=True, text=True, check=True, env=_env(ROOT), cwd=ROOT)
-        wall, after = time.perf_counter() - t0, os.times()
-        cpu = after.children_user - before.children_user + after.children_system - before.children_system
-        summary = json.loads(res.stdout)
-        rate = summary["heel_strikes"] / wall
-        cpu_rate = summary["heel_strikes"] / cpu
+def _drake_in_process(steps: int) -> tuple[float, float]:
+    """Drake's (wall, CPU) seconds per heel strike, in process, one thread."""
+    r = subprocess.run(
+        [sys.executable, "-c", DRAKE, str(steps), str(PERIOD)],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tempfile.gettempdir(),
+    )
+    wall, cpu = map(float, r.stdout.split())
+    return wall / steps, cpu / steps
+
+
+def _basin(name: str, out_dir: Path) -> tuple[float, float, dict[str, object]]:
+    cmd = [sys.executable, "-m", "walker_analysis.cli", "basin", *BASINS[name], "--steps", "40"]
+    cmd += ["--no-progress", "--json", "--out", str(out_dir)]
+    wall, cpu, stdout = _timed(cmd, _env(ROOT), ROOT)
+    summary: dict[str, object] = json.loads(stdout)
+    return wall, cpu, summary
+
+
+def _med(values: list[float]) -> float:
+    return statistics.median(values)
+
+
+def _pure_tree(tmp: Path) -> Path:
+    pure = tmp / "pure"
+    pure.mkdir()
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", PURE_COMMIT, "walker_sim", "walker_control", "walker_analysis"],
+        capture_output=True,
+        check=True,
+    )
+    subprocess.run(["tar", "-x", "-C", str(pure)], input=archive.stdout, check=True)
+    return pure
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3, help="runs of each measurement (median)")
+    ap.add_argument("--only", choices=("basin", "steps", "simulate"), help="one part of the bench")
+    args = ap.parse_args(argv)
+    runs = max(1, args.runs)
+    drake = _has_drake()
+    now = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    print(f"engine bench, {now}, {_load()}, {os.cpu_count()} CPUs")
+    if not drake:
         print(
-            f"200 x 200 basin, 40 steps a cell, {summary['workers']} workers: {summary['heel_strikes']} "
-            f"heel strikes in {wall:.1f} s whole process ({summary['converged']} converged, "
-            f"{summary['fell']} fell, {summary['undecided']} undecided): {rate:,.0f} heel strikes/s; "
-            f"pure Python in process, one core, CPU time {1 / uvpdw_pure:,.0f}/s (x{rate * uvpdw_pure:.0f}); "
-            f"per CPU second (all processes, {cpu:.1f} s CPU) {cpu_rate:,.0f} heel strikes"
+            "Drake: pydrake is not importable in this venv, so its rows are skipped "
+            "(`.venv/bin/pip install drake==1.51.1` for this bench only; it is not a requirement)"
         )
-        # --- walker simulate, whole process ------------------------------------------------------
-        for steps, runs in ((300, 5), (3000, 3)):
-            cw, cc = _wall(_simulate_cmd(steps), _env(ROOT), runs, ROOT)
-            pw, pc = _wall(_simulate_cmd(steps), _env(pure), max(1, runs - 2), pure)
-            print(
-                f"walker simulate --steps {steps}, whole process: compiled {cw:.2f} s wall ({cc:.2f} s CPU), "
-                f"pure Python {pw:.2f} s wall ({pc:.2f} s CPU)"
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        parts: dict[str, Callable[[], None]] = {
+            "basin": lambda: _bench_basins(tmp, runs, drake),
+            "steps": lambda: _bench_steps(tmp, runs, drake),
+            "simulate": lambda: _bench_simulate(tmp, runs, drake),
+        }
+        for name, part in parts.items():
+            if args.only in (None, name):
+                part()
+    print(f"done, {_load()}")
+    return 0
+
+
+def _bench_basins(tmp: Path, runs: int, drake: bool) -> None:
+    for name in BASINS:
+        walls, cpus, rates, cpu_rates, d_walls, d_cpus = [], [], [], [], [], []
+        summary: dict[str, object] = {}
+        for i in range(runs):
+            if drake and name == "passive":  # interleaved: Drake sees the same load
+                dw, dc = _drake_in_process(1000)
+                d_walls.append(dw)
+                d_cpus.append(dc)
+            wall, cpu, summary = _basin(name, tmp / f"basin-{name}-{i}")
+            strikes = float(summary["heel_strikes"])  # type: ignore[arg-type]
+            walls.append(wall)
+            cpus.append(cpu)
+            rates.append(strikes / wall)
+            cpu_rates.append(strikes / cpu)
+        line = (
+            f"200 x 200 basin, {name} gait, 40 steps a cell, {summary['workers']} workers, whole process: "
+            f"{summary['heel_strikes']:,} heel strikes ({summary['converged']} converged, {summary['fell']} "
+            f"fell, {summary['undecided']} undecided) in {_med(walls):.2f} s wall, {_med(cpus):.2f} s CPU: "
+            f"{_med(rates):,.0f} heel strikes/s wall, {_med(cpu_rates):,.0f} per CPU s"
+        )
+        if d_walls:
+            d_rate, d_cpu_rate = 1 / _med(d_walls), 1 / _med(d_cpus)
+            line += (
+                f"; Drake in process, one thread, interleaved: {d_rate:,.0f}/s wall, {d_cpu_rate:,.0f} per "
+                f"CPU s: basin / Drake x{_med(rates) / d_rate:.1f} wall, x{_med(cpu_rates) / d_cpu_rate:.1f} "
+                "per CPU s (target: x50 wall)"
             )
-        # --- Drake -----------------------------------------------------------------------------
-        drake = _drake()
-        if drake is None:
-            print("Drake: pydrake is not importable in this venv (pip install drake only for this bench)")
-        else:
-            print(
-                f"Drake CompassGait (RK3, accuracy 1e-6), passive slope 0.0525: in process "
-                f"{300 / drake['in_process_300']:,.0f} heel strikes/s wall, "
-                f"{300 / drake['in_process_cpu_300']:,.0f} per CPU second; whole process 300 steps "
-                f"{drake['whole_300']:.2f} s ({drake['whole_cpu_300']:.2f} s CPU), 3000 steps "
-                f"{drake['whole_3000']:.2f} s ({drake['whole_cpu_3000']:.2f} s CPU); basin rate / Drake "
-                f"x{rate * drake['in_process_300'] / 300:.0f} (wall), per CPU second "
-                f"x{cpu_rate * drake['in_process_cpu_300'] / 300:.0f}"
+        print(line + f" [{_load()}]", flush=True)
+
+
+def _bench_steps(tmp: Path, runs: int, drake: bool) -> None:
+    pure = _pure_tree(tmp)
+    gaits = {
+        "passive, point feet, slope 0.0525": ["flat", "0", "0.0525", "passive", *map(str, PASSIVE)],
+        "UVPDW, R = 0.5, phi = 0.01": ["semicircular", "0.5", "0", "uvpdw", *map(str, UVPDW)],
+    }
+    for name, gait in gaits.items():
+        api, kernel = zip(*(_per_step(ROOT, gait) for _ in range(runs)), strict=True)
+        pure_api = _per_step(pure, gait)[0]
+        k_us, api_us = _med(list(kernel)) * 1e6, _med(list(api)) * 1e6
+        line = (
+            f"one heel strike in process, {name}, CPU: kernel {k_us:.1f} us, simulate() {api_us:.1f} us, "
+            f"pure Python {pure_api * 1e6:.0f} us (x{pure_api * 1e6 / api_us:.0f})"
+        )
+        if drake and name.startswith("passive"):
+            d_cpu = _med([_drake_in_process(1000)[1] for _ in range(runs)])
+            line += f", Drake {d_cpu * 1e6:.0f} us (kernel x{d_cpu / _med(list(kernel)):.0f})"
+        print(line + f" [{_load()}]", flush=True)
+
+
+def _bench_simulate(tmp: Path, runs: int, drake: bool) -> None:
+    pure = _pure_tree(tmp) if not (tmp / "pure").exists() else tmp / "pure"
+    # the JIT's cache is warm (make venv): its start-up is numba's import and cache load
+    jit_env = _env(ROOT, WALKER_ENGINE="jit")
+    subprocess.run(_simulate_cmd(3), env=jit_env, cwd=ROOT, check=True, capture_output=True)
+    for steps in (300, 3000):
+        aot_w, aot_c = _median_process(_simulate_cmd(steps), _env(ROOT), max(runs, 5), ROOT)
+        jit_w, jit_c = _median_process(_simulate_cmd(steps), jit_env, runs, ROOT)
+        pure_w, pure_c = _median_process(_simulate_cmd(steps), _env(pure), runs, pure)
+        line = (
+            f"walker simulate --steps {steps}, whole process, CPU (wall): ahead-of-time {aot_c:.2f} s "
+            f"({aot_w:.2f}), JIT {jit_c:.2f} s ({jit_w:.2f}), pure Python {pure_c:.2f} s ({pure_w:.2f})"
+        )
+        if drake:
+            cmd = [sys.executable, "-c", DRAKE, str(steps), str(PERIOD)]
+            d_w, d_c = _median_process(cmd, dict(os.environ), runs, Path(tempfile.gettempdir()))
+            target = 1.0 if steps == 300 else 1 / 3
+            line += (
+                f", Drake {d_c:.2f} s ({d_w:.2f}): ahead-of-time / Drake {aot_c / d_c:.2f} in CPU "
+                f"(target <= {target:.2f})"
             )
+        print(line + f" [{_load()}]", flush=True)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -16,7 +16,6 @@ import concurrent.futures as cf
 import contextlib
 import re
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
 from walker_analysis.model_args import UsageError
@@ -83,9 +82,17 @@ def open_executor(
             yield pool
 
 
+def _broken_pool(exc: BaseException) -> bool:
+    # imported here: concurrent.futures.process (multiprocessing) is not on `walker simulate`'s
+    # path, which imports this module for DistributedError
+    from concurrent.futures.process import BrokenProcessPool
+
+    return isinstance(exc, BrokenProcessPool)
+
+
 def _lost_worker(exc: BaseException) -> bool:
     """A failure of the machinery (the worker died), not of the chunk's own code."""
-    if isinstance(exc, BrokenProcessPool):
+    if _broken_pool(exc):
         return True
     return type(exc).__name__ in ("KilledWorker", "CommClosedError", "FutureCancelledError")
 
@@ -119,7 +126,7 @@ def run_chunks(
                     if not _lost_worker(exc):
                         raise
                     lost.append(i)
-                    broken = broken or isinstance(exc, BrokenProcessPool)
+                    broken = broken or _broken_pool(exc)
                     continue
                 if on_done is not None:
                     on_done(i, results[i])

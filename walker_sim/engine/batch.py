@@ -9,11 +9,10 @@ theta2') of its fixed point (tol <= 0: never), or when a step fails.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from walker_sim.engine.layout import OK, Array, kernel, parallel_kernel
+from walker_sim.engine.layout import OK, Array, kernel, parallel_kernel, prange
 from walker_sim.engine.walking import S_END, S_NEXT, S_PERIOD, STEP_SIZE, step
 
 IntArray = NDArray[np.int64]
@@ -93,7 +92,7 @@ def walk_batch_parallel(
 ) -> None:
     """walk_batch over all cores (numba.prange); identical results, row by row."""
     n = starts.shape[0]
-    for i in numba.prange(n):
+    for i in prange(n):
         out = np.empty(STEP_SIZE)
         p = params[i] if params.shape[0] > 1 else params[0]
         fp = fixed_points[i] if fixed_points.shape[0] > 1 else fixed_points[0]

@@ -64,11 +64,11 @@ def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
     and theta_H' u2 (their sum is theta'^T S u, Eq. 3) and the virtual ankle's theta1' u1 (Eq. 31).
     """
     s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
-    # sin, cos of theta_H evaluated directly, not by the difference formulas: those differ by
-    # rounding, which flips degenerate outcomes (a walker coming to rest at theta' ~ 1e-9 is
-    # "backward" or "singularity" by a rounding error) away from the pinned engine's.
-    th = t1 - t2
-    sh, ch = math.sin(th), math.cos(th)
+    # sin, cos of theta_H by the difference formulas: two sincos calls per evaluation instead of
+    # three (the transcendental calls are half of a step's cost); they differ from sin(theta_H),
+    # cos(theta_H) by rounding only.
+    sh = s1 * c2 - c1 * s2
+    ch = c1 * c2 + s1 * s2
     u1, u2, _ = law_torque_cos(p, c1, c2, d1, d2)
     if p[FEET] != FEET_FLAT:
         u1 = -p[VGAIN] * s1 if p[FEET] == FEET_VIRTUAL_FLAT else 0.0

@@ -7,32 +7,111 @@ One float64 array carries the model (derived constants of Eq. 1/21 included), th
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
+
+from walker_sim import engine as _engine
 
 Array = NDArray[np.float64]
 F = TypeVar("F", bound=Callable[..., Any])
 
+# Every kernel defined (python function, njit options), and the python function of each AOT
+# export by id, for switch_to_jit.
+_KERNELS: list[tuple[Callable[..., Any], dict[str, Any]]] = []
+_AOT_SOURCES: dict[int, Callable[..., Any]] = {}
+_JIT_ACTIVE = [_engine.AOT is None]
+
+
+class _LazyJit:
+    """A kernel the ahead-of-time module does not export, in an AOT process: its first call
+    switches the engine to the JIT (:func:`switch_to_jit`) and runs its dispatcher."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        self.py_func = fn
+        self.__name__ = fn.__name__
+        self.__doc__ = fn.__doc__
+        self._dispatcher: Callable[..., Any] | None = None
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if self._dispatcher is None:
+            switch_to_jit()
+        assert self._dispatcher is not None
+        return self._dispatcher(*args, **kwargs)
+
+
+def _njit(fn: Callable[..., Any], options: dict[str, Any]) -> Any:
+    import numba
+
+    return numba.njit(cache=True, **options)(fn)
+
+
+def _make(fn: F, options: dict[str, Any]) -> F:
+    _KERNELS.append((fn, options))
+    aot = _engine.AOT
+    if aot is None or _JIT_ACTIVE[0]:
+        return cast(F, _njit(fn, options))
+    exported = getattr(aot, f"{fn.__module__.rsplit('.', 1)[-1]}__{fn.__name__}", None)
+    if exported is None:
+        return cast(F, _LazyJit(fn))
+    _AOT_SOURCES[id(exported)] = fn
+    return cast(F, exported)
+
+
+def switch_to_jit() -> None:
+    """Replace every kernel of the engine (in every engine module that names it) by its JIT
+    dispatcher, and numba.prange for ``prange``: what a kernel the AOT module does not export
+    needs to compile. Idempotent; the exported kernels other modules bound keep working."""
+    if _JIT_ACTIVE[0]:
+        return
+    import numba
+
+    _JIT_ACTIVE[0] = True
+    by_name = {(fn.__module__, fn.__name__): _njit(fn, options) for fn, options in _KERNELS}
+    for name, module in list(sys.modules.items()):
+        if module is None or not name.startswith("walker_sim.engine."):
+            continue
+        for attr, value in list(vars(module).items()):
+            if attr == "prange" and value is range:
+                setattr(module, attr, numba.prange)
+                continue
+            src = getattr(value, "py_func", None) if isinstance(value, _LazyJit) else None
+            if src is None:
+                src = _AOT_SOURCES.get(id(value))
+            if src is not None:
+                dispatcher = by_name[(src.__module__, src.__name__)]
+                if isinstance(value, _LazyJit):
+                    value._dispatcher = dispatcher
+                setattr(module, attr, dispatcher)
+
 
 def kernel(fn: F) -> F:
-    """``numba.njit(cache=True)``, typed for mypy (the kernel keeps its Python signature)."""
-    return cast(F, numba.njit(cache=True)(fn))
+    """``numba.njit(cache=True)`` (or the AOT module's export of it), typed for mypy (the kernel
+    keeps its Python signature)."""
+    return _make(fn, {})
 
 
 def inline_kernel(fn: F) -> F:
     """``numba.njit(cache=True, inline="always")``: a small kernel on the per-derivative path,
     inlined into its callers at numba's IR level (a call between compiled functions costs an
     atomic incref/decref of every array argument, more than the arithmetic of these kernels)."""
-    return cast(F, numba.njit(cache=True, inline="always")(fn))
+    return _make(fn, {"inline": "always"})
 
 
 def parallel_kernel(fn: F) -> F:
-    """``numba.njit(cache=True, parallel=True)``: a kernel with ``numba.prange`` loops."""
-    return cast(F, numba.njit(cache=True, parallel=True)(fn))
+    """``numba.njit(cache=True, parallel=True)``: a kernel with ``prange`` loops (never AOT)."""
+    return _make(fn, {"parallel": True})
+
+
+# numba.prange in the JIT, range in an AOT process until switch_to_jit
+prange: Callable[..., Any] = range
+if _JIT_ACTIVE[0]:
+    import numba as _numba
+
+    prange = _numba.prange
 
 
 # --- slots -------------------------------------------------------------------------------------

@@ -1,4 +1,6 @@
-"""Build the engine's compiled cache: ``python -m walker_sim.engine.warm`` (run by ``make venv``).
+"""Build the engine's JIT cache: ``python -m walker_sim.engine.warm`` (run by ``make venv``, after
+the ahead-of-time module of walker_sim.engine.aot; the JIT is the fallback when that module is
+missing or stale, and runs the parallel batch kernel).
 
 numba compiles each kernel on its first call and caches the machine code in
 walker_sim/engine/__pycache__ (``cache=True``); later processes load it in milliseconds. This
@@ -34,7 +36,12 @@ ENTRY_POINTS = (
 
 
 def is_cached() -> bool:
-    """Every entry point has a cache index (a stale one is recompiled by numba on its own)."""
+    """The ahead-of-time module is current (walker_sim.engine.aot), or every entry point has a
+    JIT cache index (a stale one is recompiled by numba on its own)."""
+    from walker_sim import engine
+
+    if engine.AOT is not None:
+        return True
     return all(any(CACHE_DIR.glob(f"{name}-*.nbi")) for name in ENTRY_POINTS)
 
 
@@ -108,6 +115,9 @@ def warm() -> float:
 
 
 def main() -> int:
+    from walker_sim.engine.layout import switch_to_jit
+
+    switch_to_jit()  # the JIT's cache, also in a process that has the AOT module
     seconds = warm()
     print(f"walker_sim.engine: kernels compiled and cached in {seconds:.1f} s ({CACHE_DIR})")
     return 0

@@ -72,7 +72,8 @@ for name, (feet, radius, slope, law_name, start) in gaits.items():
     put(name + " disturbed", record_values(recs) + ([fail.time] if fail else []))
     traj = []
     rec = simulate_step(model, law.torque_flagged, st, trajectory=traj)
-    put(name + " step", [t for t, _ in traj] + [v for _, s in traj for v in s] + [getattr(rec, "period", 0.0)])
+    put(name + " step", [t for t, _ in traj] + [v for _, s in traj for v in s])
+    put(name + " step end", [getattr(rec, "period", 0.0)])
     sim = TickSimulator(model, st)
     vals = []
     for _ in range(400):
@@ -141,7 +142,7 @@ def test_aot_and_jit_are_bit_identical_and_the_switch_keeps_them() -> None:
     assert compiled.pop("walk after") == "CPUDispatcher"
     # ... and its rows are the serial batch's
     assert compiled.pop("parallel batch") == compiled["ctr batch"]
-    assert set(compiled) == set(jit) and len(compiled) == 4 * 13
+    assert set(compiled) == set(jit) and len(compiled) == 4 * 14
     for key in sorted(jit):
         assert compiled[key] == jit[key], key
 

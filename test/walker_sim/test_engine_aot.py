@@ -157,6 +157,8 @@ def test_a_stale_or_missing_module_means_the_jit(tmp_path: Path, monkeypatch: py
     assert engine._load_aot(digest, tmp_path) is None  # built from other sources
     stamp.write_text(aot.stamp_text(digest).replace("python 3.", "python 2."))
     assert engine._load_aot(digest, tmp_path) is None  # by another Python
+    stamp.write_text(aot.stamp_text(digest).replace(f"cpu {engine.cpu_key()}", "cpu 0123456789abcdef"))
+    assert engine._load_aot(digest, tmp_path) is None  # on another CPU
     stamp.write_text(aot.stamp_text(digest))
     if engine.AOT is not None:
         assert engine._load_aot(digest, tmp_path) is engine.AOT

@@ -58,6 +58,18 @@ def _invalidate_stale_cache(want: str) -> None:
         pass
 
 
+def cpu_key() -> str:
+    """A short hash of this CPU's feature flags (/proc/cpuinfo): the AOT module is compiled for
+    the CPU that built it, so a copy on another CPU (which could lack an instruction it uses) is
+    stale too."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            flags = next((line for line in f if line.startswith(("flags", "Features"))), "")
+    except OSError:
+        flags = ""
+    return _hashlib.sha256(flags.encode()).hexdigest()[:16]
+
+
 def jit_requested() -> bool:
     """The JIT (or the interpreter) is asked for: WALKER_ENGINE=jit or NUMBA_DISABLE_JIT=1."""
     if _os.environ.get("WALKER_ENGINE", "").strip().lower() == "jit":
@@ -67,14 +79,15 @@ def jit_requested() -> bool:
 
 def _load_aot(digest: str, here: _Path = _HERE) -> _ModuleType | None:
     """The ahead-of-time module if its stamp (in ``here``) says it was built from these sources
-    by this Python, else None."""
+    by this Python on this CPU, else None."""
     if jit_requested():
         return None
     try:
         words = (here / "_aot.stamp").read_text().split()
     except OSError:
         return None
-    if words[:3] != [digest, "python", f"{_sys.version_info[0]}.{_sys.version_info[1]}"]:
+    python = f"{_sys.version_info[0]}.{_sys.version_info[1]}"
+    if words[:5] != [digest, "python", python, "cpu", cpu_key()]:
         return None
     try:
         from walker_sim.engine import _aot  # type: ignore[attr-defined]

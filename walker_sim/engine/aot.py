@@ -7,10 +7,11 @@ same kernel source is therefore also compiled by ``numba.pycc`` into one extensi
 the Python API calls, with the argument types it passes (arrays of any layout).
 
 The module is used only when its stamp (``_aot.stamp``) names the digest of the engine's sources
-(:func:`walker_sim.engine.sources_digest`, the key of the JIT cache too), the Python and the numba
-it was built with; otherwise, with ``WALKER_ENGINE=jit`` and with ``NUMBA_DISABLE_JIT=1``, the
-engine is the JIT (walker_sim.engine.layout.kernel). The compiled code is LLVM's from the same
-source with the same options (no fast-math, this machine's CPU), so both give bit-identical results
+(:func:`walker_sim.engine.sources_digest`, the key of the JIT cache too), the Python and the CPU
+(its feature flags: the module is compiled for this CPU) it was built with; otherwise, with
+``WALKER_ENGINE=jit`` and with ``NUMBA_DISABLE_JIT=1``, the engine is the JIT
+(walker_sim.engine.layout.kernel). The compiled code is LLVM's from the same source with the same
+options (no fast-math, this machine's CPU), so both give bit-identical results
 (test/walker_sim/test_engine_aot.py checks that).
 """
 
@@ -69,8 +70,11 @@ def stamp_text(digest: str) -> str:
     module embeds its runtime)."""
     import importlib.metadata
 
+    from walker_sim.engine import cpu_key
+
     numba_version = importlib.metadata.version("numba")
-    return f"{digest} python {sys.version_info[0]}.{sys.version_info[1]} numba {numba_version}\n"
+    python = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    return f"{digest} python {python} cpu {cpu_key()} numba {numba_version}\n"
 
 
 def module_path() -> Path:

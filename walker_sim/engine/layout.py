@@ -72,7 +72,7 @@ def switch_to_jit() -> None:
     _JIT_ACTIVE[0] = True
     by_name = {(fn.__module__, fn.__name__): _njit(fn, options) for fn, options in _KERNELS}
     for name, module in list(sys.modules.items()):
-        if module is None or not name.startswith("walker_sim.engine."):
+        if module is None or not name.startswith("walker_sim.engine.") or module is _engine.AOT:
             continue
         for attr, value in list(vars(module).items()):
             if attr == "prange" and value is range:

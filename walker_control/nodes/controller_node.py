@@ -56,6 +56,7 @@ from walker_sim.ros_contract import (
     lean_pub,
     parse_model_description,
     shorten,
+    state_qos,
     stream_qos,
 )
 from walker_sim.ros_runtime import (
@@ -123,7 +124,10 @@ class ControllerNode(Node):
         self._pending: JointState | None = None
         # joint_states in (volatile: any publisher matches; raw CDR, parsed at fixed offsets),
         # effort_command out (pre-serialized CDR).
-        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
+        # transient_local (queue_depth deep): a recorder that finds this topic by polling the graph
+        # after tick 0 still gets every command from the history; the simulator's volatile
+        # subscription gets none of it (no stale commands on a swap)
+        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", state_qos())
         self.create_subscription(String, TOPIC_MODEL, self._on_model, latched_qos())
         self.create_subscription(
             JointState,

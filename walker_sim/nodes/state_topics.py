@@ -47,8 +47,10 @@ class StateTopics:
         self._event = String()
         # One node on one EventsExecutor (ros_runtime.spin): no per-tick twin, one name in the graph.
         self.js: Any = lean_pub(node, JointState, TOPIC_JOINT_STATES, state_qos(depth))
-        self.pose: Any = lean_pub(node, PoseStamped, TOPIC_COM_POSE, stream_qos(depth))
-        self.clock: Any = lean_pub(node, Clock, TOPIC_CLOCK, stream_qos(depth))
+        # transient_local like joint_states: a recorder that subscribes after tick 0 (it finds
+        # topics by polling the graph) still gets every tick from the history (queue_depth deep)
+        self.pose: Any = lean_pub(node, PoseStamped, TOPIC_COM_POSE, state_qos(depth))
+        self.clock: Any = lean_pub(node, Clock, TOPIC_CLOCK, state_qos(depth))
         self.heel: Any = lean_pub(node, String, TOPIC_HEEL_STRIKE, stream_qos(depth))
 
     def publish(

@@ -32,22 +32,15 @@ ROS_MODULES = {
     "walker_analysis.bringup_run": "walker bringup's own node (select_controller, push, status)",
     "walker_analysis.codec": "CDR of bag messages through rclpy.serialization",
 }
-# walker_sim modules that may import the layers above, and why.
-UPWARD_IMPORTS = {
-    # prime() (called by every node at start-up) also loads walker_analysis.virtual_gravity's
-    # kernels for the analysis node, and warm() calls find_limit_cycle/make_law through the old
-    # paths: owned by the engine work; to fix there (the analysis node primes its own kernels).
-    "walker_sim.engine.warm": "builds and loads the compiled cache of every package's kernels",
-}
+# walker_sim modules that may import the layers above, and why (none).
+UPWARD_IMPORTS: dict[str, str] = {}
 # Node modules that may import another node module, and why.
 NODE_IMPORTS = {
     "walker_control.nodes.controller_node": "the one controller node; the per-law executables "
     "(passive_controller, vpdw_controller, ...) subclass it with their gains",
 }
 # Files longer than MAX_LINES, and why.
-LONG_FILES: dict[str, str] = {
-    "walker_analysis/nodes/analysis_node.py": "owned by the analysis-node work (issue 8); to split",
-}
+LONG_FILES: dict[str, str] = {}  # files allowed over MAX_LINES, and why (none)
 ROS_PACKAGES = ("rclpy", "rcl_interfaces", "rosidl_runtime_py", "builtin_interfaces")
 
 

@@ -20,7 +20,7 @@ import numba
 import numpy as np
 import pytest
 
-from walker_sim.engine import dop853
+from walker_sim.engine import dop853, rk_step
 from walker_sim.engine.layout import LAW, LAW_HELD, SIZE
 from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
 from walker_sim.hybrid import StepRecord, simulate_step
@@ -70,7 +70,9 @@ def test_closed_form_checks_run_interpreted() -> None:
 
 
 def _swap(monkeypatch: pytest.MonkeyPatch, rhs: Rhs4) -> None:
-    monkeypatch.setattr(dop853, "stance_rhs", lambda _p, a, b, c, d: rhs(a, b, c, d))
+    swapped = lambda _p, a, b, c, d: rhs(a, b, c, d)  # noqa: E731
+    monkeypatch.setattr(dop853, "stance_rhs", swapped)  # integrate's first derivative
+    monkeypatch.setattr(rk_step, "stance_rhs", swapped)  # the stages of every step
 
 
 def _integrate(

@@ -99,6 +99,7 @@ from walker_analysis.steps import (
     parse_reset,
 )
 from walker_sim.command_gate import ReportLimiter
+from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
     JOINT_NAMES,
@@ -133,6 +134,7 @@ class AnalysisNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("analysis", **kwargs)
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
+        prime()  # the compiled per-sample kernels loaded now, not at the first joint state
         for name, (default, text) in PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         for name in PARAMETERS:

@@ -18,9 +18,6 @@ import math
 
 import numpy as np
 
-from walker_sim._dop853_tableau import A_ROWS, E3, E5
-from walker_sim._dop853_tableau import B as _B
-from walker_sim._dop853_tableau import C as _C
 from walker_sim.engine.dynamics import stance_rhs
 from walker_sim.engine.laws import law_torque
 from walker_sim.engine.layout import (
@@ -29,11 +26,7 @@ from walker_sim.engine.layout import (
     FAIL_ON_SATURATION,
     FALL,
     FALL_HEIGHT,
-    FEET,
-    FEET_VIRTUAL_FLAT,
     GROUND_STEP,
-    LAW,
-    LAW_PASSIVE,
     MAX_INTEGRATION_STEPS,
     MAX_LEG_ANGLE,
     MAX_STEP,
@@ -50,22 +43,37 @@ from walker_sim.engine.layout import (
     kernel,
 )
 from walker_sim.engine.layout import BACKWARD as _BACKWARD
+from walker_sim.engine.quadrature import abs_power_integral, needs_quadrature, power_root
+from walker_sim.engine.rk_step import (
+    MAX_FACTOR,
+    MIN_FACTOR,
+    N_ROWS,
+    N_STAGES,
+    ORDER_EXP,
+    SAFETY,
+    TAB_A,
+    TAB_B,
+    TAB_C,
+    TAB_E3,
+    TAB_E5,
+    dop853_step,
+    error_norm,
+    set_row,
+)
 
-SAFETY = 0.9
-MIN_FACTOR = 0.2
-MAX_FACTOR = 10.0
-ORDER_EXP = -1.0 / 8.0  # error ~ h^8 for the 7th-order embedded estimate combination
-N_STAGES = 12
-N_ROWS = 13  # k0, the 11 further stages, and rhs(y_new)
-
-TAB_A = np.zeros((N_STAGES, N_STAGES))
-for _i, _row in enumerate(A_ROWS):
-    for _j, _a in _row:
-        TAB_A[_i, _j] = _a
-TAB_B = np.array(_B)
-TAB_C = np.array((*_C, 1.0))  # the node of each row of ks
-TAB_E3 = np.array(E3)
-TAB_E5 = np.array(E5)
+__all__ = [
+    "N_ROWS",
+    "N_STAGES",
+    "TAB_A",
+    "TAB_B",
+    "TAB_C",
+    "TAB_E3",
+    "TAB_E5",
+    "dop853_step",
+    "error_norm",
+    "power_root",
+    "set_row",
+]
 
 # Event modes: the heel-strike guard theta1 + theta2 = 0 armed once theta1 > 0 (the walker),
 # unarmed, or none; midstance (theta1 crossing 0 upwards); and the ground-step guard
@@ -123,177 +131,6 @@ def event_armed(mode: int, y0: float, y1: float) -> bool:
     if mode == EVENT_STEP_UP:
         return y0 > 0.0 and y1 < y0
     return True
-
-
-@inline_kernel
-def set_row(ks: Array, row: int, d: tuple[float, float, float, float, float, float, float]) -> None:
-    for c in range(7):
-        ks[row, c] = d[c]
-
-
-@kernel
-def dop853_step(
-    p: Array, y0: float, y1: float, y2: float, y3: float, k: Array, h: float, ks: Array, quad: bool = True
-) -> tuple[float, float, float, float, float, float, float]:
-    """One DOP853 step of size h from y with k = rhs(y) (7 values); the stages go to ks (13 x 7),
-    rhs(y_new) to ks[12]. Returns (y_new, the three power channels integrated over the step; 0
-    without ``quad``: see :func:`needs_quadrature`)."""
-    for c in range(7):
-        ks[0, c] = k[c]
-    for s in range(1, N_STAGES):
-        s0 = s1 = s2 = s3 = 0.0
-        for j in range(s):
-            a = TAB_A[s, j]
-            if a != 0.0:
-                s0 += a * ks[j, 0]
-                s1 += a * ks[j, 1]
-                s2 += a * ks[j, 2]
-                s3 += a * ks[j, 3]
-        set_row(ks, s, stance_rhs(p, y0 + h * s0, y1 + h * s1, y2 + h * s2, y3 + h * s3))
-    s0 = s1 = s2 = s3 = q0 = q1 = q2 = 0.0
-    for j in range(N_STAGES):
-        bj = TAB_B[j]
-        if bj != 0.0:
-            s0 += bj * ks[j, 0]
-            s1 += bj * ks[j, 1]
-            s2 += bj * ks[j, 2]
-            s3 += bj * ks[j, 3]
-            if quad:
-                q0 += bj * ks[j, 4]
-                q1 += bj * ks[j, 5]
-                q2 += bj * ks[j, 6]
-    n0, n1, n2, n3 = y0 + h * s0, y1 + h * s1, y2 + h * s2, y3 + h * s3
-    set_row(ks, N_STAGES, stance_rhs(p, n0, n1, n2, n3))
-    return n0, n1, n2, n3, h * q0, h * q1, h * q2
-
-
-@inline_kernel
-def needs_quadrature(p: Array) -> bool:
-    """Whether any power channel can be non-zero: not for the passive law on feet without the
-    virtual ankle (every stage's powers are then exactly 0, and so are the step's |p|, p and
-    virtual-ankle integrals, which the integration then skips)."""
-    return not (p[LAW] == LAW_PASSIVE and p[FEET] != FEET_VIRTUAL_FLAT)
-
-
-@inline_kernel
-def error_norm(ks: Array, y: Array, y_new: Array, h: float, rtol: float, atol: float) -> float:
-    """Hairer's combined 5th/3rd-order error estimate of DOP853 (as in SciPy's DOP853)."""
-    e5n = e3n = 0.0
-    for i in range(4):
-        scale = atol + rtol * max(abs(y[i]), abs(y_new[i]))
-        e5 = e3 = 0.0
-        for j in range(N_ROWS):
-            e5 += TAB_E5[j] * ks[j, i]
-            e3 += TAB_E3[j] * ks[j, i]
-        e5n += (e5 / scale) ** 2
-        e3n += (e3 / scale) ** 2
-    if e5n == 0.0 and e3n == 0.0:
-        return 0.0
-    return abs(h) * e5n / math.sqrt((e5n + 0.01 * e3n) * 4.0)
-
-
-@kernel
-def power_root(p: Array, y: Array, k: Array, ch: int, lo: float, hi: float, scratch: Array) -> float:
-    """tau in [lo, hi] where power channel ch vanishes on the re-stepped solution; NaN if none."""
-    a, b = lo, hi
-    if a > 0.0:
-        dop853_step(p, y[0], y[1], y[2], y[3], k, a, scratch)
-        fa = scratch[N_STAGES, ch]
-    else:
-        fa = k[ch]
-    if b > 0.0:
-        dop853_step(p, y[0], y[1], y[2], y[3], k, b, scratch)
-        fb = scratch[N_STAGES, ch]
-    else:
-        fb = k[ch]
-    if fa * fb > 0.0:
-        return math.nan
-    side = 0
-    c = a
-    for _ in range(100):  # Illinois: regula falsi that halves a stuck end's value; bracketed
-        c_prev = c
-        c = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if c > 0.0:
-            dop853_step(p, y[0], y[1], y[2], y[3], k, c, scratch)
-            fc = scratch[N_STAGES, ch]
-        else:
-            fc = k[ch]
-        if fc == 0.0 or abs(c - c_prev) < 1e-14 or b - a < 1e-13:
-            break
-        if fc * fb > 0.0:
-            b, fb = c, fc
-            if side == -1:
-                fa *= 0.5
-            side = -1
-        else:
-            a, fa = c, fc
-            if side == 1:
-                fb *= 0.5
-            side = 1
-    return c
-
-
-@kernel
-def abs_power_integral(
-    p: Array, y: Array, k: Array, h: float, ks: Array, dq0: float, dq1: float, scratch: Array
-) -> float:
-    """int_0^h |p_ankle| + |p_hip| dt over one step, split at the powers' zeros."""
-    total = 0.0
-    for ch in (4, 5):
-        signed = dq0 if ch == 4 else dq1
-        lo = hi = ks[0, ch]
-        for r in range(N_ROWS):
-            v = ks[r, ch]
-            if v < lo:
-                lo = v
-            elif v > hi:
-                hi = v
-        if lo >= 0.0 or hi <= 0.0:  # one sign throughout the step (the common case): no kink
-            total += abs(signed)
-            continue
-        # the stage values sorted by (node, value), as Python sorts the pairs (allocated only
-        # here: the common case above must not pay for it)
-        cs = np.empty(N_ROWS)
-        vs = np.empty(N_ROWS)
-        roots = np.empty(N_ROWS)
-        for r in range(N_ROWS):
-            c, v = TAB_C[r], ks[r, ch]
-            i = r
-            while i > 0 and (cs[i - 1] > c or (cs[i - 1] == c and vs[i - 1] > v)):
-                cs[i] = cs[i - 1]
-                vs[i] = vs[i - 1]
-                i -= 1
-            cs[i] = c
-            vs[i] = v
-        n_roots = 0
-        n_brackets = 0
-        for r in range(N_ROWS - 1):
-            ca, va, cb, vb = cs[r], vs[r], cs[r + 1], vs[r + 1]
-            if va * vb < 0.0 and cb > ca:
-                n_brackets += 1
-                root = power_root(p, y, k, ch, ca * h, cb * h, scratch)
-                if not math.isnan(root):
-                    i = n_roots
-                    while i > 0 and roots[i - 1] > root:
-                        roots[i] = roots[i - 1]
-                        i -= 1
-                    roots[i] = root
-                    n_roots += 1
-        if n_brackets == 0:
-            total += abs(signed)
-            continue
-        prev_tau, prev_int = 0.0, 0.0
-        for r in range(n_roots + 1):
-            tau = roots[r] if r < n_roots else h
-            if tau == h:
-                integral = signed
-            else:
-                qd = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, scratch)
-                integral = qd[ch]  # (y_new (4), q_ankle, q_hip, q_virtual): ch 4, 5 -> index 4, 5
-            if tau > prev_tau:
-                total += abs(integral - prev_int)
-            prev_tau, prev_int = tau, integral
-    return total
 
 
 @inline_kernel

@@ -13,7 +13,10 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    from walker_sim.engine.layout import Array
 
 CACHE_DIR = Path(__file__).resolve().parent / "__pycache__"
 # The entry points the Python API calls (their callees are compiled into them).
@@ -69,22 +72,34 @@ def prime() -> None:
     model = WalkerModel(WalkerParameters())
     law_torque(model.engine_array, -0.3, 0.3, 1.1, 0.8)
     TickSimulator(model, WalkerState(-0.3, 0.3, 1.1, 0.8)).advance(1e-3, (0.0, 0.0))
-    from walker_analysis import virtual_gravity  # the analysis node's per-sample kernels
+    _vector_kernels(model.engine_array, np.array([0.1]))  # the analysis node's per-sample kernels
 
-    one = np.array([0.1])
-    virtual_gravity.evaluate(model, -one, 2 * one, one, one, 0 * one, one)
+
+def _vector_kernels(p: Array, a: Array) -> None:
+    """Call the element-wise kernels (walker_analysis.virtual_gravity wraps them) on samples a."""
+    import numpy as np
+
+    from walker_sim.engine import vector
+
+    outs = [np.empty_like(a) for _ in range(4)]
+    vector.accelerations_v(p, -a, 2 * a, a, a, 0 * a, a, outs[0], outs[1])
+    vector.kinetic_energy_v(p, -a, a, a, a, outs[0])
+    vector.com_position_v(p, -a, a, outs[0], outs[1])
+    vector.com_jacobian_v(p, -a, a, *outs)
 
 
 def warm() -> float:
     """Call every entry point once; the seconds it took."""
     t0 = time.monotonic()
-    from walker_analysis.limit_cycle import find_limit_cycle
-    from walker_control.laws import make_law
+    import numpy as np
+
     from walker_sim.batch import simulate_batch
     from walker_sim.disturbances import Push, apply_push
     from walker_sim.hybrid import TickSimulator, engine_params, simulate, simulate_step
     from walker_sim.impact import heel_strike_reset
     from walker_sim.integrator import integrate
+    from walker_sim.laws import make_law
+    from walker_sim.limit_cycle import find_limit_cycle
     from walker_sim.model import WalkerModel
     from walker_sim.parameters import WalkerParameters
     from walker_sim.state import WalkerState
@@ -105,12 +120,7 @@ def warm() -> float:
     apply_push(model, start, 1.0, 0.0)
     law.torque_flagged(*start)
     model.make_rhs(lambda *_: (0.0, 0.0))(*start)
-    from walker_analysis import virtual_gravity
-
-    virtual_gravity.evaluate(
-        model, [start.theta1], [start.theta_h], [start.dtheta1], [start.dtheta_h], [0.0], [0.1]
-    )
-    virtual_gravity.mechanical_energy(model, [start.theta1], [start.theta2], [start.dtheta1], [start.dtheta2])
+    _vector_kernels(model.engine_array, np.array([start.theta1]))
     return time.monotonic() - t0
 
 

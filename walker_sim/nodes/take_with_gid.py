@@ -122,8 +122,8 @@ class GidTaker:
             return None
         return deserialize_message(taken[0], msg_type), taken[1]
 
-    def take_serialized(self, handle: Any) -> tuple[bytes, bytes] | None:
-        """(CDR bytes, publisher GID bytes) or None: for a caller that judges the publisher first."""
+    def _take(self, handle: Any) -> bytes | None:
+        """The next message's CDR bytes (its info in self._info), or None when nothing is there."""
         with handle:
             ret = _rcl.rcl_take_serialized_message(
                 ctypes.c_void_p(handle.pointer), ctypes.byref(self._buffer), ctypes.byref(self._info), None
@@ -132,22 +132,17 @@ class GidTaker:
             return None
         if ret != RCL_RET_OK:
             raise TakeError(f"rcl_take_serialized_message returned {ret}")
-        data = ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
-        return data, bytes(self._info.publisher_gid.data)
+        return ctypes.string_at(self._buffer.buffer, self._buffer.buffer_length)
+
+    def take_serialized(self, handle: Any) -> tuple[bytes, bytes] | None:
+        """(CDR bytes, publisher GID bytes) or None: for a caller that judges the publisher first."""
+        data = self._take(handle)
+        return None if data is None else (data, bytes(self._info.publisher_gid.data))
 
     def take_stamped(self, handle: Any) -> tuple[int, bytes] | None:
         """(reception time in ns on the system clock, CDR bytes) or None when nothing is there."""
-        with handle:
-            ret = _rcl.rcl_take_serialized_message(
-                ctypes.c_void_p(handle.pointer), ctypes.byref(self._buffer), ctypes.byref(self._info), None
-            )
-        if ret == RCL_RET_SUBSCRIPTION_TAKE_FAILED:
-            return None
-        if ret != RCL_RET_OK:
-            raise TakeError(f"rcl_take_serialized_message returned {ret}")
-        return self._info.received_timestamp, ctypes.string_at(
-            self._buffer.buffer, self._buffer.buffer_length
-        )
+        data = self._take(handle)
+        return None if data is None else (int(self._info.received_timestamp), data)
 
     def close(self) -> None:
         if self._buffer.buffer_capacity:

@@ -72,14 +72,12 @@ def _library(name: str) -> ctypes.CDLL:
     """librcl / librcutils: already loaded by rclpy; found next to the venv's other ROS libraries."""
     import rclpy
 
-    candidates = [Path(rclpy.__file__).resolve().parents[3] / f"lib{name}.so"]
+    beside = Path(rclpy.__file__).resolve().parents[3] / f"lib{name}.so"
+    if beside.exists():
+        return ctypes.CDLL(os.fspath(beside), mode=ctypes.RTLD_GLOBAL)
+    # only then search (find_library runs ld/gcc: 0.7 s per call here, at every node's start)
     found = ctypes.util.find_library(name)
-    if found:
-        candidates.append(Path(found))
-    for path in candidates:
-        if path.exists() or not path.is_absolute():
-            return ctypes.CDLL(os.fspath(path), mode=ctypes.RTLD_GLOBAL)
-    return ctypes.CDLL(f"lib{name}.so", mode=ctypes.RTLD_GLOBAL)
+    return ctypes.CDLL(found or f"lib{name}.so", mode=ctypes.RTLD_GLOBAL)
 
 
 _rcl = _library("rcl")

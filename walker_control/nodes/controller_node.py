@@ -56,7 +56,6 @@ from walker_sim.ros_contract import (
     lean_pub,
     parse_model_description,
     shorten,
-    state_qos,
     stream_qos,
 )
 from walker_sim.ros_runtime import (
@@ -124,10 +123,10 @@ class ControllerNode(Node):
         self._pending: JointState | None = None
         # joint_states in (volatile: any publisher matches; raw CDR, parsed at fixed offsets),
         # effort_command out (pre-serialized CDR).
-        # transient_local (queue_depth deep): a recorder that finds this topic by polling the graph
-        # after tick 0 still gets every command from the history; the simulator's volatile
-        # subscription gets none of it (no stale commands on a swap)
-        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", state_qos())
+        # volatile: transient_local commands made a frozen recorder stall this publisher and with it
+        # the lockstep run (1 in 4 runs beside two CPU hogs); the simulator's start-up wait lets a
+        # polling recorder subscribe before tick 0 instead (walker_sim/nodes/startup_wait.py)
+        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
         self.create_subscription(String, TOPIC_MODEL, self._on_model, latched_qos())
         self.create_subscription(
             JointState,

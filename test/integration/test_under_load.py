@@ -3,9 +3,10 @@
 Lockstep: with both cores kept busy by other processes, the full stack (simulator, UVPDW
 controller, analysis, recorder) still loses no tick of any per-tick topic and walks bit for bit
 as it does on an idle machine. Realtime cannot wait for anyone: with the hogs running and the
-recorder frozen for longer than the publishers' history (queue_depth = 1000 ticks = 2 s), ticks
-are lost, and every lost tick is counted, the same number by the recorder (its final line) and by
-`walker bag info`, equal to the holes in the bag's tick grid.
+recorder frozen until the simulator has published more ticks than its publishers' history holds
+(queue_depth 200; counted from its stats, not by a wall-clock wait, since a loaded simulator may
+tick slower than real time), ticks are lost, and every lost tick is counted, the same number by
+the recorder (its final line) and by `walker bag info`, equal to the holes in the bag's tick grid.
 
 ROS_DOMAIN_IDs 91..93; localhost discovery only.
 """
@@ -33,6 +34,7 @@ from walker_analysis.bag.reader import BagReader
 
 NS = "/walker"
 DT_NS = 2_000_000  # 500 Hz
+DEPTH = 200  # the realtime test's queue_depth
 STATE_TOPICS = {f"{NS}/joint_states": JointState, f"{NS}/com_pose": PoseStamped, "/clock": Clock}
 
 
@@ -132,15 +134,22 @@ def test_realtime_beside_two_cpu_hogs_counts_every_lost_tick(make_stack: Any, tm
             "controller": "uvpdw_controller",
             "duration": 8.0,
             "wait_for_nodes": ["tester", "recorder", "uvpdw_controller"],
-            "stats_period": 0.5,
+            "stats_period": 0.2,
+            "queue_depth": DEPTH,
         }
         stack.start("simulator", params=params)
         stack.wait_event("started", 120.0)
         stack.spin_for(1.0)
-        # Frozen for longer than the 1000-tick history of the per-tick publishers: loss is certain.
+
+        def tick() -> int:
+            stats = stack.events("stats")
+            return int(stats[-1]["tick"]) if stats else 0
+
+        # Frozen until the simulator ran 3 histories past it: the oldest ticks must be dropped.
         os.kill(recorder.pid, signal.SIGSTOP)
         try:
-            stack.spin_for(3.5)
+            frozen_at = tick()
+            assert stack.spin_until(lambda: tick() >= frozen_at + 3 * DEPTH, 120.0)
         finally:
             os.kill(recorder.pid, signal.SIGCONT)
         stack.wait_event("finished", 120.0)
@@ -156,8 +165,9 @@ def test_realtime_beside_two_cpu_hogs_counts_every_lost_tick(make_stack: Any, tm
     per_tick = {**STATE_TOPICS, f"{NS}/uvpdw_controller/effort_command": JointState}
     for topic, msg_type in per_tick.items():
         holes = _missing_in_grid([_stamp(m) for m in _read(bag, topic, msg_type)])
-        assert holes > 0, f"{topic}: a 3.5 s freeze of the recorder lost nothing?"
-        assert reported.get(topic) == holes, (topic, holes, final[0])
-        assert info.missing_ticks.get(topic) == holes, (topic, holes, info.missing_ticks)
+        if topic in STATE_TOPICS:  # the simulator's, DEPTH deep (the commands: 1000)
+            assert holes > 0, f"{topic}: a freeze of 3 histories lost nothing?"
+        assert reported.get(topic, 0) == holes, (topic, holes, final[0])
+        assert info.missing_ticks.get(topic, 0) == holes, (topic, holes, info.missing_ticks)
     # the recorder also said so while running, not only at the end
     assert "missing ticks (messages lost before the recorder)" in text

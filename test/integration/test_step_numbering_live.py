@@ -21,11 +21,14 @@ from walker_sim.ros_contract import stream_qos
 def test_reset_restarts_the_numbering_in_events_and_analysis(make_stack: Any) -> None:
     stack = make_stack(77)
     steps: list[dict[str, Any]] = []
-    stack.node.create_subscription(
+    sub = stack.node.create_subscription(
         String, "analysis/steps", lambda m: steps.append(json.loads(m.data)), stream_qos(100)
     )
     stack.start("uvpdw_controller")
     stack.start("analysis")
+    # the simulator waits for the analysis node, not for its steps topic to reach this test node
+    # (volatile: a record sent before the match is gone; under load the first 13 were)
+    assert stack.spin_until(lambda: sub.get_publisher_count() > 0, 60.0)
     stack.start(
         "simulator",
         params={

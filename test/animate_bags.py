@@ -12,13 +12,11 @@ from typing import Any
 from walker_analysis.animate.track import Track
 from walker_analysis.bag.writer import BagWriter
 from walker_analysis.codec import (
-    JOINT_STATE,
-    POSE_STAMPED,
-    STRING,
     encode_joint_state,
     encode_pose_stamped,
     encode_string,
 )
+from walker_analysis.run_bag import run_topics
 
 NS = "/walker"
 
@@ -27,13 +25,7 @@ def write_track_bag(
     tr: Track, path: Path, *, with_heights: bool = True, status: Sequence[dict[str, Any]] = ()
 ) -> Path:
     with BagWriter(path) as w:
-        for name, type_name in (
-            ("model_description", STRING),
-            ("joint_states", JOINT_STATE),
-            ("com_pose", POSE_STAMPED),
-            ("heel_strike", STRING),
-            ("status", STRING),
-        ):
+        for name, type_name in run_topics():
             w.add_topic(f"{NS}/{name}", type_name)
         w.write(f"{NS}/model_description", encode_string(json.dumps(tr.params.to_dict())), 0)
         for e in status:

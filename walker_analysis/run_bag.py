@@ -115,6 +115,17 @@ def load_bag(
     )
 
 
+def run_topics() -> tuple[tuple[str, str], ...]:
+    """The topics (relative name, type) a run bag holds, as the simulator publishes them."""
+    return (
+        ("model_description", STRING),
+        ("joint_states", JOINT_STATE),
+        ("com_pose", POSE_STAMPED),
+        ("heel_strike", STRING),
+        ("status", STRING),
+    )
+
+
 def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/walker") -> Path:
     """Write a sampled run as the simulator would publish it (for tests and benchmarks).
 
@@ -127,13 +138,7 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
     ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
     s = run.samples
     with BagWriter(directory) as w:
-        for name, type_name in (
-            ("model_description", STRING),
-            ("joint_states", JOINT_STATE),
-            ("com_pose", POSE_STAMPED),
-            ("heel_strike", STRING),
-            ("status", STRING),
-        ):
+        for name, type_name in run_topics():
             w.add_topic(f"{ns}/{name}", type_name)
         rate = 1.0 / float(s.t[1] - s.t[0]) if len(s) > 1 else 0.0
         description = {**run.params.to_dict(), "rate": rate, "mode": "lockstep"}  # as the simulator's

@@ -425,7 +425,7 @@ class TickSimulator:
         self._p = model.engine_array.copy()
         set_law(self._p, LAW_HELD)
         (tolerances or DEFAULT_TOLERANCES).apply(self._p)
-        self._h_guess = 1e-3
+        self._h_guess = 0.0  # the first tick: Hairer's initial-step estimate, as walking.step
         self._strikes = np.empty((_MAX_STRIKES_PER_TICK, 1 + 11))
         self._out = np.empty(_w.TICK_SIZE)
 

@@ -48,9 +48,10 @@ class IntegrationResult:
     t: float
     y: State4
     event: bool
-    steps: int
+    steps: int  # accepted steps
     quad: Quad  # the three power channels integrated from t0 to t
     h_next: float = 1e-3  # the trial step the next integration should start with
+    rejected: int = 0  # trial steps the error control rejected
     trajectory: list[tuple[float, State4]] = field(default_factory=list)
 
 
@@ -61,13 +62,15 @@ def integrate(
     t_end: float,
     event: str | None = "armed",
     use_rate: bool = True,
-    h_guess: float = 1e-3,
+    h_guess: float = 0.0,
     trajectory: bool = False,
 ) -> IntegrationResult:
     """Integrate the stance dynamics of the engine array ``p`` (its law and tolerances) from
     (t0, y) to t_end, stopping exactly at the first upward crossing of theta1 + theta2 = 0
     (``event``: "armed" once theta1 > 0, "unarmed", or None). With ``trajectory`` the accepted
-    points (from the start) are returned too. Raises FloatingPointError on step-size underflow."""
+    points (from the start) are returned too. ``h_guess`` is the first trial step; 0 (the default)
+    lets the integrator choose it (Hairer's initial-step estimate). Raises FloatingPointError on
+    step-size underflow."""
     if event not in EVENTS:
         raise ValueError(f"event={event!r}: expected one of 'armed', 'unarmed', None")
     y0 = np.array([float(v) for v in y])
@@ -104,5 +107,6 @@ def integrate(
         steps=int(r[_k.RES_STEPS]),
         quad=(r[5], r[6], r[7]),
         h_next=r[_k.RES_H],
+        rejected=int(r[_k.RES_REJECTED]),
         trajectory=[(row[0], (row[1], row[2], row[3], row[4])) for row in rows],
     )

@@ -24,7 +24,7 @@ from pathlib import Path as _Path
 from types import ModuleType as _ModuleType
 
 _HERE = _Path(__file__).resolve().parent
-_NOT_KERNELS = ("warm.py",)  # no kernels there
+_NOT_KERNELS = ("warm.py", "rk_codegen.py")  # no kernels there (rk_codegen writes rk_step.py)
 
 
 def sources_digest() -> str:

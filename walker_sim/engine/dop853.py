@@ -45,11 +45,13 @@ from walker_sim.engine.layout import (
 from walker_sim.engine.layout import BACKWARD as _BACKWARD
 from walker_sim.engine.quadrature import abs_power_integral, needs_quadrature, power_root
 from walker_sim.engine.rk_step import (
-    MAX_FACTOR,
+    BETA,
+    EXPO1,
+    FAC_MAX,
+    FAC_MIN,
     MIN_FACTOR,
     N_ROWS,
     N_STAGES,
-    ORDER_EXP,
     SAFETY,
     TAB_A,
     TAB_B,
@@ -58,8 +60,10 @@ from walker_sim.engine.rk_step import (
     TAB_E5,
     dop853_step,
     error_norm,
+    initial_step,
     set_row,
 )
+from walker_sim.engine.trig import sincos
 
 __all__ = [
     "N_ROWS",
@@ -99,7 +103,8 @@ RES_H = 9
 RES_KIND = 10
 RES_SATURATED = 11
 RES_ACCEPTED = 12  # accepted points watched so far in this walking step (in and out)
-RES_SIZE = 13
+RES_REJECTED = 13  # trial steps rejected by the error control in this call
+RES_SIZE = 14
 
 
 @inline_kernel
@@ -243,7 +248,7 @@ def watch(p: Array, y0: float, y1: float, y2: float, y3: float, accepted: int) -
     saturated = law_torque(p, y0, y1, y2, y3)[2]
     if saturated and p[FAIL_ON_SATURATION] != 0.0:
         return SINGULARITY, True
-    hip_z = p[R] + (p[L] - p[R]) * math.cos(y0)
+    hip_z = p[R] + (p[L] - p[R]) * sincos(y0)[1]
     if hip_z < p[FALL_HEIGHT] * p[L] or abs(y0) > p[MAX_LEG_ANGLE]:
         return FALL, saturated
     if y2 <= 0.0 and p[FAIL_ON_BACKWARD] != 0.0:
@@ -303,8 +308,13 @@ def integrate(
     for c in range(7):
         k[c] = d[c]
     t = t0
-    h = min(h_guess, max_step)
+    # h_guess <= 0: a fresh integration, its first step from Hairer's estimate
+    h = min(h_guess, max_step) if h_guess > 0.0 else initial_step(p, y, k, rtol, atol, max_step)
+    h_start = h
+    err_old = 1e-4
+    rejected = False
     steps = 0
+    n_rejected = 0
     w0 = w1 = w2 = 0.0
     saturated = False
     g_old = event_value(p, event_mode, y[0], y[1]) if event_mode != EVENT_NONE else 0.0
@@ -319,18 +329,26 @@ def integrate(
         for i in range(4):
             y_new[i] = st[i]
         err = error_norm(ks, y, y_new, h, rtol, atol)
+        fac11 = err**EXPO1 if math.isfinite(err) else 0.0
         if err > 1.0 or not math.isfinite(err):
-            factor = MIN_FACTOR if not math.isfinite(err) else max(MIN_FACTOR, SAFETY * err**ORDER_EXP)
-            h *= factor
-            if h < 1e-14:
+            h = h * MIN_FACTOR if not math.isfinite(err) else h / min(1.0 / FAC_MIN, fac11 / SAFETY)
+            rejected = True
+            n_rejected += 1
+            if not h >= 1e-14:  # also a nan step
                 res[RES_T] = t
                 for i in range(4):
                     res[RES_Y + i] = y[i]
-                res[RES_H] = h_guess
+                res[RES_H] = h_start
                 return UNDERFLOW, n_traj
             continue
         steps += 1
-        factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ORDER_EXP)
+        # the next step: h / fac, the PI controller of Hairer's DOP853 (rk_step)
+        fac = max(1.0 / FAC_MAX, min(1.0 / FAC_MIN, fac11 / err_old**BETA / SAFETY))
+        factor = 1.0 / fac
+        err_old = max(err, 1e-4)
+        if rejected:
+            factor = min(factor, 1.0)
+            rejected = False
         if event_mode != EVENT_NONE:
             g_new = event_value(p, event_mode, y_new[0], y_new[1])
             if g_old < 0.0 <= g_new and event_armed(event_mode, y_new[0], y_new[1]):
@@ -349,6 +367,7 @@ def integrate(
                 res[RES_QUAD + 1] = w1
                 res[RES_QUAD + 2] = w2
                 res[RES_STEPS] = steps
+                res[RES_REJECTED] = n_rejected
                 res[RES_H] = h
                 status = EVENT
                 if n_traj > 0:
@@ -395,6 +414,7 @@ def integrate(
     res[RES_QUAD + 1] = w1
     res[RES_QUAD + 2] = w2
     res[RES_STEPS] = steps
+    res[RES_REJECTED] = n_rejected
     res[RES_H] = h
     res[RES_SATURATED] = 1.0 if saturated else 0.0
     res[RES_ACCEPTED] = accepted

@@ -32,6 +32,7 @@ from walker_sim.engine.layout import (
     inline_kernel,
     kernel,
 )
+from walker_sim.engine.trig import sincos
 
 Deriv = tuple[float, float, float, float, float, float, float]
 
@@ -63,10 +64,11 @@ def stance_rhs(p: Array, t1: float, t2: float, d1: float, d2: float) -> Deriv:
     theta'' = M^-1 (S u - C theta' - g) (Eq. 21). The powers are the real actuators' theta1' u1
     and theta_H' u2 (their sum is theta'^T S u, Eq. 3) and the virtual ankle's theta1' u1 (Eq. 31).
     """
-    s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
-    # sin, cos of theta_H by the difference formulas: two sincos calls per evaluation instead of
-    # three (the transcendental calls are half of a step's cost); they differ from sin(theta_H),
-    # cos(theta_H) by rounding only.
+    # the inlined sincos of walker_sim.engine.trig (glibc's calls were a third of the CPU), and
+    # sin, cos of theta_H by the difference formulas: two evaluations instead of three; they
+    # differ from sin(theta_H), cos(theta_H) by rounding only.
+    s1, c1 = sincos(t1)
+    s2, c2 = sincos(t2)
     sh = s1 * c2 - c1 * s2
     ch = c1 * c2 + s1 * s2
     u1, u2, _ = law_torque_cos(p, c1, c2, d1, d2)

@@ -28,6 +28,7 @@ from walker_sim.engine.layout import (
     R,
     inline_kernel,
 )
+from walker_sim.engine.trig import sincos
 
 
 @inline_kernel
@@ -49,7 +50,7 @@ def com_velocity_x_cos(p: Array, c1: float, c2: float, d1: float, d2: float) -> 
 @inline_kernel
 def law_torque(p: Array, t1: float, t2: float, d1: float, d2: float) -> tuple[float, float, bool]:
     """[u1, u2] commanded by the law p[LAW], and whether its torque limit was hit."""
-    return law_torque_cos(p, math.cos(t1), math.cos(t2), d1, d2)
+    return law_torque_cos(p, sincos(t1)[1], sincos(t2)[1], d1, d2)
 
 
 @inline_kernel

@@ -61,7 +61,7 @@ from walker_sim.engine.layout import (
 )
 from walker_sim.engine.pushes import push_velocity_change
 
-H_FIRST = 1e-3  # the first trial step of a fresh integration [s]
+H_FIRST = 0.0  # a fresh integration: its first trial step from Hairer's estimate (rk_step)
 
 # step() out[]: the StepRecord's numbers; on a failure, its time and state
 S_PERIOD = 0

@@ -97,6 +97,12 @@ BASINS = {
         *("--feet", "flat", "--controller", "passive", "--slope", "0.0525"),
         *("--x", "theta1:-0.36:-0.18:200", "--y", "dtheta2:0.0:0.75:200"),
     ],
+    # the same map at --rtol 1e-8 (each heel strike within 1e-9 s of the default's; the same
+    # outcome in every cell: test_basin.py)
+    "passive --rtol 1e-8": [
+        *("--feet", "flat", "--controller", "passive", "--slope", "0.0525", "--rtol", "1e-8"),
+        *("--x", "theta1:-0.36:-0.18:200", "--y", "dtheta2:0.0:0.75:200"),
+    ],
     # the default gait: UVPDW, R = 0.5, phi = 0.01
     "uvpdw": ["--x", "theta1:-0.40:-0.22:200", "--y", "dtheta2:0.5:1.2:200"],
 }
@@ -231,7 +237,7 @@ def _bench_basins(tmp: Path, runs: int, drake: bool) -> None:
         walls, cpus, rates, cpu_rates, d_walls, d_cpus = [], [], [], [], [], []
         summary: dict[str, object] = {}
         for i in range(runs):
-            if drake and name == "passive":  # interleaved: Drake sees the same load
+            if drake and name.startswith("passive"):  # interleaved: Drake sees the same load
                 dw, dc = _drake_in_process(1000)
                 d_walls.append(dw)
                 d_cpus.append(dc)

@@ -38,7 +38,8 @@ import numpy as np
 from walker_analysis import distributed
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
 from walker_sim.batch import simulate_batch
-from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, engine_params, simulate_step
+from walker_sim.hybrid import DEFAULT_TOLERANCES, SIMULATOR_LIMITS, Failure, engine_params, simulate_step
+from walker_sim.integrator import Tolerances
 from walker_sim.state import WalkerState
 
 AXES = ("theta1", "dtheta1", "dtheta2")
@@ -47,6 +48,7 @@ AXIS_UNIT = {"theta1": "rad", "dtheta1": "rad/s", "dtheta2": "rad/s"}
 MAX_POINTS = 2000  # per axis
 MAX_CELLS = 1_000_000
 MAX_STEPS = 10_000
+RTOL_RANGE = (1e-13, 1e-6)  # --rtol: tighter is round-off; 1e-6 is the accuracy Drake defaults to
 CSV_FIELDS = ("ix", "iy", "theta1", "dtheta1", "dtheta2", "outcome", "steps", "reason")
 Section = tuple[float, float, float]
 Cell = tuple[int, int, Section]  # (ix, iy, post-impact section point)
@@ -127,7 +129,7 @@ def deviation(z: Section, fixed_point: Section) -> float:
 
 def walk_cell(
     model: Any, law: Callable[[float, float, float, float], tuple[float, float, bool]],
-    z: Section, fixed_point: Section, steps: int, tol: float,
+    z: Section, fixed_point: Section, steps: int, tol: float, tolerances: Tolerances | None = None,
 ) -> tuple[str, int, str]:  # fmt: skip
     """(outcome, heel strikes completed, reason) of one cell."""
     if deviation(z, fixed_point) < tol:
@@ -135,7 +137,7 @@ def walk_cell(
     state = WalkerState(z[0], -z[0], z[1], z[2])
     t = 0.0
     for k in range(steps):
-        out = simulate_step(model, law, state, t, limits=SIMULATOR_LIMITS)
+        out = simulate_step(model, law, state, t, limits=SIMULATOR_LIMITS, tolerances=tolerances)
         if isinstance(out, Failure):
             return "fell", k, f"{out.kind.value}: {out.message}"
         state, t = out.next_start, t + out.period
@@ -146,12 +148,18 @@ def walk_cell(
 
 @dataclass(frozen=True)
 class BasinJob:
-    """Everything a worker needs (picklable): the model flags, the fixed point, --steps, --tol."""
+    """Everything a worker needs (picklable): the model flags, the fixed point, --steps, --tol,
+    --rtol."""
 
     model_args: dict[str, Any]
     fixed_point: Section
     steps: int
     tol: float
+    rtol: float = DEFAULT_TOLERANCES.rtol
+
+    @property
+    def tolerances(self) -> Tolerances:
+        return Tolerances(rtol=self.rtol, atol=self.rtol)
 
 
 @functools.cache
@@ -167,7 +175,7 @@ def run_chunk(job: BasinJob, cells: Sequence[Cell], parallel: bool = False) -> l
     if not cells:
         return []
     starts = np.array([(z[0], -z[0], z[1], z[2]) for _, _, z in cells])
-    params = engine_params(model, law, SIMULATOR_LIMITS)
+    params = engine_params(model, law, SIMULATOR_LIMITS, job.tolerances)
     res = simulate_batch(params, starts, job.steps, job.fixed_point, job.tol, parallel)
     outcomes, steps = res.outcome.tolist(), res.steps.tolist()
     return [
@@ -237,6 +245,16 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument(
         "--tol", default="1e-3", help="converged: max norm distance to the fixed point (0 < TOL < 1)"
     )
+    p.add_argument(
+        "--rtol",
+        default=None,
+        help=(
+            "the integrator's local error tolerance (relative = absolute), "
+            f"{RTOL_RANGE[0]:g}..{RTOL_RANGE[1]:g}; default {DEFAULT_TOLERANCES.rtol:g}, as every path. "
+            "1e-8 is about 1.7x faster and locates each heel strike within 1e-9 s of the default; "
+            "1e-9 keeps the heel-strike times within 1e-9 s over 20 steps"
+        ),
+    )
     p.add_argument("--out", default=".", metavar="DIR", help="where basin.csv and basin.png go (default .)")
     p.add_argument("--workers", default=None, help="local worker processes (default: the CPU count)")
     p.add_argument(
@@ -270,8 +288,22 @@ def parse_tol(text: str) -> float:
     return tol
 
 
+def parse_rtol(text: str | None) -> float:
+    """--rtol: the engine's default when not given."""
+    if text is None:
+        return DEFAULT_TOLERANCES.rtol
+    try:
+        rtol = float(text)
+    except ValueError:
+        rtol = math.nan
+    lo, hi = RTOL_RANGE
+    if not (math.isfinite(rtol) and lo <= rtol <= hi):
+        raise UsageError(f"--rtol {text!r}: expected a number in [{lo:g}, {hi:g}]")
+    return rtol
+
+
 def _model_dict(args: argparse.Namespace) -> dict[str, Any]:
-    skip = {"func", "x", "y", "steps", "tol", "out", "workers", "json", "no_progress", "command"}
+    skip = {"func", "x", "y", "steps", "tol", "rtol", "out", "workers", "json", "no_progress", "command"}
     return {k: v for k, v in vars(args).items() if k not in skip}
 
 
@@ -287,6 +319,7 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler is not None:
         distributed.check_scheduler_address(args.scheduler)
     tol = parse_tol(args.tol)
+    rtol = parse_rtol(args.rtol)
     workers = (
         _int_flag("--workers", args.workers, 1, 256) if args.workers is not None else (os.cpu_count() or 1)
     )
@@ -303,12 +336,19 @@ def run(args: argparse.Namespace) -> int:
         return 1
     fp = to_section(cycle.fixed_point)
     cells = grid(x, y, fp)
-    job = BasinJob(_model_dict(args), fp, steps, tol)
+    job = BasinJob(_model_dict(args), fp, steps, tol, rtol)
     chunks = split(cells, workers)
     progress = Progress(len(cells), not args.no_progress)
     fn = functools.partial(run_chunk, job)
+
+    def on_done(index: int, result: Sequence[CellResult]) -> None:
+        progress(index, result)
+        # matplotlib's import (0.3-0.5 s) while the workers walk, not after them
+        if workers > 1 or args.scheduler is not None:
+            preload_plotting()
+
     with distributed.open_executor(workers, args.scheduler) as ex:
-        parts = run_chunks(fn, chunks, ex, progress, lambda: cf.ProcessPoolExecutor(max_workers=workers))
+        parts = run_chunks(fn, chunks, ex, on_done, lambda: cf.ProcessPoolExecutor(max_workers=workers))
     results = [r for part in parts for r in part]
     wall = time.monotonic() - t0
     csv_path, png_path = out / "basin.csv", out / "basin.png"
@@ -316,7 +356,7 @@ def run(args: argparse.Namespace) -> int:
     title = ", ".join(
         [f"{args.feet} feet, R = {model.params.radius:g} m, slope {model.params.slope:g} rad"]
         + [f"{k} {v}" for k, v in law.describe().items() if k != "torque_limit"]
-        + [f"{steps} steps, tol {tol:g}"]
+        + [f"{steps} steps, tol {tol:g}" + (f", rtol {rtol:g}" if rtol != DEFAULT_TOLERANCES.rtol else "")]
     )
     plot(results, x, y, fp, png_path, title)
     counts = {k: sum(1 for r in results if r[3] == k) for k in ("converged", "fell", "undecided")}
@@ -329,6 +369,7 @@ def run(args: argparse.Namespace) -> int:
         "y": {"name": y.name, "lo": y.lo, "hi": y.hi, "n": y.n},
         "steps": steps,
         "tol": tol,
+        "rtol": rtol,
         "workers": workers,
         "chunks": len(chunks),
         "wall_time": wall,
@@ -374,10 +415,18 @@ def read_csv(path: Path) -> list[CellResult]:
     ]
 
 
-def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Path, title: str) -> None:
+def preload_plotting() -> None:
+    """Import matplotlib for :func:`plot` (with the Agg backend): once, in the calling thread."""
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot
+
+
+def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Path, title: str) -> None:
+    import matplotlib
+
+    preload_plotting()
     import matplotlib.pyplot as plt
     import numpy as np
 
@@ -388,16 +437,17 @@ def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Pat
             steps[iy, ix] = n
         kind[iy, ix] = {"converged": 0, "fell": 1, "undecided": 2}[outcome]
 
-    def edges(a: Axis) -> Any:
-        v = np.array(a.values)
-        mid = 0.5 * (v[1:] + v[:-1])
-        return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+    def extent(a: Axis) -> tuple[float, float]:  # the outer cell edges of a uniform axis
+        half = 0.5 * (a.hi - a.lo) / (a.n - 1) if a.n > 1 else 0.5 * max(abs(a.lo), 1e-3)
+        return a.lo - half, a.hi + half
 
-    xe, ye = edges(x), edges(y)
+    # imshow of the uniform grid (pcolormesh drew 2 x 40,000 quads: 1.2 s of a 200 x 200 map)
+    box = (*extent(x), *extent(y))
     fig, ax = plt.subplots(figsize=(8, 6.5))
     other = np.ma.masked_where(kind == 0, kind)
-    ax.pcolormesh(xe, ye, other, cmap=matplotlib.colors.ListedColormap(["0.75", "#f5d76e"]), vmin=1, vmax=2)
-    mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(steps), cmap="viridis_r")
+    shown: dict[str, Any] = {"origin": "lower", "extent": box, "aspect": "auto", "interpolation": "nearest"}
+    ax.imshow(other, cmap=matplotlib.colors.ListedColormap(["0.75", "#f5d76e"]), vmin=1, vmax=2, **shown)
+    mesh = ax.imshow(np.ma.masked_invalid(steps), cmap="viridis_r", **shown)
     fig.colorbar(mesh, ax=ax, label="heel strikes to converge")
     ax.plot(fp[AXES.index(x.name)], fp[AXES.index(y.name)], "r*", ms=14, mec="k", label="fixed point")
     from matplotlib.patches import Patch

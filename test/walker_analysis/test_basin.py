@@ -14,7 +14,8 @@ import pytest
 import walker_analysis.basin as basin
 from walker_analysis.cli import main
 from walker_control.laws import make_law
-from walker_sim.hybrid import StepRecord, simulate_step
+from walker_sim.hybrid import StepRecord, simulate, simulate_step
+from walker_sim.integrator import Tolerances
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
 from walker_sim.state import WalkerState
@@ -159,6 +160,10 @@ def test_basin_text_summary_and_progress(capsys: pytest.CaptureFixture[str], tmp
         (["--tol", "0"], "--tol '0'"),
         (["--tol", "2"], "--tol '2'"),
         (["--workers", "0"], "--workers 0: expected an integer in [1, 256]"),
+        (["--rtol", "1e-3"], "--rtol '1e-3': expected a number in [1e-13, 1e-06]"),
+        (["--rtol", "0"], "--rtol '0'"),
+        (["--rtol", "nan"], "--rtol 'nan'"),
+        (["--rtol", "fast"], "--rtol 'fast'"),
         (["--phi", "inf"], "--phi"),
     ],
 )
@@ -174,3 +179,37 @@ def test_basin_bad_input(
     last = err.strip().splitlines()[-1]
     assert needle in last, last
     assert not (tmp_path / "o").exists()
+
+
+def test_rtol_trades_accuracy_the_map_does_not_see(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """--rtol 1e-8 (the fast setting the help names): the same outcome in every cell of a grid
+    across the basin's edge, each cell as walk_cell gives it at that tolerance, and heel strikes
+    located within 1e-9 s of the default's along a disturbed 20-step walk."""
+    args = ["basin", "--x", "theta1:-0.40:-0.22:6", "--y", "dtheta2:0.5:1.2:5", "--json", "--no-progress"]
+    code, out_default, _ = run(capsys, *args, "--workers", "1", "--out", str(tmp_path / "a"))
+    assert code == 0
+    code, out_fast, _ = run(capsys, *args, "--workers", "1", "--rtol", "1e-8", "--out", str(tmp_path / "b"))
+    assert code == 0
+    s_default, s_fast = json.loads(out_default), json.loads(out_fast)
+    assert s_default["rtol"] == 1e-11 and s_fast["rtol"] == 1e-8
+    assert 0 < s_default["fell"] < s_default["cells"]  # the grid crosses the basin's edge
+    rows_default = basin.read_csv(tmp_path / "a" / "basin.csv")
+    rows_fast = basin.read_csv(tmp_path / "b" / "basin.csv")
+    assert [r[3] for r in rows_default] == [r[3] for r in rows_fast]
+    model = WalkerModel(WalkerParameters())
+    law = make_law("uvpdw", model, phi=0.01).torque_flagged
+    loose = Tolerances(rtol=1e-8, atol=1e-8)
+    for row in rows_fast[::7]:
+        assert basin.walk_cell(model, law, row[2], FP, 40, 1e-3, loose) == row[3:]
+    # the help's figures: 1e-8 locates each heel strike within 1e-9 s of the default (its period);
+    # 1e-9 keeps the heel-strike times within 1e-9 s over 20 steps (measured: 4.7e-10 s and
+    # 6.8e-10 s on the default gait)
+    start = WalkerState(FP[0] + 0.01, -FP[0] - 0.01, FP[1], FP[2] - 0.1)
+    a, _ = simulate(model, law, start, 20)
+    b, _ = simulate(model, law, start, 20, tolerances=loose)
+    c, _ = simulate(model, law, start, 20, tolerances=Tolerances(rtol=1e-9, atol=1e-9))
+    assert len(a) == len(b) == len(c) == 20
+    assert max(abs(x.period - y.period) for x, y in zip(a, b, strict=True)) < 1e-9
+    assert max(abs((x.t_start + x.period) - (y.t_start + y.period)) for x, y in zip(a, c, strict=True)) < 1e-9

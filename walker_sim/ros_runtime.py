@@ -23,7 +23,7 @@ from types import FrameType, TracebackType
 from typing import Any, TypeVar, cast
 
 import rclpy
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException
@@ -184,6 +184,49 @@ def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> b
                 return False
             acked = publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))) and acked
     return acked
+
+
+BATCH_SCHEDULING = "batch_scheduling"
+BATCH_SCHEDULING_TEXT = (
+    "run every thread of this process under SCHED_BATCH (read-only; default true): its wake-ups "
+    "do not preempt the lockstep critical path (simulator and controller); same CPU share"
+)
+
+
+def declare_batch_scheduling(node: Node) -> bool:
+    """Declare the read-only ``batch_scheduling`` parameter (bool, default true) of a node that is
+    not on the lockstep critical path (analysis, recorder); its value. main() applies it
+    (:func:`batch_scheduling`) once the node exists, so a node built in a test process leaves that
+    process alone."""
+    descriptor = ParameterDescriptor(description=BATCH_SCHEDULING_TEXT, read_only=True)
+    return bool(node.declare_parameter(BATCH_SCHEDULING, True, descriptor).value)
+
+
+def batch_scheduling() -> int:
+    """Put every thread of this process (Fast DDS's receive and event threads too) under Linux's
+    SCHED_BATCH policy; how many threads were switched (0 where the policy does not exist).
+
+    SCHED_BATCH keeps a thread's nice level and CPU share (a node beside CPU hogs gets as much CPU
+    as before) but its wake-ups do not preempt a running thread: a subscriber that only has to keep
+    up (the recorder, the analysis node) no longer interrupts the simulator or the controller each
+    time a message reaches it, and takes what arrived when its turn comes. No privilege is needed.
+    Threads created later inherit the policy of the thread that creates them.
+    """
+    policy = getattr(os, "SCHED_BATCH", None)
+    if policy is None:
+        return 0
+    switched = 0
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        tids = [0]
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, policy, os.sched_param(0))
+            switched += 1
+        except OSError:  # a thread that just ended
+            continue
+    return switched
 
 
 F = TypeVar("F", bound=Callable[..., Any])

@@ -110,7 +110,14 @@ from walker_sim.ros_contract import (
     parse_model_description,
     shorten,
 )
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    batch_scheduling,
+    declare_batch_scheduling,
+    explain_undeclared_parameters,
+    spin,
+)
 from walker_sim.wire import JointStateLayout
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
@@ -141,6 +148,7 @@ class AnalysisNode(Node):
             reason = validate_parameter(name, self.get_parameter(name).value)
             if reason is not None:
                 raise ValueError(reason)
+        self.batch_scheduling = declare_batch_scheduling(self)  # applied by main()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._refused = ReportLimiter(1.0)  # unusable inputs, warned at most once a second
         explain_undeclared_parameters(self)
@@ -454,6 +462,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
                     print(f"analysis: error: {exc}", file=sys.stderr)
                     return 2
+                if node.batch_scheduling:
+                    batch_scheduling()
                 spin(node, stop)
                 return 0
             finally:

@@ -15,6 +15,8 @@ Parameters (all read-only once started):
   fsync             fsync every chunk (default false)
   executor          ``events`` (rclpy's C++ EventsExecutor; default) or ``single``
                     (SingleThreadedExecutor): the timers' and services' executor
+  batch_scheduling  every thread under SCHED_BATCH (default true): the recorder's wake-ups do not
+                    preempt the lockstep critical path (walker_sim.ros_runtime.batch_scheduling)
 
 Subscriptions are raw (no deserialization; taken every BATCH_S = 2 ms, in the order DDS received
 them, by walker_analysis.nodes.batched_takes, not one executor wake-up per message; the executor
@@ -79,6 +81,8 @@ from walker_sim.ros_contract import ERROR, OK, WARN, Diagnostics
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
+    batch_scheduling,
+    declare_batch_scheduling,
     explain_undeclared_parameters,
     import_message_type,
     parameter_validator,
@@ -235,6 +239,7 @@ class RecorderNode(Node):
         self.declare_parameter("max_bag_duration", 0.0, number)
         self.declare_parameter("fsync", False, fixed)
         self.declare_parameter("executor", EXECUTORS[0], fixed)
+        self.batch_scheduling = declare_batch_scheduling(self)
         output = str(self.get_parameter("output").value)
         reason = validate_parameter("output", output)
         if reason is not None:
@@ -442,6 +447,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except BagError as error:
                     print(f"recorder: error: {error}", file=sys.stderr)
                     return EXIT_BAG_ERROR
+                if node.batch_scheduling:
+                    batch_scheduling()
                 executor = make_executor(node.settings.executor)
                 executor.add_node(node)
                 while not stop.requested and node.failure is None:

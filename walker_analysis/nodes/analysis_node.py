@@ -51,6 +51,9 @@ Parameters (validated; a rejected value is refused with the reason):
                  strike before timing it from the samples.
   force_scale    float > 0 m/N, default 0.02: arrow length per newton.
   orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).
+  batch_scheduling  bool, default true, read-only: main() runs every thread of the process under
+                 SCHED_BATCH (walker_sim.ros_runtime.batch_scheduling): off the lockstep critical
+                 path, its wake-ups do not preempt the simulator or the controller.
 
 Memory is bounded over any run length: the last STEP_HISTORY step records, the current step's
 samples (StepTracker), EARLY_LIMIT early messages and orbit_length orbit points; the full

@@ -51,6 +51,9 @@ Parameters (validated; a rejected value is refused with the reason):
                  strike before timing it from the samples.
   force_scale    float > 0 m/N, default 0.02: arrow length per newton.
   orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).
+  batch_scheduling  bool, default true, read-only: main() runs every thread of the process under
+                 SCHED_BATCH (walker_sim.ros_runtime.batch_scheduling): off the lockstep critical
+                 path, its wake-ups do not preempt the simulator or the controller.
 
 Memory is bounded over any run length: the last STEP_HISTORY step records, the current step's
 samples (StepTracker), EARLY_LIMIT early messages and orbit_length orbit points; the full
@@ -110,7 +113,14 @@ from walker_sim.ros_contract import (
     parse_model_description,
     shorten,
 )
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, explain_undeclared_parameters, spin
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    batch_scheduling,
+    declare_batch_scheduling,
+    explain_undeclared_parameters,
+    spin,
+)
 from walker_sim.wire import JointStateLayout
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
@@ -141,6 +151,7 @@ class AnalysisNode(Node):
             reason = validate_parameter(name, self.get_parameter(name).value)
             if reason is not None:
                 raise ValueError(reason)
+        self.batch_scheduling = declare_batch_scheduling(self)  # applied by main()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._refused = ReportLimiter(1.0)  # unusable inputs, warned at most once a second
         explain_undeclared_parameters(self)
@@ -454,6 +465,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except (ValueError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
                     print(f"analysis: error: {exc}", file=sys.stderr)
                     return 2
+                if node.batch_scheduling:
+                    batch_scheduling()
                 spin(node, stop)
                 return 0
             finally:

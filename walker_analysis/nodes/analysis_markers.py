@@ -40,21 +40,25 @@ def fill_markers(
     stamp: TimeMsg,
     model: WalkerModel,
     s: Sequence[float],
-    x_off: float,
+    offset: tuple[float, float],
     com: tuple[float, float],
     f_g: tuple[float, float] | None,
     orbit_points: Iterable[Point],
     force_scale: float,
+    ground: Sequence[tuple[float, float]] | None = None,
 ) -> MarkerArray:
-    """Set ``markers`` (from :func:`make_markers`) to the sample ``s`` = (theta1, theta_H, ...)."""
-    legs, masses, orbit, arrow, ground = markers.markers
+    """Set ``markers`` (from :func:`make_markers`) to the sample ``s`` = (theta1, theta_H, ...):
+    the stance frame's world origin ``offset`` = (x, z), the world CoM ``com``, the ground as
+    LINE_LIST segment pairs (walker_analysis.live_ground; None: level at z = 0)."""
+    legs, masses, orbit, arrow, ground_marker = markers.markers
     for m in markers.markers:
         m.header.stamp = stamp
-    pts = stick_figure(model, s[0], s[0] - s[1], x_off)
+    pts = stick_figure(model, s[0], s[0] - s[1], *offset)
     legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
     masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
     orbit.points = list(orbit_points)  # the caller's Points (rclpy copies them into C at publish)
-    ground.points = [Point(x=com[0] - 2.0, y=0.0, z=0.0), Point(x=com[0] + 2.0, y=0.0, z=0.0)]
+    line = ground if ground is not None else [(com[0] - 2.0, 0.0), (com[0] + 2.0, 0.0)]
+    ground_marker.points = [Point(x=x, y=0.0, z=z) for x, z in line]
     if f_g is None:
         arrow.action = Marker.DELETE
         arrow.points = []
@@ -69,14 +73,16 @@ def fill_markers(
 
 
 def stick_figure(
-    model: WalkerModel, theta1: float, theta2: float, x_offset: float
+    model: WalkerModel, theta1: float, theta2: float, x_offset: float, z_offset: float = 0.0
 ) -> dict[str, list[tuple[float, float]]]:
-    """World-frame points: legs as segment pairs (hip to each leg's end), the three point masses."""
+    """World-frame points: legs as segment pairs (hip to each leg's end), the three point masses;
+    the stance frame's origin at world (x_offset, z_offset)."""
     (sx, sz), (hx, hz), (wx, wz) = model.point_masses(theta1, theta2)
     l = model.l
     tip1 = (hx - l * math.sin(theta1), hz - l * math.cos(theta1))
     tip2 = (hx - l * math.sin(theta2), hz - l * math.cos(theta2))
-    hip = (hx + x_offset, hz)
-    legs = [hip, (tip1[0] + x_offset, tip1[1]), hip, (tip2[0] + x_offset, tip2[1])]
-    masses = [(sx + x_offset, sz), hip, (wx + x_offset, wz)]
+    dx, dz = x_offset, z_offset
+    hip = (hx + dx, hz + dz)
+    legs = [hip, (tip1[0] + dx, tip1[1] + dz), hip, (tip2[0] + dx, tip2[1] + dz)]
+    masses = [(sx + dx, sz + dz), hip, (wx + dx, wz + dz)]
     return {"legs": legs, "masses": masses}

@@ -87,6 +87,7 @@ from visualization_msgs.msg import MarkerArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
+from walker_analysis.live_ground import LiveGround, parse_strike_ground
 from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
 from walker_analysis.nodes.analysis_parameters import (
     PARAMETERS,
@@ -175,6 +176,7 @@ class AnalysisNode(Node):
         # CoM orbit as the marker's own Point objects: one made per analysed sample, not
         # orbit_length of them per marker array
         self._orbit: deque[Point] = deque(maxlen=self.orbit_length)
+        self.ground = LiveGround()  # the stance ground's z from the heel_strike events' ground_step
         latched = _QOS(
             depth=1,
             history=HistoryPolicy.KEEP_LAST,
@@ -261,6 +263,7 @@ class AnalysisNode(Node):
         self.tracker = StepTracker(self.model, self.strike_wait)
         self._count = 0
         self._orbit.clear()
+        self.ground.reset()
         self.log.info(f"model: {params.to_dict()}")
         early, self._early = list(self._early), deque(maxlen=EARLY_LIMIT)
         handlers = {"joint_states": self._on_joint_state, "heel_strike": self._on_heel_strike}
@@ -299,6 +302,7 @@ class AnalysisNode(Node):
             return
         t = parse_reset(msg.data)
         if t is not None:
+            self.ground.reset()
             self._publish_steps(self.tracker.add_reset(t))
 
     def _publish_steps(self, steps: list[StepMetrics]) -> None:
@@ -317,6 +321,9 @@ class AnalysisNode(Node):
         marked = parse_disturbance(msg.data)
         if marked is not None:
             self._disturbances.append(marked)
+        ground = parse_strike_ground(msg.data)
+        if ground is not None:
+            self.ground.add_strike(*ground)
 
     def _on_joint_state_raw(self, data: bytes) -> None:
         """joint_states as CDR bytes: the simulator's layout at fixed offsets, else rclpy's."""
@@ -443,13 +450,24 @@ class AnalysisNode(Node):
         self._scalars.header.stamp = stamp
         self._scalars.position = values
         self.pub_scalars.publish(self._scalars)
-        com = (x_off + float(r.com_x[0]), float(r.com_z[0]))
+        z_off = self.ground.z_at(t)
+        com = (x_off + float(r.com_x[0]), z_off + float(r.com_z[0]))
         self._orbit.append(Point(x=com[0], y=0.0, z=com[1]))
         if self.marker_period > 0.0 and t >= self._next_marker:
             self._next_marker = t + self.marker_period
             f_g = None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
+            ground = self.ground.polyline(com[0] - 2.0, com[0] + 2.0, t)
             markers = fill_markers(
-                self._markers, stamp, model, s, x_off, com, f_g, self._orbit, self.force_scale
+                self._markers,
+                stamp,
+                model,
+                s,
+                (x_off, z_off),
+                com,
+                f_g,
+                self._orbit,
+                self.force_scale,
+                ground,
             )
             self.pub_markers.publish(markers)
 

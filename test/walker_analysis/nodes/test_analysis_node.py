@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import time
@@ -163,3 +164,64 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         ex.shutdown()
         node.destroy_node()
         feeder.destroy_node()
+
+
+def test_markers_stand_on_the_stepped_ground(ros: Any) -> None:
+    """A heel_strike event with ground_step h lowers the stick figure, the CoM orbit and the ground
+    line by h from that strike on, with a riser between the old and the new stance origin (they
+    were drawn on z = 0 whatever the terrain)."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+
+    h = 0.03125
+    run = _run(Feet.FLAT)
+    s, model = run.samples, run.model
+    x_off = running_quantities(model, s).x_offset
+    node = AnalysisNode(context=ros)
+    try:
+        sent: list[Any] = []
+        # copies: the node refills one MarkerArray at every publication
+        node.pub_markers.publish = lambda m: sent.append(copy.deepcopy(m))  # type: ignore[method-assign]
+        description = {**run.params.to_dict(), "rate": 500.0, "mode": "lockstep", "initial_state": [0.0] * 4}
+        node._on_model(String(data=json.dumps(description)))
+        assert node.model is not None
+        strikes = list(run.strike_times)
+        first = strikes[0]
+        before: list[Any] = []
+        for k in range(len(s)):
+            msg = JointState()
+            ns = round(float(s.t[k]) * 1e9)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+            msg.name = ["stance_ankle", "hip"]
+            msg.position = [float(s.theta1[k]), float(s.theta_h[k])]
+            msg.velocity = [float(s.dtheta1[k]), float(s.dtheta_h[k])]
+            msg.effort = [float(s.u1[k]), float(s.u2[k])]
+            node._on_joint_state(msg)
+            while strikes and strikes[0] <= s.t[k]:
+                ts = strikes.pop(0)
+                if ts == first:
+                    before = list(sent)
+                j = min(int(np.searchsorted(s.t, ts, side="right")), len(s) - 1)
+                event = {"event": "heel_strike", "time": ts, "step": 1, "x_offset": float(x_off[j])}
+                event["ground_step"] = h if ts == first else 0.0
+                node._on_heel_strike(String(data=json.dumps(event)))
+        assert before and len(sent) > len(before)
+        # the stance foot (point feet: the end of the first leg segment) on the ground of its step
+        for arr, z in ((before[-1], 0.0), (sent[-1], -h)):
+            legs, _, orbit, _, ground = arr.markers
+            assert abs(legs.points[1].z - z) < 1e-12
+            stamp = legs.header.stamp.sec + legs.header.stamp.nanosec * 1e-9
+            k = int(np.argmin(np.abs(s.t - stamp)))  # the sample this array shows
+            assert abs(orbit.points[-1].z - (z + float(s.evaluate(model).com_z[k]))) < 1e-12
+            zs = {round(p.z, 12) for p in ground.points}
+            assert zs == ({0.0} if z == 0.0 else {0.0, -h})
+        pts = [(p.x, p.z) for p in sent[-1].markers[4].points]
+        risers = [(a, b) for a, b in zip(pts[::2], pts[1::2], strict=True) if a[0] == b[0] and a[1] != b[1]]
+        assert len(risers) == 1 and risers[0][0][1] == 0.0 and risers[0][1][1] == -h
+        x0 = float(x_off[int(np.searchsorted(s.t, first, side="right")) - 1])
+        x1 = float(x_off[int(np.searchsorted(s.t, first, side="right"))])
+        assert risers[0][0][0] == pytest.approx(0.5 * (x0 + x1))
+    finally:
+        node.destroy_node()

@@ -251,7 +251,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help=(
             "the integrator's local error tolerance (relative = absolute), "
             f"{RTOL_RANGE[0]:g}..{RTOL_RANGE[1]:g}; default {DEFAULT_TOLERANCES.rtol:g}, as every path. "
-            "1e-8 is about 1.7x faster and locates each heel strike within 1e-9 s of the default; "
+            "1e-8 takes about 1.7x less integration CPU and locates each heel strike within 1e-9 s "
+            "of the default's; "
             "1e-9 keeps the heel-strike times within 1e-9 s over 20 steps"
         ),
     )

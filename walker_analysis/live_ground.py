@@ -34,11 +34,13 @@ class LiveGround:
 
     max_risers: int = 256
     risers: list[Riser] = field(default_factory=list)
+    _times: list[float] = field(default_factory=list)  # risers' times, for z_at's bisection per sample
     _last_x: float = 0.0  # the stance origin before the next heel strike
 
     def reset(self) -> None:
         """A reset: the walker starts again at x = 0 on the level ground."""
         self.risers.clear()
+        self._times.clear()
         self._last_x = 0.0
 
     def add_strike(self, time: float, x_offset: float, h: float) -> None:
@@ -48,14 +50,16 @@ class LiveGround:
         if math.isfinite(h) and h != 0.0 and (not self.risers or time > self.risers[-1].time):
             z = self.risers[-1].z_after if self.risers else 0.0
             self.risers.append(Riser(time, 0.5 * (self._last_x + x_offset), z, z - h))
-            del self.risers[: max(0, len(self.risers) - self.max_risers)]
+            self._times.append(time)
+            drop = max(0, len(self.risers) - self.max_risers)
+            del self.risers[:drop], self._times[:drop]
         self._last_x = x_offset
 
     def z_at(self, time: float) -> float:
         """World z [m] of the stance ground at sim time ``time``."""
         if not self.risers:
             return 0.0
-        k = bisect.bisect_right([r.time for r in self.risers], time)
+        k = bisect.bisect_right(self._times, time)
         return self.risers[k - 1].z_after if k > 0 else self.risers[0].z_before
 
     def polyline(self, x_lo: float, x_hi: float, time: float) -> list[tuple[float, float]]:

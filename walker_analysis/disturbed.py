@@ -11,11 +11,12 @@ Pure: the analysis node, ``walker analyze`` and ``walker bringup`` share it.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
+
+from walker_analysis.samples import finite_number, json_object
 
 RECOVERY_TOLERANCE = 0.01  # relative, on the step speed
 RECOVERY_RUN = 3  # steps in a row
@@ -39,20 +40,9 @@ def disturbance_label(event: dict[str, Any]) -> str:
 
 def parse_disturbance(text: str) -> tuple[float, str] | None:
     """(heel-strike time, label) of a disturbed step's heel_strike JSON, else None."""
-    try:
-        data = json.loads(text)
-    except (ValueError, TypeError):
-        return None
-    if not isinstance(data, dict):
-        return None
-    t = data.get("time")
-    if isinstance(t, bool) or not isinstance(t, int | float):
-        return None
-    try:
-        t = float(t)  # a JSON integer may be too large for a float
-    except OverflowError:
-        return None
-    if not math.isfinite(t):
+    data = json_object(text)
+    t = finite_number(data.get("time")) if data is not None else None
+    if data is None or t is None:
         return None
     label = disturbance_label(data)
     return (t, label) if label else None

@@ -12,9 +12,10 @@ trajectory, which a live view does not have yet).
 from __future__ import annotations
 
 import bisect
-import json
 import math
 from dataclasses import dataclass, field
+
+from walker_analysis.samples import finite_number, json_object
 
 
 @dataclass(frozen=True)
@@ -84,22 +85,10 @@ class LiveGround:
 def parse_strike_ground(text: str) -> tuple[float, float, float] | None:
     """(time, x_offset, ground_step) of a heel_strike JSON payload, or None when one is missing
     or not a finite number (ground_step may be absent: 0)."""
-    try:
-        data = json.loads(text)
-    except (ValueError, TypeError):
+    data = json_object(text)
+    if data is None:
         return None
-    if not isinstance(data, dict):
-        return None
-    values = []
-    for key, default in (("time", None), ("x_offset", None), ("ground_step", 0.0)):
-        v = data.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            return None
-        try:
-            v = float(v)
-        except OverflowError:
-            return None
-        if not math.isfinite(v):
-            return None
-        values.append(v)
-    return values[0], values[1], values[2]
+    t, x, h = (
+        finite_number(data.get(k, d)) for k, d in (("time", None), ("x_offset", None), ("ground_step", 0.0))
+    )
+    return None if t is None or x is None or h is None else (t, x, h)

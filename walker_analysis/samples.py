@@ -86,6 +86,26 @@ class JointSamples:
 _COLUMNS = ("t", "theta1", "theta_h", "dtheta1", "dtheta_h", "u1", "u2")
 
 
+def json_object(text: str) -> dict[str, Any] | None:
+    """The JSON object in an event payload, or None (not JSON, or not an object)."""
+    try:
+        data = json.loads(text)
+    except (ValueError, TypeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def finite_number(value: object) -> float | None:
+    """A JSON number as a finite float, else None (bools, strings, nan, inf, integers too large)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    try:
+        v = float(value)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) else None
+
+
 def parse_heel_strike(text: str) -> float | None:
     """The strike time [s] from a ``heel_strike`` std_msgs/String JSON payload, or None.
 

@@ -52,6 +52,20 @@ def _spin_until(executor: Any, cond: Any, timeout: float = 20.0) -> bool:
     return True
 
 
+def _joint_state(s: Any, k: int) -> Any:
+    """Sample k of the samples ``s`` as the simulator's JointState."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    ns = round(float(s.t[k]) * 1e9)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    msg.name = ["stance_ankle", "hip"]
+    msg.position = [float(s.theta1[k]), float(s.theta_h[k])]
+    msg.velocity = [float(s.dtheta1[k]), float(s.dtheta_h[k])]
+    msg.effort = [float(s.u1[k]), float(s.u2[k])]
+    return msg
+
+
 @pytest.mark.parametrize("feet", [Feet.FLAT, Feet.SEMICIRCULAR])
 def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
     from geometry_msgs.msg import Vector3Stamped
@@ -102,14 +116,7 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         s = run.samples
         strikes = list(run.strike_times)
         for k in range(len(s)):
-            msg = JointState()
-            ns = round(float(s.t[k]) * 1e9)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-            msg.name = ["stance_ankle", "hip"]
-            msg.position = [float(s.theta1[k]), float(s.theta_h[k])]
-            msg.velocity = [float(s.dtheta1[k]), float(s.dtheta_h[k])]
-            msg.effort = [float(s.u1[k]), float(s.u2[k])]
-            pub_js.publish(msg)
+            pub_js.publish(_joint_state(s, k))
             assert _spin_until(ex, lambda k=k: node.samples == k + 1)  # lockstep: one sample at a time
             while strikes and strikes[0] <= s.t[k]:  # the simulator's event follows the tick's state
                 event = {"event": "heel_strike", "time": strikes.pop(0), "step": 1}
@@ -170,7 +177,6 @@ def test_markers_stand_on_the_stepped_ground(ros: Any) -> None:
     """A heel_strike event with ground_step h lowers the stick figure, the CoM orbit and the ground
     line by h from that strike on, with a riser between the old and the new stance origin (they
     were drawn on z = 0 whatever the terrain)."""
-    from sensor_msgs.msg import JointState
     from std_msgs.msg import String
 
     from walker_analysis.nodes.analysis_node import AnalysisNode
@@ -191,14 +197,7 @@ def test_markers_stand_on_the_stepped_ground(ros: Any) -> None:
         first = strikes[0]
         before: list[Any] = []
         for k in range(len(s)):
-            msg = JointState()
-            ns = round(float(s.t[k]) * 1e9)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
-            msg.name = ["stance_ankle", "hip"]
-            msg.position = [float(s.theta1[k]), float(s.theta_h[k])]
-            msg.velocity = [float(s.dtheta1[k]), float(s.dtheta_h[k])]
-            msg.effort = [float(s.u1[k]), float(s.u2[k])]
-            node._on_joint_state(msg)
+            node._on_joint_state(_joint_state(s, k))
             while strikes and strikes[0] <= s.t[k]:
                 ts = strikes.pop(0)
                 if ts == first:

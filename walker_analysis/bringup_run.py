@@ -15,7 +15,8 @@ from typing import Any, TextIO
 
 from walker_analysis import executables
 from walker_analysis.bringup_plan import BRINGUP_NODE, NodeSpec, Plan, node_argv
-from walker_analysis.bringup_tables import brief, is_number, json_object, number, step_label
+from walker_analysis.bringup_tables import brief, is_number, step_label
+from walker_sim.payloads import finite_number, json_object
 from walker_sim.ros_runtime import FLUSH_TIMEOUT
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
@@ -145,7 +146,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         state.strikes.append(ev)
         state.sim_time = float(ev["time"])
         if not args.quiet:
-            x_m, v = number(ev.get("com_x")), number(ev.get("speed"))
+            x_m, v = finite_number(ev.get("com_x")), finite_number(ev.get("speed"))
             v_text = None if v is None else round(v, 4)
             print(
                 f"  t = {ev['time']:8.3f} s  step {step_label(ev)}  x = {x_m or 0.0:7.3f} m"

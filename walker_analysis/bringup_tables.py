@@ -5,34 +5,14 @@ node's ``analysis/steps`` records.
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Sequence
 from typing import Any
 
-
-def json_object(text: str) -> dict[str, Any] | None:
-    """``text`` as a JSON object, None for anything else (these topics are open to anyone)."""
-    try:
-        value = json.loads(text)
-    except (ValueError, RecursionError):
-        return None
-    return value if isinstance(value, dict) else None
-
-
-def number(value: Any) -> float | None:
-    """A finite int or float as a float (None for a bool, an int too large for a float, ...)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    try:
-        x = float(value)
-    except OverflowError:
-        return None
-    return x if math.isfinite(x) else None
+from walker_sim.payloads import finite_number
 
 
 def is_number(value: Any) -> bool:
-    return number(value) is not None
+    return finite_number(value) is not None
 
 
 def brief(ev: dict[str, Any]) -> str:

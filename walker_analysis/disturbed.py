@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from walker_analysis.samples import finite_number, json_object
+from walker_sim.payloads import finite_number, json_object
 
 RECOVERY_TOLERANCE = 0.01  # relative, on the step speed
 RECOVERY_RUN = 3  # steps in a row

@@ -36,6 +36,7 @@ from foxglove import Channel, Schema
 from foxglove.websocket import ChannelView, Client, ServerListener
 
 from walker_analysis.codec import CdrError, decode_string
+from walker_sim.payloads import JSON_ERRORS
 
 STRING_TYPE = "std_msgs/msg/String"
 JSON_SUFFIX = "/json"
@@ -97,7 +98,7 @@ def json_object(data: bytes) -> dict[str, Any] | None:
     """The JSON object in a CDR std_msgs/String, NaN and inf turned into null; None if not one."""
     try:
         value = json.loads(decode_string(data), parse_constant=lambda _c: None)
-    except (CdrError, ValueError):
+    except (CdrError, *JSON_ERRORS):
         return None
     if not isinstance(value, dict):
         return None

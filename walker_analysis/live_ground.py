@@ -15,7 +15,7 @@ import bisect
 import math
 from dataclasses import dataclass, field
 
-from walker_analysis.samples import finite_number, json_object
+from walker_sim.payloads import finite_number, json_object
 
 
 @dataclass(frozen=True)

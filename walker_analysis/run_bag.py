@@ -27,6 +27,7 @@ from walker_analysis.model_args import UsageError
 from walker_analysis.sampled_run import SampledRun
 from walker_analysis.samples import JointSamples, params_from_description, parse_heel_strike, parse_reset
 from walker_sim.parameters import WalkerParameters
+from walker_sim.payloads import JSON_ERRORS
 
 
 def _pick_topic(topics: dict[str, str], basename: str, type_name: str, namespace: str | None) -> str | None:
@@ -90,7 +91,7 @@ def load_bag(
                         resets.append(t)
                 elif msg.topic == md and description is None:
                     description = json.loads(decode_string(msg.data))
-            except (CdrError, ValueError):
+            except (CdrError, *JSON_ERRORS):
                 continue
     if description is not None:
         try:

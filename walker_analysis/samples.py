@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from walker_analysis import virtual_gravity as vg
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
+from walker_sim.payloads import finite_number, json_object, json_value
 
 Array = NDArray[np.float64]
 
@@ -86,41 +87,16 @@ class JointSamples:
 _COLUMNS = ("t", "theta1", "theta_h", "dtheta1", "dtheta_h", "u1", "u2")
 
 
-def json_object(text: str) -> dict[str, Any] | None:
-    """The JSON object in an event payload, or None (not JSON, or not an object)."""
-    try:
-        data = json.loads(text)
-    except (ValueError, TypeError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
-def finite_number(value: object) -> float | None:
-    """A JSON number as a finite float, else None (bools, strings, nan, inf, integers too large)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    try:
-        v = float(value)
-    except OverflowError:
-        return None
-    return v if math.isfinite(v) else None
-
-
 def parse_heel_strike(text: str) -> float | None:
     """The strike time [s] from a ``heel_strike`` std_msgs/String JSON payload, or None.
 
     Accepted: ``{"time": t}``, ``{"t": t}``, ``{"stamp": t}`` or ``{"sim_time": t}`` with t in
     seconds, or a stamp object ``{"sec": s, "nanosec": ns}`` under any of these keys.
     """
-    try:
-        data = json.loads(text)
-    except (ValueError, TypeError):
-        return None
-    if isinstance(data, int | float) and not isinstance(data, bool):
-        try:
-            return float(data) if math.isfinite(data) else None
-        except OverflowError:  # an integer too large for a float
-            return None
+    data = json_value(text)
+    bare = finite_number(data)
+    if bare is not None or isinstance(data, int | float):  # a bare number: finite or refused
+        return bare
     if not isinstance(data, dict):
         return None
     for key in ("time", "t", "stamp", "sim_time"):
@@ -153,13 +129,7 @@ def parse_reset(text: str) -> float | None:
     """The reset time [s] from a ``status`` std_msgs/String JSON payload ``{"event": "reset",
     "time": t, ...}`` (the stamp of the first joint state after the reset), or None for any
     other payload."""
-    try:
-        data = json.loads(text)
-    except (ValueError, TypeError):
+    data = json_object(text)
+    if data is None or data.get("event") != "reset":
         return None
-    if not isinstance(data, dict) or data.get("event") != "reset":
-        return None
-    value = data.get("time")
-    if isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
-        return float(value)
-    return None
+    return finite_number(data.get("time"))

@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 
 from walker_sim.errors import ParameterError
 from walker_sim.parameters import WalkerParameters
+from walker_sim.payloads import JSON_ERRORS
 from walker_sim.wire import JointStateLayout
 
 # --- names ---------------------------------------------------------------------------------------
@@ -268,7 +269,7 @@ def parse_model_description(text: str) -> tuple[WalkerParameters, dict[str, Any]
     """(WalkerParameters, the whole JSON object) from the simulator's latched description."""
     try:
         desc = json.loads(text)
-    except ValueError as exc:
+    except JSON_ERRORS as exc:
         raise ModelDescriptionError(f"model_description is not JSON: {exc}") from None
     if not isinstance(desc, dict):
         raise ModelDescriptionError(f"model_description is a JSON {type(desc).__name__}, expected an object")

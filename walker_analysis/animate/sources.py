@@ -18,7 +18,6 @@ terrain (ground steps at the heel strikes), stopping at a fall.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +29,7 @@ from walker_analysis.animate.errors import AnimateError
 from walker_analysis.animate.track import Push, Swap, Track, track_from_samples
 from walker_analysis.steps import JointSamples
 from walker_sim.disturbances import Terrain
+from walker_sim.payloads import finite_number, json_object
 
 VECTOR3_STAMPED = "geometry_msgs/msg/Vector3Stamped"
 STRING = "std_msgs/msg/String"
@@ -40,30 +40,24 @@ def _json(data: bytes) -> dict[str, Any] | None:
     from walker_analysis.codec import CdrError, decode_string
 
     try:
-        value = json.loads(decode_string(data))
-    except (CdrError, ValueError):
+        text = decode_string(data)
+    except CdrError:
         return None
-    return value if isinstance(value, dict) else None
-
-
-def _float(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        return None
-    return float(value)
+    return json_object(text)
 
 
 def _push(event: dict[str, Any]) -> Push | None:
-    t = _float(event.get("time"))
+    t = finite_number(event.get("time"))
     if t is None:
         return None
     force = event.get("force", event.get("impulse", (0.0, 0.0)))
     fx, fz = 0.0, 0.0
     if isinstance(force, list | tuple) and len(force) >= 2:
-        fx, fz = _float(force[0]) or 0.0, _float(force[-1]) or 0.0
+        fx, fz = finite_number(force[0]) or 0.0, finite_number(force[-1]) or 0.0
     label = event.get("label")
     if not isinstance(label, str):
-        label = push_label(fx, fz, _float(event.get("energy_change")))
-    return Push(t, (fx, fz), _float(event.get("duration")) or 0.0, label)
+        label = push_label(fx, fz, finite_number(event.get("energy_change")))
+    return Push(t, (fx, fz), finite_number(event.get("duration")) or 0.0, label)
 
 
 def push_label(px: float, pz: float, energy_change: float | None) -> str:
@@ -111,13 +105,13 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
             event = _json(msg.data)
             if event is None:
                 continue
-            kind, t = events[msg.topic], _float(event.get("time"))
+            kind, t = events[msg.topic], finite_number(event.get("time"))
             name = event.get("event")
             if kind == "heel_strike" and t is not None:
-                speed = _float(event.get("speed"))
+                speed = finite_number(event.get("speed"))
                 if speed is not None:  # the first step too: it began at the start state
                     speeds[t] = speed
-                h = _float(event.get("ground_step"))
+                h = finite_number(event.get("ground_step"))
                 if h is not None:
                     heights[t] = h
                 if isinstance(event.get("controller"), str):

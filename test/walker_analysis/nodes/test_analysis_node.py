@@ -224,3 +224,31 @@ def test_markers_stand_on_the_stepped_ground(ros: Any) -> None:
         assert risers[0][0][0] == pytest.approx(0.5 * (x0 + x1))
     finally:
         node.destroy_node()
+
+
+def test_deeply_nested_json_from_a_stranger_is_refused(ros: Any) -> None:
+    """'[' * 100000 on model_description, heel_strike or status made json.loads raise
+    RecursionError inside the node's callback, which ended the node; now each is refused."""
+    from std_msgs.msg import String
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+    from walker_sim.ros_contract import ModelDescriptionError, parse_model_description
+
+    deep = String(data="[" * 100_000)
+    with pytest.raises(ModelDescriptionError, match="not JSON"):
+        parse_model_description(deep.data)
+    node = AnalysisNode(context=ros)
+    try:
+        node._on_model(deep)
+        assert node.model is None
+        run = _run(Feet.FLAT)
+        description = {**run.params.to_dict(), "rate": 500.0, "mode": "lockstep", "initial_state": [0.0] * 4}
+        node._on_model(String(data=json.dumps(description)))
+        assert node.model is not None
+        node._on_heel_strike(deep)
+        node._on_status(deep)
+        node._on_status(String(data='{"event": "reset", "time": ' + "9" * 400 + "}"))
+        node._on_joint_state(_joint_state(run.samples, 0))
+        assert node.samples == 1 and node.ground.risers == []
+    finally:
+        node.destroy_node()

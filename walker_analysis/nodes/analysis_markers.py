@@ -45,11 +45,11 @@ def fill_markers(
     f_g: tuple[float, float] | None,
     orbit_points: Iterable[Point],
     force_scale: float,
-    ground: Sequence[tuple[float, float]] | None = None,
+    ground: Sequence[tuple[float, float]],
 ) -> MarkerArray:
     """Set ``markers`` (from :func:`make_markers`) to the sample ``s`` = (theta1, theta_H, ...):
     the stance frame's world origin ``offset`` = (x, z), the world CoM ``com``, the ground as
-    LINE_LIST segment pairs (walker_analysis.live_ground; None: level at z = 0)."""
+    LINE_LIST segment pairs (walker_analysis.live_ground)."""
     legs, masses, orbit, arrow, ground_marker = markers.markers
     for m in markers.markers:
         m.header.stamp = stamp
@@ -57,8 +57,7 @@ def fill_markers(
     legs.points = [Point(x=x, y=0.0, z=z) for x, z in pts["legs"]]
     masses.points = [Point(x=x, y=0.0, z=z) for x, z in pts["masses"]]
     orbit.points = list(orbit_points)  # the caller's Points (rclpy copies them into C at publish)
-    line = ground if ground is not None else [(com[0] - 2.0, 0.0), (com[0] + 2.0, 0.0)]
-    ground_marker.points = [Point(x=x, y=0.0, z=z) for x, z in line]
+    ground_marker.points = [Point(x=x, y=0.0, z=z) for x, z in ground]
     if f_g is None:
         arrow.action = Marker.DELETE
         arrow.points = []

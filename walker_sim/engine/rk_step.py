@@ -34,6 +34,9 @@ EXPO1 = 1.0 / 8.0 - BETA * 0.2  # the error estimate is O(h^8)
 N_STAGES = 12
 N_ROWS = 13  # k0, the 11 further stages, and rhs(y_new)
 
+# The tableau as arrays: TAB_C for the quadrature's sub-steps; TAB_A, TAB_B, TAB_E3, TAB_E5 are
+# what the written-out step and norm below were generated from (test_engine_rk_step.py runs the
+# loops over them as the reference).
 TAB_A = np.zeros((N_STAGES, N_STAGES))
 for _i, _row in enumerate(A_ROWS):
     for _j, _a in _row:

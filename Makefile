@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv demo test lint typecheck unit bench clean
+.PHONY: venv demo test lint typecheck unit bench clean pyc
 
 # The compiled engine (README, "The compiled engine"): its ahead-of-time module, rebuilt when an
 # engine source changes (the module checks its stamp itself and falls back to the JIT when it is
@@ -28,7 +28,7 @@ $(ENGINE_STAMP): $(STAMP) $(ENGINE_SOURCES)
 	$(PY) -m walker_sim.engine.warm
 	@mkdir -p $(dir $(ENGINE_STAMP)) && touch $(ENGINE_STAMP)
 
-demo: venv
+demo: venv pyc
 	$(VENV)/bin/walker demo
 
 lint: venv
@@ -38,11 +38,17 @@ lint: venv
 typecheck: venv
 	$(VENV)/bin/mypy
 
-test: venv lint typecheck
+test: venv lint typecheck pyc
 	$(PY) -m pytest -q
 
-bench: venv
+bench: venv pyc
 	$(PY) bench/run.py
+
+# The package's bytecode, written whether or not PYTHONDONTWRITEBYTECODE is set (as in many
+# containers, and on this project's machines): without it every process compiles some 35 of its
+# modules again, 40-50 ms of each start of `walker` and of every node. Only stale files are redone.
+pyc: venv
+	$(PY) -m compileall -q walker_sim walker_analysis walker_control
 
 clean:
 	rm -rf build install log .pytest_cache .mypy_cache .ruff_cache

@@ -389,13 +389,35 @@ def run(args: argparse.Namespace) -> int:
 
 
 def write_csv(results: Sequence[CellResult], path: Path) -> None:
-    """One row per cell, coordinates at full precision (repr); written whole, then renamed."""
+    """One row per cell, coordinates at full precision (repr); written whole, then renamed.
+
+    The same bytes as ``csv.writer`` (QUOTE_MINIMAL; a reason with a carriage return is quoted
+    too, so it reads back), built as one string: csv.writer took 0.2-0.3 s of a 200 x 200 map,
+    after the workers, on the critical path. A grid has few distinct coordinates, outcomes and
+    reasons: each is formatted once."""
+    quoted: dict[str, str] = {}
+    number: dict[float, str] = {}
+
+    def text(s: str) -> str:
+        q = quoted.get(s)
+        if q is None:
+            q = quoted[s] = '"' + s.replace('"', '""') + '"' if any(c in s for c in ',"\r\n') else s
+        return q
+
+    def num(v: float) -> str:
+        if v == 0.0:  # 0.0 and -0.0 are one dict key
+            return repr(v)
+        r = number.get(v)
+        if r is None:
+            r = number[v] = repr(v)
+        return r
+
+    lines = [",".join(CSV_FIELDS)]
+    for ix, iy, z, outcome, steps, reason in results:
+        lines.append(f"{ix},{iy},{num(z[0])},{num(z[1])},{num(z[2])},{text(outcome)},{steps},{text(reason)}")
+    lines.append("")
     tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(CSV_FIELDS)
-        for ix, iy, z, outcome, steps, reason in results:
-            w.writerow([ix, iy, repr(z[0]), repr(z[1]), repr(z[2]), outcome, steps, reason])
+    tmp.write_text("\n".join(lines), newline="")
     os.replace(tmp, path)
 
 
@@ -445,6 +467,8 @@ def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Pat
     # imshow of the uniform grid (pcolormesh drew 2 x 40,000 quads: 1.2 s of a 200 x 200 map)
     box = (*extent(x), *extent(y))
     fig, ax = plt.subplots(figsize=(8, 6.5))
+    # fixed margins: tight_layout drew the whole figure once more (0.1 s of the plot's 0.3 s)
+    fig.subplots_adjust(left=0.09, right=0.99, bottom=0.08, top=0.95)
     other = np.ma.masked_where(kind == 0, kind)
     shown: dict[str, Any] = {"origin": "lower", "extent": box, "aspect": "auto", "interpolation": "nearest"}
     ax.imshow(other, cmap=matplotlib.colors.ListedColormap(["0.75", "#f5d76e"]), vmin=1, vmax=2, **shown)
@@ -462,7 +486,6 @@ def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Pat
     ax.set_xlabel(f"{x.name}(0+) [{AXIS_UNIT[x.name]}]")
     ax.set_ylabel(f"{y.name}(0+) [{AXIS_UNIT[y.name]}]")
     ax.set_title(f"basin of attraction ({title})", fontsize=9)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

@@ -128,6 +128,46 @@ def test_basin_end_to_end_same_with_one_or_two_workers(
     assert not list((tmp_path / "a").glob("*.tmp"))
 
 
+def test_csv_is_what_csv_writer_writes_and_reads_back(tmp_path: Path) -> None:
+    """write_csv builds the file as one string: byte for byte csv.writer's (QUOTE_MINIMAL, "\\n"),
+    with -0.0 kept apart from 0.0 (one dict key), and reasons that need quoting read back."""
+    import csv
+    import io
+    import random
+
+    rng = random.Random(7)
+    reasons = ["", "fall: the hip dropped below 0.5 l", 'a, "quoted" reason', "two\nlines"]
+    rows: list[basin.CellResult] = []
+    for i in range(3000):
+        z0 = rng.choice([0.0, -0.0, -0.25, rng.uniform(-1.2, 0.0)])
+        z = (z0, rng.choice([-0.0, 1.1, rng.uniform(-20, 20)]), rng.uniform(-20, 20))
+        rows.append(
+            (
+                i % 60,
+                i // 60,
+                z,
+                rng.choice(["converged", "fell", "undecided"]),
+                rng.randint(0, 40),
+                rng.choice(reasons),
+            )
+        )
+    basin.write_csv(rows, tmp_path / "basin.csv")
+    want = io.StringIO(newline="")
+    w = csv.writer(want, lineterminator="\n")
+    w.writerow(basin.CSV_FIELDS)
+    for ix, iy, z, outcome, steps, reason in rows:
+        w.writerow([ix, iy, repr(z[0]), repr(z[1]), repr(z[2]), outcome, steps, reason])
+    assert (tmp_path / "basin.csv").read_bytes() == want.getvalue().encode()
+    back = basin.read_csv(tmp_path / "basin.csv")
+    assert back == rows
+    assert [str(r[2][0]) for r in back] == [str(r[2][0]) for r in rows]  # the sign of -0.0 too
+    # a carriage return in a reason is quoted as well (csv.writer with "\\n" lines would not), so
+    # it reads back
+    cr = [(0, 0, (-0.3, 1.0, 0.5), "fell", 1, "odd\rreason")]
+    basin.write_csv(cr, tmp_path / "cr.csv")
+    assert basin.read_csv(tmp_path / "cr.csv") == cr
+
+
 def test_basin_text_summary_and_progress(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     code, out, err = run(
         capsys, "basin", "--x", "theta1:-0.32:-0.28:2", "--y", "dtheta1:1.1:1.15:2", "--steps", "3",

@@ -188,7 +188,11 @@ def load_disturbances(path: str | Path, namespace: str | None) -> list[tuple[flo
             return []
         out = []
         for msg in reader.messages(topics=[hs]):
-            marked = parse_disturbance(decode_string(msg.data))
+            try:  # bytes that are no String: skipped, as load_bag skips them
+                text = decode_string(msg.data)
+            except CdrError:
+                continue
+            marked = parse_disturbance(text)
             if marked is not None:
                 out.append(marked)
     return out

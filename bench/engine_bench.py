@@ -201,6 +201,7 @@ def _pure_tree(tmp: Path) -> Path:
         check=True,
     )
     subprocess.run(["tar", "-x", "-C", str(pure)], input=archive.stdout, check=True)
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(pure)], check=True)  # as for ROOT
     return pure
 
 
@@ -211,6 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     runs = max(1, args.runs)
     drake = _has_drake()
+    # whole-process start-up is measured: with the package's bytecode written, as `make bench`
+    # (make pyc) leaves it, whether or not PYTHONDONTWRITEBYTECODE is set
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", "walker_sim", "walker_analysis", "walker_control"],
+        cwd=ROOT,
+        check=True,
+    )
     now = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     print(f"engine bench, {now}, {_load()}, {os.cpu_count()} CPUs")
     if not drake:

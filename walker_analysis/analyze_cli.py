@@ -18,7 +18,7 @@ from typing import Any
 
 from walker_analysis.disturbed import annotate
 from walker_analysis.model_args import add_model_arguments, finite_float, params_from_args
-from walker_analysis.run_bag import load_bag, load_disturbances
+from walker_analysis.run_bag import load_bag
 from walker_analysis.steps import STEP_FIELDS, StepMetrics
 
 
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
     steps = run_.steps()
     phi = getattr(args, "phi", None)
-    marks = load_disturbances(args.bag, args.namespace)
+    marks = run_.disturbances  # read with the rest of the bag, in the same pass
     recs = annotate([s.record() for s in steps], marks) if marks else [s.record() for s in steps]
     if args.json:
         if phi is not None:

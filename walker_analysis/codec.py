@@ -109,9 +109,26 @@ def decode_joint_state(data: bytes) -> JointStateMsg:
     )
 
 
+@functools.cache
+def _simulator_joint_states() -> Any:
+    """The simulator's joint_states layout (walker_sim.wire; the ROS contract imports rclpy)."""
+    from walker_sim.ros_contract import JOINT_NAMES
+    from walker_sim.wire import JointStateLayout
+
+    return JointStateLayout(JOINT_NAMES, 2, 2, 2)
+
+
 def decode_joint_row(data: bytes) -> tuple[float, float, float, float, float, float, float] | None:
     """(t [s], theta1, theta_H, theta1', theta_H', u1, u2) of a JointState, or None if it does not
-    carry exactly two joints in each array. CdrError for bytes that are no JointState."""
+    carry exactly two joints in each array. CdrError for bytes that are no JointState.
+
+    The simulator's own layout is read at its fixed offsets (walker_sim.wire, about 10x cheaper
+    than rclpy's deserializer, which was most of `walker analyze`'s CPU); any other JointState
+    goes through rclpy."""
+    fast = _simulator_joint_states().parse(data)
+    if fast is not None:
+        sec, nanosec, v = fast
+        return ((sec * 1_000_000_000 + nanosec) * 1e-9, v[0], v[1], v[2], v[3], v[4], v[5])
     m = decode(data, JOINT_STATE)
     p, v, e = m.position, m.velocity, m.effort
     if len(p) != 2 or len(v) != 2 or len(e) != 2:

@@ -49,13 +49,15 @@ def load_bag(
     params: WalkerParameters | None = None,
     with_com: bool = True,
 ) -> SampledRun:
-    """Read joint states, heel strikes, resets, CoM poses and the model description from a bag.
+    """Read joint states, heel strikes (and the disturbed steps' labels), resets, CoM poses and the
+    model description from a bag, in one pass.
 
     The model comes from the bag's latched ``model_description`` (the simulator's), else from
     ``params``; raises UsageError when neither is there, BagError subclasses for a bad bag.
     Joint states that do not decode or do not carry two joints are skipped.
     """
     from walker_analysis.bag.reader import BagReader
+    from walker_analysis.disturbed import parse_disturbance
 
     with BagReader(path) as reader:
         topics = {t.name: t.type for t in reader.topics()}
@@ -70,6 +72,7 @@ def load_bag(
         rows: list[tuple[float, ...]] = []
         strikes: list[float] = []
         resets: list[float] = []
+        marks: list[tuple[float, str]] = []
         com: list[tuple[float, float, float]] = []
         description: dict[str, Any] | None = None
         for msg in reader.messages(topics=wanted):
@@ -82,9 +85,13 @@ def load_bag(
                     stamp, _frame, pos, _q = decode_pose_stamped(msg.data)
                     com.append((stamp * 1e-9, pos[0], pos[2]))
                 elif msg.topic == hs:
-                    t = parse_heel_strike(decode_string(msg.data))
+                    text = decode_string(msg.data)
+                    t = parse_heel_strike(text)
                     if t is not None:
                         strikes.append(t)
+                    marked = parse_disturbance(text)
+                    if marked is not None:
+                        marks.append(marked)
                 elif msg.topic == st:
                     t = parse_reset(decode_string(msg.data))
                     if t is not None:
@@ -113,6 +120,7 @@ def load_bag(
         c[:, 2].copy(),
         str(path),
         reset_times=sorted(resets),
+        disturbances=marks,
     )
 
 
@@ -174,25 +182,3 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
                     t_ns,
                 )
     return Path(directory)
-
-
-def load_disturbances(path: str | Path, namespace: str | None) -> list[tuple[float, str]]:
-    """(heel-strike time, label) of the disturbed steps, from the bag's heel_strike events (issue 11)."""
-    from walker_analysis.bag.reader import BagReader
-    from walker_analysis.disturbed import parse_disturbance
-
-    with BagReader(path, warn=False) as reader:  # load_bag has warned about this bag already
-        topics = {t.name: t.type for t in reader.topics()}
-        hs = _pick_topic(topics, "heel_strike", STRING, namespace)
-        if hs is None:
-            return []
-        out = []
-        for msg in reader.messages(topics=[hs]):
-            try:  # bytes that are no String: skipped, as load_bag skips them
-                text = decode_string(msg.data)
-            except CdrError:
-                continue
-            marked = parse_disturbance(text)
-            if marked is not None:
-                out.append(marked)
-    return out

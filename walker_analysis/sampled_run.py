@@ -37,6 +37,8 @@ class SampledRun:
     label: str = ""
     controller: dict[str, Any] = field(default_factory=dict)
     reset_times: list[float] = field(default_factory=list)  # the simulator's reset events [s]
+    # (heel-strike time [s], label) of the disturbed steps, from their heel_strike events (issue 11)
+    disturbances: list[tuple[float, str]] = field(default_factory=list)
 
     @property
     def model(self) -> WalkerModel:

@@ -44,3 +44,42 @@ def test_truncated_message() -> None:
     data = codec.encode_joint_state(1, (0.1, -0.2), (1.0, 2.0), (0.0, 0.5))
     with pytest.raises(codec.CdrError):
         codec.decode_joint_state(data[:20])
+
+
+def _rclpy_row(data: bytes) -> tuple[float, ...] | None:
+    """decode_joint_row through rclpy's deserializer only (the fast path's reference)."""
+    m = codec.decode(data, codec.JOINT_STATE)
+    p, v, e = m.position, m.velocity, m.effort
+    if len(p) != 2 or len(v) != 2 or len(e) != 2:
+        return None
+    stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+    return (stamp * 1e-9, p[0], p[1], v[0], v[1], e[0], e[1])
+
+
+def test_joint_row_fast_path_equals_rclpy() -> None:
+    """The simulator's layout is read at fixed offsets: the same row as rclpy's for any stamp and
+    values (inf, NaN, -0.0 kept), and other layouts (frame, names, lengths) still go through rclpy."""
+    import math
+    import random
+
+    rng = random.Random(11)
+    specials = [0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, 1.7976931348623157e308]
+    for k in range(500):
+        stamp = rng.choice([0, 1, 2_000_000_001, rng.randrange(2**31 * 10**9)])
+        vals = [rng.choice(specials) if rng.random() < 0.2 else rng.uniform(-30, 30) for _ in range(6)]
+        names = ("stance_ankle", "hip") if k % 5 else rng.choice([("a", "b"), ("hip", "stance_ankle")])
+        frame = "" if k % 7 else "w"
+        data = codec.encode_joint_state(stamp, vals[0:2], vals[2:4], vals[4:6], names=names, frame_id=frame)
+        got, want = codec.decode_joint_row(data), _rclpy_row(data)
+        assert got is not None and want is not None
+        assert [repr(x) for x in got] == [repr(x) for x in want], (k, names, frame)
+    assert codec._simulator_joint_states().parse(
+        codec.encode_joint_state(3, (0.1, 0.2), (1.0, 2.0), (0.0, 0.5))
+    )
+    # a third joint, a missing effort: no row, by either path
+    three = codec.encode_joint_state(
+        3, (0.1, 0.2, 0.3), (1.0, 2.0, 3.0), (0.0, 0.5, 1.0), names=("a", "b", "c")
+    )
+    assert codec.decode_joint_row(three) is None
+    no_effort = codec.encode_joint_state(3, (0.1, 0.2), (1.0, 2.0), ())
+    assert codec.decode_joint_row(no_effort) is None

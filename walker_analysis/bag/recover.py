@@ -29,7 +29,7 @@ from mcap.records import Channel, Message, Schema
 
 from walker_analysis.bag.errors import BagChunkError, BagError, BagFormatError
 from walker_analysis.bag.layout import BagLayout, resolve_bag
-from walker_analysis.bag.mcapfile import MCAP_MAGIC, McapFile, recover_hint
+from walker_analysis.bag.mcapfile import MCAP_MAGIC, ChunkMessage, McapFile, recover_hint
 from walker_analysis.bag.metadata import (
     METADATA_FILENAME,
     BagMetadata,
@@ -368,7 +368,7 @@ def _from_scan(damaged: Path, size: int, writer: BagWriter, result: FileRecovery
     result.stop_reason = state.stop_reason
 
 
-def _write(writer: BagWriter, topic: str, message: Message, result: FileRecovery) -> None:
+def _write(writer: BagWriter, topic: str, message: Message | ChunkMessage, result: FileRecovery) -> None:
     writer.write(topic, message.data, message.log_time, message.publish_time)
     result.messages_recovered += 1
     result.topics[topic] = result.topics.get(topic, 0) + 1

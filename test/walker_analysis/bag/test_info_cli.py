@@ -67,7 +67,7 @@ def test_info_parses_no_record(bag: Path, monkeypatch: pytest.MonkeyPatch) -> No
 
     monkeypatch.setattr("mcap.stream_reader.breakup_chunk", forbidden)
     monkeypatch.setattr("mcap.reader.breakup_chunk", forbidden)
-    monkeypatch.setattr("walker_analysis.bag.mcapfile.breakup_chunk", forbidden)
+    monkeypatch.setattr("walker_analysis.bag.mcapfile.chunk_messages", forbidden)
     monkeypatch.setattr(reader_module.BagReader, "messages", forbidden)
     assert bag_info(bag, check=False).message_count == 200
     checked = bag_info(bag)

@@ -3,10 +3,10 @@
 * `walker robustness` for the default gait (UVPDW, semicircular feet R = 0.5 m, phi = 0.01):
   median of 3 runs, without --out (the indicators), and one run with --out (plus the two PNGs,
   whose push-vs-phase curve is 20 more bisections).
-* `walker basin` over dtheta1 x dtheta2 around the default gait's fixed point (0.6..1.8 x
-  0.0..1.6 rad/s, 40 steps, tol 1e-3, 2 workers). A 100 x 100 basin takes minutes with the
-  pure-Python engine, so by default a 25 x 25 grid of the same region is measured and the
-  100 x 100 time EXTRAPOLATED (x 16 cells, same mix of outcomes); `--full` runs the 100 x 100.
+* `walker basin` 100 x 100 over dtheta1 x dtheta2 around the default gait's fixed point
+  (0.6..1.8 x 0.0..1.6 rad/s, 40 steps, tol 1e-3, 2 workers). (With the pure-Python engine this
+  took minutes and a 25 x 25 grid was extrapolated, matplotlib's import included x16; the compiled
+  engine walks the whole map in seconds, so it is measured.)
 """
 
 from __future__ import annotations
@@ -40,7 +40,6 @@ def timed(args: list[str]) -> tuple[float, str]:
 
 
 def main() -> None:
-    full = "--full" in sys.argv[1:]
     walls = []
     for _ in range(3):
         wall, out = timed(["robustness", "--json"])
@@ -61,7 +60,7 @@ def main() -> None:
             f"walker robustness --out (with recovery.png and push_phase.png): {wall:.2f} s "
             f"(CPU {CPU[-1]:.2f} s)"
         )
-        n = 100 if full else 25
+        n = 100
         wall, out = timed(
             ["basin", "--x", f"dtheta1:0.6:1.8:{n}", "--y", f"dtheta2:0.0:1.6:{n}", "--workers", "2",
              "--json", "--no-progress", "--out", tmp]
@@ -70,15 +69,10 @@ def main() -> None:
         rate = s["heel_strikes"] / s["wall_time"]
         print(
             f"walker basin {n} x {n} (2 workers): whole process {wall:.1f} s (CPU {CPU[-1]:.1f} s), "
-            f"cells {s['wall_time']:.1f} s; "
+            f"limit cycle and cells {s['wall_time']:.1f} s; "
             f"{s['converged']} converged, {s['fell']} fell, {s['undecided']} undecided; "
             f"{s['heel_strikes']} heel strikes, {rate:.0f} per s"
         )
-        if not full:
-            print(
-                f"walker basin 100 x 100: EXTRAPOLATED from {n} x {n} (x {10_000 // (n * n)} cells): "
-                f"about {wall + (s['wall_time']) * (10_000 / (n * n) - 1):.0f} s"
-            )
 
 
 if __name__ == "__main__":

@@ -2,42 +2,23 @@
 
 from __future__ import annotations
 
-import io
 import json
-from contextlib import redirect_stderr, redirect_stdout
+from collections.abc import Callable
 from pathlib import Path
 
-import pytest
-
-from walker_analysis import analyze_cli
-from walker_analysis.limit_cycle import find_limit_cycle
 from walker_analysis.run_bag import write_run_bag
-from walker_analysis.sampled_run import SampledRun, simulate_samples
+from walker_analysis.sampled_run import SampledRun
 from walker_analysis.steps import STEP_FIELDS, analyze_steps
-from walker_control.laws import make_law
-from walker_sim.model import WalkerModel
-from walker_sim.parameters import WalkerParameters
+
+Analyze = Callable[..., tuple[int, str, str]]  # the analyze fixture (conftest.py)
 
 
-@pytest.fixture(scope="module")
-def run() -> SampledRun:
-    model = WalkerModel(WalkerParameters())
-    law = make_law("uvpdw", model, phi=0.01)
-    lc = find_limit_cycle(model, law.torque_flagged)
-    assert lc.fixed_point is not None
-    return simulate_samples(model, law.torque_flagged, lc.fixed_point, 3.5)
-
-
-def _analyze(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        code = analyze_cli.main(list(argv))
-    return code, out.getvalue(), err.getvalue()
-
-
-def test_analyze_bag_json_equals_the_sample_analysis(run: SampledRun, tmp_path: Path) -> None:
+def test_analyze_bag_json_equals_the_sample_analysis(
+    uvpdw_run: SampledRun, analyze: Analyze, tmp_path: Path
+) -> None:
+    run = uvpdw_run
     bag = write_run_bag(run, tmp_path / "bag")
-    code, out, err = _analyze(str(bag), "--json")
+    code, out, err = analyze(str(bag), "--json")
     assert code == 0, err
     steps = json.loads(out)["steps"]
     expect = [s.record() for s in analyze_steps(run.model, run.samples, run.strike_times)]
@@ -48,20 +29,20 @@ def test_analyze_bag_json_equals_the_sample_analysis(run: SampledRun, tmp_path: 
     assert all(s["exact_times"] for s in steps)  # the bag's heel_strike events were used
     # a bare .mcap file works the same
     mcap = next(bag.glob("*.mcap"))
-    code, out2, _ = _analyze(str(mcap), "--json")
+    code, out2, _ = analyze(str(mcap), "--json")
     assert code == 0 and json.loads(out2)["steps"] == steps
-    code, csv_out, _ = _analyze(str(bag), "--csv")
+    code, csv_out, _ = analyze(str(bag), "--csv")
     lines = csv_out.strip().splitlines()
     assert code == 0 and lines[0].startswith(",".join(STEP_FIELDS)) and len(lines) == 5
     assert [line.split(",")[:2] for line in lines[1:3]] == [["1", "True"], ["2", "False"]]
-    code, table, _ = _analyze(str(bag))
+    code, table, _ = analyze(str(bag))
     assert code == 0 and "specific_resistance" in table.splitlines()[0]
 
 
-def test_analyze_errors(tmp_path: Path) -> None:
-    code, _, err = _analyze(str(tmp_path / "missing"))
+def test_analyze_errors(analyze: Analyze, tmp_path: Path) -> None:
+    code, _, err = analyze(str(tmp_path / "missing"))
     assert code == 1 and "no such bag" in err
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not a bag at all, really not")
-    code, _, err = _analyze(str(junk))
+    code, _, err = analyze(str(junk))
     assert code == 1 and "not an MCAP file" in err and err.count("\n") == 1

@@ -9,25 +9,18 @@ ended the command with a traceback.
 
 from __future__ import annotations
 
-import io
 import json
-from contextlib import redirect_stderr, redirect_stdout
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-from walker_analysis import analyze_cli
 from walker_analysis.animate.sources import track_from_bag
 from walker_analysis.bag.reader import BagReader
 from walker_analysis.bag.writer import BagWriter
 from walker_analysis.codec import encode_string
-from walker_analysis.limit_cycle import find_limit_cycle
 from walker_analysis.run_bag import load_bag, write_run_bag
-from walker_analysis.sampled_run import SampledRun, simulate_samples
-from walker_control.laws import make_law
-from walker_sim.model import WalkerModel
-from walker_sim.parameters import WalkerParameters
+from walker_analysis.sampled_run import SampledRun
 
 HOSTILE = [
     "[" * 100_000,  # RecursionError in json.loads
@@ -40,14 +33,7 @@ HOSTILE = [
     '{"event": "heel_strike", "time": "0.5"}',
 ]
 
-
-@pytest.fixture(scope="module")
-def run() -> SampledRun:
-    model = WalkerModel(WalkerParameters())
-    law = make_law("uvpdw", model, phi=0.01)
-    lc = find_limit_cycle(model, law.torque_flagged)
-    assert lc.fixed_point is not None
-    return simulate_samples(model, law.torque_flagged, lc.fixed_point, 2.5)
+Analyze = Callable[..., tuple[int, str, str]]  # the analyze fixture (conftest.py)
 
 
 def _with_hostile_events(clean: Path, out: Path) -> Path:
@@ -73,22 +59,16 @@ def _with_hostile_events(clean: Path, out: Path) -> Path:
     return out
 
 
-def _analyze(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        code = analyze_cli.main(list(argv))
-    return code, out.getvalue(), err.getvalue()
-
-
-def test_readers_skip_hostile_payloads(run: SampledRun, tmp_path: Path) -> None:
+def test_readers_skip_hostile_payloads(uvpdw_run: SampledRun, analyze: Analyze, tmp_path: Path) -> None:
+    run = uvpdw_run
     clean = write_run_bag(run, tmp_path / "clean")
     bad = _with_hostile_events(clean, tmp_path / "hostile")
     a, b = load_bag(clean), load_bag(bad)
     assert b.params == a.params
     assert list(b.strike_times) == list(a.strike_times) and len(a.strike_times) >= 2
     assert list(b.reset_times) == list(a.reset_times)
-    code_a, out_a, _ = _analyze(str(clean), "--json")
-    code_b, out_b, err_b = _analyze(str(bad), "--json")
+    code_a, out_a, _ = analyze(str(clean), "--json")
+    code_b, out_b, err_b = analyze(str(bad), "--json")
     assert code_a == 0 and code_b == 0, err_b
     assert "Traceback" not in err_b
     assert json.loads(out_b)["steps"] == json.loads(out_a)["steps"]

@@ -33,6 +33,7 @@ setup(
         "console_scripts": [
             "walker = walker_analysis.cli:main",
             "simulator = walker_sim.nodes.simulator_node:main",
+            "container = walker_control.nodes.container:main",
             "passive_controller = walker_control.nodes.passive_controller:main",
             "vpdw_controller = walker_control.nodes.vpdw_controller:main",
             "ctr_controller = walker_control.nodes.ctr_controller:main",

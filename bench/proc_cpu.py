@@ -38,8 +38,13 @@ def _cmdline(pid: int) -> str:
 class CpuSampler:
     """Samples the CPU time of descendant processes started as ``... --ros-args -r __node:=NAME``."""
 
-    def __init__(self, names: Sequence[str], period: float = 0.05) -> None:
+    def __init__(
+        self, names: Sequence[str], period: float = 0.05, markers: dict[str, str] | None = None
+    ) -> None:
+        """``markers``: name -> a text in the command line that names a process instead (a
+        container of several nodes has no one ``__node:=``); checked before ``names``."""
         self.names = tuple(names)
+        self.markers = dict(markers or {})
         self.period = period
         self.series: dict[str, tuple[list[float], list[float]]] = {}
         self.last_seen: dict[str, float] = {}
@@ -57,6 +62,9 @@ class CpuSampler:
 
     def _name(self, pid: int) -> str | None:
         cmd = _cmdline(pid) + " "
+        for name, marker in self.markers.items():
+            if marker in cmd:
+                return name
         for name in self.names:  # matched by the node name bringup gives it
             if f"__node:={name} " in cmd:
                 return name

@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -30,28 +31,39 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.proc_cpu import CpuSampler
 from walker_analysis import bringup
+from walker_analysis.bringup_plan import CONTAINER, processes
 
 STEADY = (0.2, 0.8)  # per-tick CPU is measured over this part of the run's wall time
 
 
-def run_once(mode: str, duration: float, record: bool, analysis: bool) -> dict[str, Any]:
+def run_once(
+    mode: str, duration: float, record: bool, analysis: bool, compose: bool = False
+) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="stack_bench_") as tmp:
         argv = ["--mode", mode, "--duration", repr(duration), "--quiet"]
         if record:
             argv += ["--record", str(Path(tmp) / "bag")]
         if not analysis:
             argv.append("--no-analysis")
+        if compose:
+            argv.append("--compose")
         args = bringup.build_parser().parse_args(argv)
         plan = bringup.make_plan(args)
-        names = [n.name for n in plan.nodes]
-        with CpuSampler(names) as cpu, open(os.devnull, "w") as quiet:
+        specs = [spec for spec, _ in processes(plan, None)]
+        names = [n.name for n in specs]
+        # The simulator's process: the simulator alone, or the container holding it.
+        sim = next(n.name for n in specs if n.exe in ("simulator", CONTAINER))
+        markers = {sim: "--node simulator "} if compose else {}
+        log = Path(tmp) / "bringup.log"
+        with CpuSampler(names, markers=markers) as cpu, open(log, "w") as quiet:
             rc, state = bringup.run_plan(plan, args, out=quiet)
         if rc != 0 or state.finished is None:
-            raise RuntimeError(f"{mode} run failed (exit code {rc})")
+            tail = "".join(log.read_text().splitlines(keepends=True)[-10:])
+            raise RuntimeError(f"{mode} run failed (exit code {rc}); bringup said:\n{tail}")
         f = state.finished
         # The simulator exits right after its last tick (and a flush): its run is the wall_time
         # before it was last seen; per-tick CPU over the middle of that span.
-        end = cpu.last_seen.get("simulator", 0.0)
+        end = cpu.last_seen.get(sim, 0.0)
         start = end - f["wall_time"]
         t0, t1 = start + STEADY[0] * f["wall_time"], start + STEADY[1] * f["wall_time"]
         ticks = f["ticks"] * (STEADY[1] - STEADY[0])
@@ -61,7 +73,8 @@ def run_once(mode: str, duration: float, record: bool, analysis: bool) -> dict[s
             per_tick[name] = None if used is None or ticks <= 0 else used / ticks * 1e6
         return {
             "cpu_us_per_tick": per_tick,
-            "nodes": [n.name for n in plan.nodes],
+            "nodes": names,
+            "compose": compose,
             "rtf": f["rtf"],
             "wall_time": f["wall_time"],
             "ticks": f["ticks"],
@@ -72,6 +85,24 @@ def run_once(mode: str, duration: float, record: bool, analysis: bool) -> dict[s
             "watchdog": f["watchdog"],
             "ack_s": f.get("ack_blocked_s", 0.0) + f.get("ack_wait_total_s", 0.0),
         }
+
+
+def run_isolated(
+    mode: str, duration: float, record: bool, analysis: bool, compose: bool = False
+) -> dict[str, Any]:
+    """run_once in a fresh Python process: a second bringup participant in one process sometimes
+    missed every status event of a composed stack (a fresh process never did)."""
+    spec = json.dumps([mode, duration, record, analysis, compose])
+    proc = subprocess.run(
+        [sys.executable, str(Path(__file__).resolve()), "--one-run", spec],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"{mode} run failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+    result: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result
 
 
 def median(runs: list[dict[str, Any]], key: str, sub: str | None = None) -> float:
@@ -95,6 +126,24 @@ def print_lockstep(lock: list[dict[str, Any]]) -> None:
     print(f"lockstep  command latency p99  {median(lock, 'command_latency_ms', 'p99'):6.3f} ms")
 
 
+def compare(repeats: int, duration: float, record: bool, analysis: bool, as_json: bool) -> int:
+    """Lockstep, separate processes and composed alternating (separate first), then both medians."""
+    runs: dict[bool, list[dict[str, Any]]] = {False: [], True: []}
+    loads: list[float] = []
+    for _ in range(repeats):
+        for compose in (False, True):
+            loads.append(os.getloadavg()[0])
+            runs[compose].append(run_isolated("lockstep", duration, record, analysis, compose))
+    for compose in (False, True):
+        how = "composed (simulator + controller in one process)" if compose else "one process per node"
+        print(f"{how}: {', '.join(runs[compose][0]['nodes'])} (500 Hz, medians of {repeats} runs)")
+        print_lockstep(runs[compose])
+    print(f"load average (1 min) before each run: {', '.join(f'{x:.1f}' for x in loads)}; {load()}")
+    if as_json:
+        print(json.dumps({"separate": runs[False], "composed": runs[True]}, indent=2))
+    return 0
+
+
 def load() -> str:
     one, five, _ = os.getloadavg()
     return f"load average {one:.1f} (5 min {five:.1f})"
@@ -110,19 +159,42 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lockstep-only", action="store_true", help="skip the realtime runs")
     p.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
     p.add_argument("--json", action="store_true", help="print the raw runs as JSON too")
+    p.add_argument(
+        "--compose",
+        action="store_true",
+        help="the simulator and the controller in one process (walker bringup --compose)",
+    )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="lockstep runs one process per node and composed, alternating (A/B on a shared machine)",
+    )
+    p.add_argument("--one-run", default=None, help=argparse.SUPPRESS)  # run_isolated's child
     args = p.parse_args(argv)
+    if args.one_run is not None:
+        mode, duration, record, analysis, compose = json.loads(args.one_run)
+        print(json.dumps(run_once(mode, float(duration), bool(record), bool(analysis), bool(compose))))
+        return 0
     os.environ.setdefault("ROS_DOMAIN_ID", "99")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     record, analysis = not args.no_record, not args.no_analysis
+    if args.compare:
+        return compare(args.repeats, args.duration, record, analysis, args.json)
     lock = (
         []
         if args.realtime_only
-        else [run_once("lockstep", args.duration, record, analysis) for _ in range(args.repeats)]
+        else [
+            run_isolated("lockstep", args.duration, record, analysis, args.compose)
+            for _ in range(args.repeats)
+        ]
     )
     real = (
         []
         if args.lockstep_only
-        else [run_once("realtime", args.realtime_duration, record, analysis) for _ in range(args.repeats)]
+        else [
+            run_isolated("realtime", args.realtime_duration, record, analysis, args.compose)
+            for _ in range(args.repeats)
+        ]
     )
     runs = lock or real
     print(f"stack: {', '.join(runs[0]['nodes'])} (500 Hz, medians of {args.repeats} runs; {load()})")

@@ -7,7 +7,7 @@ Read from the sources (ast), every import counted, also the lazy ones inside fun
   package (rclpy, the message and service packages);
 * no module imports a node module (one that defines a ``main`` or a ``Node`` subclass in a
   ``nodes/`` package), except the per-law controller entry points, which subclass the one
-  controller node;
+  controller node, and the container, which composes the simulator and the controllers;
 * no source file of the packages exceeds MAX_LINES lines.
 
 Every exception is listed here with its reason.
@@ -38,6 +38,11 @@ UPWARD_IMPORTS: dict[str, str] = {}
 NODE_IMPORTS = {
     "walker_control.nodes.controller_node": "the one controller node; the per-law executables "
     "(passive_controller, vpdw_controller, ...) subclass it with their gains",
+}
+# Node modules that may import every other node module, and why.
+COMPOSERS = {
+    "walker_control.nodes.container": "the component container: builds the simulator and controller "
+    "nodes in one process (walker bringup --compose)",
 }
 # Files longer than MAX_LINES, and why.
 LONG_FILES: dict[str, str] = {}  # files allowed over MAX_LINES, and why (none)
@@ -152,6 +157,7 @@ def test_no_module_imports_a_node_module() -> None:
     bad = {
         name: sorted(m for m in _imports(name) if m in NODE_MODULES and m not in NODE_IMPORTS)
         for name in MODULES
+        if name not in COMPOSERS
     }
     assert {k: v for k, v in bad.items() if v} == {}
 

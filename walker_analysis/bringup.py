@@ -90,6 +90,13 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     g.add_argument("--namespace", default="/walker", help="namespace of the stack (default %(default)s)")
     g.add_argument("--no-analysis", action="store_true", help="do not start the analysis node")
     g.add_argument(
+        "--compose",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="run the simulator and the controllers as separate nodes in one process (the container "
+        "executable: messages between them stay in the process); default: one process per node",
+    )
+    g.add_argument(
         "--foxglove",
         action="store_true",
         help="also start foxglove_bridge: the stack live in Foxglove at ws://127.0.0.1:8765",

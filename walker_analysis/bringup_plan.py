@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shlex
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +35,7 @@ class Plan:
     params_file: str | None
     notes: list[str] = field(default_factory=list)
     push: tuple[float, float, float] | None = None  # (sim time, P_x, P_z)
+    compose: bool = False  # the simulator and the controllers in one process (executable container)
 
     def simulator(self) -> NodeSpec:
         return next(n for n in self.nodes if n.exe == "simulator")
@@ -161,7 +163,10 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
     sim["startup_timeout"] = float(args.startup_timeout)
     push = _disturbance_plan(args, sim)
     nodes.append(NodeSpec("simulator", "simulator", sim))
-    return Plan(nodes, controllers, swap_to, args.namespace, args.params_file, notes, push)
+    compose = bool(getattr(args, "compose", False))
+    if compose and not available("container"):
+        raise UsageError("--compose: the container executable is not available in this build")
+    return Plan(nodes, controllers, swap_to, args.namespace, args.params_file, notes, push, compose)
 
 
 def _disturbance_plan(args: argparse.Namespace, sim: dict[str, Any]) -> tuple[float, float, float] | None:
@@ -216,12 +221,48 @@ def _disturbance_plan(args: argparse.Namespace, sim: dict[str, Any]) -> tuple[fl
     return push
 
 
-def node_argv(spec: NodeSpec, plan: Plan, log_level: str | None) -> list[str]:
-    ros = ["--ros-args", "-r", f"__ns:={plan.namespace}", "-r", f"__node:={spec.name}"]
-    if plan.params_file:
-        ros += ["--params-file", plan.params_file]
+def _own_args(spec: NodeSpec) -> list[str]:
+    """A node's own ROS arguments: its name and its parameters."""
+    ros = ["-r", f"__node:={spec.name}"]
     for k, v in spec.params.items():
         ros += ["-p", f"{k}:={_ros_value(v)}"]
+    return ros
+
+
+def _shared_args(plan: Plan, log_level: str | None) -> list[str]:
+    ros = ["-r", f"__ns:={plan.namespace}"]
+    if plan.params_file:
+        ros += ["--params-file", plan.params_file]
     if log_level:
         ros += ["--log-level", log_level]
-    return executables.command(spec.exe, ros)
+    return ros
+
+
+def node_argv(spec: NodeSpec, plan: Plan, log_level: str | None) -> list[str]:
+    return executables.command(spec.exe, ["--ros-args", *_shared_args(plan, log_level), *_own_args(spec)])
+
+
+CONTAINER = "container"
+
+
+def processes(plan: Plan, log_level: str | None) -> list[tuple[NodeSpec, list[str]]]:
+    """The processes to start: (what to call it, argv). With ``plan.compose`` the simulator and the
+    controllers are one ``container`` process, named ``simulator+<controllers>``, started where the
+    simulator was (last)."""
+    if not plan.compose:
+        return [(spec, node_argv(spec, plan, log_level)) for spec in plan.nodes]
+    inside = [n for n in plan.nodes if n.exe == "simulator" or n.name in plan.controllers]
+    out: list[tuple[NodeSpec, list[str]]] = []
+    for spec in plan.nodes:
+        if spec in inside and spec.exe != "simulator":
+            continue
+        if spec.exe != "simulator":
+            out.append((spec, node_argv(spec, plan, log_level)))
+            continue
+        argv: list[str] = []
+        for each in sorted(inside, key=lambda n: n.exe != "simulator"):
+            argv += ["--node", shlex.join([each.exe, "--ros-args", *_own_args(each)])]
+        argv += ["--ros-args", *_shared_args(plan, log_level)]
+        name = "+".join(n.name for n in sorted(inside, key=lambda n: n.exe != "simulator"))
+        out.append((NodeSpec(name, CONTAINER), executables.command(CONTAINER, argv)))
+    return out

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, TextIO
 
 from walker_analysis import executables
-from walker_analysis.bringup_plan import BRINGUP_NODE, NodeSpec, Plan, node_argv
+from walker_analysis.bringup_plan import BRINGUP_NODE, CONTAINER, NodeSpec, Plan, processes
 from walker_analysis.bringup_tables import brief, is_number, step_label
 from walker_sim.payloads import finite_number, json_object
 from walker_sim.ros_runtime import FLUSH_TIMEOUT
@@ -46,7 +46,7 @@ class RunState:
 
 def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
     """SIGINT in order (simulator first, recorder last); escalate to SIGTERM/SIGKILL if needed."""
-    rank = {"simulator": 0, "recorder": 2}
+    rank = {"simulator": 0, CONTAINER: 0, "recorder": 2}
     order = sorted(children, key=lambda c: rank.get(c.spec.exe, 1))
     for i, c in enumerate(order):
         if c.proc.poll() is None:
@@ -186,8 +186,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     try:
         for note in plan.notes:
             print(f"bringup: {note}", file=out)
-        for spec in plan.nodes:
-            argv = node_argv(spec, plan, log_level)
+        for spec, argv in processes(plan, log_level):
             proc = subprocess.Popen(argv, env=env, start_new_session=True)
             children.append(Child(spec, proc))
         names = ", ".join(c.spec.name for c in children)
@@ -196,7 +195,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         while True:
             executor.spin_once(timeout_sec=0.05)
             dead = [c for c in children if c.proc.poll() is not None and not c.stopping]
-            sim_done = [c for c in dead if c.spec.exe == "simulator" and c.proc.returncode == 0]
+            sim_done = [c for c in dead if c.spec.exe in ("simulator", CONTAINER) and c.proc.returncode == 0]
             if sim_done and state.finished is None:
                 # At --duration the simulator flushes and exits 0 on its own: its 'finished' event
                 # was acknowledged before it exited, so it is here or arrives within a spin.

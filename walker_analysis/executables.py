@@ -24,6 +24,7 @@ PACKAGE = "compass_walker"
 # The console scripts of setup.py (test/test_colcon.py checks that the two lists agree).
 ENTRY_POINTS: dict[str, str] = {
     "simulator": "walker_sim.nodes.simulator_node:main",
+    "container": "walker_control.nodes.container:main",
     "passive_controller": "walker_control.nodes.passive_controller:main",
     "vpdw_controller": "walker_control.nodes.vpdw_controller:main",
     "ctr_controller": "walker_control.nodes.ctr_controller:main",

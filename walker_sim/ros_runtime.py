@@ -259,17 +259,19 @@ def spin(
     stop: StopRequest,
     until: Callable[[], bool] | None = None,
     on_stop: Callable[[], None] | None = None,
+    others: Sequence[Node] = (),
 ) -> None:
-    """Spin ``node`` in this thread with rclpy's EventsExecutor until a stop request or until();
-    then run ``on_stop`` (a node's own threads end there) and wait for its published data to be
-    acknowledged (flush_publishers).
+    """Spin ``node`` (and ``others``, the nodes composed into its process) in this thread with
+    rclpy's EventsExecutor until a stop request or until(); then run ``on_stop`` (a node's own
+    threads end there) and wait for their published data to be acknowledged (flush_publishers).
 
     The EventsExecutor reacts to each event instead of rebuilding a wait set of every entity at
     each wake-up (parameter services and QoS event handlers made that cost a few hundred us per
     tick with the default executor): one node per process, one thread, no per-tick twin node.
     """
     executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
+    for each in (node, *others):
+        executor.add_node(each)
     try:
         while ok(context=node.context) and not stop.requested and not (until is not None and until()):
             executor.spin_once(timeout_sec=POLL_PERIOD)
@@ -281,4 +283,4 @@ def spin(
         if on_stop is not None:
             on_stop()
     if ok(context=node.context):
-        flush_publishers([node])
+        flush_publishers([node, *others])

@@ -87,7 +87,10 @@ class ControllerNode(Node):
     law_name: ClassVar[str]
     gains: ClassVar[tuple[str, ...]] = ()  # which of phi, mu the law uses
 
-    def __init__(self, node_name: str | None = None, **kwargs: Any) -> None:
+    def __init__(self, node_name: str | None = None, *, state_port: Any = None, **kwargs: Any) -> None:
+        """``state_port``: a :class:`walker_sim.nodes.command_port.CommandPort` of a simulator in
+        this process (walker_control.nodes.container), whose thread then takes this node's
+        joint_states; None (its own process): the node's executor does."""
         super().__init__(node_name or f"{self.law_name}_controller", **kwargs)
         prime()  # the compiled law loaded now, not at the first state it must answer
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
@@ -128,14 +131,23 @@ class ControllerNode(Node):
         # polling recorder subscribe before tick 0 instead (walker_sim/nodes/startup_wait.py)
         self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
         self.create_subscription(String, TOPIC_MODEL, self._on_model, latched_qos())
-        self.create_subscription(
-            JointState,
-            TOPIC_JOINT_STATES,
-            self._on_state_raw,
-            stream_qos(),
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
-            raw=True,
-        )
+        if state_port is None:
+            self.create_subscription(
+                JointState,
+                TOPIC_JOINT_STATES,
+                self._on_state_raw,
+                stream_qos(),
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
+                raw=True,
+            )
+        else:  # the same subscription (this node's, in the graph), served by the simulator's thread
+            state_port.add(
+                TOPIC_JOINT_STATES,
+                JointState,
+                stream_qos(),
+                lambda data, _gid: self._on_state_raw(data),
+                self,
+            )
         # A controller that (re)starts while a lockstep run waits for it needs the state already
         # published: a transient_local keep-last(1) subscription gets it from the simulator's
         # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).

@@ -57,11 +57,17 @@ class CommandPort:
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None  # what ended the thread, if anything did
 
-    def add(self, topic: str, msg_type: Any, qos: QoSProfile, callback: CommandCallback) -> Any:
-        """Subscribe ``topic`` (relative names resolve against the node's namespace)."""
+    def add(
+        self, topic: str, msg_type: Any, qos: QoSProfile, callback: CommandCallback, owner: Node | None = None
+    ) -> Any:
+        """Subscribe ``topic`` as node ``owner`` (default the port's node; relative names resolve
+        against the owner's namespace). In one process (walker_control.nodes.container) a
+        controller's joint_states subscription is served here too: one thread runs the tick, the
+        law and the next tick, with no thread wake-up in between."""
         check_is_valid_msg_type(msg_type)  # type: ignore[no-untyped-call]
-        with self._node.handle:
-            handle = _rclpy.Subscription(self._node.handle, msg_type, topic, qos.get_c_qos_profile())  # type: ignore[no-untyped-call]
+        node = self._node if owner is None else owner
+        with node.handle:
+            handle = _rclpy.Subscription(node.handle, msg_type, topic, qos.get_c_qos_profile())  # type: ignore[no-untyped-call]
         with self._lock:
             self._ports.append(_Port(handle, msg_type, callback))
             self._changed = True

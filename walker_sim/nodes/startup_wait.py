@@ -66,10 +66,15 @@ class StartupWait:
         # DDS-level matching must have caught up with the graph for reliable delivery, on every
         # per-tick topic: a recorder that matched joint_states but not yet com_pose would miss ticks.
         graph = []
+        # status and heel_strike too: they are volatile, and a bringup whose reader is in the graph
+        # but not matched yet lost the 'started' event (and, once, every event of a composed run,
+        # which starts sooner: walker_control.nodes.container).
         for topic, pub in (
             ("joint_states", node.pub_js),
             ("com_pose", node.pub_pose),
             ("/clock", node.pub_clock),
+            ("status", node.status.pub),
+            ("heel_strike", node.topics.heel),
         ):
             infos = node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
             graph.append((topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))))

@@ -1,0 +1,226 @@
+"""The simulator and controllers composed into one process (executable ``container``,
+``walker bringup --compose``): the same contract as one process per node.
+
+* lockstep joint_states of a composed run equal a separate-process run's, bit for bit;
+* controllers swap at runtime inside the container and to a controller in its own process, and
+  every applied torque is the active controller's law, while a stranger answering every tick on
+  the first controller's topic is refused (foreign_publisher);
+* ``walker bringup --compose`` records a bag with no tick missing.
+
+ROS_DOMAIN_IDs 170..174; localhost discovery only.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+
+from walker_analysis import executables
+from walker_sim.laws import make_law
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import WalkerParameters
+from walker_sim.ros_contract import REJECT_REASONS, saturate, stream_qos
+
+REPO = Path(__file__).resolve().parents[2]
+ROGUE = REPO / "test" / "walker_sim" / "nodes" / "rogue_publisher.py"
+CTL = "uvpdw_controller"
+
+
+def _ros_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(_ros_value(x) for x in v) + "]"
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def _node(exe: str, name: str, params: dict[str, Any]) -> list[str]:
+    words = [exe, "--ros-args", "-r", f"__node:={name}"]
+    for k, v in params.items():
+        words += ["-p", f"{k}:={_ros_value(v)}"]
+    return ["--node", shlex.join(words)]
+
+
+def start_process(stack: Any, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+    """A child process registered with the stack (its log, its teardown)."""
+    log_path = f"/tmp/compass_walker_test_{stack.domain_id}_{name}.log"
+    log = open(log_path, "wb")  # noqa: SIM115 - closed by stack.close()
+    stack.logs[name] = (log, log_path)
+    proc = subprocess.Popen(argv, env=stack.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    stack.procs[name] = proc
+    return proc
+
+
+def start_container(stack: Any, nodes: list[tuple[str, str, dict[str, Any]]]) -> None:
+    argv: list[str] = []
+    for exe, name, params in nodes:
+        argv += _node(exe, name, params)
+    argv += ["--ros-args", "-r", f"__ns:={stack.namespace}", "--log-level", "warn"]
+    start_process(stack, "container", executables.command("container", argv))
+
+
+def _lockstep(duration: float, **extra: Any) -> dict[str, Any]:
+    return {
+        "mode": "lockstep",
+        "controller": CTL,
+        "duration": duration,
+        "wait_for_nodes": ["tester"],
+        "stats_period": 0.5,
+        "command_timeout": 5.0,  # a loaded 2-core machine may stall a process for a while
+        **extra,
+    }
+
+
+def _states(stack: Any, ticks: int) -> list[Any]:
+    stack.wait_event("finished", 90.0)
+    assert stack.spin_until(lambda: len(stack.states) >= ticks + 1, 10.0)
+    return sorted(stack.states)
+
+
+def test_composed_lockstep_equals_the_separate_processes_bit_for_bit(make_stack: Any) -> None:
+    separate = make_stack(170)
+    separate.record_states()
+    separate.start(CTL)
+    separate.start("simulator", params=_lockstep(2.0))
+    first = _states(separate, 1000)
+    separate.close()
+
+    composed = make_stack(171)
+    composed.record_states()
+    start_container(composed, [("simulator", "simulator", _lockstep(2.0)), (CTL, CTL, {})])
+    second = _states(composed, 1000)
+    finished = composed.events("finished")[0]
+    assert [s[0] for s in first] == [k * 2_000_000 for k in range(1001)]  # no tick lost
+    assert second == first  # stamps, positions, velocities, efforts: bit for bit
+    assert sum(finished["rejected"].values()) == 0 and finished["watchdog"] == 0
+
+
+def _law(desc: dict[str, Any], phi: float) -> Any:
+    params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
+    return make_law("uvpdw", WalkerModel(params), phi=phi)
+
+
+def test_composed_controllers_swap_and_a_stranger_is_refused(make_stack: Any) -> None:
+    stack = make_stack(172)
+    stack.record_states()
+    model = stack.latched("model_description")
+    rogue_argv = [sys.executable, str(ROGUE), f"{CTL}/effort_command", "--answer"]
+    start_process(stack, "rogue", [*rogue_argv, "--ros-args", "-r", f"__ns:={stack.namespace}"])
+    # A controller in its own process beside the container (ros2 run still works).
+    stack.start(CTL, name="uvpdw_own_process", params={"phi": 0.015})
+    # No duration: a composed lockstep run is too fast to select by wall time within a few sim
+    # seconds; the duration is set once both swaps are done.
+    sim = _lockstep(
+        0.0,
+        controllers=["uvpdw_fast", "uvpdw_own_process"],
+        wait_for_nodes=["tester", "rogue", "uvpdw_fast", "uvpdw_own_process"],
+    )
+    start_container(
+        stack,
+        [("simulator", "simulator", sim), (CTL, CTL, {"phi": 0.01}), (CTL, "uvpdw_fast", {"phi": 0.02})],
+    )
+    select = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    after = 0.5
+    for name in ("uvpdw_fast", "uvpdw_own_process"):
+        assert stack.spin_until(lambda t=after: bool(stack.states) and max(stack.states)[0] >= t * 1e9, 60.0)
+        select.publish(String(data=name))
+        assert stack.spin_until(
+            lambda name=name: any(e["to"] == name for e in stack.events("controller_swap")), 20.0
+        ), [e for e in stack.status if e.get("event") != "stats"]
+        after = stack.events("controller_swap")[-1]["time"] + 0.5
+    assert stack.spin_until(lambda: bool(stack.states) and max(stack.states)[0] >= after * 1e9, 60.0)
+    end = round(max(stack.states)[0] * 1e-9 + 1.0, 3)
+    ok, reason = stack.set_parameter(
+        "simulator", "duration", Parameter("duration", value=end).get_parameter_value()
+    )
+    assert ok, reason
+    finished = stack.wait_event("finished", 90.0)
+    ticks = finished["ticks"]
+    assert stack.spin_until(lambda: len(stack.states) >= ticks + 1, 10.0)
+    states = sorted(stack.states)
+    assert [s[0] for s in states] == [k * 2_000_000 for k in range(ticks + 1)], "a tick is missing"
+    assert stack.spin_until(lambda: bool(model), 5.0)
+    desc = json.loads(model[0])
+    laws = {CTL: _law(desc, 0.01), "uvpdw_fast": _law(desc, 0.02), "uvpdw_own_process": _law(desc, 0.015)}
+    # Which controller's command produced each tick: the swap events say from which tick on.
+    swaps = sorted((e["tick"], e["to"]) for e in stack.events("controller_swap"))
+    assert [name for _, name in swaps] == ["uvpdw_fast", "uvpdw_own_process"]
+    off = []
+    for k in range(1, len(states)):
+        active = CTL
+        for tick, name in swaps:
+            if k - 1 >= tick:
+                active = name
+        _, pos, vel, _ = states[k - 1]
+        u = laws[active].torque(pos[0], pos[0] - pos[1], vel[0], vel[0] - vel[1])
+        (_, u2), _ = saturate(u, desc["torque_limit"])
+        if states[k][3] != (0.0, u2):
+            off.append(k)
+    assert off == [], f"{len(off)} ticks off the active law, first {off[:5]} (swaps {swaps})"
+    rejected = finished["rejected"]
+    assert rejected["foreign_publisher"] > 100, rejected  # the stranger reached the simulator
+    assert all(rejected[r] == 0 for r in REJECT_REASONS if r != "foreign_publisher"), rejected
+    assert finished["swaps"] == 2 and finished["watchdog"] == 0 and finished["falls"] == 0
+
+
+def test_bringup_compose_records_every_tick(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    env = executables.child_env()
+    env["ROS_DOMAIN_ID"] = "173"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    cmd = [sys.executable, "-m", "walker_analysis.cli", "bringup", "--compose", "--duration", "3"]
+    run = subprocess.run(
+        [*cmd, "--swap-at", "1.5", "--swap-phi", "0.02", "--record", str(bag), "--quiet"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=False,
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "simulator+uvpdw_controller+uvpdw_controller_b" in run.stdout
+    assert "controller_swap" in run.stdout
+    info = subprocess.run(
+        [sys.executable, "-m", "walker_analysis.cli", "bag", "info", str(bag)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert info.returncode == 0, info.stderr
+    missing = [line for line in info.stdout.splitlines() if "Missing:" in line]
+    assert len(missing) == 5, info.stdout  # /clock, com_pose, joint_states, two effort_commands
+    assert all("Missing: 0 " in line for line in missing), info.stdout
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        ([], "no --node given"),
+        (["--node", "walker"], "unknown executable 'walker'"),
+        (["--node", "simulator", "--node", "simulator"], "at most one simulator"),
+        (["--node", "simulator -p rate:=500"], "expected 'simulator --ros-args ...'"),
+        (["--node", "simulator", "--ros-args", "-r", "__node:=x"], "process-wide '-r __node:=NAME'"),
+        (["--bogus"], "unexpected argument '--bogus'"),
+    ],
+)
+def test_container_usage_errors(argv: list[str], message: str) -> None:
+    run = subprocess.run(
+        executables.command("container", argv),
+        env=executables.child_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert run.returncode == 2, run.stdout + run.stderr
+    assert message in run.stderr, run.stderr

@@ -9,10 +9,13 @@
   (joint_states k published -> the active controller's command for stamp k received) p50/p99
   (target p99 < 2 ms), from the simulator's own measurements (its `finished` status event).
 
-Each figure is the median over --repeats runs. Usage:
+Each figure is the median over --repeats runs, each run in a fresh Python process. The stack is
+run as `walker bringup` runs it (simulator and controller composed in one process); --separate:
+one process per node (`walker bringup --no-compose`); --compare: lockstep runs of both,
+alternating, for an A/B on a shared machine. Usage:
 
     python bench/stack_bench.py [--repeats 3] [--duration 10] [--no-record] [--no-analysis]
-                                [--lockstep-only | --realtime-only] [--json]
+                                [--lockstep-only | --realtime-only] [--separate | --compare] [--json]
 """
 
 from __future__ import annotations
@@ -45,8 +48,7 @@ def run_once(
             argv += ["--record", str(Path(tmp) / "bag")]
         if not analysis:
             argv.append("--no-analysis")
-        if compose:
-            argv.append("--compose")
+        argv.append("--compose" if compose else "--no-compose")
         args = bringup.build_parser().parse_args(argv)
         plan = bringup.make_plan(args)
         specs = [spec for spec, _ in processes(plan, None)]
@@ -160,9 +162,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--realtime-only", action="store_true", help="skip the lockstep runs")
     p.add_argument("--json", action="store_true", help="print the raw runs as JSON too")
     p.add_argument(
-        "--compose",
+        "--separate",
         action="store_true",
-        help="the simulator and the controller in one process (walker bringup --compose)",
+        help="one process per node (walker bringup --no-compose); default: the simulator and the "
+        "controller composed in one process, as walker bringup runs them",
     )
     p.add_argument(
         "--compare",
@@ -184,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         []
         if args.realtime_only
         else [
-            run_isolated("lockstep", args.duration, record, analysis, args.compose)
+            run_isolated("lockstep", args.duration, record, analysis, not args.separate)
             for _ in range(args.repeats)
         ]
     )
@@ -192,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         []
         if args.lockstep_only
         else [
-            run_isolated("realtime", args.realtime_duration, record, analysis, args.compose)
+            run_isolated("realtime", args.realtime_duration, record, analysis, not args.separate)
             for _ in range(args.repeats)
         ]
     )

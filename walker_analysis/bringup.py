@@ -1,8 +1,11 @@
-"""``walker bringup``: the whole ROS 2 stack as separate processes, like a launch file would.
+"""``walker bringup``: the whole ROS 2 stack, like a launch file would.
 
-Starts, in namespace ``/walker`` (``--namespace``): the controller(s), ``analysis``, ``recorder``
-(with ``--record DIR``) and last the ``simulator``, which waits until every one of them (and this
-process's own ``walker_bringup`` node) is connected before its first tick. Then it prints one
+Starts, in namespace ``/walker`` (``--namespace``): ``analysis``, ``recorder`` (with ``--record
+DIR``) and last the ``simulator`` with the controller(s), which waits until every one of them (and
+this process's own ``walker_bringup`` node) is connected before its first tick. The simulator and
+the controllers are separate nodes in one process (executable ``container``, docs/topics.md:
+messages between them stay in the process, 2-3x the lockstep rate); ``--no-compose`` starts each
+node as its own process. Then it prints one
 progress line per step, swaps controllers at ``--swap-at`` (a second controller of the same law,
 named ``<law>_controller_b``, runs with ``--swap-phi``/``--swap-mu`` from the start and is selected
 on ``select_controller``; ``--foxglove`` adds ``foxglove_bridge`` on ``--foxglove-port``), and
@@ -92,9 +95,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--compose",
         action=argparse.BooleanOptionalAction,
-        default=False,
-        help="run the simulator and the controllers as separate nodes in one process (the container "
-        "executable: messages between them stay in the process); default: one process per node",
+        default=True,
+        help="run the simulator and the controllers as separate nodes in one process (executable "
+        "container: their messages stay in the process; default); --no-compose: one process per node",
     )
     g.add_argument(
         "--foxglove",

@@ -267,7 +267,7 @@ def test_bringup_exits_1_when_a_node_dies(tmp_path: Path) -> None:
     params.write_text("/**/simulator:\n  ros__parameters:\n    mass_hip: -1.0\n")
     out = _bringup(["--duration", "2", "--no-analysis", "--params-file", str(params)], 41)
     assert out.returncode == 1, out.stdout + out.stderr
-    assert "node simulator died (exit code 2)" in out.stdout
+    assert "node simulator+uvpdw_controller died (exit code 2)" in out.stdout  # the container
     assert "mass_hip=-1.0 is invalid" in out.stderr
 
 

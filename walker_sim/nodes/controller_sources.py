@@ -74,6 +74,9 @@ class ControllerSources:
     def __getitem__(self, name: str) -> Source:
         return self.by_name[name]
 
+    def all(self) -> list[Source]:
+        return list(self.by_name.values())
+
     def add(self, name: str) -> Source:
         node = self.node
         topic = f"{name}/{COMMAND_SUFFIX}"

@@ -80,13 +80,12 @@ class StartupWait:
             graph.append((topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))))
             if pub.get_subscription_count() < len(infos):
                 missing.append(f"({topic} matching)")
-        # The active controller's commands too: the recorder subscribes to a controller's topic
-        # only once its own graph poll found it (the first 250 commands of a loaded run were lost).
-        if node.active is not None:
-            infos = node.get_subscriptions_info_by_topic(node.active.topic)
-            graph.append(
-                (node.active.topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos)))
-            )
+        # Every known controller's commands too: the recorder subscribes to a controller's topic
+        # only once its own graph poll found it (the first 250 commands of a loaded run were lost;
+        # a standby's first 2 in a composed run, which starts sooner).
+        for src in node.sources.all():
+            infos = node.get_subscriptions_info_by_topic(src.topic)
+            graph.append((src.topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))))
         # Subscribers that discover topics by polling the graph (the recorder) pick them up one
         # discovery round after another: start only once the subscriber sets stood still a while.
         now = time.perf_counter()

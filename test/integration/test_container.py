@@ -5,6 +5,7 @@
 * controllers swap at runtime inside the container and to a controller in its own process, and
   every applied torque is the active controller's law, while a stranger answering every tick on
   the first controller's topic is refused (foreign_publisher);
+* a recorder frozen (SIGSTOP) for 3 s of a composed lockstep run loses no tick;
 * ``walker bringup --compose`` records a bag with no tick missing.
 
 ROS_DOMAIN_IDs 170..174; localhost discovery only.
@@ -13,17 +14,24 @@ ROS_DOMAIN_IDs 170..174; localhost discovery only.
 from __future__ import annotations
 
 import json
+import os
 import shlex
+import signal
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from walker_analysis import executables
+from walker_analysis.bag.reader import BagReader
 from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
@@ -173,6 +181,43 @@ def test_composed_controllers_swap_and_a_stranger_is_refused(make_stack: Any) ->
     allowed = ("foreign_publisher", "stale", "flood")
     assert all(rejected[r] == 0 for r in REJECT_REASONS if r not in allowed), json.dumps(rejected)
     assert finished["swaps"] == 2 and finished["watchdog"] == 0 and finished["falls"] == 0
+
+
+def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
+    """SIGSTOP the recorder for 3 s of a composed lockstep run: the bag holds every tick of every
+    per-tick topic and every command (the simulator waits for its acknowledgements)."""
+    stack = make_stack(174)
+    bag = tmp_path / "frozen"
+    recorder = stack.start("recorder", params={"output": str(bag)})
+    sim = _lockstep(6.0, wait_for_nodes=["tester", "recorder"])
+    start_container(stack, [("simulator", "simulator", sim), (CTL, CTL, {})])
+    stack.wait_event("started", 60.0)
+    os.kill(recorder.pid, signal.SIGSTOP)
+    try:
+        stack.spin_for(3.0)
+    finally:
+        os.kill(recorder.pid, signal.SIGCONT)
+    finished = stack.wait_event("finished", 120.0)
+    ticks = finished["tick"]
+    assert ticks == 3000
+    assert finished["ack_wait_total_s"] > 1.0  # the freeze did hold the run up (it is ~1 s unfrozen)
+    assert stack.stop("recorder", timeout=30.0) == 0
+    expected = [k * 2_000_000 for k in range(ticks + 1)]
+    with BagReader(bag) as reader:
+        assert _stamps(reader, "/walker/joint_states", JointState) == expected
+        assert _stamps(reader, "/walker/com_pose", PoseStamped) == expected
+        assert _stamps(reader, "/clock", Clock) == expected
+        commands = _stamps(reader, f"/walker/{CTL}/effort_command", JointState)
+    assert commands[:ticks] == expected[:ticks]  # the answer to every tick that was run
+
+
+def _stamps(reader: BagReader, topic: str, msg_type: Any) -> list[int]:
+    out = []
+    for m in reader.messages(topics=[topic]):
+        msg = deserialize_message(m.data, msg_type)
+        st = msg.clock if msg_type is Clock else msg.header.stamp
+        out.append(st.sec * 1_000_000_000 + st.nanosec)
+    return out
 
 
 def test_bringup_compose_records_every_tick(tmp_path: Path) -> None:

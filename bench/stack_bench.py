@@ -10,9 +10,10 @@
   (target p99 < 2 ms), from the simulator's own measurements (its `finished` status event).
 
 Each figure is the median over --repeats runs, each run in a fresh Python process. The stack is
-run as `walker bringup` runs it (simulator and controller composed in one process); --separate:
-one process per node (`walker bringup --no-compose`); --compare: lockstep runs of both,
-alternating, for an A/B on a shared machine. Usage:
+run as `walker bringup` runs it (lockstep: simulator and controller composed in one process;
+realtime: one process per node); --separate: one process per node in both (`walker bringup
+--no-compose`); --compare: lockstep runs of both, alternating, for an A/B on a shared machine.
+Usage:
 
     python bench/stack_bench.py [--repeats 3] [--duration 10] [--no-record] [--no-analysis]
                                 [--lockstep-only | --realtime-only] [--separate | --compare] [--json]
@@ -40,7 +41,7 @@ STEADY = (0.2, 0.8)  # per-tick CPU is measured over this part of the run's wall
 
 
 def run_once(
-    mode: str, duration: float, record: bool, analysis: bool, compose: bool = False
+    mode: str, duration: float, record: bool, analysis: bool, compose: bool | None = None
 ) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="stack_bench_") as tmp:
         argv = ["--mode", mode, "--duration", repr(duration), "--quiet"]
@@ -48,14 +49,15 @@ def run_once(
             argv += ["--record", str(Path(tmp) / "bag")]
         if not analysis:
             argv.append("--no-analysis")
-        argv.append("--compose" if compose else "--no-compose")
+        if compose is not None:  # else bringup's default: composed in lockstep, not in realtime
+            argv.append("--compose" if compose else "--no-compose")
         args = bringup.build_parser().parse_args(argv)
         plan = bringup.make_plan(args)
         specs = [spec for spec, _ in processes(plan, None)]
         names = [n.name for n in specs]
         # The simulator's process: the simulator alone, or the container holding it.
         sim = next(n.name for n in specs if n.exe in ("simulator", CONTAINER))
-        markers = {sim: "--node simulator "} if compose else {}
+        markers = {sim: "--node simulator "} if plan.compose else {}
         log = Path(tmp) / "bringup.log"
         with CpuSampler(names, markers=markers) as cpu, open(log, "w") as quiet:
             rc, state = bringup.run_plan(plan, args, out=quiet)
@@ -76,7 +78,7 @@ def run_once(
         return {
             "cpu_us_per_tick": per_tick,
             "nodes": names,
-            "compose": compose,
+            "compose": plan.compose,
             "rtf": f["rtf"],
             "wall_time": f["wall_time"],
             "ticks": f["ticks"],
@@ -90,7 +92,7 @@ def run_once(
 
 
 def run_isolated(
-    mode: str, duration: float, record: bool, analysis: bool, compose: bool = False
+    mode: str, duration: float, record: bool, analysis: bool, compose: bool | None = None
 ) -> dict[str, Any]:
     """run_once in a fresh Python process: a second bringup participant in one process sometimes
     missed every status event of a composed stack (a fresh process never did)."""
@@ -164,8 +166,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--separate",
         action="store_true",
-        help="one process per node (walker bringup --no-compose); default: the simulator and the "
-        "controller composed in one process, as walker bringup runs them",
+        help="one process per node (walker bringup --no-compose); default: as walker bringup runs "
+        "them (lockstep composed, realtime not)",
     )
     p.add_argument(
         "--compare",
@@ -176,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.one_run is not None:
         mode, duration, record, analysis, compose = json.loads(args.one_run)
-        print(json.dumps(run_once(mode, float(duration), bool(record), bool(analysis), bool(compose))))
+        print(json.dumps(run_once(mode, float(duration), bool(record), bool(analysis), compose)))
         return 0
     os.environ.setdefault("ROS_DOMAIN_ID", "99")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -187,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         []
         if args.realtime_only
         else [
-            run_isolated("lockstep", args.duration, record, analysis, not args.separate)
+            run_isolated("lockstep", args.duration, record, analysis, False if args.separate else None)
             for _ in range(args.repeats)
         ]
     )
@@ -195,7 +197,9 @@ def main(argv: list[str] | None = None) -> int:
         []
         if args.lockstep_only
         else [
-            run_isolated("realtime", args.realtime_duration, record, analysis, not args.separate)
+            run_isolated(
+                "realtime", args.realtime_duration, record, analysis, False if args.separate else None
+            )
             for _ in range(args.repeats)
         ]
     )

@@ -3,9 +3,10 @@
 Starts, in namespace ``/walker`` (``--namespace``): ``analysis``, ``recorder`` (with ``--record
 DIR``) and last the ``simulator`` with the controller(s), which waits until every one of them (and
 this process's own ``walker_bringup`` node) is connected before its first tick. The simulator and
-the controllers are separate nodes in one process (executable ``container``, docs/topics.md:
-messages between them stay in the process, 2-3x the lockstep rate); ``--no-compose`` starts each
-node as its own process. Then it prints one
+the controllers are separate nodes in one process in lockstep mode (executable ``container``,
+docs/topics.md: messages between them stay in the process, 2-3x the lockstep rate); with ``--mode
+realtime``, or ``--no-compose``, each node is its own process (composed, a realtime run had 6x the
+late ticks: the pacer and the controller share one interpreter). Then it prints one
 progress line per step, swaps controllers at ``--swap-at`` (a second controller of the same law,
 named ``<law>_controller_b``, runs with ``--swap-phi``/``--swap-mu`` from the start and is selected
 on ``select_controller``; ``--foxglove`` adds ``foxglove_bridge`` on ``--foxglove-port``), and
@@ -95,9 +96,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--compose",
         action=argparse.BooleanOptionalAction,
-        default=True,
+        default=None,
         help="run the simulator and the controllers as separate nodes in one process (executable "
-        "container: their messages stay in the process; default); --no-compose: one process per node",
+        "container: their messages stay in the process; the default in lockstep mode); --no-compose: "
+        "one process per node (the default with --mode realtime)",
     )
     g.add_argument(
         "--foxglove",

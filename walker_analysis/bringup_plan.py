@@ -163,7 +163,12 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
     sim["startup_timeout"] = float(args.startup_timeout)
     push = _disturbance_plan(args, sim)
     nodes.append(NodeSpec("simulator", "simulator", sim))
-    compose = bool(getattr(args, "compose", False))
+    # Lockstep composes by default; realtime does not (the pacer and the controller would share
+    # one interpreter: 227 against 37 late ticks of 3000, bench/stack_bench.py, 2026-12-20).
+    compose = getattr(args, "compose", None)
+    if compose is None:
+        compose = args.mode != "realtime"
+    compose = bool(compose)
     if compose and not available("container"):
         raise UsageError("--compose: the container executable is not available in this build")
     return Plan(nodes, controllers, swap_to, args.namespace, args.params_file, notes, push, compose)

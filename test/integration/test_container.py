@@ -273,3 +273,28 @@ def test_container_usage_errors(argv: list[str], message: str) -> None:
     )
     assert run.returncode == 2, run.stdout + run.stderr
     assert message in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize(
+    ("flags", "composed"),
+    [
+        ([], True),
+        (["--mode", "lockstep"], True),
+        (["--mode", "realtime"], False),
+        (["--no-compose"], False),
+        (["--mode", "realtime", "--compose"], True),
+    ],
+)
+def test_bringup_composes_lockstep_by_default(flags: list[str], composed: bool) -> None:
+    from walker_analysis import bringup
+    from walker_analysis.bringup_plan import CONTAINER, processes
+
+    plan = bringup.make_plan(
+        bringup.build_parser().parse_args(["--swap-at", "1", "--swap-phi", "0.02", *flags])
+    )
+    assert plan.compose is composed
+    exes = [spec.exe for spec, _ in processes(plan, None)]
+    if composed:
+        assert exes == ["analysis", CONTAINER]  # the two controllers are inside the container
+    else:
+        assert exes == ["uvpdw_controller", "uvpdw_controller", "analysis", "simulator"]

@@ -212,6 +212,9 @@ class RecorderNode(Node):
         self._unreported: dict[str, int] = {}
         self._flushed_at = 0
         self._recorded = BatchedTakes(self)  # raw subscriptions, taken in batches (take_all)
+        # The node clock's rcl handle: Clock.now() as an int without building an rclpy Time per
+        # message (1.5 against 4.3 us; the same clock, so use_sim_time is honoured all the same).
+        self._clock_handle = self.get_clock().handle
         self._skipped: set[str] = set()
         self._wanted = {normalize_topic(t) for t in self.settings.topics}
         self._discover()
@@ -319,7 +322,9 @@ class RecorderNode(Node):
         if self.failure is not None:
             return
         try:
-            self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+            with self._clock_handle:
+                now = self._clock_handle.get_now().nanoseconds
+            self.writer.write(topic, data, now)
         except BagWriteError as error:
             self._fail(error)
             return

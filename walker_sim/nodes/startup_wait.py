@@ -66,22 +66,26 @@ class StartupWait:
         # DDS-level matching must have caught up with the graph for reliable delivery, on every
         # per-tick topic: a recorder that matched joint_states but not yet com_pose would miss ticks.
         graph = []
+        # status and heel_strike too: they are volatile, and a bringup whose reader is in the graph
+        # but not matched yet lost the 'started' event (and, once, every event of a composed run,
+        # which starts sooner: walker_control.nodes.container).
         for topic, pub in (
             ("joint_states", node.pub_js),
             ("com_pose", node.pub_pose),
             ("/clock", node.pub_clock),
+            ("status", node.status.pub),
+            ("heel_strike", node.topics.heel),
         ):
             infos = node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
             graph.append((topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))))
             if pub.get_subscription_count() < len(infos):
                 missing.append(f"({topic} matching)")
-        # The active controller's commands too: the recorder subscribes to a controller's topic
-        # only once its own graph poll found it (the first 250 commands of a loaded run were lost).
-        if node.active is not None:
-            infos = node.get_subscriptions_info_by_topic(node.active.topic)
-            graph.append(
-                (node.active.topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos)))
-            )
+        # Every known controller's commands too: the recorder subscribes to a controller's topic
+        # only once its own graph poll found it (the first 250 commands of a loaded run were lost;
+        # a standby's first 2 in a composed run, which starts sooner).
+        for src in node.sources.all():
+            infos = node.get_subscriptions_info_by_topic(src.topic)
+            graph.append((src.topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))))
         # Subscribers that discover topics by polling the graph (the recorder) pick them up one
         # discovery round after another: start only once the subscriber sets stood still a while.
         now = time.perf_counter()

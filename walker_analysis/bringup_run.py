@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, TextIO
 
@@ -164,8 +165,17 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     # can publish on these topics, and a stranger's "fall" or "finished" would end the run.
     ns = plan.namespace.rstrip("/")
     sim_node = f"{ns}/{next((n.name for n in plan.nodes if n.exe == 'simulator'), 'simulator')}"
-    subscribe_from(node, String, "status", stream_qos(100), sim_node, on_status)
-    subscribe_from(node, String, "heel_strike", stream_qos(1000), sim_node, on_strike)
+    # what was not handed on, by (topic, publishing node): reported at the end, never silent
+    ignored: dict[tuple[str, str], int] = {}
+
+    def counter(topic: str) -> Callable[[str], None]:
+        def count(who: str) -> None:
+            ignored[(topic, who)] = ignored.get((topic, who), 0) + 1
+
+        return count
+
+    subscribe_from(node, String, "status", stream_qos(100), sim_node, on_status, counter("status"))
+    subscribe_from(node, String, "heel_strike", stream_qos(1000), sim_node, on_strike, counter("heel_strike"))
 
     def on_analysis_step(msg: String) -> None:
         rec = json_object(msg.data)
@@ -173,7 +183,16 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
             state.analysis_steps.append(rec)
 
     node.create_subscription(String, "model_description", on_model, latched_qos())
-    subscribe_from(node, String, "analysis/steps", stream_qos(100), f"{ns}/analysis", on_analysis_step)
+    steps_owner = f"{ns}/analysis"
+    subscribe_from(
+        node,
+        String,
+        "analysis/steps",
+        stream_qos(100),
+        steps_owner,
+        on_analysis_step,
+        counter("analysis/steps"),
+    )
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
@@ -268,6 +287,10 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
             rc = EXIT_DIED
     if interrupted and rc == EXIT_OK:
         rc = EXIT_OK
+    for (topic, who), n in sorted(ignored.items()):
+        owner = steps_owner if topic == "analysis/steps" else sim_node
+        source = f"from {who}" if who else "from publishers the graph never placed"
+        print(f"bringup: ignored {n} message(s) on {topic} {source} (only {owner}'s count)", file=out)
     if state.finished is not None:
         f = state.finished
         rtf = f.get("rtf")

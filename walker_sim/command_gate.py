@@ -5,6 +5,9 @@ the controller node whose ``effort_command`` topic it is. The ROS graph says whi
 publisher; the gate asks it (``lookup``) only for a GID it has not classified yet, at most once per
 ``lookup_interval``, so a flood from a stranger costs a set lookup per message, not a graph query.
 
+:class:`HeldUntilKnown` keeps a stream's messages whose publisher the graph cannot place yet, and
+hands them on in order once it can (walker bringup's view of the simulator and the analysis node).
+
 :class:`ReportLimiter` counts events per reason and says when one is due for a report: at most one
 per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps).
 
@@ -16,6 +19,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable
+from typing import Generic, TypeVar
+
+M = TypeVar("M")
 
 # What rmw's graph cache reports for an endpoint whose node it has not learnt yet.
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
@@ -44,20 +50,20 @@ class PublisherGate:
         self.max_foreign = max_foreign
         self.owned: set[bytes] = set()
         self.foreign: dict[bytes, str] = {}  # GID -> the node that owns it
-        self._looked_up_at = -math.inf
+        self.looked_up_at = -math.inf
         self.lookups = 0
 
     def accept(self, gid: bytes, now: float) -> bool:
         if gid in self.owned:
             return True
-        if gid in self.foreign or now - self._looked_up_at < self.lookup_interval:
+        if gid in self.foreign or now - self.looked_up_at < self.lookup_interval:
             return False
         self.refresh(now)
         return gid in self.owned
 
     def refresh(self, now: float) -> None:
         """Ask the graph again: the owner's publishers now (a restarted controller has new GIDs)."""
-        self._looked_up_at = now
+        self.looked_up_at = now
         self.lookups += 1
         owned: set[bytes] = set()
         for node, gid in self._lookup():
@@ -89,3 +95,83 @@ class ReportLimiter:
             self._reported_at[reason] = now
             return n
         return None
+
+
+class HeldUntilKnown(Generic[M]):
+    """Messages from one node (``gate.owner``), in order, even those that arrive before the graph
+    has told this process who their publisher is.
+
+    :class:`PublisherGate` refuses a GID it cannot place yet, which is right for commands (the
+    simulator waits for discovery before its first tick) but loses the first records of a stream
+    that starts at once: at 6x real time the analysis node's first steps reached ``walker bringup``
+    before its graph cache had the analysis node's publisher, and the live table lost them. Here a
+    message of an unplaced GID is held (per GID, in arrival order) and handed on once the GID turns
+    out to be the owner's, before that GID's newer messages; dropped if it turns out foreign, or
+    after ``hold_s`` if the graph never places it. At most ``max_held`` are held in all.
+
+    ``offer(gid, msg, now)`` and ``recheck(now)`` return what to hand on now, in order; ``dropped``
+    collects (owning node or '', count) of what was not handed on.
+    """
+
+    def __init__(self, gate: PublisherGate, hold_s: float = 5.0, max_held: int = 10_000) -> None:
+        self.gate = gate
+        self.hold_s = hold_s
+        self.max_held = max_held
+        self._held: dict[bytes, list[tuple[float, M]]] = {}
+        self._n_held = 0
+        self.dropped: list[tuple[str, int]] = []
+
+    def __len__(self) -> int:
+        return self._n_held
+
+    def wanted(self, gid: bytes, now: float) -> bool:
+        """Worth deserializing: the owner's, or not placed yet and there is room to hold it."""
+        if self.gate.accept(gid, now):
+            return True
+        if gid in self.gate.foreign:
+            self.dropped.append((self.gate.owner_of(gid), 1))
+            return False
+        if self._n_held >= self.max_held:
+            self.dropped.append(("", 1))
+            return False
+        return True
+
+    def offer(self, gid: bytes, msg: M, now: float) -> list[M]:
+        if gid in self.gate.owned:
+            earlier = self._held.pop(gid, None)
+            if earlier is None:
+                return [msg]
+            self._n_held -= len(earlier)
+            return [m for _, m in earlier] + [msg]
+        if gid in self.gate.foreign:
+            self.dropped.append((self.gate.owner_of(gid), 1))
+            return []
+        self._held.setdefault(gid, []).append((now, msg))
+        self._n_held += 1
+        return []
+
+    def recheck(self, now: float) -> list[M]:
+        """Ask the graph about the held GIDs again (at most once per the gate's lookup interval)."""
+        if not self._held:
+            return []
+        if now - self.gate.looked_up_at >= self.gate.lookup_interval:
+            self.gate.refresh(now)
+        out: list[M] = []
+        for gid in list(self._held):
+            queue = self._held[gid]
+            if gid in self.gate.owned or gid in self.gate.foreign:
+                del self._held[gid]
+                self._n_held -= len(queue)
+                if gid in self.gate.owned:
+                    out.extend(m for _, m in queue)
+                else:
+                    self.dropped.append((self.gate.owner_of(gid), len(queue)))
+                continue
+            stale = sum(1 for t, _ in queue if now - t > self.hold_s)
+            if stale:
+                del queue[:stale]
+                self._n_held -= stale
+                self.dropped.append(("", stale))
+                if not queue:
+                    del self._held[gid]
+        return out

@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -25,10 +27,11 @@ from rclpy.serialization import deserialize_message
 from rclpy.type_support import check_is_valid_msg_type
 from rclpy.waitable import NumberOfEntities, Waitable
 
-from walker_sim.command_gate import PublisherGate
+from walker_sim.command_gate import HeldUntilKnown, PublisherGate
 from walker_sim.nodes.take_with_gid import RMW_GID_STORAGE_SIZE, GidTaker, TakeError
 
 MAX_TAKE_PER_WAKE = 512  # messages taken per wake-up (then the executor serves the others)
+RECHECK_S = 0.05  # subscribe_from: how often the graph is asked about publishers it could not place
 
 
 class GidSubscription(Waitable):
@@ -137,19 +140,41 @@ def subscribe_from(
     callback: Callable[[Any], None],
     on_refused: Callable[[str], None] | None = None,
 ) -> GidSubscription:
-    """A subscription that hands on only what node ``owner`` (fully qualified) publishes.
+    """A subscription that hands on only what node ``owner`` (fully qualified) publishes, in order.
 
-    The graph says which node owns each publisher (command_gate.PublisherGate); ``on_refused`` is
-    told the publishing node of each refused message ('' if the graph does not know it yet).
+    The graph says which node owns each publisher (command_gate.PublisherGate). A message whose
+    publisher the graph cannot place yet is held until it can (command_gate.HeldUntilKnown,
+    re-asked every RECHECK_S), so a stream that starts before discovery loses nothing;
+    ``on_refused`` is told the publishing node of each message not handed on ('' if the graph
+    never placed it).
     """
     resolved = node.resolve_topic_name(topic)
-    gate = PublisherGate(owner, lambda: publisher_endpoints(node, resolved))
+    held: HeldUntilKnown[Any] = HeldUntilKnown(
+        PublisherGate(owner, lambda: publisher_endpoints(node, resolved))
+    )
+
+    def report() -> None:
+        if on_refused is not None:
+            for who, count in held.dropped:
+                for _ in range(count):
+                    on_refused(who)
+        held.dropped.clear()
 
     def accept(gid: bytes) -> bool:
-        if gate.accept(gid, time.perf_counter()):
-            return True
-        if on_refused is not None:
-            on_refused(gate.owner_of(gid))
-        return False
+        ok = held.wanted(gid, time.perf_counter())
+        report()
+        return ok
 
-    return GidSubscription(node, msg_type, topic, qos, accept, lambda msg, gid: callback(msg))
+    def on_message(msg: Any, gid: bytes) -> None:
+        for m in held.offer(gid, msg, time.perf_counter()):
+            callback(m)
+        report()
+
+    def recheck() -> None:
+        if len(held):
+            for m in held.recheck(time.perf_counter()):
+                callback(m)
+            report()
+
+    node.create_timer(RECHECK_S, recheck, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    return GidSubscription(node, msg_type, topic, qos, accept, on_message)

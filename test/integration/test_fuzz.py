@@ -10,6 +10,7 @@ ROS_DOMAIN_ID 154.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -130,3 +131,6 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     text = stack.log_text("bringup")
     assert "Traceback" not in text and "died" not in text and "FELL" not in text, text
     assert "per-step table" in text
+    # what bringup did not count is reported by topic and sender (the fake status, the fuzzer's)
+    for topic in ("status", "heel_strike", "analysis/steps"):
+        assert re.search(rf"bringup: ignored \d+ message\(s\) on {topic} from /walker/\w+", text), text

@@ -13,7 +13,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from walker_sim.command_gate import UNKNOWN_NAMESPACE, UNKNOWN_NODE, PublisherGate, ReportLimiter
+from walker_sim.command_gate import (
+    UNKNOWN_NAMESPACE,
+    UNKNOWN_NODE,
+    HeldUntilKnown,
+    PublisherGate,
+    ReportLimiter,
+)
 from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
@@ -56,6 +62,43 @@ def test_report_limiter_one_report_per_period_per_reason_with_counts() -> None:
     assert lim.count("b", 0.5) == 1  # another reason has its own budget
     assert lim.count("a", 1.0) == 11
     assert lim.counts == {"a": 11, "b": 1}
+
+
+def test_held_until_known_hands_on_early_messages_in_order_and_drops_strangers() -> None:
+    """Messages of a GID the graph cannot place yet are held and handed on, before that GID's newer
+    ones, once the graph says it is the owner's; a stranger's are dropped (and counted), and so are
+    those of a GID the graph never places, after hold_s."""
+    graph: list[tuple[str, bytes]] = []
+    gate = PublisherGate("/w/analysis", lambda: list(graph), lookup_interval=0.0)
+    held: HeldUntilKnown[str] = HeldUntilKnown(gate, hold_s=5.0, max_held=3)
+    own, rogue, ghost = b"A" * 24, b"R" * 24, b"G" * 24
+    assert held.wanted(own, 0.0) and held.offer(own, "s1", 0.0) == []  # not in the graph yet
+    assert held.offer(own, "s2", 0.1) == [] and len(held) == 2
+    assert held.wanted(ghost, 0.1) and held.offer(ghost, "g1", 0.1) == []
+    assert not held.wanted(rogue, 0.2)  # full (3 held): not even deserialized
+    assert held.dropped == [("", 1)]
+    held.dropped.clear()
+    assert held.recheck(0.3) == []  # the graph still knows nobody
+    graph[:] = [("/w/analysis", own), ("/w/rogue", rogue)]
+    assert held.recheck(0.4) == ["s1", "s2"] and len(held) == 1
+    assert held.offer(own, "s3", 0.5) == ["s3"]
+    assert held.wanted(own, 0.5)
+    assert not held.wanted(rogue, 0.5) and held.dropped == [("/w/rogue", 1)]
+    held.dropped.clear()
+    # the owner's newer message after the GID is placed comes after the held ones
+    late = b"L" * 24
+    assert held.offer(late, "l1", 1.0) == []
+    graph.append(("/w/analysis", late))
+    gate.refresh(1.1)
+    assert held.offer(late, "l2", 1.1) == ["l1", "l2"]
+    assert held.recheck(5.05) == [] and len(held) == 1  # g1 is 4.95 s old
+    assert held.recheck(5.2) == [] and len(held) == 0 and held.dropped == [("", 1)]
+    # a held GID that turns out foreign is dropped with its owner named
+    x = b"X" * 24
+    held.offer(x, "x1", 6.0)
+    held.offer(x, "x2", 6.0)
+    graph.append(("/w/other", x))
+    assert held.recheck(6.1) == [] and held.dropped[-1] == ("/w/other", 2) and len(held) == 0
 
 
 def test_foreign_publisher_is_a_reject_reason() -> None:

@@ -146,3 +146,47 @@ def test_subscribe_from_hands_on_only_the_owners_messages(nodes: Any) -> None:
     p_rogue.publish(String(data='{"event": "fall"}'))
     p_ctl.publish(String(data="real"))
     assert _spin_until(executor, lambda: got == ["real"] and refused == ["/walker/rogue"])
+
+
+def test_subscribe_from_holds_what_comes_before_the_graph_knows_its_publisher(
+    nodes: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first records of a stream can arrive before this process's graph cache has their
+    publisher's node (at 6x real time walker bringup lost the analysis node's first steps so):
+    they are held and handed on in order once the graph places the publisher, a stranger's still
+    refused. The lag is made certain here: the graph answers nothing until the messages are taken."""
+    import walker_sim.ros_gid_subscription as gs
+
+    listener, ctl, rogue, executor = nodes
+    blind = [True]
+    real = gs.publisher_endpoints
+    monkeypatch.setattr(gs, "publisher_endpoints", lambda n, t: [] if blind[0] else real(n, t))
+    got: list[str] = []
+    refused: list[str] = []
+    subscribe_from(
+        listener,
+        String,
+        "steps",
+        stream_qos(100),
+        "/walker/ctl",
+        lambda m: got.append(m.data),
+        refused.append,
+    )
+    p_ctl = ctl.create_publisher(String, "steps", stream_qos(100))
+    p_rogue = rogue.create_publisher(String, "steps", stream_qos(100))
+    assert _spin_until(
+        executor, lambda: p_ctl.get_subscription_count() == 1 and p_rogue.get_subscription_count() == 1
+    )
+    for k in range(20):
+        p_ctl.publish(String(data=f"step {k}"))
+    p_rogue.publish(String(data='{"event": "finished"}'))
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:  # taken, but held: the graph cannot place their publishers
+        executor.spin_once(timeout_sec=0.02)
+    assert got == [] and refused == []
+    blind[0] = False  # the graph catches up
+    assert _spin_until(
+        executor, lambda: got == [f"step {k}" for k in range(20)] and refused == ["/walker/rogue"]
+    )
+    p_ctl.publish(String(data="after"))
+    assert _spin_until(executor, lambda: got[-1:] == ["after"])

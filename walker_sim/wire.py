@@ -154,25 +154,44 @@ class JointStateLayout(_Template):
         return sec, nanosec, values
 
 
-class PoseStampedLayout(_Template):
-    """geometry_msgs/PoseStamped with frame_id ``frame_id``: stamp, position, orientation patched."""
+class _StampedDoubles(_Template):
+    """A std_msgs/Header (stamp, frame_id ``frame_id``) then ``n`` fixed doubles, all patched."""
 
-    def __init__(self, frame_id: str = "world") -> None:
+    def __init__(self, frame_id: str, n: int) -> None:
         w = _Writer()
         stamp = w.stamp(0, 0)
         w.string(frame_id)
-        pose = w.double_array([0.0] * 7)
-        super().__init__(w, stamp, [(pose, 7)])
-        self.pose_offset = pose
-        head = self.template[stamp + 8 : pose]
-        self._struct = struct.Struct(f"<{stamp}siI{len(head)}s7d")
+        first = w.double_array([0.0] * n)
+        super().__init__(w, stamp, [(first, n)])
+        self.values_offset = first
+        head = self.template[stamp + 8 : first]
+        self._struct = struct.Struct(f"<{stamp}siI{len(head)}s{n}d")
         self._prefix = self.template[:stamp]
         self._head = head
+
+
+class PoseStampedLayout(_StampedDoubles):
+    """geometry_msgs/PoseStamped with frame_id ``frame_id``: stamp, position, orientation patched."""
+
+    def __init__(self, frame_id: str = "world") -> None:
+        super().__init__(frame_id, 7)
+        self.pose_offset = self.values_offset
 
     def pack(
         self, sec: int, nanosec: int, position: Sequence[float], orientation: Sequence[float] = (0, 0, 0, 1)
     ) -> bytes:
         return self._struct.pack(self._prefix, sec, nanosec, self._head, *position, *orientation)
+
+
+class Vector3StampedLayout(_StampedDoubles):
+    """geometry_msgs/Vector3Stamped with frame_id ``frame_id``: stamp and vector patched (the
+    analysis node's virtual-gravity outputs)."""
+
+    def __init__(self, frame_id: str = "world") -> None:
+        super().__init__(frame_id, 3)
+
+    def pack(self, sec: int, nanosec: int, x: float, y: float, z: float) -> bytes:
+        return self._struct.pack(self._prefix, sec, nanosec, self._head, x, y, z)
 
 
 class ClockLayout(_Template):

@@ -14,7 +14,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from walker_sim.ros_contract import ANKLE, HIP, JOINT_NAMES, parse_command
-from walker_sim.wire import ClockLayout, JointStateLayout, PoseStampedLayout
+from walker_sim.wire import ClockLayout, JointStateLayout, PoseStampedLayout, Vector3StampedLayout
 
 # (names, n_position, n_velocity, n_effort): the simulator's state, the two commands, the
 # analysis node's scalars-like named vector, and an empty message.
@@ -139,6 +139,31 @@ def test_pose_and_clock_layouts_round_trip_with_rclpy() -> None:
         assert pose_layout.matches(theirs)
         assert struct.unpack_from("<iI", theirs, pose_layout.stamp_offset) == (sec, nsec)
         assert len(ours) == pose_layout.size
+
+
+def test_vector3_stamped_and_value_only_joint_state_round_trip_with_rclpy() -> None:
+    """The analysis node's outputs: Vector3Stamped (virtual gravity) and a JointState with
+    positions only (analysis/scalars), packed here, read by rclpy, and rclpy's bytes alike."""
+    from geometry_msgs.msg import Vector3Stamped
+
+    rng = random.Random(13)
+    vec = Vector3StampedLayout("world")
+    names = ("a", "bb", "speed")
+    scalars = JointStateLayout(names, len(names), 0, 0)
+    for _ in range(200):
+        sec, nsec = _stamp(rng)
+        xyz = _values(rng, 3)
+        msg = deserialize_message(vec.pack(sec, nsec, *xyz), Vector3Stamped)
+        assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (sec, nsec, "world")
+        assert all(_same(g, w) for g, w in zip((msg.vector.x, msg.vector.y, msg.vector.z), xyz, strict=True))
+        theirs = serialize_message(msg)
+        assert vec.matches(theirs)  # the fixed bytes (rclpy leaves its padding uninitialised)
+        got = struct.unpack_from("<3d", theirs, vec.values_offset)
+        assert all(_same(g, w) for g, w in zip(got, xyz, strict=True))
+        values = _values(rng, 3)
+        js = deserialize_message(scalars.pack(sec, nsec, values), JointState)
+        assert tuple(js.name) == names and len(js.velocity) == 0 and len(js.effort) == 0
+        assert all(_same(g, w) for g, w in zip(js.position, values, strict=True))
 
 
 def test_pack_refuses_a_wrong_number_of_values() -> None:

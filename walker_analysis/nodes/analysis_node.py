@@ -122,7 +122,7 @@ from walker_sim.ros_runtime import (
     explain_undeclared_parameters,
     spin,
 )
-from walker_sim.wire import JointStateLayout
+from walker_sim.wire import JointStateLayout, Vector3StampedLayout
 
 _QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
@@ -209,11 +209,10 @@ class AnalysisNode(Node):
         # arrays the simulator's ack gate lets through (450 ticks)
         self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
         # Messages reused at every publication (no per-tick allocation of message objects).
-        self._vec = [Vector3Stamped(), Vector3Stamped(), Vector3Stamped()]
-        for v in self._vec:
-            v.header.frame_id = "world"
-        self._scalars = JointState()
-        self._scalars.name = list(SCALAR_NAMES)
+        # The per-sample outputs as pre-serialized CDR (walker_sim.wire, as the simulator publishes):
+        # an rclpy message converted per publication cost ~65 us, most of this node's own CPU.
+        self._vec_layout = Vector3StampedLayout("world")
+        self._scalars_layout = JointStateLayout(SCALAR_NAMES, len(SCALAR_NAMES), 0, 0)
         self._markers = make_markers()
         self._started_wall = time.monotonic()
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
@@ -437,19 +436,14 @@ class AnalysisNode(Node):
         x_off, hip_work, restored, virtual = tracker.running(s[0])
         energy = tracker.energy((t, *s))
         singular = bool(r.singular[0])
+        sec, nanosec = stamp.sec, stamp.nanosec
         if not singular:
-            for msg, pub, fx, fz in (
-                (self._vec[0], self.pub_fg, r.f_g_x, r.f_g_z),
-                (self._vec[1], self.pub_f1, r.f_1_x, r.f_1_z),
-                (self._vec[2], self.pub_f2, r.f_2_x, r.f_2_z),
-            ):
-                msg.header.stamp = stamp
-                msg.vector.x, msg.vector.y, msg.vector.z = float(fx[0]), 0.0, float(fz[0])
-                pub.publish(msg)
+            pack = self._vec_layout.pack
+            self.pub_fg.publish(pack(sec, nanosec, float(r.f_g_x[0]), 0.0, float(r.f_g_z[0])))
+            self.pub_f1.publish(pack(sec, nanosec, float(r.f_1_x[0]), 0.0, float(r.f_1_z[0])))
+            self.pub_f2.publish(pack(sec, nanosec, float(r.f_2_x[0]), 0.0, float(r.f_2_z[0])))
         values = scalar_values(r, 0, x_off, energy, hip_work, restored, virtual)
-        self._scalars.header.stamp = stamp
-        self._scalars.position = values
-        self.pub_scalars.publish(self._scalars)
+        self.pub_scalars.publish(self._scalars_layout.pack(sec, nanosec, values))
         z_off = self.ground.z_at(t)
         com = (x_off + float(r.com_x[0]), z_off + float(r.com_z[0]))
         self._orbit.append(Point(x=com[0], y=0.0, z=com[1]))

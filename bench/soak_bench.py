@@ -2,7 +2,8 @@
 
 Starts ``walker bringup`` (lockstep, UVPDW, the analysis node and the recorder writing a bag into
 a temporary directory) for ``--minutes`` wall minutes (``make bench``: 30), reads VmRSS from
-/proc/<pid>/status of the simulator, the controller, the analysis node and the recorder every
+/proc/<pid>/status of the simulator, the controller (one process, "simulator+controller", when
+bringup composes them), the analysis node and the recorder every
 ``--interval`` s (default 60), and prints per node the RSS at the first sample after start-up,
 at the end, and the growth per 1000 steps (steps counted from bringup's live lines: step k ends
 with heel strike k). The README quotes the figures.
@@ -26,6 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("simulator", "controller", "analysis", "recorder")
+COMPOSED = "simulator+controller"  # the `container` process of a composed (default lockstep) bringup
 LIVE = re.compile(r"t =\s*([0-9.]+) s\s+step\s+(\d+)")
 
 
@@ -54,6 +56,8 @@ def classify(pid: int) -> str | None:
     args = [a.decode(errors="replace") for a in argv if a]
     # python -m walker_sim.nodes.simulator_node ..., or an ament executable .../simulator
     exe = args[args.index("-m") + 1].rsplit(".", 1)[-1] if "-m" in args[:-1] else Path(args[0]).name
+    if exe == "container":
+        return COMPOSED
     return next((name for name in NODES if name in exe), None)
 
 
@@ -112,7 +116,8 @@ def soak(minutes: float, interval: float) -> int:
                 name = classify(child)
                 if name is not None:
                     pids[name] = child
-            missing = [n for n in NODES if n not in pids]
+            expected = (COMPOSED, "analysis", "recorder") if COMPOSED in pids else NODES
+            missing = [n for n in expected if n not in pids]
             if missing:
                 print(f"soak: nodes not found among bringup's children: {missing}", file=sys.stderr)
                 return 1
@@ -149,7 +154,7 @@ def soak(minutes: float, interval: float) -> int:
     )
     head = ("node", "start [MB]", f"at {wm / 60:.1f} min", "end [MB]", "growth/1000 steps [kB]")
     print("  " + " ".join(f"{h:>12}" for h in head))
-    for n in NODES:
+    for n in expected:
         per = (r1[n] - rm[n]) / max(s1 - sm, 1) * 1000.0
         cells = (n, f"{r0[n] / 1024:.1f}", f"{rm[n] / 1024:.1f}", f"{r1[n] / 1024:.1f}", f"{per:.1f}")
         print("  " + " ".join(f"{c:>12}" for c in cells))

@@ -5,7 +5,7 @@ The lockstep real-time factor of `walker bringup` (simulator + UVPDW controller 
 WebSocket client (``websockets``, in a thread of this process) subscribed to the topics of the
 shipped layout (config/foxglove_layout.json: what the Foxglove app with that layout watches), and
 with one subscribed to every channel; plus the messages per second that client received.
-Medians of 5 runs.
+Medians of 5 runs, each in a fresh Python process.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import json
 import os
 import socket
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -124,7 +125,25 @@ def run_once(foxglove: bool, client: bool, only: set[str] | None = None) -> tupl
     return float(state.finished["rtf"]), rate
 
 
+def run_in_fresh_process(foxglove: bool, client: bool, only: set[str] | None) -> tuple[float, float]:
+    """run_once in a new Python process: a second walker bringup run (run_plan) in one process
+    once received none of a composed simulator's status events (README, Known limits)."""
+    spec = json.dumps({"foxglove": foxglove, "client": client, "only": sorted(only) if only else None})
+    out = subprocess.run(
+        [sys.executable, __file__, "--one", spec], capture_output=True, text=True, check=False, env=os.environ
+    )
+    if out.returncode != 0:
+        raise RuntimeError(f"run failed (exit code {out.returncode}): {out.stderr[-2000:]}")
+    rtf, rate = json.loads(out.stdout.strip().splitlines()[-1])
+    return float(rtf), float(rate)
+
+
 def main() -> int:
+    if sys.argv[1:2] == ["--one"]:
+        spec = json.loads(sys.argv[2])
+        only = set(spec["only"]) if spec["only"] is not None else None
+        print(json.dumps(run_once(spec["foxglove"], spec["client"], only)))
+        return 0
     os.environ.setdefault("ROS_DOMAIN_ID", "98")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rows = []
@@ -134,7 +153,7 @@ def main() -> int:
         ("with foxglove_bridge, a client on the layout's topics", True, True, layout_topics()),
         ("with foxglove_bridge, a client on every channel", True, True, None),
     ):
-        runs = [run_once(fox, client, only) for _ in range(RUNS)]
+        runs = [run_in_fresh_process(fox, client, only) for _ in range(RUNS)]
         rtf = statistics.median(r[0] for r in runs)
         rate = statistics.median(r[1] for r in runs)
         rows.append((label, rtf, rate, [r[0] for r in runs]))

@@ -174,8 +174,14 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
 
         return count
 
-    subscribe_from(node, String, "status", stream_qos(100), sim_node, on_status, counter("status"))
-    subscribe_from(node, String, "heel_strike", stream_qos(1000), sim_node, on_strike, counter("heel_strike"))
+    gated = {
+        "status": subscribe_from(
+            node, String, "status", stream_qos(100), sim_node, on_status, counter("status")
+        ),
+        "heel_strike": subscribe_from(
+            node, String, "heel_strike", stream_qos(1000), sim_node, on_strike, counter("heel_strike")
+        ),
+    }
 
     def on_analysis_step(msg: String) -> None:
         rec = json_object(msg.data)
@@ -184,7 +190,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
 
     node.create_subscription(String, "model_description", on_model, latched_qos())
     steps_owner = f"{ns}/analysis"
-    subscribe_from(
+    gated["analysis/steps"] = subscribe_from(
         node,
         String,
         "analysis/steps",
@@ -277,6 +283,10 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         end = time.monotonic() + 0.2
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
+        for topic, sub in gated.items():  # still waiting for the graph to place their publisher
+            waiting = len(sub.held) if sub.held is not None else 0
+            if waiting:
+                ignored[(topic, "")] = ignored.get((topic, ""), 0) + waiting
         executor.shutdown()
         node.destroy_node()  # type: ignore[no-untyped-call]
         rclpy.try_shutdown(context=context)  # type: ignore[attr-defined]
@@ -289,7 +299,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         rc = EXIT_OK
     for (topic, who), n in sorted(ignored.items()):
         owner = steps_owner if topic == "analysis/steps" else sim_node
-        source = f"from {who}" if who else "from publishers the graph never placed"
+        source = f"from {who}" if who else "from publishers this process's graph never placed"
         print(f"bringup: ignored {n} message(s) on {topic} {source} (only {owner}'s count)", file=out)
     if state.finished is not None:
         f = state.finished

@@ -64,6 +64,7 @@ class GidSubscription(Waitable):
         self._destroyed = False
         self.taken = 0  # messages taken
         self.refused = 0  # of them refused by accept() (never deserialized)
+        self.held: HeldUntilKnown[Any] | None = None  # subscribe_from's: what waits for the graph
         node.add_waitable(self)
 
     # --- the Waitable protocol -------------------------------------------------------------
@@ -177,4 +178,6 @@ def subscribe_from(
             report()
 
     node.create_timer(RECHECK_S, recheck, clock=Clock(clock_type=ClockType.STEADY_TIME))
-    return GidSubscription(node, msg_type, topic, qos, accept, on_message)
+    sub = GidSubscription(node, msg_type, topic, qos, accept, on_message)
+    sub.held = held
+    return sub

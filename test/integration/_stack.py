@@ -189,6 +189,14 @@ class Stack:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.02)
 
+    def frozen_for(self, pid: int, seconds: float) -> None:
+        """SIGSTOP process ``pid`` for ``seconds`` of spinning, then SIGCONT (also on failure)."""
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            self.spin_for(seconds)
+        finally:
+            os.kill(pid, signal.SIGCONT)
+
     def events(self, kind: str) -> list[dict[str, Any]]:
         return [e for e in self.status if e.get("event") == kind]
 

@@ -14,9 +14,7 @@ ROS_DOMAIN_IDs 170..174; localhost discovery only.
 from __future__ import annotations
 
 import json
-import os
 import shlex
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -192,11 +190,7 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     sim = _lockstep(6.0, wait_for_nodes=["tester", "recorder"])
     start_container(stack, [("simulator", "simulator", sim), (CTL, CTL, {})])
     stack.wait_event("started", 60.0)
-    os.kill(recorder.pid, signal.SIGSTOP)
-    try:
-        stack.spin_for(3.0)
-    finally:
-        os.kill(recorder.pid, signal.SIGCONT)
+    stack.frozen_for(recorder.pid, 3.0)
     finished = stack.wait_event("finished", 120.0)
     ticks = finished["tick"]
     assert ticks == 3000

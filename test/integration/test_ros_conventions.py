@@ -7,8 +7,6 @@ ROS_DOMAIN_IDs 61..68, one per test; localhost discovery only.
 
 from __future__ import annotations
 
-import os
-import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -60,11 +58,7 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     _lockstep(stack, 6.0, wait_for_nodes=["tester", "recorder", "uvpdw_controller"])
     stack.wait_event("started", 60.0)
     stack.spin_for(0.5)
-    os.kill(recorder.pid, signal.SIGSTOP)
-    try:
-        stack.spin_for(4.0)
-    finally:
-        os.kill(recorder.pid, signal.SIGCONT)
+    stack.frozen_for(recorder.pid, 4.0)
     finished = stack.wait_event("finished", 120.0)
     ticks = finished["tick"]
     assert ticks == 3000

@@ -189,6 +189,19 @@ class Stack:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.02)
 
+    @staticmethod
+    def bag_stamps(reader: Any, topic: str, msg_type: Any) -> list[int]:
+        """The stamps [ns] of ``topic``'s messages in a bag (a Header's, or a Clock's clock)."""
+        from rclpy.serialization import deserialize_message
+        from rosgraph_msgs.msg import Clock
+
+        out = []
+        for m in reader.messages(topics=[topic]):
+            msg = deserialize_message(m.data, msg_type)
+            st = msg.clock if msg_type is Clock else msg.header.stamp
+            out.append(st.sec * 1_000_000_000 + st.nanosec)
+        return out
+
     def frozen_for(self, pid: int, seconds: float) -> None:
         """SIGSTOP process ``pid`` for ``seconds`` of spinning, then SIGCONT (also on failure)."""
         os.kill(pid, signal.SIGSTOP)

@@ -23,7 +23,6 @@ from typing import Any
 import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -198,20 +197,11 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     assert stack.stop("recorder", timeout=30.0) == 0
     expected = [k * 2_000_000 for k in range(ticks + 1)]
     with BagReader(bag) as reader:
-        assert _stamps(reader, "/walker/joint_states", JointState) == expected
-        assert _stamps(reader, "/walker/com_pose", PoseStamped) == expected
-        assert _stamps(reader, "/clock", Clock) == expected
-        commands = _stamps(reader, f"/walker/{CTL}/effort_command", JointState)
+        assert stack.bag_stamps(reader, "/walker/joint_states", JointState) == expected
+        assert stack.bag_stamps(reader, "/walker/com_pose", PoseStamped) == expected
+        assert stack.bag_stamps(reader, "/clock", Clock) == expected
+        commands = stack.bag_stamps(reader, f"/walker/{CTL}/effort_command", JointState)
     assert commands[:ticks] == expected[:ticks]  # the answer to every tick that was run
-
-
-def _stamps(reader: BagReader, topic: str, msg_type: Any) -> list[int]:
-    out = []
-    for m in reader.messages(topics=[topic]):
-        msg = deserialize_message(m.data, msg_type)
-        st = msg.clock if msg_type is Clock else msg.header.stamp
-        out.append(st.sec * 1_000_000_000 + st.nanosec)
-    return out
 
 
 def test_bringup_compose_records_every_tick(tmp_path: Path) -> None:

@@ -14,7 +14,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -39,15 +38,6 @@ def _lockstep(stack: Any, duration: float, **sim: Any) -> None:
     stack.start("simulator", params=params)
 
 
-def _stamps(reader: BagReader, topic: str, msg_type: Any) -> list[int]:
-    out = []
-    for m in reader.messages(topics=[topic]):
-        msg = deserialize_message(m.data, msg_type)
-        st = msg.clock if msg_type is Clock else msg.header.stamp
-        out.append(st.sec * 1_000_000_000 + st.nanosec)
-    return out
-
-
 def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     """SIGSTOP the recorder for 4 s of a lockstep run: the bag still holds every tick of every
     per-tick topic (the simulator waits for its acknowledgements instead of overflowing queues)."""
@@ -65,10 +55,10 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     assert stack.stop("recorder", timeout=30.0) == 0
     expected = [k * DT_NS for k in range(ticks + 1)]
     with BagReader(bag) as reader:
-        assert _stamps(reader, f"{NS}/joint_states", JointState) == expected
-        assert _stamps(reader, f"{NS}/com_pose", PoseStamped) == expected
-        assert _stamps(reader, "/clock", Clock) == expected
-        commands = _stamps(reader, f"{NS}/uvpdw_controller/effort_command", JointState)
+        assert stack.bag_stamps(reader, f"{NS}/joint_states", JointState) == expected
+        assert stack.bag_stamps(reader, f"{NS}/com_pose", PoseStamped) == expected
+        assert stack.bag_stamps(reader, "/clock", Clock) == expected
+        commands = stack.bag_stamps(reader, f"{NS}/uvpdw_controller/effort_command", JointState)
     assert commands[:ticks] == expected[:ticks]  # the answer to every tick that was run
 
 

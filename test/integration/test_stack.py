@@ -130,6 +130,7 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
     """Realtime mode, so that this test's clock is the sim's: the swap lands mid-stride."""
     fast = _cycle_speed(WalkerParameters(), "uvpdw", phi=0.02)
     stack = make_stack(35)
+    stack.record_states()
     stack.start("uvpdw_controller", params={"phi": 0.01})
     stack.start("uvpdw_controller", name="uvpdw_fast", params={"phi": 0.02})
     stack.start(
@@ -144,8 +145,16 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
     )
     stack.wait_event("started", 30.0)
     assert stack.spin_until(lambda: len(stack.strikes) >= 2, 30.0)
-    stack.spin_for(0.4)  # half a step after the second heel strike
+    # half a step (~0.41 s) after the second heel strike, in sim time: a wall-clock wait after the
+    # event's arrival put the swap 0.14 s before the next strike on a loaded machine
+    t_select = float(stack.strikes[1]["time"]) + 0.4
     pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    assert stack.spin_until(
+        lambda: (
+            pub.get_subscription_count() > 0 and bool(stack.states) and stack.states[-1][0] * 1e-9 >= t_select
+        ),
+        30.0,
+    )
     pub.publish(String(data="uvpdw_fast"))
     swap = stack.wait_event("controller_swap", 10.0)
     assert swap["to"] == "uvpdw_fast"

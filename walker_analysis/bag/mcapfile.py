@@ -10,27 +10,25 @@ log-time range the chunk index says it holds.
 from __future__ import annotations
 
 import heapq
-import io
 import struct
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, NamedTuple
 
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError, UnsupportedCompressionError
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, ChunkIndex, Footer, Header, Message, Metadata, Schema, Statistics
-from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.records import Channel, ChunkIndex, Footer, Header, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
+from walker_analysis.bag.chunks import RECORD_PREFIX, ChunkDamage, ChunkMessage, chunk_messages, chunk_records
 from walker_analysis.bag.errors import BagChunkError, BagFormatError, BagNotFoundError, BagTruncatedError
 from walker_analysis.bag.layout import permission_error
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4
-RECORD_PREFIX = struct.Struct("<BQ")
 ROS2_PROFILE = "ros2"
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODINGS = frozenset({"ros2msg", "ros2idl", ""})
@@ -66,74 +64,7 @@ DECODE_ERRORS: tuple[type[BaseException], ...] = (
     *_decompression_errors(),
 )
 READ_ERRORS: tuple[type[BaseException], ...] = (*DECODE_ERRORS, OSError)
-
-
-MESSAGE_HEAD = struct.Struct("<HIQQ")  # a Message record's channel id, sequence, log and publish time
-
-
-class ChunkMessage(NamedTuple):
-    """A Message record of a chunk (the fields of mcap.records.Message, without its dataclass)."""
-
-    channel_id: int
-    sequence: int
-    log_time: int
-    publish_time: int
-    data: bytes
-
-
-def chunk_data(chunk: Chunk) -> bytes:
-    """The chunk's records, decompressed (zstd, lz4 or none) and checked against its CRC, as
-    mcap.stream_reader's get_chunk_data_stream does."""
-    if chunk.compression == "zstd":
-        import zstandard
-
-        data: bytes = zstandard.decompress(chunk.data, chunk.uncompressed_size)
-    elif chunk.compression == "lz4":
-        import lz4.frame
-
-        data = lz4.frame.decompress(chunk.data)
-    elif chunk.compression == "":
-        data = bytes(chunk.data)
-    else:
-        raise UnsupportedCompressionError(chunk.compression)
-    if chunk.uncompressed_crc != 0:
-        crc = zlib.crc32(data)
-        if crc != chunk.uncompressed_crc:
-            raise CRCValidationError(expected=chunk.uncompressed_crc, actual=crc, record=chunk)
-    return data
-
-
-def chunk_messages(chunk: Chunk) -> list[ChunkMessage]:
-    """The Message records of a chunk, in order; schemas, channels and unknown records skipped.
-
-    One struct unpack per record over the decompressed bytes: mcap's breakup_chunk reads each
-    field through a stream object and builds a dataclass per record, which was half of the CPU of
-    `walker analyze` on a 60 s bag. A record that runs past the chunk's end raises ValueError.
-    """
-    data = chunk_data(chunk)
-    unpack_prefix, unpack_head = RECORD_PREFIX.unpack_from, MESSAGE_HEAD.unpack_from
-    prefix, head = RECORD_PREFIX.size, MESSAGE_HEAD.size
-    out: list[ChunkMessage] = []
-    pos, end = 0, len(data)
-    while pos < end:
-        if end - pos < prefix:
-            raise ValueError(f"{end - pos} stray bytes at offset {pos} of the chunk's {end}")
-        opcode, length = unpack_prefix(data, pos)
-        body = pos + prefix
-        nxt = body + length
-        if nxt > end:
-            raise ValueError(
-                f"record 0x{opcode:02x} at offset {pos} of {length} bytes runs past the chunk's end ({end})"
-            )
-        if opcode == Opcode.MESSAGE:
-            if length < head:
-                raise ValueError(
-                    f"message record at offset {pos} of {length} bytes: at least {head} expected"
-                )
-            channel, sequence, log_time, publish_time = unpack_head(data, body)
-            out.append(ChunkMessage(channel, sequence, log_time, publish_time, data[body + head : nxt]))
-        pos = nxt
-    return out
+CHUNK_ERRORS: tuple[type[BaseException], ...] = (ChunkDamage, *DECODE_ERRORS)  # what a chunk's bytes raise
 
 
 class RawMessage(NamedTuple):
@@ -381,9 +312,8 @@ class McapFile:
         """The messages of one chunk, CRC checked. Raises BagChunkError."""
         raw = self.read_chunk_record(index)
         try:
-            chunk = Chunk.read(ReadDataStream(io.BytesIO(raw[RECORD_PREFIX.size : index.chunk_length])))
-            messages = chunk_messages(chunk)
-        except DECODE_ERRORS as error:
+            messages = chunk_messages(chunk_records(raw, index.chunk_length))
+        except CHUNK_ERRORS as error:
             raise self.chunk_error(index, f"{type(error).__name__}: {error}") from None
         unknown = [m.channel_id for m in messages if m.channel_id not in self.summary.channels]
         if unknown:

@@ -27,9 +27,10 @@ from typing import Any
 
 from mcap.records import Channel, Message, Schema
 
+from walker_analysis.bag.chunks import ChunkMessage
 from walker_analysis.bag.errors import BagChunkError, BagError, BagFormatError
 from walker_analysis.bag.layout import BagLayout, resolve_bag
-from walker_analysis.bag.mcapfile import MCAP_MAGIC, ChunkMessage, McapFile, recover_hint
+from walker_analysis.bag.mcapfile import MCAP_MAGIC, McapFile, recover_hint
 from walker_analysis.bag.metadata import (
     METADATA_FILENAME,
     BagMetadata,

@@ -23,13 +23,12 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
+from walker_analysis.bag.chunks import RECORD_PREFIX, chunk_records
 from walker_analysis.bag.errors import BagFormatError
-from walker_analysis.bag.mcapfile import DECODE_ERRORS, MCAP_MAGIC, RECORD_PREFIX, ROS2_PROFILE
-from walker_analysis.bag.verify import ChunkDamage, chunk_records
+from walker_analysis.bag.mcapfile import CHUNK_ERRORS, DECODE_ERRORS, MCAP_MAGIC, ROS2_PROFILE
 
 _VALID_OPCODES = frozenset(int(op) for op in Opcode)
 _INDEX_HEAD = struct.Struct("<HI")
-_DAMAGE: tuple[type[BaseException], ...] = (ChunkDamage, *DECODE_ERRORS)
 
 
 @dataclass
@@ -189,7 +188,7 @@ def count_recoverable(path: Path) -> tuple[int, int]:
                     chunk_records(prefix + body, RECORD_PREFIX.size + length)
                     intact_chunk = True
                     chunks += 1
-                except _DAMAGE:
+                except CHUNK_ERRORS:
                     intact_chunk = False
             elif opcode == Opcode.MESSAGE_INDEX:
                 if intact_chunk and len(body) >= _INDEX_HEAD.size:

@@ -13,7 +13,6 @@ A chunk written without message indexes (by a foreign writer) is checked by deco
 from __future__ import annotations
 
 import struct
-import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,15 +20,15 @@ import numpy.typing as npt
 from mcap.opcode import Opcode
 from mcap.records import ChunkIndex
 
+from walker_analysis.bag.chunks import MESSAGE_FIELDS, RECORD_PREFIX, ChunkDamage, chunk_records
 from walker_analysis.bag.errors import BagChunkError
-from walker_analysis.bag.mcapfile import DECODE_ERRORS, RECORD_PREFIX, McapFile
+from walker_analysis.bag.mcapfile import CHUNK_ERRORS, DECODE_ERRORS, McapFile
 from walker_analysis.bag.ticks import NS_PER_S, stamp_ns
 
-_CHUNK_FIXED = struct.Struct("<QQQII")  # start, end, uncompressed size, uncompressed crc, len(compression)
 _INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel id, records length
 _INDEX_ENTRY = np.dtype([("time", "<u8"), ("offset", "<u8")])
 _Pair = tuple[npt.NDArray[np.uint64], npt.NDArray[np.int64]]
-MESSAGE_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel id, sequence, log time, publish time
+MESSAGE_HEAD = RECORD_PREFIX.size + MESSAGE_FIELDS.size  # a message record up to its data
 
 
 @dataclass(frozen=True)
@@ -55,51 +54,10 @@ class FileCheck:
     )
 
 
-class ChunkDamage(Exception):  # noqa: N818 - a finding, not a failure: the message is the reason
-    """What is wrong with a chunk."""
-
-
-_INDEX_ERRORS: tuple[type[BaseException], ...] = (ChunkDamage, *DECODE_ERRORS)
-
-
 def _gather(data: npt.NDArray[np.uint8], offsets: npt.NDArray[np.int64], width: int) -> npt.NDArray[np.uint8]:
     """``data[o : o + width]`` for every offset, as rows."""
     rows: npt.NDArray[np.uint8] = data[offsets[:, None] + np.arange(width, dtype=np.int64)]
     return np.ascontiguousarray(rows)
-
-
-def _decompress(compression: str, payload: bytes, size: int) -> bytes:
-    if compression == "":
-        return payload
-    if compression == "zstd":
-        import zstandard
-
-        return bytes(zstandard.decompress(payload, max_output_size=size))
-    if compression == "lz4":
-        import lz4.frame
-
-        return bytes(lz4.frame.decompress(payload))
-    raise ChunkDamage(f"unknown compression {compression!r}")
-
-
-def chunk_records(raw: bytes, record_length: int) -> bytes:
-    """The uncompressed, CRC-checked records of the chunk record ``raw`` (record prefix included,
-    ``record_length`` bytes; message indexes may follow). Raises ChunkDamage or a DECODE_ERROR."""
-    at = RECORD_PREFIX.size
-    _start, _end, size, crc, name_length = _CHUNK_FIXED.unpack_from(raw, at)
-    at += _CHUNK_FIXED.size
-    compression = raw[at : at + name_length].decode("utf-8")
-    at += name_length
-    (length,) = struct.unpack_from("<Q", raw, at)
-    at += 8
-    if at + length > record_length:
-        raise ChunkDamage(f"its data ({length} bytes) runs past the record ({record_length} bytes)")
-    data = _decompress(compression, raw[at : at + length], size)
-    if len(data) != size:
-        raise ChunkDamage(f"{len(data)} bytes uncompressed, the header says {size}")
-    if crc != 0 and zlib.crc32(data) != crc:
-        raise ChunkDamage(f"CRC mismatch: stored {crc:#010x}, computed {zlib.crc32(data):#010x}")
-    return data
 
 
 def _message_index(raw: bytes, index: ChunkIndex, channel: int, offset: int) -> npt.NDArray[np.void]:
@@ -161,7 +119,7 @@ def _index_counts(file: McapFile, raw: bytes, index: ChunkIndex) -> dict[str, in
         topic = file.summary.channels[channel].topic if channel in file.summary.channels else f"#{channel}"
         try:
             counts[topic] = counts.get(topic, 0) + len(_message_index(raw, index, channel, offset))
-        except _INDEX_ERRORS:
+        except CHUNK_ERRORS:
             counts.setdefault(topic, 0)
     return counts
 

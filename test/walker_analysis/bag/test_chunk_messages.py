@@ -1,5 +1,5 @@
-"""walker_analysis.bag.mcapfile.chunk_messages: the Message records of a chunk, as mcap's own
-breakup_chunk reads them, for every compression, and a clear error for damaged bytes."""
+"""walker_analysis.bag.chunks: chunk_records + chunk_messages give the Message records of a chunk as
+mcap's own breakup_chunk reads them, for every compression, and a clear error for damaged bytes."""
 
 from __future__ import annotations
 
@@ -7,11 +7,12 @@ import io
 import random
 
 import pytest
+from mcap.data_stream import RecordBuilder
 from mcap.records import Chunk, Message
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
-from walker_analysis.bag.mcapfile import ChunkMessage, chunk_data, chunk_messages
+from walker_analysis.bag.chunks import ChunkDamage, ChunkMessage, chunk_messages, chunk_records
 
 
 def _chunks(compression: CompressionType) -> list[Chunk]:
@@ -29,45 +30,53 @@ def _chunks(compression: CompressionType) -> list[Chunk]:
     return [r for r in StreamReader(buf, emit_chunks=True).records if isinstance(r, Chunk)]
 
 
+def _records(chunk: Chunk) -> bytes:
+    """The chunk as the bytes of its record (as a file holds it), through chunk_records."""
+    builder = RecordBuilder()
+    chunk.write(builder)
+    raw = bytes(builder.end())
+    return chunk_records(raw, len(raw))
+
+
 @pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE])
 def test_the_same_messages_as_breakup_chunk(compression: CompressionType) -> None:
     chunks = _chunks(compression)
     assert len(chunks) > 10
     for chunk in chunks:
         theirs = [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
-        ours = chunk_messages(chunk)
+        ours = chunk_messages(_records(chunk))
         assert ours == [
             ChunkMessage(m.channel_id, m.sequence, m.log_time, m.publish_time, bytes(m.data)) for m in theirs
         ]
         assert all(type(m.data) is bytes for m in ours)
 
 
-def _rebuilt(chunk: Chunk, records: bytes, crc: int | None = None) -> Chunk:
+def test_damaged_chunks_raise() -> None:
+    chunk = _chunks(CompressionType.NONE)[0]
+    records = _records(chunk)
+    bad = bytearray(records)
+    bad[len(bad) // 2] ^= 0xFF
+    with pytest.raises(ChunkDamage, match="CRC mismatch"):
+        _records(_rebuilt(chunk, bytes(bad), chunk.uncompressed_crc))
+    # no CRC to catch it: a record whose length runs past the end, stray bytes, a short message
+    with pytest.raises(ValueError, match="runs past the chunk's end"):
+        chunk_messages(records[:-3])
+    with pytest.raises(ValueError, match="stray bytes"):
+        chunk_messages(records + b"\x05\x00")
+    short = b"\x05" + (4).to_bytes(8, "little") + b"\x00" * 4
+    with pytest.raises(ValueError, match="at least 22 expected"):
+        chunk_messages(short)
+    # an unknown record type is skipped, as breakup_chunk skips it
+    unknown = b"\x7f" + (3).to_bytes(8, "little") + b"abc"
+    assert chunk_messages(unknown + records) == chunk_messages(records)
+
+
+def _rebuilt(chunk: Chunk, records: bytes, crc: int) -> Chunk:
     return Chunk(
         compression="",
         data=records,
         message_start_time=chunk.message_start_time,
         message_end_time=chunk.message_end_time,
-        uncompressed_crc=chunk.uncompressed_crc if crc is None else crc,
+        uncompressed_crc=crc,
         uncompressed_size=len(records),
     )
-
-
-def test_damaged_chunks_raise() -> None:
-    chunk = _chunks(CompressionType.NONE)[0]
-    records = chunk_data(chunk)
-    bad = bytearray(records)
-    bad[len(bad) // 2] ^= 0xFF
-    with pytest.raises(CRCValidationError):
-        chunk_messages(_rebuilt(chunk, bytes(bad)))
-    # no CRC to catch it: a record whose length runs past the end, stray bytes, a short message
-    with pytest.raises(ValueError, match="runs past the chunk's end"):
-        chunk_messages(_rebuilt(chunk, records[:-3], crc=0))
-    with pytest.raises(ValueError, match="stray bytes"):
-        chunk_messages(_rebuilt(chunk, records + b"\x05\x00", crc=0))
-    short = b"\x05" + (4).to_bytes(8, "little") + b"\x00" * 4
-    with pytest.raises(ValueError, match="at least 22 expected"):
-        chunk_messages(_rebuilt(chunk, short, crc=0))
-    # an unknown record type is skipped, as breakup_chunk skips it
-    unknown = b"\x7f" + (3).to_bytes(8, "little") + b"abc"
-    assert chunk_messages(_rebuilt(chunk, unknown + records, crc=0)) == chunk_messages(chunk)

@@ -111,11 +111,10 @@ def decode_joint_state(data: bytes) -> JointStateMsg:
 
 @functools.cache
 def _simulator_joint_states() -> Any:
-    """The simulator's joint_states layout (walker_sim.wire; the ROS contract imports rclpy)."""
-    from walker_sim.ros_contract import JOINT_NAMES
-    from walker_sim.wire import JointStateLayout
+    """The simulator's joint_states layout, imported on first use (the ROS contract imports rclpy)."""
+    from walker_sim.ros_contract import JOINT_STATES_LAYOUT
 
-    return JointStateLayout(JOINT_NAMES, 2, 2, 2)
+    return JOINT_STATES_LAYOUT
 
 
 def decode_joint_row(data: bytes) -> tuple[float, float, float, float, float, float, float] | None:

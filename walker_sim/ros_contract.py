@@ -166,6 +166,10 @@ REJECT_REASONS = (
 # The commands this package's controllers send (walker_sim.wire): hip only, or ankle and hip,
 # effort only. Read at fixed offsets; a command of any other shape is deserialized by rclpy.
 COMMAND_LAYOUTS = (JointStateLayout((HIP,), 0, 0, 1), JointStateLayout((ANKLE, HIP), 0, 0, 2))
+# The simulator's joint_states: both joints, positions, velocities and efforts, frame_id empty.
+# Written at fixed offsets by the simulator; read so by the controllers, the analysis node and
+# the bag readers (anything else through rclpy).
+JOINT_STATES_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
 
 
 def parse_command(data: bytes) -> tuple[int, Sequence[str], Sequence[float]] | None:

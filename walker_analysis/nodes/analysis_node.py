@@ -106,7 +106,7 @@ from walker_sim.command_gate import ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
-    JOINT_NAMES,
+    JOINT_STATES_LAYOUT,
     OK,
     WARN,
     Diagnostics,
@@ -135,7 +135,6 @@ STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 # The simulator's joint_states, read at fixed offsets from the raw CDR (walker_sim.wire); a joint
 # state of any other shape is deserialized by rclpy and judged as before.
-STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
 BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 
 
@@ -326,7 +325,7 @@ class AnalysisNode(Node):
 
     def _on_joint_state_raw(self, data: bytes) -> None:
         """joint_states as CDR bytes: the simulator's layout at fixed offsets, else rclpy's."""
-        parsed = STATE_LAYOUT.parse(data) if self.tracker is not None else None
+        parsed = JOINT_STATES_LAYOUT.parse(data) if self.tracker is not None else None
         if parsed is not None:
             self._last_sample_wall = time.monotonic()
             sec, nanosec, v = parsed

@@ -44,7 +44,7 @@ from walker_sim.ros_contract import (
     COMMAND_SUFFIX,
     ERROR,
     HIP,
-    JOINT_NAMES,
+    JOINT_STATES_LAYOUT,
     OK,
     TOPIC_JOINT_STATES,
     TOPIC_MODEL,
@@ -74,7 +74,6 @@ STALE_S = 2.0  # s without a joint state before /diagnostics warns
 BOOTSTRAP_BURST = 0.15  # s: after its first message, the time the history takes to arrive
 # The simulator's joint_states (walker_sim.wire): read at fixed offsets; any other shape is
 # deserialized by rclpy.
-STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)
 
 
 def _stamp_ns(msg: JointState) -> int:
@@ -321,7 +320,7 @@ class ControllerNode(Node):
     def _on_state_raw(self, data: bytes) -> None:
         """joint_states as CDR bytes: the simulator's layout at fixed offsets, anything else via
         rclpy.serialization (a message that does not deserialize is ignored, with a warning)."""
-        parsed = STATE_LAYOUT.parse(data)
+        parsed = JOINT_STATES_LAYOUT.parse(data)
         if parsed is not None and self.law is not None:
             sec, nanosec, v = parsed
             self._answer(sec, nanosec, v[0], v[1], v[2], v[3])

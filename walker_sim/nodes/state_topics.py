@@ -21,7 +21,7 @@ from std_msgs.msg import String
 
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
-    JOINT_NAMES,
+    JOINT_STATES_LAYOUT,
     TOPIC_CLOCK,
     TOPIC_COM_POSE,
     TOPIC_HEEL_STRIKE,
@@ -31,9 +31,8 @@ from walker_sim.ros_contract import (
     stream_qos,
 )
 from walker_sim.state import WalkerState
-from walker_sim.wire import ClockLayout, JointStateLayout, PoseStampedLayout
+from walker_sim.wire import ClockLayout, PoseStampedLayout
 
-JOINT_STATE_LAYOUT = JointStateLayout(JOINT_NAMES, 2, 2, 2)  # frame_id empty
 POSE_LAYOUT = PoseStampedLayout("world")
 CLOCK_LAYOUT = ClockLayout()
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
@@ -59,7 +58,7 @@ class StateTopics:
         """Publish state ``s`` stamped ``stamp_ns``; the perf_counter at which joint_states went out."""
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         t1, d1 = s.theta1, s.dtheta1
-        data = JOINT_STATE_LAYOUT.pack(sec, nsec, (t1, t1 - s.theta2, d1, d1 - s.dtheta2, *effort))
+        data = JOINT_STATES_LAYOUT.pack(sec, nsec, (t1, t1 - s.theta2, d1, d1 - s.dtheta2, *effort))
         t_published = time.perf_counter()
         self.js.publish(data)
         self.clock.publish(CLOCK_LAYOUT.pack(sec, nsec))

@@ -256,18 +256,20 @@ def processes(plan: Plan, log_level: str | None) -> list[tuple[NodeSpec, list[st
     simulator was (last)."""
     if not plan.compose:
         return [(spec, node_argv(spec, plan, log_level)) for spec in plan.nodes]
-    inside = [n for n in plan.nodes if n.exe == "simulator" or n.name in plan.controllers]
+    # the simulator first, then the controllers in the plan's order
+    inside = sorted(
+        (n for n in plan.nodes if n.exe == "simulator" or n.name in plan.controllers),
+        key=lambda n: n.exe != "simulator",
+    )
     out: list[tuple[NodeSpec, list[str]]] = []
     for spec in plan.nodes:
-        if spec in inside and spec.exe != "simulator":
-            continue
-        if spec.exe != "simulator":
+        if spec.exe == "simulator":
+            argv: list[str] = []
+            for each in inside:
+                argv += ["--node", shlex.join([each.exe, "--ros-args", *_own_args(each)])]
+            argv += ["--ros-args", *_shared_args(plan, log_level)]
+            name = "+".join(n.name for n in inside)
+            out.append((NodeSpec(name, CONTAINER), executables.command(CONTAINER, argv)))
+        elif spec not in inside:
             out.append((spec, node_argv(spec, plan, log_level)))
-            continue
-        argv: list[str] = []
-        for each in sorted(inside, key=lambda n: n.exe != "simulator"):
-            argv += ["--node", shlex.join([each.exe, "--ros-args", *_own_args(each)])]
-        argv += ["--ros-args", *_shared_args(plan, log_level)]
-        name = "+".join(n.name for n in sorted(inside, key=lambda n: n.exe != "simulator"))
-        out.append((NodeSpec(name, CONTAINER), executables.command(CONTAINER, argv)))
     return out

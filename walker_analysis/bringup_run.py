@@ -174,31 +174,22 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
 
         return count
 
-    gated = {
-        "status": subscribe_from(
-            node, String, "status", stream_qos(100), sim_node, on_status, counter("status")
-        ),
-        "heel_strike": subscribe_from(
-            node, String, "heel_strike", stream_qos(1000), sim_node, on_strike, counter("heel_strike")
-        ),
-    }
-
     def on_analysis_step(msg: String) -> None:
         rec = json_object(msg.data)
         if rec is not None:
             state.analysis_steps.append(rec)
 
     node.create_subscription(String, "model_description", on_model, latched_qos())
-    steps_owner = f"{ns}/analysis"
-    gated["analysis/steps"] = subscribe_from(
-        node,
-        String,
-        "analysis/steps",
-        stream_qos(100),
-        steps_owner,
-        on_analysis_step,
-        counter("analysis/steps"),
-    )
+    # (queue depth, the only node whose messages count, callback) per gated topic
+    gates: dict[str, tuple[int, str, Callable[[String], None]]] = {
+        "status": (100, sim_node, on_status),
+        "heel_strike": (1000, sim_node, on_strike),
+        "analysis/steps": (100, f"{ns}/analysis", on_analysis_step),
+    }
+    gated = {
+        topic: subscribe_from(node, String, topic, stream_qos(depth), owner, callback, counter(topic))
+        for topic, (depth, owner, callback) in gates.items()
+    }
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
@@ -298,7 +289,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     if interrupted and rc == EXIT_OK:
         rc = EXIT_OK
     for (topic, who), n in sorted(ignored.items()):
-        owner = steps_owner if topic == "analysis/steps" else sim_node
+        owner = gates[topic][1]
         source = f"from {who}" if who else "from publishers this process's graph never placed"
         print(f"bringup: ignored {n} message(s) on {topic} {source} (only {owner}'s count)", file=out)
     if state.finished is not None:

@@ -122,7 +122,7 @@ def decode_joint_row(data: bytes) -> tuple[float, float, float, float, float, fl
     carry exactly two joints in each array. CdrError for bytes that are no JointState.
 
     The simulator's own layout is read at its fixed offsets (walker_sim.wire, about 10x cheaper
-    than rclpy's deserializer, which was most of `walker analyze`'s CPU); any other JointState
+    than rclpy's deserializer, which was 40 % of `walker analyze`'s CPU); any other JointState
     goes through rclpy."""
     fast = _simulator_joint_states().parse(data)
     if fast is not None:

@@ -73,8 +73,9 @@ def chunk_messages(data: bytes) -> list[ChunkMessage]:
     schemas, channels and unknown records skipped.
 
     One struct unpack per record over the decompressed bytes: mcap's breakup_chunk reads each
-    field through a stream object and builds a dataclass per record, which was half of the CPU of
-    `walker analyze` on a 60 s bag. A record that runs past the chunk's end raises ValueError.
+    field through a stream object and builds a dataclass per record, which took a fifth of the CPU
+    of `walker analyze` on a 60 s bag (2.0 -> 1.6 s). A record that runs past the chunk's end
+    raises ValueError.
     """
     unpack_prefix, unpack_head = RECORD_PREFIX.unpack_from, MESSAGE_FIELDS.unpack_from
     prefix, head = RECORD_PREFIX.size, MESSAGE_FIELDS.size

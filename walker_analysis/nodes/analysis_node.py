@@ -133,8 +133,6 @@ EARLY_LIMIT = 2000
 MAX_ABS_SAMPLE = 1e6
 STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them all
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
-# The simulator's joint_states, read at fixed offsets from the raw CDR (walker_sim.wire); a joint
-# state of any other shape is deserialized by rclpy and judged as before.
 BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 
 
@@ -209,7 +207,8 @@ class AnalysisNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
         # Messages reused at every publication (no per-tick allocation of message objects).
         # The per-sample outputs as pre-serialized CDR (walker_sim.wire, as the simulator publishes):
-        # an rclpy message converted per publication cost ~65 us, most of this node's own CPU.
+        # no rclpy message converted per publication (the node bench sees no difference; cProfile
+        # had put ~65 us on each).
         self._vec_layout = Vector3StampedLayout("world")
         self._scalars_layout = JointStateLayout(SCALAR_NAMES, len(SCALAR_NAMES), 0, 0)
         self._markers = make_markers()

@@ -72,8 +72,6 @@ EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
 STALE_S = 2.0  # s without a joint state before /diagnostics warns
 BOOTSTRAP_BURST = 0.15  # s: after its first message, the time the history takes to arrive
-# The simulator's joint_states (walker_sim.wire): read at fixed offsets; any other shape is
-# deserialized by rclpy.
 
 
 def _stamp_ns(msg: JointState) -> int:

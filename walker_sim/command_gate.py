@@ -50,20 +50,26 @@ class PublisherGate:
         self.max_foreign = max_foreign
         self.owned: set[bytes] = set()
         self.foreign: dict[bytes, str] = {}  # GID -> the node that owns it
-        self.looked_up_at = -math.inf
+        self._looked_up_at = -math.inf
         self.lookups = 0
 
     def accept(self, gid: bytes, now: float) -> bool:
         if gid in self.owned:
             return True
-        if gid in self.foreign or now - self.looked_up_at < self.lookup_interval:
+        if gid in self.foreign:
+            return False
+        return self.refresh_if_due(now) and gid in self.owned
+
+    def refresh_if_due(self, now: float) -> bool:
+        """:meth:`refresh` unless the graph was asked less than ``lookup_interval`` ago; whether it was."""
+        if now - self._looked_up_at < self.lookup_interval:
             return False
         self.refresh(now)
-        return gid in self.owned
+        return True
 
     def refresh(self, now: float) -> None:
         """Ask the graph again: the owner's publishers now (a restarted controller has new GIDs)."""
-        self.looked_up_at = now
+        self._looked_up_at = now
         self.lookups += 1
         owned: set[bytes] = set()
         for node, gid in self._lookup():
@@ -154,8 +160,7 @@ class HeldUntilKnown(Generic[M]):
         """Ask the graph about the held GIDs again (at most once per the gate's lookup interval)."""
         if not self._held:
             return []
-        if now - self.gate.looked_up_at >= self.gate.lookup_interval:
-            self.gate.refresh(now)
+        self.gate.refresh_if_due(now)
         out: list[M] = []
         for gid in list(self._held):
             queue = self._held[gid]

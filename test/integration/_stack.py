@@ -214,9 +214,16 @@ class Stack:
         return [e for e in self.status if e.get("event") == kind]
 
     def wait_event(self, kind: str, timeout: float) -> dict[str, Any]:
-        assert self.spin_until(lambda: bool(self.events(kind)), timeout), (
-            f"no {kind!r} status event within {timeout} s; got {[e.get('event') for e in self.status]}"
-        )
+        if not self.spin_until(lambda: bool(self.events(kind)), timeout):
+            kinds = [e.get("event") for e in self.status]
+            summary = {k: kinds.count(k) for k in dict.fromkeys(kinds)}
+            others = [e for e in self.status if e.get("event") != "stats"]
+            last = self.events("stats")[-1:]  # where the simulator was (tick, ack wait, rejections)
+            tails = {n: self.log_text(n).splitlines()[-8:] for n in self.logs}
+            raise AssertionError(
+                f"no {kind!r} status event within {timeout} s; got {summary}, other events {others}, "
+                f"last stats {last}, children's logs (last lines) {tails}"
+            )
         return self.events(kind)[0]
 
 

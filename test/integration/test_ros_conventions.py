@@ -65,7 +65,9 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
 def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:
     stack = make_stack(62)
     stack.start("uvpdw_controller")
-    _lockstep(stack, 30.0)
+    # Long enough to outlast the standby's start under load (a 30 s run, ~5 s of wall time in
+    # lockstep, once finished in CI before the swap was sent); the teardown stops it.
+    _lockstep(stack, 600.0)
     stack.wait_event("started", 60.0)
     stack.start("uvpdw_controller", name="standby", params={"phi": 0.02})
     answers: list[int] = []

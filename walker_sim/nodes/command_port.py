@@ -31,6 +31,7 @@ from rclpy.type_support import check_is_valid_msg_type
 from walker_sim.nodes.take_with_gid import GidTaker
 
 WAIT_TIMEOUT_NS = 100_000_000  # the thread notices a stop request within 0.1 s
+POLL_PERIOD_NS = 2_000_000  # while a poll is requested (walker_sim.nodes.ack_gate): every 2 ms
 
 # callback(CDR bytes of the message, publisher GID as bytes)
 CommandCallback = Callable[[bytes, bytes], None]
@@ -55,6 +56,7 @@ class CommandPort:
         self._wake = _rclpy.GuardCondition(node.context.handle)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._poll: Callable[[], None] | None = None
         self.error: BaseException | None = None  # what ended the thread, if anything did
 
     def add(
@@ -73,6 +75,17 @@ class CommandPort:
             self._changed = True
         self._wake.trigger_guard_condition()
         return handle
+
+    def poll(self, callback: Callable[[], None] | None) -> None:
+        """Call ``callback`` in this port's thread every POLL_PERIOD_NS (and after each message)
+        until ``poll(None)``. The lockstep acknowledgement wait polls here rather than on a timer
+        that this thread creates and destroys while the EventsExecutor spins the node in another
+        (rclpy's nodes are not thread-safe for that). One CI run hung at what its events say was
+        an acknowledgement point; a stress test of that timer pattern (9,000 creations, beside two
+        CPU hogs) never missed one, so this is the suspect removed, not a proven cause."""
+        self._poll = callback
+        if threading.current_thread() is not self._thread:
+            self._wake.trigger_guard_condition()  # the wait picks up the short timeout now
 
     def publisher_count(self, handle: Any) -> int:
         return int(handle.get_publisher_count())
@@ -97,10 +110,8 @@ class CommandPort:
                 for port in ports:
                     wait_set.add_subscription(port.handle)
                 wait_set.add_guard_condition(self._wake)
-                wait_set.wait(WAIT_TIMEOUT_NS)
+                wait_set.wait(WAIT_TIMEOUT_NS if self._poll is None else POLL_PERIOD_NS)
                 ready = wait_set.get_ready_entities("subscription")
-                if not ready:
-                    continue
                 for port in ports:
                     if port.handle.pointer not in ready:
                         continue
@@ -111,6 +122,9 @@ class CommandPort:
                         if taken is None:
                             break
                         port.callback(*taken)
+                poll = self._poll
+                if poll is not None and not self._stop.is_set():
+                    poll()
         except BaseException as exc:  # the node's main loop polls .error
             if context.ok() and not self._stop.is_set():
                 self.error = exc

@@ -151,7 +151,7 @@ class SimulatorNode(Node):
         self._startup_timer = self.create_timer(0.05, self._startup_check)
         self._pacer: Any = None
         self._watchdog_timer: Any = None
-        self._ack_timer: Any = None
+        self._ack_polling = False  # the command thread polls the acknowledgement gate
         self.exit_requested = False
         self.fall_reason: str | None = None
         self._discovery_timer = self.create_timer(DISCOVERY_PERIOD, self.sources.discover)
@@ -194,9 +194,11 @@ class SimulatorNode(Node):
         if self.degraded:
             self.degraded = False
         if not self.ack_gate.ready(self.k):
-            # A reliable subscriber is behind: poll until it has acknowledged every tick sent.
-            if self._ack_timer is None:
-                self._ack_timer = self.create_timer(0.002, self._ack_poll)
+            # A reliable subscriber is behind: poll (in the command thread) until it has
+            # acknowledged every tick sent.
+            if not self._ack_polling:
+                self._ack_polling = True
+                self.port.poll(self._ack_poll)
             return
         self._tick(src.u)
 
@@ -211,9 +213,8 @@ class SimulatorNode(Node):
                     f"acknowledge: {', '.join(tick_subscribers(self)) or '(none listed)'}"
                 )
             return
-        if self._ack_timer is not None:
-            self.destroy_timer(self._ack_timer)
-            self._ack_timer = None
+        self._ack_polling = False
+        self.port.poll(None)
         self.t_published = time.perf_counter()  # the controller is not late: the watchdog restarts
         src = self.active
         if src is not None and src.last_tick == self.k and self.started and not self.halted:
@@ -391,7 +392,7 @@ class SimulatorNode(Node):
 
     @locked
     def _lockstep_watchdog(self) -> None:
-        if not self.started or self.halted or self.active is None or self._ack_timer is not None:
+        if not self.started or self.halted or self.active is None or self._ack_polling:
             return
         timeout = self.cfg.command_timeout
         now = time.perf_counter()

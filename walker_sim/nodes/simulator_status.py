@@ -85,6 +85,7 @@ class SimulatorStatus:
             # lockstep flow control (walker_sim.nodes.ack_gate): time spent at acknowledgement points
             "ack_blocked_s": node.ack_gate.blocked,
             "ack_wait_total_s": node.ack_gate.waited,
+            "ack_waiting_s": node.ack_gate.waiting_for(),  # > 0: held at an acknowledgement point now
             **node.stats,
         }
 

@@ -47,11 +47,11 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     stack.start("uvpdw_controller")
     _lockstep(stack, 6.0, wait_for_nodes=["tester", "recorder", "uvpdw_controller"])
     stack.wait_event("started", 60.0)
-    stack.spin_for(0.5)
     stack.frozen_for(recorder.pid, 4.0)
     finished = stack.wait_event("finished", 120.0)
     ticks = finished["tick"]
     assert ticks == 3000
+    assert finished["ack_wait_total_s"] > 1.0  # frozen mid-run (3000 ticks take ~0.5 s unfrozen)
     assert stack.stop("recorder", timeout=30.0) == 0
     expected = [k * DT_NS for k in range(ticks + 1)]
     with BagReader(bag) as reader:
@@ -88,16 +88,21 @@ def test_restarted_controller_gets_the_state_it_must_answer(make_stack: Any) -> 
     """With the watchdog off (command_timeout 0) a lockstep run used to hang for good when its
     controller was restarted: the state it waited on had been published before it subscribed."""
     stack = make_stack(63)
+    stack.record_states()
     stack.start("uvpdw_controller")
-    _lockstep(stack, 4.0, command_timeout=0.0)
+    _lockstep(stack, 20.0, command_timeout=0.0)
     stack.wait_event("started", 60.0)
-    stack.spin_for(1.0)
+    # Killed mid-run, not after: a fixed wall-clock wait let a fast lockstep run finish first.
+    assert stack.spin_until(lambda: len(stack.states) > 200, 30.0)
     stack.procs["uvpdw_controller"].kill()
     stack.procs["uvpdw_controller"].wait()
     stack.spin_for(0.5)
+    stalled_at = len(stack.states)
+    stack.spin_for(1.0)
+    assert len(stack.states) == stalled_at < 10_000  # waiting for its controller, no watchdog
     stack.start("uvpdw_controller")
     finished = stack.wait_event("finished", 90.0)
-    assert finished["tick"] == 2000
+    assert finished["tick"] == 10_000
     assert not stack.events("watchdog")
     assert not stack.events("fall")
 

@@ -2,7 +2,10 @@
 
 Arguments: feet, radius, controller (passive|vpdw|ctr|uvpdw), phi, mu, mode, duration (sim s),
 swap_phi (phi of a second controller `<law>_controller_b`, selectable on /walker/select_controller),
-record (bag directory; empty = no recorder), params_file, namespace.
+record (bag directory; empty = no recorder), params_file, namespace, compose (auto|true|false:
+the simulator and the controllers in one `container` process, as `walker bringup --compose`;
+auto = in lockstep mode, where it doubles the real-time factor; every node keeps its name,
+parameters and topics either way).
 
     ros2 launch compass_walker walker.launch.py controller:=uvpdw phi:=0.01 swap_phi:=0.02
     ros2 topic pub --once /walker/select_controller std_msgs/String "{data: uvpdw_controller_b}"
@@ -14,6 +17,9 @@ bag for that.
 
 from __future__ import annotations
 
+import shlex
+from typing import Any
+
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
@@ -21,6 +27,30 @@ from launch_ros.actions import Node
 from launch import LaunchDescription
 
 PACKAGE = "compass_walker"
+COMPOSE = ("auto", "true", "false")
+
+
+def _ros_value(v: Any) -> str:
+    """A parameter value as `-p NAME:=VALUE` writes it (YAML)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(_ros_value(x) for x in v) + "]"
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def _composed(ns: str, extra: list[str], inside: list[tuple[str, str, dict[str, Any]]]) -> Node:
+    """One `container` process for (executable, node name, parameters) of the simulator and the
+    controllers: each --node carries its own name and parameters; the namespace and params_file
+    apply to all (launch appends them after the arguments). No `name=`: it would rename every
+    node of the process."""
+    arguments: list[str] = []
+    for exe, name, params in inside:
+        words = [exe, "--ros-args", "-r", f"__node:={name}"]
+        for key, value in params.items():
+            words += ["-p", f"{key}:={_ros_value(value)}"]
+        arguments += ["--node", shlex.join(words)]
+    return Node(package=PACKAGE, executable="container", namespace=ns, arguments=arguments, parameters=extra)
 
 
 def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
@@ -38,16 +68,22 @@ def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
         gains["phi"] = float(arg("phi"))
     if law == "ctr":
         gains["mu"] = float(arg("mu"))
+    compose = arg("compose")
+    if compose not in COMPOSE:
+        raise ValueError(f"compose:={compose!r}: expected one of {', '.join(COMPOSE)}")
+    composed = compose == "true" or (compose == "auto" and arg("mode") == "lockstep")
     first = f"{law}_controller"
     controllers = [first]
-    nodes = [Node(package=PACKAGE, executable=first, name=first, namespace=ns, parameters=[*extra, gains])]
+    inside: list[tuple[str, str, dict[str, Any]]] = [(first, first, gains)]
     if arg("swap_phi"):
-        swap = f"{first}_b"
-        controllers.append(swap)
-        swap_gains = {**gains, "phi": float(arg("swap_phi"))}
-        nodes.append(
-            Node(package=PACKAGE, executable=first, name=swap, namespace=ns, parameters=[*extra, swap_gains])
-        )
+        controllers.append(f"{first}_b")
+        inside.append((first, f"{first}_b", {**gains, "phi": float(arg("swap_phi"))}))
+    nodes = []
+    if not composed:
+        nodes += [
+            Node(package=PACKAGE, executable=exe, name=name, namespace=ns, parameters=[*extra, params])
+            for exe, name, params in inside
+        ]
     waits = list(controllers)
     nodes.append(
         Node(package=PACKAGE, executable="analysis", name="analysis", namespace=ns, parameters=extra)
@@ -76,11 +112,18 @@ def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
         "initial_gait.phi": float(arg("phi")),
         "initial_gait.mu": float(arg("mu")),
     }
-    nodes.append(
-        Node(
-            package=PACKAGE, executable="simulator", name="simulator", namespace=ns, parameters=[*extra, sim]
+    if composed:  # the simulator first: the controllers' state subscriptions go on its command thread
+        nodes.append(_composed(ns, extra, [("simulator", "simulator", sim), *inside]))
+    else:
+        nodes.append(
+            Node(
+                package=PACKAGE,
+                executable="simulator",
+                name="simulator",
+                namespace=ns,
+                parameters=[*extra, sim],
+            )
         )
-    )
     return nodes
 
 
@@ -97,6 +140,7 @@ def generate_launch_description() -> LaunchDescription:
         "swap_phi": "",
         "record": "",
         "params_file": "",
+        "compose": "auto",
     }
     return LaunchDescription(
         [DeclareLaunchArgument(k, default_value=v) for k, v in defaults.items()]

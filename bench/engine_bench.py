@@ -17,7 +17,10 @@ interleaved with Drake's so both see the same load):
 * the in-process cost per heel strike: the compiled kernel alone (walker_sim.engine.walking.walk),
   ``walker_sim.hybrid.simulate`` (records included), the pure-Python engine, Drake;
 * whole-process CPU of ``walker simulate --steps 300`` and ``--steps 3000`` (passive gait):
-  ahead-of-time module, JIT (WALKER_ENGINE=jit, cached), pure Python, Drake.
+  ahead-of-time module, JIT (WALKER_ENGINE=jit, cached), pure Python, Drake;
+* for reading the Drake ratios: how far Drake's heel-strike times at accuracy 1e-6 (the rows
+  above) and 1e-9 lie from its own at 1e-12 over 40 steps, and its CPU per heel strike at each
+  (this project's engine locates them to better than 1e-9 s: test_engine_regression.py).
 """
 
 from __future__ import annotations
@@ -80,10 +83,11 @@ import sys, time
 from pydrake.systems.analysis import Simulator
 from pydrake.examples import CompassGait
 steps, period = int(sys.argv[1]), float(sys.argv[2])
+accuracy = float(sys.argv[3]) if len(sys.argv) > 3 else 1e-6
 plant = CompassGait()  # Table I's masses and legs; slope 0.0525 rad by default
 ctx = plant.CreateDefaultContext()
 ctx.get_mutable_continuous_state_vector().SetFromVector([0.0, 0.0, 0.4, -2.0])
-ctx.SetAccuracy(1e-6)  # the default integrator (RK3) at accuracy 1e-6
+ctx.SetAccuracy(accuracy)  # the default integrator (RK3), accuracy 1e-6 unless asked
 sim = Simulator(plant, ctx)
 sim.Initialize()
 t0, c0 = time.perf_counter(), time.process_time()
@@ -157,6 +161,62 @@ def _simulate_cmd(steps: int) -> list[str]:
     return [*cmd, "--controller", "passive", "--slope", "0.0525", "--initial", *map(str, PASSIVE), "--json"]
 
 
+# Drake's heel-strike times: a monitor sees the step after each impact (the discrete and
+# abstract state change there); the times of 40 strikes at each accuracy, and the CPU they took.
+DRAKE_STRIKES = """
+import json, sys
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+from pydrake.examples import CompassGait
+steps, period = int(sys.argv[1]), float(sys.argv[2])
+out = {}
+for accuracy in map(float, sys.argv[3:]):
+    plant = CompassGait()
+    ctx = plant.CreateDefaultContext()
+    ctx.get_mutable_continuous_state_vector().SetFromVector([0.0, 0.0, 0.4, -2.0])
+    ctx.SetAccuracy(accuracy)
+    sim = Simulator(plant, ctx)
+    times, last = [], [None]
+    def monitor(c):
+        key = (c.get_abstract_state(0).get_value(), tuple(c.get_discrete_state_vector().CopyToVector()))
+        if last[0] is not None and key != last[0]:
+            times.append(c.get_time())
+        last[0] = key
+        return EventStatus.Succeeded()
+    sim.set_monitor(monitor)
+    sim.Initialize()
+    sim.AdvanceTo((steps + 0.5) * period)
+    out[repr(accuracy)] = times
+print(json.dumps(out))
+"""
+
+
+def _drake_strike_accuracy(runs: int) -> str:
+    """Drake's heel-strike time error at accuracy 1e-6 and 1e-9 against its own heel strikes at
+    1e-12 (one run with a monitor), and its CPU per strike at each (medians of ``runs`` runs of
+    1000 steps without the monitor, which costs as much as the step)."""
+    accuracies = ("1e-06", "1e-09", "1e-12")
+    r = subprocess.run(
+        [sys.executable, "-c", DRAKE_STRIKES, "40", str(PERIOD), *accuracies],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=tempfile.gettempdir(),
+    )
+    times: dict[str, list[float]] = json.loads(r.stdout)
+    ref = times["1e-12"]
+    parts = []
+    for a in accuracies[:-1]:
+        n = min(len(times[a]), len(ref))
+        err = max(abs(x - y) for x, y in zip(times[a][:n], ref[:n], strict=True)) if n else float("nan")
+        cpu = _med([_drake_in_process(1000, float(a))[1] for _ in range(runs)])
+        parts.append(
+            f"accuracy {float(a):g}: {len(times[a])} strikes within {err:.1e} s of accuracy 1e-12's, "
+            f"{cpu * 1e6:.0f} us CPU each"
+        )
+    return "Drake's heel-strike times over 40 steps: " + "; ".join(parts)
+
+
 def _has_drake() -> bool:
     probe = subprocess.run(
         [sys.executable, "-c", "import pydrake.systems.analysis, pydrake.examples"],
@@ -167,10 +227,10 @@ def _has_drake() -> bool:
     return probe.returncode == 0
 
 
-def _drake_in_process(steps: int) -> tuple[float, float]:
+def _drake_in_process(steps: int, accuracy: float = 1e-6) -> tuple[float, float]:
     """Drake's (wall, CPU) seconds per heel strike, in process, one thread."""
     r = subprocess.run(
-        [sys.executable, "-c", DRAKE, str(steps), str(PERIOD)],
+        [sys.executable, "-c", DRAKE, str(steps), str(PERIOD), repr(accuracy)],
         capture_output=True,
         text=True,
         check=True,
@@ -242,13 +302,14 @@ def main(argv: list[str] | None = None) -> int:
 
 def _bench_basins(tmp: Path, runs: int, drake: bool) -> None:
     for name in BASINS:
-        walls, cpus, rates, cpu_rates, d_walls, d_cpus = [], [], [], [], [], []
+        walls, cpus, rates, cpu_rates, d_walls, d_cpus, d9_walls = [], [], [], [], [], [], []
         summary: dict[str, object] = {}
         for i in range(runs):
             if drake and name.startswith("passive"):  # interleaved: Drake sees the same load
                 dw, dc = _drake_in_process(1000)
                 d_walls.append(dw)
                 d_cpus.append(dc)
+                d9_walls.append(_drake_in_process(1000, 1e-9)[0])
             wall, cpu, summary = _basin(name, tmp / f"basin-{name}-{i}")
             strikes = float(summary["heel_strikes"])  # type: ignore[arg-type]
             walls.append(wall)
@@ -266,7 +327,9 @@ def _bench_basins(tmp: Path, runs: int, drake: bool) -> None:
             line += (
                 f"; Drake in process, one thread, interleaved: {d_rate:,.0f}/s wall, {d_cpu_rate:,.0f} per "
                 f"CPU s: basin / Drake x{_med(rates) / d_rate:.1f} wall, x{_med(cpu_rates) / d_cpu_rate:.1f} "
-                "per CPU s (target: x50 wall)"
+                "per CPU s (target: x50 wall); against Drake at accuracy 1e-9 (heel strikes within "
+                f"1e-9 s, as this engine's), {1 / _med(d9_walls):,.0f}/s wall: "
+                f"x{_med(rates) * _med(d9_walls):.1f}"
             )
         print(line + f" [{_load()}]", flush=True)
 
@@ -289,6 +352,8 @@ def _bench_steps(tmp: Path, runs: int, drake: bool) -> None:
             d_cpu = _med([_drake_in_process(1000)[1] for _ in range(runs)])
             line += f", Drake {d_cpu * 1e6:.0f} us (kernel x{d_cpu / _med(list(kernel)):.0f})"
         print(line + f" [{_load()}]", flush=True)
+    if drake:
+        print(_drake_strike_accuracy(runs) + f" [{_load()}]", flush=True)
 
 
 def _bench_simulate(tmp: Path, runs: int, drake: bool) -> None:

@@ -21,7 +21,11 @@ from rclpy.type_support import check_is_valid_msg_type
 
 from walker_sim.nodes.take_with_gid import GidTaker
 
-MAX_PER_TOPIC = 5000  # messages taken from one subscription per take_all (a flood cannot starve the rest)
+# Messages taken from one subscription per take_all (a flood cannot starve the rest): Fast DDS's
+# default max_samples of a KEEP_ALL reader, so one call empties a full history. A history left
+# full refuses samples; taking one message per message handed out (to keep a backlog out of
+# Python memory) lost ticks by the tens of thousands once the recorder fell behind (README, Memory).
+MAX_PER_TOPIC = 5000
 
 
 class BatchedTakes:

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from collections import deque
+from typing import Any, cast
 
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import String
@@ -41,3 +42,55 @@ def test_messages_of_several_topics_come_out_in_reception_order(ros: Any) -> Non
         assert a not in takes and len(takes) == 1
     finally:
         takes.close()
+
+
+class _Backlog:
+    """Stands in for the DDS reader histories and GidTaker: ``take_stamped(topic)`` hands out the
+    queued (reception ns, bytes) of that topic, oldest first, and counts the takes."""
+
+    def __init__(self, queues: dict[str, list[tuple[int, bytes]]]) -> None:
+        self.queues = {topic: deque(q) for topic, q in queues.items()}
+        self.taken = 0
+        self.closed = False
+
+    def take_stamped(self, handle: Any) -> tuple[int, bytes] | None:
+        queue = self.queues[handle]
+        if not queue:
+            return None
+        self.taken += 1
+        return queue.popleft()
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def _fake_takes(backlog: _Backlog) -> BatchedTakes:
+    """A BatchedTakes whose subscriptions are the backlog's topics (no rclpy subscription)."""
+    takes = BatchedTakes(cast(Any, None))
+    takes._taker.close()
+    takes._taker = cast(Any, backlog)
+    takes._subs = {topic: _Handle(topic) for topic in backlog.queues}
+    return takes
+
+
+class _Handle(str):
+    def destroy_when_not_in_use(self) -> None:
+        pass
+
+
+def test_one_call_empties_a_full_reader_history_before_handing_anything_out() -> None:
+    # A KEEP_ALL reader history holds 5000 samples (Fast DDS's default max_samples); a reliable
+    # reader whose history is full refuses samples. Taking one message per message handed out
+    # (a backlog kept in DDS, not in Python) made the recorder lose ~88,000 ticks per topic of
+    # 180,000 after 4 s stalls (synthetic 12,000 msg/s, 2026-12-20) against 300-2,300 with the
+    # whole history taken at once: the batch must stay whole.
+    queues = {t: [(1 + i * 3 + k, f"{t}{i}".encode()) for i in range(5000)] for k, t in enumerate("abc")}
+    backlog = _Backlog(queues)
+    takes = _fake_takes(backlog)
+    got = takes.take_all()
+    assert backlog.taken == 15000 and not any(backlog.queues.values())
+    expected = sorted((stamp, t, data) for t, q in queues.items() for stamp, data in q)
+    assert got == [(t, data) for _, t, data in expected]
+    assert takes.take_all() == []
+    takes.close()
+    assert backlog.closed

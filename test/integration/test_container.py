@@ -117,6 +117,7 @@ def test_composed_controllers_swap_and_a_stranger_is_refused(make_stack: Any) ->
     stack = make_stack(172)
     stack.record_states()
     model = stack.latched("model_description")
+    select = stack.node.create_publisher(String, "select_controller", stream_qos(10))
     rogue_argv = [sys.executable, str(ROGUE), f"{CTL}/effort_command", "--answer"]
     start_process(stack, "rogue", [*rogue_argv, "--ros-args", "-r", f"__ns:={stack.namespace}"])
     # A controller in its own process beside the container (ros2 run still works).
@@ -132,7 +133,8 @@ def test_composed_controllers_swap_and_a_stranger_is_refused(make_stack: Any) ->
         stack,
         [("simulator", "simulator", sim), (CTL, CTL, {"phi": 0.01}), (CTL, "uvpdw_fast", {"phi": 0.02})],
     )
-    select = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    # volatile: a selection sent before the simulator's subscription matched would be lost
+    assert stack.spin_until(lambda: select.get_subscription_count() > 0, 60.0), "select_controller unmatched"
     after = 0.5
     for name in ("uvpdw_fast", "uvpdw_own_process"):
         assert stack.spin_until(lambda t=after: bool(stack.states) and max(stack.states)[0] >= t * 1e9, 60.0)

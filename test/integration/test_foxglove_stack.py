@@ -40,7 +40,9 @@ def test_bringup_foxglove_serves_every_layout_topic() -> None:
     env = dict(
         os.environ, ROS_DOMAIN_ID="61", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONPATH=str(REPO)
     )
-    cmd = [sys.executable, "-m", "walker_analysis.cli", "bringup", "--duration", "12", "--quiet"]
+    # No duration: the run must outlast the client's discovery however slow the machine is; the
+    # test stops it (SIGINT) as soon as the client has what it needs.
+    cmd = [sys.executable, "-m", "walker_analysis.cli", "bringup", "--duration", "0", "--quiet"]
     cmd += ["--foxglove", "--foxglove-port", "0", "--mode", "realtime"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert proc.stdout is not None

@@ -76,7 +76,13 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     assert set(NODES) <= _alive(stack)
     # A stranger announcing the end of the run: bringup only listens to the simulator.
     fake = stack.node.create_publisher(String, "status", stream_qos(10))
-    assert stack.spin_until(lambda: fake.get_subscription_count() >= 1, 10.0)
+
+    def fake_reaches_bringup() -> bool:  # this test's own status subscription matches it at once
+        infos = stack.node.get_subscriptions_info_by_topic(f"{stack.namespace}/status")
+        named = any(i.node_name == "walker_bringup" for i in infos)
+        return named and fake.get_subscription_count() >= len(infos)
+
+    assert stack.spin_until(fake_reaches_bringup, 30.0)
     for event in ({"event": "fall", "reason": "fake", "time": 1.0}, {"event": "finished", "time": 1.0}):
         fake.publish(String(data=json.dumps(event)))
     log = tmp_path / "fuzzer.log"
@@ -134,3 +140,5 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     # what bringup did not count is reported by topic and sender (the fake status, the fuzzer's)
     for topic in ("status", "heel_strike", "analysis/steps"):
         assert re.search(rf"bringup: ignored \d+ message\(s\) on {topic} from /walker/\w+", text), text
+    # ... the fake fall and finished among them: they reached bringup, and did not end the run
+    assert re.search(r"bringup: ignored \d+ message\(s\) on status from /walker/tester ", text), text

@@ -105,7 +105,7 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
 ) -> None:
     stack = make_stack(48)
     replayed: list[dict[str, Any]] = []
-    stack.node.create_subscription(
+    steps_sub = stack.node.create_subscription(
         String, "analysis/steps", lambda m: replayed.append(json.loads(m.data)), stream_qos(100)
     )
     vectors: dict[int, tuple[float, float, float]] = {}
@@ -117,12 +117,16 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
             m.vector.z,
         )
 
-    stack.node.create_subscription(Vector3Stamped, "analysis/virtual_gravity", on_vector, stream_qos(1000))
+    fg_sub = stack.node.create_subscription(
+        Vector3Stamped, "analysis/virtual_gravity", on_vector, stream_qos(1000)
+    )
     stack.start("analysis")
     # the partial step 1 comes 0.8 s into the replay: the node's analysis/steps must reach this
-    # test's subscription by then (volatile, the player waits for its own subscribers only)
-    assert stack.spin_until(lambda: stack.node.count_publishers(f"{NS}/analysis/steps") >= 1, 30.0)
-    stack.spin_for(1.0)
+    # test's subscription by then (volatile, the player waits for its own subscribers only), so
+    # wait for the DDS match itself, not for the graph (which may know the publisher sooner)
+    assert stack.spin_until(
+        lambda: steps_sub.get_publisher_count() >= 1 and fg_sub.get_publisher_count() >= 1, 60.0
+    )
     topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike")]
     stack.start(
         "player",

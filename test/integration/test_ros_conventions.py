@@ -38,6 +38,14 @@ def _lockstep(stack: Any, duration: float, **sim: Any) -> None:
     stack.start("simulator", params=params)
 
 
+def _kill_simulator(stack: Any) -> None:
+    """End a run whose controller was killed: stopping, the simulator would wait FLUSH_TIMEOUT (8 s)
+    for that controller's reader, matched until its DDS lease ends; the exit is not under test."""
+    sim = stack.procs["simulator"]
+    sim.kill()
+    sim.wait()
+
+
 def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     """SIGSTOP the recorder for 4 s of a lockstep run: the bag still holds every tick of every
     per-tick topic (the simulator waits for its acknowledgements instead of overflowing queues)."""
@@ -64,6 +72,7 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
 
 def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:
     stack = make_stack(62)
+    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
     stack.start("uvpdw_controller")
     # Long enough to outlast the standby's start under load (a 30 s run, ~5 s of wall time in
     # lockstep, once finished in CI before the swap was sent); the teardown stops it.
@@ -75,9 +84,16 @@ def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:
         JointState, "standby/effort_command", lambda m: answers.append(m.header.stamp.nanosec), stream_qos()
     )
     assert stack.spin_until(lambda: bool(answers), 60.0)  # the standby is up and answering states
-    stack.spin_for(1.5)  # the simulator's graph scan (every 0.5 s) has found it by now
-    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
-    stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+
+    def simulator_listens() -> bool:  # its graph scan (every 0.5 s) found the standby
+        infos = stack.node.get_subscriptions_info_by_topic(f"{NS}/standby/effort_command")
+        return any(i.node_name == "simulator" for i in infos)
+
+    assert stack.spin_until(simulator_listens, 60.0), "the simulator never subscribed to the standby"
+    assert stack.spin_until(lambda: pub.get_subscription_count() > 0, 30.0)
+    # Its subscription matches the standby's publisher as the graph shows it (discovery on both
+    # sides); the standby answers every state, so a command reaches it soon after.
+    stack.spin_for(0.5)
     pub.publish(String(data="standby"))
     swap = stack.wait_event("controller_swap", 10.0)
     assert swap["to"] == "standby"
@@ -94,17 +110,30 @@ def test_restarted_controller_gets_the_state_it_must_answer(make_stack: Any) -> 
     stack.wait_event("started", 60.0)
     # Killed mid-run, not after: a fixed wall-clock wait let a fast lockstep run finish first.
     assert stack.spin_until(lambda: len(stack.states) > 200, 30.0)
-    stack.procs["uvpdw_controller"].kill()
-    stack.procs["uvpdw_controller"].wait()
-    stack.spin_for(0.5)
+    controller = stack.procs.pop("uvpdw_controller")  # killed on purpose: spin_until must not mind
+    controller.kill()
+    controller.wait()
+
+    def stalled() -> bool:  # two stats (0.5 s apart) at one tick, and this test has every state
+        stats = stack.events("stats")
+        return len(stats) >= 2 and stats[-1]["tick"] == stats[-2]["tick"] == len(stack.states) - 1
+
+    n_stats = len(stack.events("stats"))
+    assert stack.spin_until(lambda: len(stack.events("stats")) > n_stats and stalled(), 30.0)
     stalled_at = len(stack.states)
-    stack.spin_for(1.0)
-    assert len(stack.states) == stalled_at < 10_000  # waiting for its controller, no watchdog
+    n_stats = len(stack.events("stats"))
+    assert stack.spin_until(lambda: len(stack.events("stats")) > n_stats, 10.0)
+    assert stalled() and len(stack.states) == stalled_at < 10_000  # waits for its controller
     stack.start("uvpdw_controller")
-    finished = stack.wait_event("finished", 90.0)
-    assert finished["tick"] == 10_000
+    # Resumed under the restarted controller: that is the claim; the test stops the run then. (Run
+    # on to its end, it would also wait about 20 s at its next acknowledgement point: the killed
+    # controller's reader stays matched, unacknowledging, until its DDS participant lease ends.)
+    assert stack.spin_until(lambda: len(stack.states) > stalled_at + 100, 90.0)
+    stack.stop("uvpdw_controller")  # first, while the simulator still acknowledges its commands
+    _kill_simulator(stack)
     assert not stack.events("watchdog")
     assert not stack.events("fall")
+    assert not stack.events("finished")
 
 
 def _diagnostics(stack: Any) -> list[tuple[str, int, str]]:
@@ -137,6 +166,7 @@ def test_diagnostics_ok_then_warn_on_the_watchdog_then_error_on_the_fall(make_st
     assert stack.set_parameter("simulator", "fall_height", high)[0]
     stack.wait_event("fall", 30.0)
     assert stack.spin_until(lambda: any(n == sim and lv == 2 and "fell" in m for n, lv, m in seen), 10.0)
+    _kill_simulator(stack)
 
 
 def test_no_two_nodes_share_a_name(make_stack: Any) -> None:
@@ -162,11 +192,21 @@ def test_simulator_exits_zero_at_duration_unless_held(make_stack: Any) -> None:
     stack.start("uvpdw_controller")
     _lockstep(stack, 1.0)
     stack.wait_event("finished", 60.0)
+    t_finished = time.monotonic()
     assert stack.procs["simulator"].wait(timeout=30.0) == 0
+    exit_s = time.monotonic() - t_finished  # how long an exit after 'finished' takes here
     stack.status.clear()
     _lockstep(stack, 1.0, hold_at_end=True)
     stack.wait_event("finished", 60.0)
-    time.sleep(1.5)
+    t_finished = time.monotonic()
+    n = len(stack.status)
+
+    def halted_stats() -> bool:  # stats published after 'finished', saying it is halted
+        return any(e.get("event") == "stats" and e["halted"] for e in stack.status[n:])
+
+    # Alive well past the time the first one took to exit (a loaded machine slows both).
+    hold = max(1.5, 3.0 * exit_s)
+    assert stack.spin_until(lambda: time.monotonic() - t_finished > hold and halted_stats(), hold + 30.0)
     assert stack.procs["simulator"].poll() is None  # still there, halted
     assert stack.stop("simulator") == 0
 
@@ -185,9 +225,17 @@ def test_start_up_wait_is_reported_and_rejections_show_the_stamps(make_stack: An
     cmd = JointState()
     cmd.name, cmd.effort = ["hip"], [0.1]
     cmd.header.stamp.nanosec = 1_234_567  # not on the 2 ms grid
-    stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
-    stack.spin_for(0.6)  # the simulator learns this publisher's GID from the graph
-    pub.publish(cmd)
-    event = stack.wait_event("rejected", 10.0)
-    assert event["reason"] == "bad_stamp"
+    assert stack.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+
+    def bad_stamps() -> list[dict[str, Any]]:
+        return [e for e in stack.events("rejected") if e["reason"] == "bad_stamp"]
+
+    # Sent again until rejected for its stamp: until the simulator's graph places this publisher's
+    # GID, a command is refused as foreign_publisher (reports: once a second per reason).
+    deadline = time.monotonic() + 30.0
+    while not bad_stamps() and time.monotonic() < deadline:
+        pub.publish(cmd)
+        stack.spin_until(lambda: bool(bad_stamps()), 1.1)
+    assert bad_stamps(), [e for e in stack.status if e.get("event") != "stats"]
+    event = bad_stamps()[0]
     assert "0.001234567 received" in event["detail"] and "0.000000000 expected" in event["detail"]

@@ -35,6 +35,18 @@ def _cycle_speed(params: WalkerParameters, law: str, **gains: float) -> float:
     return cycle.step.speed
 
 
+def _all_strikes(stack: Any, finished: dict[str, Any]) -> None:
+    """Every heel_strike event of the run: they come on their own topic, and may arrive after the
+    'finished' status event (the simulator counts its steps in it)."""
+    n = finished["steps"]
+    assert stack.spin_until(lambda: len(stack.strikes) >= n, 30.0), (len(stack.strikes), n)
+
+
+def _selector(stack: Any) -> Any:
+    """The select_controller publisher, made before the simulator starts (matched by then)."""
+    return stack.node.create_publisher(String, "select_controller", stream_qos(10))
+
+
 def _lockstep(stack: Any, duration: float, controller: str = "uvpdw_controller", **sim: Any) -> None:
     params = {
         "mode": "lockstep",
@@ -87,8 +99,7 @@ def test_lockstep_uvpdw_walks_at_the_limit_cycle_speed(make_stack: Any) -> None:
     stack = make_stack(32)
     stack.start("uvpdw_controller", params={"phi": 0.01})
     _lockstep(stack, 8.0)
-    stack.wait_event("finished", 90.0)
-    stack.spin_for(0.2)
+    _all_strikes(stack, stack.wait_event("finished", 90.0))
     steps = [s for s in stack.strikes if not s["first_step"]]
     assert len(steps) >= 7
     speed = (steps[-1]["com_x"] - steps[0]["com_x"]) / (steps[-1]["time"] - steps[0]["time"])
@@ -107,7 +118,7 @@ def _run_once(make_stack: Any, domain: int) -> list[Any]:
     stack.start("uvpdw_controller")
     _lockstep(stack, 2.0)
     stack.wait_event("finished", 60.0)
-    stack.spin_until(lambda: len(stack.states) >= 1001, 10.0)
+    assert stack.spin_until(lambda: len(stack.states) >= 1001, 30.0), len(stack.states)
     stack.close()
     return list(stack.states)
 
@@ -120,9 +131,9 @@ def test_lockstep_runs_are_bit_identical(make_stack: Any) -> None:
     assert first == second  # stamps, positions, velocities, efforts: bit for bit
 
 
-def _select_at(stack: Any, name: str, t_select: float) -> None:
-    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
-    stack.spin_until(lambda: bool(stack.states) and stack.states[-1][0] * 1e-9 >= t_select, 60.0)
+def _select_at(stack: Any, pub: Any, name: str, t_select: float) -> None:
+    assert stack.spin_until(lambda: pub.get_subscription_count() > 0, 60.0), "select_controller unmatched"
+    assert stack.spin_until(lambda: bool(stack.states) and stack.states[-1][0] * 1e-9 >= t_select, 60.0)
     pub.publish(String(data=name))
 
 
@@ -131,6 +142,7 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
     fast = _cycle_speed(WalkerParameters(), "uvpdw", phi=0.02)
     stack = make_stack(35)
     stack.record_states()
+    pub = _selector(stack)
     stack.start("uvpdw_controller", params={"phi": 0.01})
     stack.start("uvpdw_controller", name="uvpdw_fast", params={"phi": 0.02})
     stack.start(
@@ -148,7 +160,6 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
     # half a step (~0.41 s) after the second heel strike, in sim time: a wall-clock wait after the
     # event's arrival put the swap 0.14 s before the next strike on a loaded machine
     t_select = float(stack.strikes[1]["time"]) + 0.4
-    pub = stack.node.create_publisher(String, "select_controller", stream_qos(10))
     assert stack.spin_until(
         lambda: (
             pub.get_subscription_count() > 0 and bool(stack.states) and stack.states[-1][0] * 1e-9 >= t_select
@@ -158,8 +169,7 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
     pub.publish(String(data="uvpdw_fast"))
     swap = stack.wait_event("controller_swap", 10.0)
     assert swap["to"] == "uvpdw_fast"
-    stack.wait_event("finished", 60.0)
-    stack.spin_for(0.2)
+    _all_strikes(stack, stack.wait_event("finished", 60.0))
     # mid-stride: well away from both heel strikes around the swap
     assert min(abs(s["time"] - swap["time"]) for s in stack.strikes) > 0.15
     assert not stack.events("fall")
@@ -175,16 +185,20 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
 def test_abrupt_ctr_mu_swap_is_detected_as_a_fall(make_stack: Any) -> None:
     stack = make_stack(36)
     stack.record_states()
+    pub = _selector(stack)
     flat = {"feet": "flat", "radius": 0.0}
     gait = {"initial_gait.law": "ctr", "initial_gait.phi": 0.02, "initial_gait.mu": 2.5}
     stack.start("ctr_controller", params={"phi": 0.02, "mu": 2.5})
     stack.start("ctr_controller", name="ctr_mu8", params={"phi": 0.02, "mu": 8.0})
-    _lockstep(stack, 30.0, controller="ctr_controller", controllers=["ctr_mu8"], **flat, **gait)
+    # Lockstep runs at several times real time: the swap lands wherever the message finds the run,
+    # so the fall is timed from the swap and the run outlasts any of it (the fall halts it).
+    _lockstep(stack, 600.0, controller="ctr_controller", controllers=["ctr_mu8"], **flat, **gait)
     stack.wait_event("started", 30.0)
-    _select_at(stack, "ctr_mu8", 1.5)
-    stack.wait_event("controller_swap", 10.0)
+    _select_at(stack, pub, "ctr_mu8", 1.5)
+    swap = stack.wait_event("controller_swap", 10.0)
+    assert swap["to"] == "ctr_mu8"
     fall = stack.wait_event("fall", 120.0)
-    assert fall["time"] < 12.0, "the fall comes within a few steps"
+    assert 0.0 < fall["time"] - swap["time"] < 10.0, "the fall comes within a few steps of the swap"
     assert any(w in fall["reason"] for w in ("hip", "stance leg", "heel strike"))
     assert not stack.events("finished")
 
@@ -198,23 +212,27 @@ def test_ctr_mu_swap_2_5_to_5_keeps_walking_and_speeds_up(make_stack: Any) -> No
     fast = _cycle_speed(flat_params, "ctr", phi=0.02, mu=5.0)
     assert fast > slow * 1.02
     stack = make_stack(49)
+    pub = _selector(stack)
     flat = {"feet": "flat", "radius": 0.0}
     gait = {"initial_gait.law": "ctr", "initial_gait.phi": 0.02, "initial_gait.mu": 2.5}
     stack.start("ctr_controller", params={"phi": 0.02, "mu": 2.5})
     stack.start("ctr_controller", name="ctr_mu5", params={"phi": 0.02, "mu": 5.0})
     stack.record_states()
-    _lockstep(stack, 14.0, controller="ctr_controller", controllers=["ctr_mu5"], **flat, **gait)
+    # The settling is timed from the swap (wherever the message finds the fast lockstep run): 11 s
+    # of sim time after it, then this test stops the run.
+    _lockstep(stack, 600.0, controller="ctr_controller", controllers=["ctr_mu5"], **flat, **gait)
     stack.wait_event("started", 30.0)
-    _select_at(stack, "ctr_mu5", 1.9)
+    _select_at(stack, pub, "ctr_mu5", 1.9)
     swap = stack.wait_event("controller_swap", 10.0)
     assert swap["to"] == "ctr_mu5"
-    stack.wait_event("finished", 120.0)
-    stack.spin_for(0.2)
+    settled = swap["time"] + 11.0
+    assert stack.spin_until(lambda: any(s["time"] > settled for s in stack.strikes), 120.0)
+    assert stack.stop("simulator") == 0
     assert not stack.events("fall")
     before = [s for s in stack.strikes if s["time"] < swap["time"] and not s.get("first_step")]
     assert before and before[-1]["speed"] == pytest.approx(slow, rel=0.01)
-    last = stack.strikes[-1]
-    assert last["controller"] == "ctr_mu5" and last["time"] > 13.0
+    last = next(s for s in stack.strikes if s["time"] > settled)
+    assert last["controller"] == "ctr_mu5"
     assert last["speed"] == pytest.approx(fast, rel=0.01)
 
 

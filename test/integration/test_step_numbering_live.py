@@ -53,8 +53,9 @@ def test_reset_restarts_the_numbering_in_events_and_analysis(make_stack: Any) ->
     assert stack.spin_until(lambda: any(s["time"] >= reset["time"] for s in stack.strikes), 60.0)
     n_before = len([s for s in stack.strikes if s["time"] < reset["time"]])
     assert stack.spin_until(lambda: len(steps) >= n_before + 2, 60.0), steps
+    # the analysis node's records and the simulator's events come on different topics
+    assert stack.spin_until(lambda: len(stack.strikes) >= n_before + 2, 60.0), stack.strikes
     stack.stop("simulator")
-    stack.spin_for(0.5)
 
     events = [(s["step"], s["partial"]) for s in stack.strikes]
     expect = [(k, k == 1) for k in range(1, n_before + 1)]

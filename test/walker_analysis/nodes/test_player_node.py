@@ -192,13 +192,15 @@ def test_parameter_services_answer_while_playing(ros: Any, tmp_path: Path) -> No
     (it used to sleep between messages, so no service answered until it was done)."""
     from rcl_interfaces.srv import GetParameters
 
-    n = 400  # 4 s of bag at rate 1
+    # 60 s of bag at rate 1: still playing however long the service takes to be discovered here;
+    # the test stops the player once answered (playing every message is tested above)
+    n = 6000
     make_bag(tmp_path / "bag", ros.prefix, n)
     sink = Sink(ros, clock=False)
     player = ros.start([*PLAYER, "-p", f"bag:={tmp_path / 'bag'}", "-p", "rate:=1.0", "-p", "clock:=false"])
     assert ros.spin_until(lambda: len(sink.states) >= 50, 60.0)
     client = ros.node.create_client(GetParameters, "/player/get_parameters")
-    assert client.wait_for_service(timeout_sec=10.0)
+    assert client.wait_for_service(timeout_sec=30.0)
     answers = []
     for _ in range(3):
         future = client.call_async(GetParameters.Request(names=["rate", "bag"]))
@@ -208,7 +210,7 @@ def test_parameter_services_answer_while_playing(ros: Any, tmp_path: Path) -> No
     assert received_when_answered < n, "answered only after playing: the test proves nothing"
     values = answers[-1][1].values
     assert values[0].double_value == 1.0 and values[1].string_value == str(tmp_path / "bag")
-    assert ros.spin_until(lambda: player.poll() is not None, 30.0)
-    _out, err = player.communicate(timeout=10)
+    assert player.poll() is None, "the player stopped before it was stopped"
+    player.send_signal(signal.SIGINT)
+    _out, err = player.communicate(timeout=20)
     assert player.returncode == 0, err
-    assert len(sink.states) == n

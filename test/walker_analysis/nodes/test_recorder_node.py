@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import resource
+import shutil
 import signal
 import subprocess
 import sys
@@ -23,6 +24,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from walker_analysis.bag.errors import BagError
 from walker_analysis.bag.metadata import read_metadata
 from walker_analysis.bag.reader import BagReader
 from walker_analysis.bag.recover import recover
@@ -118,6 +120,8 @@ def test_discovers_topics_that_appear_later_stamps_sim_time_and_stops_on_sigterm
         String, late_topic, qos(depth=500, reliability=ReliabilityPolicy.RELIABLE)
     )
     wait_matched(ros, late)
+    # the recorder's /clock subscription (use_sim_time) matched, then a few /clock (every 20 ms)
+    assert ros.spin_until(lambda: clock.get_subscription_count() >= 1, 20.0), "no /clock subscriber"
     ros.spin_until(lambda: False, 0.5)  # let the recorder's clock pick up /clock
     for k in range(300):
         late.publish(String(data=f"late {k}"))
@@ -170,7 +174,18 @@ def test_sigkill_mid_run_then_recover_keeps_everything_flushed(ros: Any, tmp_pat
     for k in range(800):
         publisher.publish(joint_state(k))
     assert publisher.wait_for_all_acked(Duration(seconds=15))
-    ros.spin_until(lambda: False, 0.8)  # > flush_period: the first 800 are in complete chunks
+
+    def flushed(n: int) -> bool:  # a copy of the bag as it is on disk now recovers n messages
+        probe = tmp_path / "probe"
+        shutil.rmtree(probe, ignore_errors=True)
+        shutil.copytree(bag, probe)
+        try:
+            return recover(probe).messages_recovered >= n
+        except BagError:  # no message written yet
+            return False
+
+    # the first 800 in complete chunks (flush_period 0.2 s; a loaded machine may take longer)
+    assert ros.spin_until(lambda: flushed(800), 30.0), "the recorder did not flush 800 messages"
     for k in range(800, 1200):
         publisher.publish(joint_state(k))  # still in flight or in the open chunk when killed
     recorder.send_signal(signal.SIGKILL)

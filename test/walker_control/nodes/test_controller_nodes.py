@@ -39,12 +39,17 @@ class FakeSimulator:
         self.model_pub.publish(String(data=json.dumps(desc)))
         self.js_pub = stack.node.create_publisher(JointState, "joint_states", stream_qos())
         self.commands: list[JointState] = []
-        stack.node.create_subscription(
+        self.command_sub = stack.node.create_subscription(
             JointState, f"{controller}/effort_command", self.commands.append, stream_qos(100)
         )
 
     def connected(self) -> bool:
-        return self.js_pub.get_subscription_count() > 0 and self.model_pub.get_subscription_count() > 0
+        """Both ways: the controller's answers are volatile too (one sent before the match is gone)."""
+        return (
+            self.js_pub.get_subscription_count() > 0
+            and self.model_pub.get_subscription_count() > 0
+            and self.command_sub.get_publisher_count() > 0
+        )
 
     def publish_state(self, k: int, t1: float, th: float, d1: float, dh: float) -> None:
         msg = JointState()
@@ -123,7 +128,10 @@ def test_law_unusable_for_the_feet_exits_nonzero_and_publishes_nothing(make_stac
     stack = make_stack(23)
     sim = FakeSimulator(stack, WalkerParameters(feet=Feet.SEMICIRCULAR), "ctr_controller")
     proc = stack.start("ctr_controller")
+    # states all along, so that "publishes nothing" is something it could have failed
+    timer = stack.node.create_timer(0.05, lambda: sim.publish_state(0, *STATES[0]))
     assert stack.spin_until(lambda: proc.poll() is not None, 30.0) or proc.wait(timeout=10) is not None
+    timer.cancel()
     assert proc.returncode == 1
     log = stack.log_text("ctr_controller")
     assert "needs an ankle actuator" in log and "Traceback" not in log
@@ -159,7 +167,12 @@ def test_controller_survives_garbage_model_descriptions_and_states(make_stack: A
         [(math.inf, 0.1, 1.0, 0.5), (0.1, math.nan, 1.0, 0.5), (1e308, -1e308, 1e308, 1e308)], start=1
     ):
         sim.publish_state(k, *state)
-    stack.spin_for(1.0)
+
+    def both_ignored() -> bool:  # the node has read garbage of both kinds (it warns on each kind)
+        log = stack.log_text("uvpdw_controller")
+        return "ignored a model_description that is not one" in log and "non-finite" in log
+
+    assert stack.spin_until(both_ignored, 30.0), stack.log_text("uvpdw_controller")
     assert stack.procs["uvpdw_controller"].poll() is None, stack.log_text("uvpdw_controller")
     # Still the simulator's model, still answering.
     sim.publish_state(10, *STATES[1])

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -119,7 +120,8 @@ def test_a_burst_is_drained_in_one_wake_up(nodes: Any) -> None:
     assert _spin_until(executor, lambda: pub.get_subscription_count() == 1)
     for k in range(MAX_TAKE_PER_WAKE):
         pub.publish(_command(k))
-    time.sleep(0.5)
+    # all of them in the reader's queue before the one wake-up (not a wall-clock wait for them)
+    assert pub.wait_for_all_acked(Duration(seconds=10))
     executor.spin_once(timeout_sec=1.0)
     assert got == list(range(MAX_TAKE_PER_WAKE))
 

@@ -139,6 +139,19 @@ def _latest_stats(stack: Any) -> dict[str, Any]:
     return stats
 
 
+def _stats_showing(stack: Any, counts: dict[str, int], timeout: float = 30.0) -> dict[str, Any]:
+    """The first stats event whose rejection counts reach ``counts``: the simulator has read those
+    commands (a wall-clock wait may end before a loaded simulator did)."""
+
+    def reached() -> bool:
+        stats = stack.events("stats")
+        return bool(stats) and all(stats[-1]["rejected"].get(r, 0) >= n for r, n in counts.items())
+
+    assert stack.spin_until(reached, timeout), (counts, stack.events("stats")[-1:])
+    stats: dict[str, Any] = stack.events("stats")[-1]
+    return stats
+
+
 def test_bad_commands_are_rejected_counted_and_leave_the_state_unharmed(make_stack: Any) -> None:
     stack = make_stack(12)
     ctl = FakeController(stack)
@@ -156,7 +169,8 @@ def test_bad_commands_are_rejected_counted_and_leave_the_state_unharmed(make_sta
     ctl.send(0, ["stance_ankle", "hip"], [0.7, 0.1])  # ankle torque on semicircular feet
     ctl.send(5 * P, ["hip"], [0.1])  # a tick that does not exist yet
     ctl.send(P // 2, ["hip"], [0.1])  # off the tick grid
-    stack.spin_for(0.5)
+    bad = {"non_finite": 2, "wrong_length": 1, "unknown_joint": 1, "ankle_torque": 1}
+    _stats_showing(stack, {**bad, "future": 1, "bad_stamp": 1})  # all of them read
     assert len(stack.states) == 1, "a bad command advanced the simulator"
     # The valid answer for tick 0, then a flood of repeats for the same stamp (the reader's
     # keep-last queue may drop some of them: whatever arrives is rejected and counted).
@@ -169,8 +183,8 @@ def test_bad_commands_are_rejected_counted_and_leave_the_state_unharmed(make_sta
     s2 = ctl.wait_tick(2)
     ctl.send(P, ["hip"], [3.0])  # tick 1 again: flood
     ctl.send(0, ["hip"], [3.0])  # older than accepted: stale
-    stack.spin_for(0.3)
-    stats = _latest_stats(stack)
+    _stats_showing(stack, {"flood": 2, "stale": 1})
+    stats = _latest_stats(stack)  # and a little later: nothing else moved
     rejected = stats["rejected"]
     for reason in ("non_finite", "wrong_length", "unknown_joint", "ankle_torque", "future", "bad_stamp"):
         assert rejected[reason] >= 1, (reason, rejected)
@@ -238,8 +252,9 @@ def test_select_unknown_refused_reset_and_runtime_parameters(make_stack: Any) ->
     assert stack.spin_until(lambda: active == ["tester"], 5.0)
     # Selecting a controller nobody runs is refused, and nothing changes.
     select = stack.node.create_publisher(String, "select_controller", stream_qos(10))
+    assert stack.spin_until(lambda: select.get_subscription_count() > 0, 30.0)  # volatile
     select.publish(String(data="nobody_controller"))
-    refused = stack.wait_event("swap_refused", 5.0)
+    refused = stack.wait_event("swap_refused", 10.0)
     assert refused["controller"] == "nobody_controller" and refused["active"] == "tester"
     stack.spin_for(0.2)
     assert active == ["tester"] and not stack.events("controller_swap")

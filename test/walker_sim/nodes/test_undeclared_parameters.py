@@ -45,7 +45,8 @@ def _bag(path: Path) -> Path:
 
 def _call(stack: Any, srv: Any, name: str, request: Any) -> Any:
     client = stack.node.create_client(srv, name)
-    assert client.wait_for_service(timeout_sec=20.0), f"no {name} service"
+    # the nodes start at once: on a loaded 2-core machine each start can take several seconds
+    assert client.wait_for_service(timeout_sec=60.0), f"no {name} service"
     future = client.call_async(request)
     assert stack.spin_until(future.done, 10.0)
     return future.result()

@@ -85,7 +85,8 @@ def test_replays_every_message_as_fast_as_the_subscriber_takes_them_with_clock(
         [*PLAYER, "-p", f"bag:={tmp_path / 'bag'}", "-p", "rate:=0.0", "-p", "wait_for_subscribers:=20.0"]
     )
     assert ros.spin_until(lambda: player.poll() is not None and len(sink.states) >= n, 60.0)
-    ros.spin_until(lambda: False, 0.2)
+    # /clock is another topic: its last messages may come after the last state
+    ros.spin_until(lambda: len(sink.clocks) >= n + 1, 10.0)
     _out, err = player.communicate(timeout=10)
     assert player.returncode == 0, err
     assert [raw for _t, raw in sink.states] == expected  # byte for byte, in order, none lost

@@ -158,7 +158,12 @@ def test_player_plays_a_split_bag_and_publishes_diagnostics(ros: Any, tmp_path: 
     # The player waits for this subscriber, so discovery has run its course when it plays.
     player = ros.start([*PLAYER, "-p", f"bag:={bag}", "-p", "wait_for_subscribers:=30.0"])
     assert ros.spin_until(lambda: player.poll() is not None, 30.0)
-    ros.spin_until(lambda: False, 0.3)
+
+    # played and acknowledged: every message is in this node's queue, taken as it spins
+    def done() -> bool:
+        return len(received) >= 150 and any(values(s).get("state") == "done" for s in sink.named("/player"))
+
+    ros.spin_until(done, 10.0)
     _out, err = player.communicate(timeout=10)
     assert player.returncode == 0, err
     statuses = sink.named("/player")

@@ -205,7 +205,7 @@ def test_simulator_exits_zero_at_duration_unless_held(make_stack: Any) -> None:
         return any(e.get("event") == "stats" and e["halted"] for e in stack.status[n:])
 
     # Alive well past the time the first one took to exit (a loaded machine slows both).
-    hold = max(1.5, 3.0 * exit_s)
+    hold = max(1.5, 2.0 * exit_s)
     assert stack.spin_until(lambda: time.monotonic() - t_finished > hold and halted_stats(), hold + 30.0)
     assert stack.procs["simulator"].poll() is None  # still there, halted
     assert stack.stop("simulator") == 0

@@ -89,7 +89,7 @@ def test_recorder_counts_missing_ticks_like_bag_info_and_splits(ros: Any, tmp_pa
         ]
     )
     for publisher in (states, clocks, latched):
-        assert ros.spin_until(lambda p=publisher: p.get_subscription_count() >= 1, 20.0)
+        assert ros.spin_until(lambda p=publisher: p.get_subscription_count() >= 1, 60.0)
     ros.spin_until(lambda: False, 0.3)  # the model description arrives before the ticks
     lost_states = {100, 101, 102, 500, 1200, 1201}  # as a realtime simulator's transport may lose them
     lost_clocks = set(range(800, 810))

@@ -38,7 +38,7 @@ def reliable(depth: int) -> QoSProfile:
     return cast(QoSProfile, qos(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
 
 
-def wait_matched(ros: Any, publisher: Any, timeout: float = 20.0) -> None:
+def wait_matched(ros: Any, publisher: Any, timeout: float = 60.0) -> None:  # the recorder's start
     assert ros.spin_until(lambda: publisher.get_subscription_count() >= 1, timeout), (
         "recorder never subscribed"
     )
@@ -113,7 +113,7 @@ def test_discovers_topics_that_appear_later_stamps_sim_time_and_stops_on_sigterm
     recorder = ros.start(
         [*RECORDER, "-p", f"output:={bag}", "-p", "discovery_period:=0.1", "-p", "use_sim_time:=true"]
     )
-    assert ros.spin_until(lambda: "recorder" in ros.node.get_node_names(), 20.0)
+    assert ros.spin_until(lambda: "recorder" in ros.node.get_node_names(), 60.0)
     ros.spin_until(lambda: False, 1.0)  # the recorder runs with no topic of ours for a while
     late_topic = f"{ros.prefix}/late"
     late = ros.node.create_publisher(

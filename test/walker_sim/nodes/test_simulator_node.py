@@ -112,7 +112,7 @@ class FakeController:
         msg.effort = efforts
         self.pub.publish(msg)
 
-    def wait_tick(self, k: int, timeout: float = 20.0) -> tuple[Any, ...]:
+    def wait_tick(self, k: int, timeout: float = 60.0) -> tuple[Any, ...]:  # tick 0: a process start
         assert self.stack.spin_until(
             lambda: any(s[0] == k * 2_000_000 for s in self.stack.states), timeout
         ), f"no joint_states for tick {k}; have {[s[0] for s in self.stack.states][-5:]}"

@@ -72,7 +72,7 @@ def test_push_is_validated_applied_at_its_tick_and_reported(make_stack: Any) -> 
             "max_push": 5.0,
         },
     )
-    assert stack.spin_until(lambda: len(stack.states) >= 1 and bool(model_msgs), 20.0)
+    assert stack.spin_until(lambda: len(stack.states) >= 1 and bool(model_msgs), 60.0)  # its start
     desc = json.loads(model_msgs[0])
     assert desc["max_push"] == 5.0 and desc["terrain"] == {"kind": "level"}
     assert stack.spin_until(

@@ -9,6 +9,14 @@ one heartbeat period (5 ms: walker_sim/data/fastdds_profile.xml) when everyone k
 
 A subscriber's own history is its own choice: KEEP_ALL (or a depth that holds a stall) loses
 nothing; DDS acknowledges a KEEP_LAST(10) reader's samples on receipt, even those it overwrites.
+
+One point in a row may be passed unacknowledged after RESUME_AFTER s: with 2 * every < depth the
+queues still hold everything unacknowledged at the next point, which waits for good. Why: after a
+subscriber was frozen (SIGSTOP) and resumed, Fast DDS (2.14, rmw_fastrtps Jazzy) at times never
+completes the acknowledgements while nothing new is published (seen in about 1 of 10 frozen-
+recorder runs, at tick 0 and at tick 450: wait_for_all_acked stayed false for minutes on all
+three per-tick writers). Publishing on resumes the writer's heartbeats and repairs (the stuck
+runs' cause inside Fast DDS is not known).
 """
 
 from __future__ import annotations
@@ -33,15 +41,21 @@ def ack_every(depth: int) -> int:
 
 
 FIRST_WAIT = 0.02  # s: blocking wait at an acknowledgement point before the tick is deferred
+RESUME_AFTER = 1.0  # s: an unacknowledged point is passed after this, if the previous one was not
 _ZERO = Duration(nanoseconds=0)
 
 
 class AckGate:
     """``ready(k)`` says whether tick k may run; when it may not, poll ``ready`` again later."""
 
-    def __init__(self, publishers: Sequence[Any], every: int = ACK_EVERY) -> None:
+    def __init__(
+        self, publishers: Sequence[Any], every: int = ACK_EVERY, resume_after: float = RESUME_AFTER
+    ) -> None:
         self.publishers = tuple(publishers)
         self.every = every
+        self.resume_after = resume_after
+        self.may_resume = True  # the previous point was acknowledged: this one may be passed without
+        self.resumed = 0  # points passed unacknowledged
         self.waiting_since: float | None = None  # perf_counter when the current wait began
         self.waits = 0  # acknowledgement points that had to defer a tick
         self.waited = 0.0  # s, total time spent deferred
@@ -62,17 +76,27 @@ class AckGate:
             acked = self._acked(self._first)
             self.blocked += time.perf_counter() - t0
             if acked:
+                self.may_resume = True
                 return True
             self.waiting_since = time.perf_counter()
             self.waits += 1
             return False
-        if not self._acked(_ZERO):
+        if self._acked(_ZERO):
+            self.may_resume = True
+        elif self.may_resume and self.waiting_for() >= self.resume_after:
+            self.may_resume = False  # the next point waits for good
+            self.resumed += 1
+        else:
             return False
         span = time.perf_counter() - self.waiting_since
         self.waited += span
         self.longest = max(self.longest, span)
         self.waiting_since = None
         return True
+
+    def unacknowledged(self) -> list[str]:
+        """The topics whose samples are not all acknowledged now (for the wait's warning)."""
+        return [p.topic_name for p in self.publishers if not p.wait_for_all_acked(_ZERO)]
 
     def waiting_for(self) -> float:
         """Seconds the current deferral has lasted (0 when not deferred)."""

@@ -205,14 +205,22 @@ class SimulatorNode(Node):
     @locked
     def _ack_poll(self) -> None:
         waited = self.ack_gate.waiting_for()
+        resumed = self.ack_gate.resumed
         if not self.ack_gate.ready(self.k):
             if waited >= 1.0 and time.perf_counter() - self._ack_warned_at >= 2.0:
                 self._ack_warned_at = time.perf_counter()
                 self.log.warning(
                     f"lockstep waits at tick {self.k} ({waited:.1f} s) for reliable subscribers to "
-                    f"acknowledge: {', '.join(tick_subscribers(self)) or '(none listed)'}"
+                    f"acknowledge {', '.join(self.ack_gate.unacknowledged()) or '(all acknowledged now)'}: "
+                    f"{', '.join(tick_subscribers(self)) or '(none listed)'}"
                 )
             return
+        if self.ack_gate.resumed != resumed:
+            self.log.warning(
+                f"lockstep passes tick {self.k} unacknowledged after {waited:.1f} s (by "
+                f"{', '.join(self.ack_gate.unacknowledged()) or 'none now'}); the next acknowledgement "
+                f"point, {self.ack_gate.every} ticks on, waits for them (the queues hold both)"
+            )
         self._ack_polling = False
         self.port.poll(None)
         self.t_published = time.perf_counter()  # the controller is not late: the watchdog restarts

@@ -86,6 +86,7 @@ class SimulatorStatus:
             "ack_blocked_s": node.ack_gate.blocked,
             "ack_wait_total_s": node.ack_gate.waited,
             "ack_waiting_s": node.ack_gate.waiting_for(),  # > 0: held at an acknowledgement point now
+            "ack_resumed": node.ack_gate.resumed,  # points passed unacknowledged (ack_gate.RESUME_AFTER)
             **node.stats,
         }
 

@@ -9,7 +9,8 @@ from walker_sim.ros_contract import QUEUE_DEPTH
 
 
 class _Publisher:
-    def __init__(self) -> None:
+    def __init__(self, topic_name: str = "/walker/joint_states") -> None:
+        self.topic_name = topic_name
         self.acked = True
         self.calls = 0
 
@@ -36,3 +37,34 @@ def test_ready_waits_only_at_acknowledgement_points_and_counts_deferrals() -> No
     assert not gate.ready(20)
     pub.acked = True
     assert gate.ready(20) and gate.waiting_since is None and gate.waited >= 0.0 and gate.blocked >= 0.0
+
+
+def test_the_wait_names_the_topics_not_yet_acknowledged() -> None:
+    js, clock = _Publisher(), _Publisher("/clock")
+    gate = AckGate([js, clock], every=10)
+    assert gate.unacknowledged() == []
+    clock.acked = False
+    assert gate.unacknowledged() == ["/clock"]
+
+
+def test_one_unacknowledged_point_in_a_row_is_passed_after_resume_after() -> None:
+    pub = _Publisher()
+    pub.acked = False
+    gate = AckGate([pub], every=10, resume_after=0.0)
+    assert 2 * gate.every < QUEUE_DEPTH  # the queues hold two points' worth: nothing lost
+    assert not gate.ready(10)  # the first call only starts the wait
+    assert gate.ready(10) and gate.resumed == 1 and not gate.may_resume
+    assert not gate.ready(20)
+    assert not gate.ready(20) and not gate.ready(20)  # the next point waits for good
+    pub.acked = True
+    assert gate.ready(20) and gate.may_resume and gate.resumed == 1
+    pub.acked = False
+    assert not gate.ready(30) and gate.ready(30) and gate.resumed == 2  # acknowledged since: again
+
+
+def test_an_unacknowledged_point_waits_resume_after_before_it_is_passed() -> None:
+    pub = _Publisher()
+    pub.acked = False
+    gate = AckGate([pub], every=10, resume_after=3600.0)
+    assert not gate.ready(10)
+    assert not any(gate.ready(10) for _ in range(5)) and gate.resumed == 0

@@ -73,7 +73,10 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     stack.procs["bringup"] = bringup
     stack.logs["bringup"] = (open(out_path, "ab"), str(out_path))  # noqa: SIM115 - closed by stack.close()
     assert stack.spin_until(lambda: len(_steps(stack.strikes)) >= 2, 90.0), stack.log_text("bringup")
-    assert set(NODES) <= _alive(stack)
+    # This process's graph cache may learn a node's name after the node is serving (the walker
+    # walks, so bringup's nodes are all up; once the recorder was not in it yet here)
+    all_up = stack.spin_until(lambda: set(NODES) <= _alive(stack), 30.0)
+    assert all_up, (_alive(stack), stack.log_text("bringup"))
     # A stranger announcing the end of the run: bringup only listens to the simulator.
     fake = stack.node.create_publisher(String, "status", stream_qos(10))
 

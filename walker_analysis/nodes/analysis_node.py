@@ -202,8 +202,8 @@ class AnalysisNode(Node):
         self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
         self.pub_scalars = self.create_publisher(JointState, "analysis/scalars", out)
         self.pub_steps = self.create_publisher(String, "analysis/steps", out)
-        # depth 100 like the other outputs: a stalled subscriber misses none of the ~18 marker
-        # arrays the simulator's ack gate lets through (450 ticks)
+        # depth 100 like the other outputs: a stalled subscriber misses none of the ~36 marker
+        # arrays in the at most 900 ticks the simulator's ack gate lets it fall behind
         self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
         # Messages reused at every publication (no per-tick allocation of message objects).
         # The per-sample outputs as pre-serialized CDR (walker_sim.wire, as the simulator publishes):

@@ -25,18 +25,10 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from launch import LaunchDescription
+from walker_analysis.executables import ros_value
 
 PACKAGE = "compass_walker"
 COMPOSE = ("auto", "true", "false")
-
-
-def _ros_value(v: Any) -> str:
-    """A parameter value as `-p NAME:=VALUE` writes it (YAML)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, list):
-        return "[" + ", ".join(_ros_value(x) for x in v) + "]"
-    return repr(v) if isinstance(v, float) else str(v)
 
 
 def _composed(ns: str, extra: list[str], inside: list[tuple[str, str, dict[str, Any]]]) -> Node:
@@ -48,7 +40,7 @@ def _composed(ns: str, extra: list[str], inside: list[tuple[str, str, dict[str, 
     for exe, name, params in inside:
         words = [exe, "--ros-args", "-r", f"__node:={name}"]
         for key, value in params.items():
-            words += ["-p", f"{key}:={_ros_value(value)}"]
+            words += ["-p", f"{key}:={ros_value(value)}"]
         arguments += ["--node", shlex.join(words)]
     return Node(package=PACKAGE, executable="container", namespace=ns, arguments=arguments, parameters=extra)
 

@@ -43,16 +43,8 @@ class _Node:
                 ros += ["--params-file", p]
             else:
                 for key, value in p.items():
-                    ros += ["-p", f"{key}:={_value(value)}"]
+                    ros += ["-p", f"{key}:={executables.ros_value(value)}"]
         return executables.command(k["executable"], [*k.get("arguments", []), *ros])
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    return repr(v) if isinstance(v, float) else str(v)
 
 
 class _Config:

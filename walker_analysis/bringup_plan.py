@@ -45,16 +45,6 @@ class UsageError(ValueError):
     pass
 
 
-def _ros_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_ros_value(x) for x in v) + "]"
-    return str(v)
-
-
 def make_plan(args: argparse.Namespace, available: Any = executables.available) -> Plan:
     """The nodes to start; checks the flags (UsageError) before anything is started."""
     from walker_control.errors import ControlError
@@ -230,7 +220,7 @@ def _own_args(spec: NodeSpec) -> list[str]:
     """A node's own ROS arguments: its name and its parameters."""
     ros = ["-r", f"__node:={spec.name}"]
     for k, v in spec.params.items():
-        ros += ["-p", f"{k}:={_ros_value(v)}"]
+        ros += ["-p", f"{k}:={executables.ros_value(v)}"]
     return ros
 
 

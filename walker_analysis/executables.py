@@ -74,6 +74,18 @@ def available(exe: str) -> bool:
         return False
 
 
+def ros_value(v: Any) -> str:
+    """A parameter value as ``-p NAME:=VALUE`` writes it (YAML): bools lower case, floats by repr
+    (so 0.1 stays a double and 1.0 does not become an integer), lists in brackets."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(ros_value(x) for x in v) + "]"
+    return str(v)
+
+
 def command(exe: str, args: Sequence[str] = ()) -> list[str]:
     """The argv that starts ``exe`` as its own process (ament path, else ``python -m module``)."""
     if exe not in ENTRY_POINTS:

@@ -77,7 +77,7 @@ class Stack:
             log_level,
         ]
         for k, v in (params or {}).items():
-            ros += ["-p", f"{k}:={ros_value(v)}"]
+            ros += ["-p", f"{k}:={executables.ros_value(v)}"]
         ros += extra or []
         log_path = f"/tmp/compass_walker_test_{self.domain_id}_{name}.log"
         log = open(log_path, "wb")  # noqa: SIM115 - closed in close()
@@ -234,13 +234,3 @@ def _json_object(text: str) -> dict[str, Any] | None:
     except ValueError:
         return None
     return value if isinstance(value, dict) else None
-
-
-def ros_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(ros_value(x) for x in v) + "]"
-    return str(v)

@@ -39,18 +39,10 @@ ROGUE = REPO / "test" / "walker_sim" / "nodes" / "rogue_publisher.py"
 CTL = "uvpdw_controller"
 
 
-def _ros_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, list):
-        return "[" + ", ".join(_ros_value(x) for x in v) + "]"
-    return repr(v) if isinstance(v, float) else str(v)
-
-
 def _node(exe: str, name: str, params: dict[str, Any]) -> list[str]:
     words = [exe, "--ros-args", "-r", f"__node:={name}"]
     for k, v in params.items():
-        words += ["-p", f"{k}:={_ros_value(v)}"]
+        words += ["-p", f"{k}:={executables.ros_value(v)}"]
     return ["--node", shlex.join(words)]
 
 

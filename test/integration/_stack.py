@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -29,6 +30,9 @@ from walker_analysis import executables
 from walker_sim.ros_contract import latched_qos, stream_qos
 
 NAMESPACE = "/walker"
+# s at one acknowledgement point after a frozen subscriber was resumed: the known hang (unfrozen,
+# an acknowledgement point takes well under a second, a few seconds on a loaded machine)
+FROZEN_HANG_S = 20.0
 TESTER = "tester"
 
 
@@ -212,6 +216,27 @@ class Stack:
 
     def events(self, kind: str) -> list[dict[str, Any]]:
         return [e for e in self.status if e.get("event") == kind]
+
+    def finished_after_freeze(self, timeout: float) -> dict[str, Any]:
+        """The 'finished' event of a lockstep run after frozen_for() resumed a subscriber.
+
+        Known open bug (README, Known limits): in about 1 of 10 such runs Fast DDS never completes
+        the acknowledgements after the resume, and the run stays at one acknowledgement point for
+        good. That signature, the simulator held there for FROZEN_HANG_S after the resume, is
+        reported as an expected failure (xfail, with the tick); anything else still fails."""
+
+        def hung() -> bool:
+            stats = self.events("stats")
+            return bool(stats) and float(stats[-1].get("ack_waiting_s", 0.0)) > FROZEN_HANG_S
+
+        self.spin_until(lambda: bool(self.events("finished")) or hung(), timeout)
+        if not self.events("finished") and hung():
+            last = self.events("stats")[-1]
+            pytest.xfail(
+                f"known Fast DDS acknowledgement hang after the resumed subscriber: held "
+                f"{last['ack_waiting_s']:.0f} s at tick {last['tick']}"
+            )
+        return self.wait_event("finished", 0.0)
 
     def wait_event(self, kind: str, timeout: float) -> dict[str, Any]:
         if not self.spin_until(lambda: bool(self.events(kind)), timeout):

@@ -184,7 +184,7 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     start_container(stack, [("simulator", "simulator", sim), (CTL, CTL, {})])
     stack.wait_event("started", 60.0)
     stack.frozen_for(recorder.pid, 3.0)
-    finished = stack.wait_event("finished", 120.0)
+    finished = stack.finished_after_freeze(120.0)
     ticks = finished["tick"]
     assert ticks == 3000
     assert finished["ack_wait_total_s"] > 1.0  # the freeze did hold the run up (it is ~1 s unfrozen)

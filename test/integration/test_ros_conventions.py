@@ -56,7 +56,7 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     _lockstep(stack, 6.0, wait_for_nodes=["tester", "recorder", "uvpdw_controller"])
     stack.wait_event("started", 60.0)
     stack.frozen_for(recorder.pid, 4.0)
-    finished = stack.wait_event("finished", 120.0)
+    finished = stack.finished_after_freeze(120.0)
     ticks = finished["tick"]
     assert ticks == 3000
     assert finished["ack_wait_total_s"] > 1.0  # frozen mid-run (3000 ticks take ~0.5 s unfrozen)

@@ -15,8 +15,9 @@ queues still hold everything unacknowledged at the next point, which waits for g
 subscriber was frozen (SIGSTOP) and resumed, Fast DDS (2.14, rmw_fastrtps Jazzy) at times never
 completes the acknowledgements while nothing new is published (seen in about 1 of 10 frozen-
 recorder runs, at tick 0 and at tick 450: wait_for_all_acked stayed false for minutes on all
-three per-tick writers). Publishing on resumes the writer's heartbeats and repairs (the stuck
-runs' cause inside Fast DDS is not known).
+three per-tick writers). Publishing on was meant to restart the writers' heartbeats and repairs;
+it does not always: 1 of 15 composed runs with it still hung, at the point after the one passed
+during the freeze. The cause inside Fast DDS is not known (README, Known limits).
 """
 
 from __future__ import annotations

@@ -99,6 +99,11 @@ class AckGate:
         """The topics whose samples are not all acknowledged now (for the wait's warning)."""
         return [p.topic_name for p in self.publishers if not p.wait_for_all_acked(_ZERO)]
 
+    @property
+    def waiting(self) -> bool:
+        """A tick is deferred at an acknowledgement point now (poll ``ready`` until it passes)."""
+        return self.waiting_since is not None
+
     def waiting_for(self) -> float:
         """Seconds the current deferral has lasted (0 when not deferred)."""
         return 0.0 if self.waiting_since is None else time.perf_counter() - self.waiting_since

@@ -78,11 +78,11 @@ class CommandPort:
 
     def poll(self, callback: Callable[[], None] | None) -> None:
         """Call ``callback`` in this port's thread every POLL_PERIOD_NS (and after each message)
-        until ``poll(None)``. The lockstep acknowledgement wait polls here rather than on a timer
-        that this thread creates and destroys while the EventsExecutor spins the node in another
-        (rclpy's nodes are not thread-safe for that). One CI run hung at what its events say was
-        an acknowledgement point; a stress test of that timer pattern (9,000 creations, beside two
-        CPU hogs) never missed one, so this is the suspect removed, not a proven cause."""
+        until ``poll(None)``; asking again with the same callback changes nothing. The lockstep
+        acknowledgement wait polls here rather than on a timer that this thread would create and
+        destroy while the EventsExecutor spins the node in another (rclpy's nodes are not
+        thread-safe for that). That timer was not what hung lockstep runs at an acknowledgement
+        point (a Fast DDS hang after a frozen subscriber resumed: walker_sim/nodes/ack_gate.py)."""
         self._poll = callback
         if threading.current_thread() is not self._thread:
             self._wake.trigger_guard_condition()  # the wait picks up the short timeout now

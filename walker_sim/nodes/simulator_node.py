@@ -151,7 +151,6 @@ class SimulatorNode(Node):
         self._startup_timer = self.create_timer(0.05, self._startup_check)
         self._pacer: Any = None
         self._watchdog_timer: Any = None
-        self._ack_polling = False  # the command thread polls the acknowledgement gate
         self.exit_requested = False
         self.fall_reason: str | None = None
         self._discovery_timer = self.create_timer(DISCOVERY_PERIOD, self.sources.discover)
@@ -196,9 +195,7 @@ class SimulatorNode(Node):
         if not self.ack_gate.ready(self.k):
             # A reliable subscriber is behind: poll (in the command thread) until it has
             # acknowledged every tick sent.
-            if not self._ack_polling:
-                self._ack_polling = True
-                self.port.poll(self._ack_poll)
+            self.port.poll(self._ack_poll)
             return
         self._tick(src.u)
 
@@ -221,7 +218,6 @@ class SimulatorNode(Node):
                 f"{', '.join(self.ack_gate.unacknowledged()) or 'none now'}); the next acknowledgement "
                 f"point, {self.ack_gate.every} ticks on, waits for them (the queues hold both)"
             )
-        self._ack_polling = False
         self.port.poll(None)
         self.t_published = time.perf_counter()  # the controller is not late: the watchdog restarts
         src = self.active
@@ -400,7 +396,7 @@ class SimulatorNode(Node):
 
     @locked
     def _lockstep_watchdog(self) -> None:
-        if not self.started or self.halted or self.active is None or self._ack_polling:
+        if not self.started or self.halted or self.active is None or self.ack_gate.waiting:
             return
         timeout = self.cfg.command_timeout
         now = time.perf_counter()

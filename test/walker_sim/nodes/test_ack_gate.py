@@ -33,10 +33,16 @@ def test_ready_waits_only_at_acknowledgement_points_and_counts_deferrals() -> No
     assert all(gate.ready(k) for k in range(1, 10)) and pub.calls == 0
     assert gate.ready(10) and pub.calls == 1 and gate.waits == 0
     pub.acked = False
-    assert not gate.ready(20) and gate.waits == 1 and gate.waiting_for() >= 0.0
+    assert not gate.ready(20) and gate.waits == 1 and gate.waiting_for() >= 0.0 and gate.waiting
     assert not gate.ready(20)
     pub.acked = True
-    assert gate.ready(20) and gate.waiting_since is None and gate.waited >= 0.0 and gate.blocked >= 0.0
+    assert (
+        gate.ready(20)
+        and gate.waiting_since is None
+        and not gate.waiting
+        and gate.waited >= 0.0
+        and gate.blocked >= 0.0
+    )
 
 
 def test_the_wait_names_the_topics_not_yet_acknowledged() -> None:

@@ -90,9 +90,22 @@ def _broken_pool(exc: BaseException) -> bool:
     return isinstance(exc, BrokenProcessPool)
 
 
+def _raised_in_dask_executor(exc: BaseException) -> bool:
+    """Raised by distributed's concurrent.futures adapter itself, not passed on from a task: its
+    _cascade_future unpacks the result of a future whose worker was killed as (type, exc, tb) and
+    failed so once in a full test run (ValueError: too many values to unpack)."""
+    tb = exc.__traceback__
+    if tb is None:
+        return False
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    path = tb.tb_frame.f_code.co_filename.replace("\\", "/")
+    return path.endswith("/distributed/cfexecutor.py")
+
+
 def _lost_worker(exc: BaseException) -> bool:
     """A failure of the machinery (the worker died), not of the chunk's own code."""
-    if _broken_pool(exc):
+    if _broken_pool(exc) or _raised_in_dask_executor(exc):
         return True
     return type(exc).__name__ in ("KilledWorker", "CommClosedError", "FutureCancelledError")
 

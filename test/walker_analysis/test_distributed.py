@@ -19,6 +19,7 @@ from collections.abc import Iterator
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -217,3 +218,40 @@ def test_sweep_two_parameter_flags_bad_input(tmp_path: Path) -> None:
         code, _, err = _walker(*argv)
         assert code == 2 and needle in err, (argv, err)
     assert not any(tmp_path.iterdir())
+
+
+def _raise_from(filename: str, exc: BaseException) -> BaseException:
+    """``exc`` raised by code whose file is ``filename`` (as a traceback records it)."""
+    code = compile("raise exc", filename, "exec")
+    try:
+        exec(code, {"exc": exc})
+    except BaseException as raised:
+        return raised
+    raise AssertionError("not raised")
+
+
+def test_a_failure_of_dasks_executor_adapter_counts_as_a_lost_chunk() -> None:
+    # distributed's cfexecutor once failed itself on a killed worker's future (ValueError: too many
+    # values to unpack): the chunk is run again. The same error from a task's own code is not.
+    adapter = _raise_from("/venv/site-packages/distributed/cfexecutor.py", ValueError("too many values"))
+    own = _raise_from("/repo/walker_analysis/basin.py", ValueError("too many values"))
+    assert distributed._lost_worker(adapter)
+    assert not distributed._lost_worker(own)
+    assert not distributed._lost_worker(ValueError("never raised"))
+
+
+def test_a_lost_chunk_is_run_again_in_order() -> None:
+    calls: list[int] = []
+
+    class Flaky(cf.Executor):
+        def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> cf.Future[Any]:
+            fut: cf.Future[Any] = cf.Future()
+            calls.append(args[0])
+            if args[0] == 2 and calls.count(2) == 1:  # the first run of chunk 2 loses its worker
+                fut.set_exception(_raise_from("/x/distributed/cfexecutor.py", ValueError("unpack")))
+            else:
+                fut.set_result(fn(*args))
+            return fut
+
+    assert distributed.run_chunks(lambda c: c * 10, [0, 1, 2, 3], Flaky()) == [0, 10, 20, 30]
+    assert calls.count(2) == 2

@@ -90,9 +90,11 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from walker_sim.ros_contract import latched_qos, stream_qos
+    from walker_analysis.nodes.analysis_node import STEP_HISTORY
+    from walker_sim.ros_contract import history_qos, latched_qos, stream_qos
     from walker_sim.ros_gid_subscription import subscribe_from
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -180,15 +182,16 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
             state.analysis_steps.append(rec)
 
     node.create_subscription(String, "model_description", on_model, latched_qos())
-    # (queue depth, the only node whose messages count, callback) per gated topic
-    gates: dict[str, tuple[int, str, Callable[[String], None]]] = {
-        "status": (100, sim_node, on_status),
-        "heel_strike": (1000, sim_node, on_strike),
-        "analysis/steps": (100, f"{ns}/analysis", on_analysis_step),
+    # (QoS, the only node whose messages count, callback) per gated topic
+    gates: dict[str, tuple[QoSProfile, str, Callable[[String], None]]] = {
+        "status": (stream_qos(100), sim_node, on_status),
+        "heel_strike": (stream_qos(1000), sim_node, on_strike),
+        # transient_local: matched late (1.6 s on a loaded CI host), this still gets every step
+        "analysis/steps": (history_qos(STEP_HISTORY), f"{ns}/analysis", on_analysis_step),
     }
     gated = {
-        topic: subscribe_from(node, String, topic, stream_qos(depth), owner, callback, counter(topic))
-        for topic, (depth, owner, callback) in gates.items()
+        topic: subscribe_from(node, String, topic, qos, owner, callback, counter(topic))
+        for topic, (qos, owner, callback) in gates.items()
     }
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

@@ -76,6 +76,12 @@ def state_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:
     transient_local lets a controller that (re)starts while a lockstep run waits for it get the
     state it has to answer (:func:`controller_state_qos`); volatile subscribers match it too.
     """
+    return history_qos(depth)
+
+
+def history_qos(depth: int) -> QoSProfile:
+    """Reliable, transient_local, keep-last(depth): a late-matching subscriber that asks for
+    transient_local gets the last ``depth`` messages (joint_states, analysis/steps)."""
     return QoSProfile(  # type: ignore[no-untyped-call]
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,

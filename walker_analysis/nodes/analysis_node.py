@@ -35,7 +35,10 @@ Publications (every ``publish_every``-th joint state, stamped with its stamp):
                     partial, t_start, period, step_length, speed, input_work, impact_loss,
                     specific_resistance, ...), published when the step ends. Step k ends with
                     heel strike k since the start or a reset; step 1 is published too, with
-                    ``"partial": true`` (walker_analysis.steps).
+                    ``"partial": true`` (walker_analysis.steps). Reliable, transient_local,
+                    keep-last(STEP_HISTORY): a subscriber that asks for transient_local and
+                    matches late (a bringup or recorder whose discovery lagged ~1.6 s on a
+                    loaded host, CI 2026-12-20) still gets the last STEP_HISTORY steps.
   /diagnostics      diagnostic_msgs/DiagnosticArray at 1 Hz (wall clock): OK with the step
                     count and the last step's number, speed and specific resistance; WARN when
                     no joint state came for STALE_AFTER s (or none yet), or while the
@@ -111,6 +114,7 @@ from walker_sim.ros_contract import (
     WARN,
     Diagnostics,
     ModelDescriptionError,
+    history_qos,
     parse_model_description,
     shorten,
 )
@@ -201,7 +205,7 @@ class AnalysisNode(Node):
         self.pub_f1 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_ankle", out)
         self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
         self.pub_scalars = self.create_publisher(JointState, "analysis/scalars", out)
-        self.pub_steps = self.create_publisher(String, "analysis/steps", out)
+        self.pub_steps = self.create_publisher(String, "analysis/steps", history_qos(STEP_HISTORY))
         # depth 100 like the other outputs: a stalled subscriber misses none of the ~36 marker
         # arrays in the at most 900 ticks the simulator's ack gate lets it fall behind
         self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)

@@ -77,7 +77,8 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
     from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
 
-    from walker_analysis.nodes.analysis_node import SCALAR_NAMES, AnalysisNode, scalar_values
+    from walker_analysis.nodes.analysis_node import SCALAR_NAMES, STEP_HISTORY, AnalysisNode, scalar_values
+    from walker_sim.ros_contract import history_qos
 
     run = _run(feet)
     model = run.model
@@ -160,6 +161,12 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         assert [x["step"] for x in offline_steps] == list(range(1, len(offline_steps) + 1))
         assert [x["partial"] for x in offline_steps] == [True] + [False] * (len(offline_steps) - 1)
         assert [json.loads(m.data) for m in got["steps"]] == json.loads(json.dumps(offline_steps))
+        # a subscriber matched only now (as a bringup or recorder whose discovery lagged) that asks
+        # for transient_local still gets every step, in order
+        late: list[Any] = []
+        feeder.create_subscription(String, "analysis/steps", late.append, history_qos(STEP_HISTORY))
+        assert _spin_until(ex, lambda: len(late) == len(offline_steps)), len(late)
+        assert [m.data for m in late] == [m.data for m in got["steps"]]
         assert all(m["exact_times"] for m in offline_steps)  # the events arrived in time for the node
         assert got["markers"] and len(got["markers"][-1].markers) == 5
         assert got["markers"][-1].markers[0].header.frame_id == "world"

@@ -104,6 +104,8 @@ def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
         "initial_gait.phi": float(arg("phi")),
         "initial_gait.mu": float(arg("mu")),
     }
+    if arg("record"):  # set only when recording: launch_ros cannot type an empty list
+        sim["wait_for_recorders"] = ["recorder"]
     if composed:  # the simulator first: the controllers' state subscriptions go on its command thread
         nodes.append(_composed(ns, extra, [("simulator", "simulator", sim), *inside]))
     else:

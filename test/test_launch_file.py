@@ -119,6 +119,7 @@ def test_lockstep_composes_the_simulator_and_controllers_by_default(launch_file:
     words = " ".join(container.kwargs["arguments"])
     assert "phi:=0.02" in words and "controllers:=[uvpdw_controller, uvpdw_controller_b]" in words
     assert "wait_for_nodes:=[uvpdw_controller, uvpdw_controller_b, analysis, recorder]" in words
+    assert "wait_for_recorders:=[recorder]" in words  # tick 0 waits for it on the commands too
 
 
 @pytest.mark.parametrize("overrides", [{"mode": "realtime"}, {"compose": "false"}])

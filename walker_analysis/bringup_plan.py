@@ -136,6 +136,7 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
             raise UsageError("--record: the recorder node is not available in this build")
         nodes.append(NodeSpec("recorder", "recorder", {"output": str(args.record)}))
         waits.append("recorder")
+        sim["wait_for_recorders"] = ["recorder"]  # it records every command, from tick 0's answer
     if args.foxglove_port is not None and not args.foxglove:
         raise UsageError("--foxglove-port needs --foxglove")
     if args.foxglove:

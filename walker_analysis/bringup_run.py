@@ -93,8 +93,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from walker_analysis.nodes.analysis_node import STEP_HISTORY
-    from walker_sim.ros_contract import history_qos, latched_qos, stream_qos
+    from walker_sim.ros_contract import STEPS_HISTORY, history_qos, latched_qos, stream_qos
     from walker_sim.ros_gid_subscription import subscribe_from
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -187,7 +186,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         "status": (stream_qos(100), sim_node, on_status),
         "heel_strike": (stream_qos(1000), sim_node, on_strike),
         # transient_local: matched late (1.6 s on a loaded CI host), this still gets every step
-        "analysis/steps": (history_qos(STEP_HISTORY), f"{ns}/analysis", on_analysis_step),
+        "analysis/steps": (history_qos(STEPS_HISTORY), f"{ns}/analysis", on_analysis_step),
     }
     gated = {
         topic: subscribe_from(node, String, topic, qos, owner, callback, counter(topic))

@@ -58,6 +58,9 @@ SERVICE_RESET = "reset"
 # analysis outputs) has this depth; in lockstep the simulator never runs more than
 # LOCKSTEP_AHEAD_LIMIT ticks ahead of a reliable subscriber, so this queue cannot overflow.
 QUEUE_DEPTH = 1000
+# analysis/steps (the analysis node's per-step records): transient_local with this many kept, so a
+# late-matching subscriber gets them (history_qos)
+STEPS_HISTORY = 100
 
 
 def stream_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:

@@ -57,6 +57,9 @@ class SimConfig:
     queue_depth: int
     stats_period: float
     hold_at_end: bool = False
+    # nodes that record every controller's effort_command (volatile): tick 0 waits for their
+    # subscription to each controller that publishes (a recorder late there lost every command)
+    wait_for_recorders: list[str] = field(default_factory=list)
     gait: dict[str, Any] = field(default_factory=dict)
     max_push: float = 50.0  # largest accepted push impulse [N s] (issue 11)
     terrain: Terrain | None = None  # ground steps at the heel strikes

@@ -1,8 +1,9 @@
 """The stack as ROS users expect it (issue 8): lossless lockstep under a frozen subscriber, one-message
 swaps to an unnamed standby, a restarted controller, /diagnostics, unique node names, the
-simulator's exit at `duration`, the start-up report and stamps in rejections.
+simulator's exit at `duration`, the start-up report and stamps in rejections, the start-up wait for a
+recorder of the commands.
 
-ROS_DOMAIN_IDs 61..68, one per test; localhost discovery only.
+ROS_DOMAIN_IDs 61..68 and 176, one per test; localhost discovery only.
 """
 
 from __future__ import annotations
@@ -239,3 +240,45 @@ def test_start_up_wait_is_reported_and_rejections_show_the_stamps(make_stack: An
     assert bad_stamps(), [e for e in stack.status if e.get("event") != "stats"]
     event = bad_stamps()[0]
     assert "0.001234567 received" in event["detail"] and "0.000000000 expected" in event["detail"]
+
+
+def test_tick_0_waits_for_a_recorder_of_the_commands(make_stack: Any) -> None:
+    """wait_for_recorders: tick 0 waits until the named node subscribes to the active controller's
+    (volatile) effort_command, so it gets the answer to every tick (a recorder that subscribed late
+    once got none of a run's 1,500 commands)."""
+    from rclpy.node import Node
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    stack = make_stack(176)
+    stack.start("uvpdw_controller")
+    duration = 1.0
+    params = {
+        "controller": "uvpdw_controller",
+        "duration": duration,
+        "wait_for_nodes": ["tester"],
+        "wait_for_recorders": ["late_recorder"],
+        "startup_timeout": 120.0,
+    }
+    stack.start("simulator", params=params, log_level="info")
+    waiting = "late_recorder (uvpdw_controller effort_command)"
+    assert stack.spin_until(lambda: waiting in stack.log_text("simulator"), 60.0), stack.log_text("simulator")
+    assert not stack.events("started")  # the controller and the tester are there: it waits for the recorder
+    recorder = Node("late_recorder", namespace=NS, context=stack.ctx)
+    stamps: list[int] = []
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    recorder.create_subscription(
+        JointState,
+        f"{NS}/uvpdw_controller/effort_command",
+        lambda m: stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
+        keep_all,
+    )
+    stack.executor.add_node(recorder)
+    try:
+        finished = stack.wait_event("finished", 120.0)
+        ticks = round(duration * 1e9 / DT_NS)
+        assert finished["tick"] == ticks
+        assert stack.spin_until(lambda: len(stamps) >= ticks, 20.0), len(stamps)
+        assert stamps[:ticks] == [k * DT_NS for k in range(ticks)]  # from the answer to tick 0 on
+    finally:
+        stack.executor.remove_node(recorder)
+        recorder.destroy_node()

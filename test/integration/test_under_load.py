@@ -101,7 +101,8 @@ def test_lockstep_beside_two_cpu_hogs_loses_no_tick_and_walks_bit_for_bit(
         stack.start("uvpdw_controller")
         stack.start("analysis")
         wait_for = ["tester", "recorder", "uvpdw_controller", "analysis"]
-        stack.start("simulator", params=_lockstep_params(duration, wait_for))
+        params = {**_lockstep_params(duration, wait_for), "wait_for_recorders": ["recorder"]}
+        stack.start("simulator", params=params)
         finished = stack.wait_event("finished", 300.0)
         assert finished["tick"] == ticks
         assert stack.stop("recorder", timeout=60.0) == 0

@@ -111,6 +111,7 @@ from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
     JOINT_STATES_LAYOUT,
     OK,
+    STEPS_HISTORY,
     WARN,
     Diagnostics,
     ModelDescriptionError,
@@ -135,7 +136,7 @@ EARLY_LIMIT = 2000
 # Largest |angle| (rad), |rate| (rad/s) or |torque| (N m) analysed: far beyond any walker state,
 # it keeps the metrics' sums finite when someone publishes 1e308 on joint_states.
 MAX_ABS_SAMPLE = 1e6
-STEP_HISTORY = 100  # step records kept in memory (self.steps); the bag has them all
+STEP_HISTORY = STEPS_HISTORY  # step records kept in memory (self.steps) and for late subscribers
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 

@@ -102,6 +102,11 @@ def declare_and_read(node: Node) -> SimConfig:
         ),
         ("controllers", Parameter.Type.STRING_ARRAY, "node names of swappable controllers"),
         ("wait_for_nodes", Parameter.Type.STRING_ARRAY, "nodes to discover before the first tick"),
+        (
+            "wait_for_recorders",
+            Parameter.Type.STRING_ARRAY,
+            "nodes that record the controllers' effort_command: tick 0 waits for their subscription",
+        ),
         ("terrain", Parameter.Type.DOUBLE_ARRAY, "ground step h at heel strike i [m] (h > 0 down)"),
     ):
         try:
@@ -172,6 +177,7 @@ def declare_and_read(node: Node) -> SimConfig:
         max_step_time=get("max_step_time"),
         duration=get("duration"),
         wait_for_nodes=[str(s).strip() for s in get_list("wait_for_nodes") if str(s).strip()],
+        wait_for_recorders=[str(s).strip() for s in get_list("wait_for_recorders") if str(s).strip()],
         startup_timeout=get("startup_timeout"),
         queue_depth=depth,
         stats_period=get("stats_period"),
@@ -195,7 +201,8 @@ parameters (all declared and typed):
   control   : controller (active node name), controllers (swappable names), torque_limit=20.0,
               command_timeout [s]=0.5, stale_ticks=2
   falls     : fall_height [l]=0.5, max_leg_angle [rad]=1.2, max_step_time [s]=3.0
-  startup   : wait_for_nodes (names), startup_timeout [s]=30.0, queue_depth=1000, stats_period [s]=1.0
+  startup   : wait_for_nodes (names), wait_for_recorders (names: recorders of the commands),
+              startup_timeout [s]=30.0, queue_depth=1000, stats_period [s]=1.0
   disturb   : max_push [N s]=50.0 (push topic), terrain [m per heel strike] or terrain_sigma [m]=0.0,
               terrain_seed=0, terrain_steps=10000 (ground_step topic: the next heel strike)
 runtime-settable: {", ".join(DYNAMIC_PARAMS)}

@@ -85,13 +85,22 @@ class StartupWait:
         # a standby's first 2 in a composed run, which starts sooner).
         for src in node.sources.all():
             infos = node.get_subscriptions_info_by_topic(src.topic)
-            graph.append((src.topic, tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))))
+            names = tuple(sorted(full_name(i.node_namespace, i.node_name) for i in infos))
+            graph.append((src.topic, names))
+            # The commands are volatile: a recorder that subscribes after tick 0 never gets the
+            # first ones (once all 1,500 of a run beside two CPU hogs). Wait for it on every
+            # controller that publishes (a listed standby that never starts is not waited for).
+            if node.port.publisher_count(src.sub):
+                for name in node.cfg.wait_for_recorders:
+                    if node.qualify(name) not in names:
+                        missing.append(f"{name} ({src.name} effort_command)")
         # Subscribers that discover topics by polling the graph (the recorder) pick them up one
         # discovery round after another: start only once the subscriber sets stood still a while.
         now = time.perf_counter()
         if graph != self._graph:
             self._graph, self._graph_since = graph, now
-        if node.cfg.wait_for_nodes and now - self._graph_since < STARTUP_SETTLE:
+        waits = node.cfg.wait_for_nodes or node.cfg.wait_for_recorders
+        if waits and now - self._graph_since < STARTUP_SETTLE:
             missing.append("(subscriptions settling)")
         return missing
 

@@ -30,7 +30,13 @@ from typing import Any
 
 from walker_analysis.bringup_plan import BRINGUP_NODE, NodeSpec, Plan, UsageError, make_plan, node_argv
 from walker_analysis.bringup_run import EXIT_DIED, EXIT_FELL, EXIT_OK, EXIT_USAGE, RunState, run_plan
-from walker_analysis.bringup_tables import analysis_rows, format_table, mark_disturbed, step_rows
+from walker_analysis.bringup_tables import (
+    analysis_rows,
+    format_table,
+    mark_disturbed,
+    step_rows,
+    steps_not_delivered,
+)
 from walker_analysis.model_args import finite_float
 
 __all__ = [
@@ -166,6 +172,10 @@ def run(args: argparse.Namespace) -> int:
     rc, state = run_plan(plan, args)
     rows = analysis_rows(state.analysis_steps, state.strikes)
     source = "the analysis node's analysis/steps (walker_analysis.steps)"
+    lost = steps_not_delivered(rows, state.strikes)
+    if lost:
+        shown = ", ".join(lost[:10]) + (f" and {len(lost) - 10} more" if len(lost) > 10 else "")
+        print(f"bringup: {len(lost)} step record(s) on analysis/steps never arrived (step@t_end: {shown})")
     if not rows:
         rows = step_rows(state.strikes)
         source = "the simulator's heel_strike events"

@@ -80,6 +80,23 @@ def analysis_rows(
     return rows
 
 
+def steps_not_delivered(rows: Sequence[dict[str, Any]], strikes: Sequence[dict[str, Any]]) -> list[str]:
+    """The steps (as ``step@t_end``) that a heel strike ended before the last row's end but that no
+    row has: analysis/steps records that never reached bringup, to be reported, never silent."""
+    if not rows:
+        return []
+    last = max(float(r["t_end"]) for r in rows)
+    ends = [float(r["t_end"]) for r in rows]
+    return [
+        f"{ev['step']}@{float(ev['time']):.3f}"
+        for ev in strikes
+        if isinstance(ev.get("step"), int)
+        and is_number(ev.get("time"))
+        and float(ev["time"]) < last - 1e-3
+        and not any(abs(float(ev["time"]) - t) < 1e-3 for t in ends)
+    ]
+
+
 def mark_disturbed(rows: list[dict[str, Any]], strikes: Sequence[dict[str, Any]]) -> list[str]:
     """Label the rows of disturbed steps (from the heel_strike events) and say when each recovered."""
     from walker_analysis.disturbed import disturbance_label, label_for, recovered_after

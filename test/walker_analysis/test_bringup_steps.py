@@ -5,7 +5,13 @@ from __future__ import annotations
 
 from typing import Any
 
-from walker_analysis.bringup_tables import analysis_rows, format_table, step_label, step_rows
+from walker_analysis.bringup_tables import (
+    analysis_rows,
+    format_table,
+    step_label,
+    step_rows,
+    steps_not_delivered,
+)
 
 
 def _strike(step: int, t: float, partial: bool, controller: str = "uvpdw_controller") -> dict[str, Any]:
@@ -50,3 +56,16 @@ def test_table_from_analysis_records_uses_their_numbers() -> None:
         (2, False, "uvpdw_controller"),
     ]
     assert analysis_rows([{"t_start": 0.0, "period": 1.0}], STRIKES) == []  # no step number: no row
+
+
+def test_steps_the_analysis_never_delivered_are_named() -> None:
+    records = [  # step 1 (ended by the strike at 0.824) never arrived
+        {"step": 2, "partial": False, "t_start": 0.824, "period": 0.824, "speed": 0.72},
+        {"step": 1, "partial": True, "t_start": 1.648, "period": 1.252, "speed": 0.7},
+    ]
+    rows = analysis_rows(records, STRIKES)
+    assert steps_not_delivered(rows, STRIKES) == ["1@0.824"]
+    assert steps_not_delivered(analysis_rows(records[:1], STRIKES), STRIKES) == ["1@0.824"]
+    full = [{"step": 1, "partial": True, "t_start": 0.0, "period": 0.824}, *records]
+    assert steps_not_delivered(analysis_rows(full, STRIKES), STRIKES) == []  # the last may still come
+    assert steps_not_delivered([], STRIKES) == []  # no rows: the table comes from the strikes

@@ -100,6 +100,8 @@ class SimulatorNode(Node):
         self.stats: dict[str, int] = {
             "ticks": 0,
             "late_ticks": 0,
+            "held_ticks": 0,  # realtime: ticks run on an older command than the answer to their state
+            "held_ticks_2": 0,  # of them, on one two or more ticks older
             "overruns": 0,
             "watchdog": 0,
             "saturated_ticks": 0,
@@ -392,6 +394,10 @@ class SimulatorNode(Node):
             if not self.watchdog_active:
                 self._watchdog_fire(src)
             return (0.0, 0.0)
+        if src.last_tick < self.k:  # the answer to state k is not in yet: the older one is held
+            self.stats["held_ticks"] += 1
+            if src.last_tick < self.k - 1:
+                self.stats["held_ticks_2"] += 1
         return src.u
 
     @locked

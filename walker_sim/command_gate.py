@@ -87,15 +87,15 @@ class PublisherGate:
 
 
 class ReportLimiter:
-    """``count(reason, now)`` -> the running count if a report is due now, else None."""
+    """``count(reason, now, n=1)`` -> the running count if a report is due now, else None."""
 
     def __init__(self, period: float = 1.0) -> None:
         self.period = period
         self.counts: dict[str, int] = {}
         self._reported_at: dict[str, float] = {}
 
-    def count(self, reason: str, now: float) -> int | None:
-        n = self.counts.get(reason, 0) + 1
+    def count(self, reason: str, now: float, events: int = 1) -> int | None:
+        n = self.counts.get(reason, 0) + events
         self.counts[reason] = n
         if now - self._reported_at.get(reason, -math.inf) >= self.period:
             self._reported_at[reason] = now

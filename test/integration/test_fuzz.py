@@ -2,7 +2,8 @@
 every topic the stack's nodes subscribe (fuzz_publisher.py finds them in the graph), with the stack
 run by `walker bringup` (simulator, controller, analysis, recorder, and bringup's own node). No
 node may die, and in lockstep the walker keeps its gait: after the fuzz it walks at the limit
-cycle's speed. A stranger's "fall" or "finished" on status does not end the run.
+cycle's speed. A stranger's "fall" or "finished" on status does not end the run, and the analysis
+node analyses the simulator's inputs only: the fuzz's are refused by sender, none is analysed.
 
 ROS_DOMAIN_ID 154.
 """
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import String
 
 from walker_analysis.limit_cycle import find_limit_cycle
@@ -77,6 +79,14 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     # walks, so bringup's nodes are all up; once the recorder was not in it yet here)
     all_up = stack.spin_until(lambda: set(NODES) <= _alive(stack), 30.0)
     assert all_up, (_alive(stack), stack.log_text("bringup"))
+    analysis: list[dict[str, str]] = []  # the analysis node's /diagnostics values
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == f"{stack.namespace}/analysis":
+                analysis.append({kv.key: kv.value for kv in status.values})
+
+    stack.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, stream_qos(100))
     # A stranger announcing the end of the run: bringup only listens to the simulator.
     fake = stack.node.create_publisher(String, "status", stream_qos(10))
 
@@ -118,6 +128,19 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     ):
         line = next((x for x in report.splitlines() if f"/walker/{topic} [" in x), "")
         assert f"/walker/{node}" in line, f"{topic} was not fuzzed for {node}:\n{report}"
+    # The analysis node took none of the fuzz (none dropped as unusable, as before: only the
+    # simulator's messages are analysed) and says by topic and sender what it refused.
+    wanted = [
+        f"{t} from {stack.namespace}/fuzzer" for t in ("joint_states", "heel_strike", "model_description")
+    ]
+    wanted.append(f"status from {stack.namespace}/tester")  # the fake fall and finished
+
+    def refusals_reported() -> bool:
+        by_sender = json.loads(analysis[-1].get("refused_by_sender", "{}")) if analysis else {}
+        return all(by_sender.get(key, 0) > 0 for key in wanted)
+
+    assert stack.spin_until(refusals_reported, 10.0), analysis[-1:]
+    assert analysis[-1]["dropped"] == "0" and int(analysis[-1]["refused"]) > 0, analysis[-1]
     stack.spin_for(0.5)
     assert bringup.poll() is None, stack.log_text("bringup")
     assert set(NODES) <= _alive(stack), stack.log_text("bringup")

@@ -120,7 +120,7 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
     fg_sub = stack.node.create_subscription(
         Vector3Stamped, "analysis/virtual_gravity", on_vector, stream_qos(1000)
     )
-    stack.start("analysis")
+    stack.start("analysis", params={"simulator": "player"})  # the replay's source, not a simulator
     # the partial step 1 comes 0.8 s into the replay: the node's analysis/steps must reach this
     # test's subscription by then (volatile, the player waits for its own subscribers only), so
     # wait for the DDS match itself, not for the graph (which may know the publisher sooner)

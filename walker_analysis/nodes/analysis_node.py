@@ -4,16 +4,19 @@ A thin node around the pure functions of :mod:`walker_analysis.virtual_gravity` 
 :mod:`walker_analysis.steps` -- the ones ``walker analyze`` and ``walker figures`` call -- so the
 numbers it publishes are those of the offline analysis of the same samples.
 
-Subscriptions (relative names; bringup puts them in ``/walker``):
+Subscriptions (relative names; bringup puts them in ``/walker``), taken raw every BATCH_S (2 ms) in
+reception order (batched_takes.py), only from the node ``simulator`` names (publisher GIDs, as the
+graph places them; walker_sim.command_gate): others' messages are refused, counted per (topic,
+node), warned about at most once a second per topic and on /diagnostics. A message whose publisher
+the graph cannot place yet is held until it can:
   model_description  std_msgs/String, reliable + transient_local: the simulator's JSON with the
                      WalkerParameters.to_dict() fields (extra run settings are ignored).
                      Samples and events that arrive before it (topics race at start-up and on
                      replay) are kept, up to EARLY_LIMIT, and analysed once it is there.
   joint_states       sensor_msgs/JointState, reliable, KEEP_ALL: names [stance_ankle, hip],
                      position [theta1, theta_H], velocity [theta1', theta_H'], effort [u1, u2].
-                     Taken raw with heel_strike and status every BATCH_S (2 ms), in reception
-                     order (batched_takes.py); the simulator's layout is read at fixed offsets
-                     (walker_sim.wire), any other shape is deserialized by rclpy.
+                     The simulator's layout is read at fixed offsets (walker_sim.wire), any
+                     other shape is deserialized by rclpy.
   heel_strike        std_msgs/String JSON with the exact strike time ("time"/"t"/"stamp" [s]);
                      the simulator publishes it just after the joint state of the tick, so a
                      detected strike waits up to ``strike_wait`` samples for it.
@@ -41,8 +44,9 @@ Publications (every ``publish_every``-th joint state, stamped with its stamp):
                     loaded host, CI 2026-12-20) still gets the last STEP_HISTORY steps.
   /diagnostics      diagnostic_msgs/DiagnosticArray at 1 Hz (wall clock): OK with the step
                     count and the last step's number, speed and specific resistance; WARN when
-                    no joint state came for STALE_AFTER s (or none yet), or while the
-                    model_description is missing.
+                    no joint state came for STALE_AFTER s (or none yet), while the
+                    model_description is missing, or when messages not from the simulator were
+                    refused since the last report (``refused``, ``refused_by_sender``).
   analysis/markers  visualization_msgs/MarkerArray at most every ``marker_period`` s of sim time:
                     stick figure, CoM orbit and the f_g arrow at the CoM (Fig. 3), frame world.
 
@@ -54,6 +58,8 @@ Parameters (validated; a rejected value is refused with the reason):
                  strike before timing it from the samples.
   force_scale    float > 0 m/N, default 0.02: arrow length per newton.
   orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).
+  simulator      string, default "simulator", read-only: the node whose inputs count, a name in
+                 this node's namespace or fully qualified (/ns/name); "player" to analyse a replay.
   batch_scheduling  bool, default true, read-only: main() runs every thread of the process under
                  SCHED_BATCH (walker_sim.ros_runtime.batch_scheduling): off the lockstep critical
                  path, its wake-ups do not preempt the simulator or the controller.
@@ -70,7 +76,7 @@ import math
 import sys
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -82,7 +88,7 @@ from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -94,7 +100,9 @@ from walker_analysis.live_ground import LiveGround, parse_strike_ground
 from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
 from walker_analysis.nodes.analysis_parameters import (
     PARAMETERS,
+    READ_ONLY,
     SCALAR_NAMES,
+    qualified,
     scalar_values,
     validate_parameter,
 )
@@ -116,6 +124,7 @@ from walker_sim.ros_contract import (
     Diagnostics,
     ModelDescriptionError,
     history_qos,
+    latched_qos,
     parse_model_description,
     shorten,
 )
@@ -149,7 +158,8 @@ class AnalysisNode(Node):
         self.log: Any = cast(Any, self).get_logger()  # rclpy's logger API is untyped
         prime()  # the compiled per-sample kernels loaded now, not at the first joint state
         for name, (default, text) in PARAMETERS.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+            descriptor = ParameterDescriptor(description=text, read_only=name in READ_ONLY)
+            self.declare_parameter(name, default, descriptor)
         for name in PARAMETERS:
             reason = validate_parameter(name, self.get_parameter(name).value)
             if reason is not None:
@@ -179,28 +189,28 @@ class AnalysisNode(Node):
         # orbit_length of them per marker array
         self._orbit: deque[Point] = deque(maxlen=self.orbit_length)
         self.ground = LiveGround()  # the stance ground's z from the heel_strike events' ground_step
-        latched = _QOS(
-            depth=1,
-            history=HistoryPolicy.KEEP_LAST,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
         # KEEP_ALL: a lagging analysis never drops a sample on its side (the simulator's publisher
         # keeps the last queue_depth ticks for it), as the recorder does.
         reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(String, "model_description", self._on_model, latched)
-        # The per-tick inputs are taken in batches every BATCH_S (walker_analysis.nodes.batched_takes:
-        # no executor wake-up per message) and handled in the order DDS received them, as a
+        # The inputs are taken in batches every BATCH_S (walker_analysis.nodes.batched_takes: no
+        # executor wake-up per message) and handled in the order DDS received them, as a
         # per-message executor would: a reset event before its state, a heel strike after its tick.
-        self._inputs = BatchedTakes(self)
-        self._handlers = {
-            "status": self._on_status_raw,
+        # Only the simulator's count: anyone can publish plausible joint states or a reset event.
+        self.simulator = qualified(str(self.get_parameter("simulator").value), self.get_namespace())
+        self.refused_total = 0  # messages not from the simulator, not handed on
+        self._refused_reported = 0  # refused_total at the last /diagnostics report
+        self._inputs = BatchedTakes(self, self._on_refused)
+        self._handlers: dict[str, Callable[[bytes], None]] = {
+            "model_description": self._text_handler(self._on_model),
+            "status": self._text_handler(self._on_status),
             "joint_states": self._on_joint_state_raw,
-            "heel_strike": self._on_heel_strike_raw,
+            "heel_strike": self._text_handler(self._on_heel_strike),
         }
         for topic in self._handlers:
-            self._inputs.add(topic, JointState if topic == "joint_states" else String, reliable)
+            kind = JointState if topic == "joint_states" else String
+            qos = latched_qos() if topic == "model_description" else reliable
+            self._inputs.add(topic, kind, qos, self.simulator)
         self.create_timer(BATCH_S, self.take_inputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)
         self.pub_f1 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_ankle", out)
@@ -281,22 +291,25 @@ class AnalysisNode(Node):
         self._inputs.close()  # the node does not know these subscriptions
         super().destroy_node()  # type: ignore[no-untyped-call]
 
-    def _event_text(self, data: bytes) -> String | None:
-        try:
-            return deserialize_message(data, String)
-        except Exception as exc:  # rclpy's RMWError: bytes that are no String
-            self._drop("bytes", f"event bytes that do not deserialize ({shorten(str(exc), 120)})")
-            return None
+    def _text_handler(self, handle: Callable[[String], None]) -> Callable[[bytes], None]:
+        """A std_msgs/String input as CDR bytes: deserialized by rclpy, then ``handle``."""
 
-    def _on_status_raw(self, data: bytes) -> None:
-        msg = self._event_text(data)
-        if msg is not None:
-            self._on_status(msg)
+        def on_bytes(data: bytes) -> None:
+            try:
+                msg = deserialize_message(data, String)
+            except Exception as exc:  # rclpy's RMWError: bytes that are no String
+                self._drop("bytes", f"String bytes that do not deserialize ({shorten(str(exc), 120)})")
+                return
+            handle(msg)
 
-    def _on_heel_strike_raw(self, data: bytes) -> None:
-        msg = self._event_text(data)
-        if msg is not None:
-            self._on_heel_strike(msg)
+        return on_bytes
+
+    def _on_refused(self, topic: str, sender: str, n: int) -> None:
+        """Messages not from the simulator: counted, warned about at most once a second per topic."""
+        self.refused_total += n
+        count = self._refused.count(f"foreign {topic}", time.perf_counter(), n)
+        if count is not None:
+            self.log.warning(f"refused {topic} from {shorten(sender)}, not {self.simulator} ({count} so far)")
 
     def _on_status(self, msg: String) -> None:
         if self.tracker is None:
@@ -420,7 +433,11 @@ class AnalysisNode(Node):
             "samples": self.samples,
             "dropped": self.dropped,
             "resets": self.tracker.resets if self.tracker is not None else 0,
+            "simulator": self.simulator,
+            "refused": self.refused_total,
+            "refused_by_sender": {f"{t} from {who}": n for (t, who), n in self._inputs.refused.items()},
         }
+        fresh, self._refused_reported = self.refused_total - self._refused_reported, self.refused_total
         now = time.monotonic()
         idle = now - max(self._last_sample_wall, self._started_wall)
         if idle > STALE_AFTER:
@@ -428,6 +445,8 @@ class AnalysisNode(Node):
             return WARN, f"no joint_states for {idle:.1f} s {what}", values
         if self.model is None:
             return WARN, "waiting for model_description", values
+        if fresh:
+            return WARN, f"{fresh} messages not from {self.simulator} refused in the last second", values
         if last is None:
             return OK, "analysing: no step yet", values
         return OK, f"{self.steps_total} steps, last v = {last.speed:.4g} m/s", values

@@ -8,10 +8,17 @@ subscriptions are real rcl subscriptions of the node (in the graph, remappable) 
 does not know; :meth:`BatchedTakes.take_all` takes every message waiting on all of them through
 ``rcl_take_serialized_message`` (walker_sim.nodes.take_with_gid) and returns them in the order
 DDS received them (its reception timestamps), as a per-message executor would have delivered them.
+
+A topic added with ``owner`` hands on only what that node publishes (walker_sim.command_gate: the
+graph says which node owns each publisher GID; a message whose publisher the graph cannot place
+yet is held until it can, then handed on in its reception order). What is not handed on is
+counted in ``refused`` by (topic, publishing node) and told to ``on_refused``.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -19,22 +26,33 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.type_support import check_is_valid_msg_type
 
+from walker_sim.command_gate import HeldUntilKnown, PublisherGate
 from walker_sim.nodes.take_with_gid import GidTaker
+from walker_sim.ros_gid_subscription import publisher_endpoints
 
 # Messages taken from one subscription per take_all (a flood cannot starve the rest): Fast DDS's
 # default max_samples of a KEEP_ALL reader, so one call empties a full history. A history left
 # full refuses samples; taking one message per message handed out (to keep a backlog out of
 # Python memory) lost ticks by the tens of thousands once the recorder fell behind (README, Memory).
 MAX_PER_TOPIC = 5000
+GRAPH_REFRESH = 0.05  # s: shortest interval between two graph look-ups of a gated topic's publishers
+MAX_SENDERS = 64  # (topic, node) pairs counted apart in ``refused`` (a fuzzer's random names: bounded)
+OTHER_SENDERS = "(other nodes)"
+UNPLACED = "(a publisher the graph did not place)"
+
+Taken = tuple[int, int, str, bytes]  # (reception ns, arrival index, topic, CDR bytes)
 
 
 class BatchedTakes:
     """``add(topic, type, qos)``, ``take_all() -> [(topic, data)]``, ``remove(topic)``, ``close()``."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, on_refused: Callable[[str, str, int], None] | None = None) -> None:
         self._node = node
         self._subs: dict[str, Any] = {}
+        self._gates: dict[str, HeldUntilKnown[Taken]] = {}  # topic -> its owner's messages only
         self._taker = GidTaker()
+        self.refused: dict[tuple[str, str], int] = {}  # (topic, publishing node) -> not handed on
+        self.on_refused = on_refused  # (topic, publishing node, count) of each refusal
 
     def __len__(self) -> int:
         return len(self._subs)
@@ -42,7 +60,8 @@ class BatchedTakes:
     def __contains__(self, topic: object) -> bool:
         return topic in self._subs
 
-    def add(self, topic: str, msg_type: Any, qos: QoSProfile) -> None:
+    def add(self, topic: str, msg_type: Any, qos: QoSProfile, owner: str | None = None) -> None:
+        """Subscribe ``topic``; with ``owner`` (a fully qualified node name) only its messages count."""
         check_is_valid_msg_type(msg_type)  # type: ignore[no-untyped-call]
         with self._node.handle:
             self._subs[topic] = _rclpy.Subscription(
@@ -51,17 +70,30 @@ class BatchedTakes:
                 topic,
                 qos.get_c_qos_profile(),  # type: ignore[no-untyped-call]
             )
+        if owner is not None:
+            node, resolved = self._node, self._node.resolve_topic_name(topic)
+            gate = PublisherGate(owner, lambda: publisher_endpoints(node, resolved), GRAPH_REFRESH)
+            self._gates[topic] = HeldUntilKnown(gate)
+
+    def owner(self, topic: str) -> str | None:
+        held = self._gates.get(topic)
+        return None if held is None else held.gate.owner
 
     def remove(self, topic: str) -> None:
+        self._gates.pop(topic, None)
         handle = self._subs.pop(topic, None)
         if handle is not None:
             handle.destroy_when_not_in_use()
 
     def take_all(self) -> list[tuple[str, bytes]]:
-        """Every message waiting, oldest reception first."""
-        taken: list[tuple[int, int, str, bytes]] = []
+        """Every message waiting (of a gated topic: its owner's), oldest reception first."""
+        taken: list[Taken] = []
         take = self._taker.take_stamped
         for topic, handle in self._subs.items():
+            held = self._gates.get(topic)
+            if held is not None:
+                self._take_gated(topic, handle, held, taken)
+                continue
             for _ in range(MAX_PER_TOPIC):
                 got = take(handle)
                 if got is None:
@@ -70,6 +102,32 @@ class BatchedTakes:
         if len(taken) > 1:
             taken.sort()
         return [(topic, data) for _, _, topic, data in taken]
+
+    def _take_gated(self, topic: str, handle: Any, held: HeldUntilKnown[Taken], taken: list[Taken]) -> None:
+        take, gate, now = self._taker.take_stamped_gid, held.gate, time.perf_counter()
+        for _ in range(MAX_PER_TOPIC):
+            got = take(handle)
+            if got is None:
+                break
+            item = (got[0], len(taken), topic, got[1])
+            if got[2] in gate.owned and not len(held):  # the usual case: a set lookup, no list
+                taken.append(item)
+            elif held.wanted(got[2], now):
+                taken.extend(held.offer(got[2], item, now))
+        if len(held):
+            taken.extend(held.recheck(now))
+        if held.dropped:
+            for who, n in held.dropped:
+                self._count_refused(topic, who, n)
+            held.dropped.clear()
+
+    def _count_refused(self, topic: str, who: str, n: int) -> None:
+        key = (topic, who or UNPLACED)
+        if key not in self.refused and len(self.refused) >= MAX_SENDERS:
+            key = (topic, OTHER_SENDERS)
+        self.refused[key] = self.refused.get(key, 0) + n
+        if self.on_refused is not None:
+            self.on_refused(topic, key[1], n)
 
     def close(self) -> None:
         for topic in list(self._subs):

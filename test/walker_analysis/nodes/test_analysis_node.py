@@ -6,7 +6,7 @@ import copy
 import json
 import math
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
@@ -83,7 +83,7 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
     run = _run(feet)
     model = run.model
     node = AnalysisNode(context=ros, parameter_overrides=[Parameter("publish_every", value=PUBLISH_EVERY)])
-    feeder = Node("feeder", context=ros)
+    feeder = Node("simulator", context=ros)  # the node whose inputs the analysis node takes
     ex = SingleThreadedExecutor(context=ros)
     ex.add_node(node)
     ex.add_node(feeder)
@@ -259,3 +259,264 @@ def test_deeply_nested_json_from_a_stranger_is_refused(ros: Any) -> None:
         assert node.samples == 1 and node.ground.risers == []
     finally:
         node.destroy_node()
+
+
+# --- only the simulator's inputs count (ROS_DOMAIN_ID 183) -----------------------------------------
+GATE_DOMAIN = 183
+NS = "/walker"
+OUTPUTS = (
+    ("analysis/virtual_gravity", "Vector3Stamped"),
+    ("analysis/virtual_gravity_ankle", "Vector3Stamped"),
+    ("analysis/virtual_gravity_hip", "Vector3Stamped"),
+    ("analysis/scalars", "JointState"),
+    ("analysis/steps", "String"),
+    ("analysis/markers", "MarkerArray"),
+)
+
+
+class _Log:
+    """The node's logger, keeping the warnings it gives."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self.warnings: list[str] = []
+
+    def warning(self, text: str) -> None:
+        self.warnings.append(text)
+        self.inner.warning(text)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
+class _Publisher:
+    """A node of its own participant (another process, as the graph sees it) that publishes what
+    the simulator publishes: ``name`` is the node's name in NS."""
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import String
+
+        from walker_sim.ros_contract import latched_qos, stream_qos
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=GATE_DOMAIN)
+        self.node = Node(name, namespace=NS, context=self.context)
+        self.pubs = {
+            "model_description": self.node.create_publisher(String, "model_description", latched_qos()),
+            "joint_states": self.node.create_publisher(JointState, "joint_states", stream_qos(2000)),
+            "heel_strike": self.node.create_publisher(String, "heel_strike", stream_qos(2000)),
+            "status": self.node.create_publisher(String, "status", stream_qos(2000)),
+        }
+        self.sent: dict[str, int] = {}
+
+    def send(self, topic: str, msg: Any) -> None:
+        self.pubs[topic].publish(msg)
+        self.sent[topic] = self.sent.get(topic, 0) + 1
+
+    def matched(self) -> bool:
+        return all(p.get_subscription_count() >= 1 for p in self.pubs.values())
+
+    def close(self) -> None:
+        import rclpy
+
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _refused(node: Any, topic: str, sender: str = f"{NS}/stranger") -> int:
+    return int(getattr(node._inputs, "refused", {}).get((topic, sender), 0))
+
+
+class _Analysed(NamedTuple):
+    outputs: dict[str, list[str]]  # topic -> the repr of each message (every field, NaN too)
+    node: Any
+    sent: dict[str, int]  # topic -> how many messages the stranger published on it
+    diagnostics: list[Any]  # the node's DiagnosticStatus on /diagnostics during the run
+
+
+def _analyse(ctx: Any, run: SampledRun, stranger: bool) -> _Analysed:
+    """The analysis node over ``run``, fed in lockstep by a node 'simulator' in NS; with
+    ``stranger``, a node 'stranger' publishes plausible joint states, a heel strike, a reset and
+    model descriptions beside it, and the simulator restarts (new GIDs) half-way."""
+    import geometry_msgs.msg
+    import sensor_msgs.msg
+    import std_msgs.msg
+    import visualization_msgs.msg
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+    from walker_sim.ros_contract import stream_qos
+
+    node = AnalysisNode(
+        context=ctx, namespace=NS, parameter_overrides=[Parameter("publish_every", value=PUBLISH_EVERY)]
+    )
+    node.log = _Log(node.log)
+    listener = Node("listener", namespace=NS, context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(listener)
+    got: dict[str, list[str]] = {topic: [] for topic, _ in OUTPUTS}
+    modules = (geometry_msgs.msg, sensor_msgs.msg, std_msgs.msg, visualization_msgs.msg)
+    subs = []
+    for topic, type_name in OUTPUTS:
+        kind = next(getattr(m, type_name) for m in modules if hasattr(m, type_name))
+        subs.append(
+            listener.create_subscription(
+                kind, topic, lambda m, t=topic: got[t].append(repr(m)), stream_qos(5000)
+            )
+        )
+    diagnostics: list[Any] = []
+    listener.create_subscription(
+        DiagnosticArray,
+        "/diagnostics",
+        lambda m: diagnostics.extend(x for x in m.status if x.name == f"{NS}/analysis"),
+        stream_qos(100),
+    )
+    sim = _Publisher("simulator")
+    other = _Publisher("stranger") if stranger else None
+    s, strikes = run.samples, list(run.strike_times)
+    description = {**run.params.to_dict(), "rate": 500.0, "mode": "lockstep", "initial_state": [0.0] * 4}
+    fake_model = String(data=json.dumps({**description, "mass_hip": 20.0, "radius": 0.3}))
+    try:
+        assert _spin_until(ex, lambda: sim.matched() and all(x.get_publisher_count() for x in subs))
+        if other is not None:
+            assert _spin_until(ex, other.matched)
+            # a stranger's latched description first: it never becomes the model
+            other.send("model_description", fake_model)
+            assert _spin_until(ex, lambda: node.model is not None or _refused(node, "model_description"))
+            assert node.model is None, "a stranger's model_description became the model"
+        sim.send("model_description", String(data=json.dumps(description)))
+        assert _spin_until(ex, lambda: node.model is not None)
+        assert node.model.params == run.params
+        n = len(s)
+        restart = next(k for k in range(n // 2, n) if not any(s.t[k - 1] < t <= s.t[k] for t in strikes))
+        for k in range(n):
+            sim.send("joint_states", _joint_state(s, k))
+            assert _spin_until(ex, lambda k=k: node.samples >= k + 1)  # lockstep: one sample at a time
+            while strikes and strikes[0] <= s.t[k]:  # the simulator's event follows the tick's state
+                event = {"event": "heel_strike", "time": strikes.pop(0), "step": 1}
+                sim.send("heel_strike", String(data=json.dumps(event)))
+            if other is None:
+                continue
+            t = float(s.t[k])
+            if k % 25 == 3:  # a plausible state between two ticks
+                fake = _joint_state(s, k)
+                fake.header.stamp.nanosec = (fake.header.stamp.nanosec + 1_000_000) % 1_000_000_000
+                fake.position = [fake.position[0] + 0.05, fake.position[1] - 0.1]
+                other.send("joint_states", fake)
+            if k == n // 3:
+                other.send("heel_strike", String(data=json.dumps({"event": "heel_strike", "time": t})))
+            if k == restart + 20:
+                other.send("status", String(data=json.dumps({"event": "reset", "time": t})))
+            if k == 2 * n // 3:
+                other.send("model_description", fake_model)
+            if k == restart:  # the simulator restarts: a new participant, new GIDs, the same model
+                sim.close()
+                sim = _Publisher("simulator")
+                assert _spin_until(ex, sim.matched)
+                sim.send("model_description", String(data=json.dumps(description)))
+        assert _spin_until(ex, lambda: len(got["analysis/scalars"]) >= n // PUBLISH_EVERY)
+        sent = other.sent if other is not None else {}
+        # every stranger's message reached the node (and was refused)
+        reached = _spin_until(ex, lambda: all(_refused(node, t) == c for t, c in sent.items()))
+        assert reached, (node._inputs.refused, sent)
+        ex.spin_once(timeout_sec=0.05)
+        return _Analysed(got, node, sent, diagnostics)
+    finally:
+        ex.shutdown()
+        listener.destroy_node()
+        node.destroy_node()
+        sim.close()
+        if other is not None:
+            other.close()
+
+
+@pytest.fixture
+def gate_ros(monkeypatch: pytest.MonkeyPatch) -> Any:
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(GATE_DOMAIN))
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=GATE_DOMAIN)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+def test_a_strangers_inputs_leave_every_output_as_the_simulator_alone_gives(gate_ros: Any) -> None:
+    """Anyone can publish on joint_states, heel_strike, status and model_description: a node
+    'stranger' beside the simulator (plausible joint states between the ticks, a heel strike mid
+    step, a reset event, another walker's model_description before and during the run) changed
+    the virtual gravity, the steps and their specific resistance. Now only the simulator's
+    messages count (by publisher GID); the stranger's are refused, counted per (topic, node),
+    warned about and on /diagnostics; a restarted simulator (new GIDs) is accepted again."""
+    from walker_sim.ros_contract import OK, WARN
+
+    run = _run(Feet.SEMICIRCULAR)
+    alone = _analyse(gate_ros, run, stranger=False)
+    beside = _analyse(gate_ros, run, stranger=True)
+    node, sent = beside.node, beside.sent
+    for topic, _ in OUTPUTS:
+        assert len(beside.outputs[topic]) == len(alone.outputs[topic]), topic
+        assert beside.outputs[topic] == alone.outputs[topic], topic  # every field, to the last bit
+    assert len(alone.outputs["analysis/steps"]) >= 2
+    assert node.samples == alone.node.samples == len(run.samples)
+    assert node.model.params == run.params
+    assert alone.node.refused_total == 0  # nothing of the real simulator refused, ever
+    # counted per (topic, publishing node), warned about, on /diagnostics
+    stranger = f"{NS}/stranger"
+    assert set(sent) == {"joint_states", "heel_strike", "status", "model_description"}
+    assert node._inputs.refused == {(t, stranger): c for t, c in sent.items()}
+    assert node.refused_total == sum(sent.values())
+    for topic in sent:
+        warned = [w for w in node.log.warnings if w.startswith(f"refused {topic} from {stranger},")]
+        assert warned and "not /walker/simulator" in warned[0] and "so far" in warned[0], node.log.warnings
+    # the 1 Hz /diagnostics during the run: WARN after a second with refusals, the counts so far
+    flagged = [d for d in beside.diagnostics if "messages not from /walker/simulator refused" in d.message]
+    assert flagged and all(d.level == WARN for d in flagged), beside.diagnostics
+    keys = {kv.key: kv.value for kv in flagged[-1].values}
+    assert int(keys["refused"]) > 0 and f"from {stranger}" in keys["refused_by_sender"]
+    assert alone.diagnostics and not any("refused" in d.message for d in alone.diagnostics)
+    node._last_sample_wall = time.monotonic()  # not stale: the report is about the refusals
+    _, _, values = node.diagnostic_report()
+    assert values["refused"] == sum(sent.values()) and values["simulator"] == "/walker/simulator"
+    assert values["refused_by_sender"] == {f"{t} from {stranger}": c for t, c in sent.items()}
+    assert node.diagnostic_report()[0] == OK  # nothing refused since the last report
+
+
+def test_the_simulator_parameter_is_checked_and_read_only(gate_ros: Any) -> None:
+    from rclpy.parameter import Parameter
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+
+    for bad, why in (
+        ("bad name!", "alphanumerics"),
+        ("", "empty"),
+        ("1simulator", "number"),
+        ("/walker/", "empty"),
+        ("/1ns/simulator", "namespace"),
+    ):
+        with pytest.raises(ValueError, match="simulator=") as caught:
+            AnalysisNode(context=gate_ros, parameter_overrides=[Parameter("simulator", value=bad)])
+        assert why in str(caught.value) and "expected a node name" in str(caught.value), str(caught.value)
+    for value, resolved in (("player", "/walker/player"), ("/elsewhere/simulator", "/elsewhere/simulator")):
+        node = AnalysisNode(
+            context=gate_ros, namespace=NS, parameter_overrides=[Parameter("simulator", value=value)]
+        )
+        try:
+            assert node.simulator == resolved
+            assert all(node._inputs.owner(t) == resolved for t in node._handlers)
+            result = node.set_parameters([Parameter("simulator", value="other")])[0]
+            assert not result.successful and "read-only" in result.reason
+            assert node.simulator == resolved
+        finally:
+            node.destroy_node()

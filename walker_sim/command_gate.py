@@ -6,10 +6,12 @@ publisher; the gate asks it (``lookup``) only for a GID it has not classified ye
 ``lookup_interval``, so a flood from a stranger costs a set lookup per message, not a graph query.
 
 :class:`HeldUntilKnown` keeps a stream's messages whose publisher the graph cannot place yet, and
-hands them on in order once it can (walker bringup's view of the simulator and the analysis node).
+hands them on in order once it can (walker bringup's view of the simulator and the analysis node,
+the analysis node's view of the simulator: walker_analysis/nodes/batched_takes.py).
 
 :class:`ReportLimiter` counts events per reason and says when one is due for a report: at most one
-per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps).
+per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps,
+the analysis node's refused inputs).
 
 What this protects against and what it does not is in docs/topics.md ("Who may command"): anyone
 can name a node after the controller, and nothing here authenticates a participant (SROS 2 does).

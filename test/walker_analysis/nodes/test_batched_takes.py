@@ -142,6 +142,11 @@ def test_a_gated_topic_hands_on_only_its_owners_messages_in_reception_order() ->
     takes._gates["js"].hold_s = 0.0
     assert takes.take_all() == []
     assert takes.refused[("js", UNPLACED)] == 1 and len(takes._gates["js"]) == 0
+    # a known stranger's flood costs no graph look-up (its GID is remembered)
+    lookups = takes._gates["js"].gate.lookups
+    backlog.push("js", *((20 + i, b"x", x) for i in range(1000)))
+    assert takes.take_all() == [] and takes._gates["js"].gate.lookups == lookups
+    assert takes.refused[("js", "/ns/stranger")] == 1002
     # a flood of senders with random names: counted apart up to MAX_SENDERS, then together
     from walker_analysis.nodes import batched_takes
 
@@ -151,5 +156,5 @@ def test_a_gated_topic_hands_on_only_its_owners_messages_in_reception_order() ->
     takes.take_all()
     assert len(takes.refused) == batched_takes.MAX_SENDERS + 1
     assert takes.refused[("js", OTHER_SENDERS)] > 0
-    assert sum(takes.refused.values()) == 5 + batched_takes.MAX_SENDERS + 5
+    assert sum(takes.refused.values()) == 1005 + batched_takes.MAX_SENDERS + 5
     takes.close()

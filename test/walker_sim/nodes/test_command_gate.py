@@ -62,6 +62,7 @@ def test_report_limiter_one_report_per_period_per_reason_with_counts() -> None:
     assert lim.count("b", 0.5) == 1  # another reason has its own budget
     assert lim.count("a", 1.0) == 11
     assert lim.counts == {"a": 11, "b": 1}
+    assert lim.count("b", 1.2, 500) is None and lim.count("b", 1.5, 2) == 503  # a batch counts whole
 
 
 def test_held_until_known_hands_on_early_messages_in_order_and_drops_strangers() -> None:

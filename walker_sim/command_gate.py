@@ -6,10 +6,12 @@ publisher; the gate asks it (``lookup``) only for a GID it has not classified ye
 ``lookup_interval``, so a flood from a stranger costs a set lookup per message, not a graph query.
 
 :class:`HeldUntilKnown` keeps a stream's messages whose publisher the graph cannot place yet, and
-hands them on in order once it can (walker bringup's view of the simulator and the analysis node).
+hands them on in order once it can (walker bringup's view of the simulator and the analysis node,
+the analysis node's view of the simulator: walker_analysis/nodes/batched_takes.py).
 
 :class:`ReportLimiter` counts events per reason and says when one is due for a report: at most one
-per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps).
+per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps,
+the analysis node's refused inputs).
 
 What this protects against and what it does not is in docs/topics.md ("Who may command"): anyone
 can name a node after the controller, and nothing here authenticates a participant (SROS 2 does).
@@ -87,15 +89,15 @@ class PublisherGate:
 
 
 class ReportLimiter:
-    """``count(reason, now)`` -> the running count if a report is due now, else None."""
+    """``count(reason, now, n=1)`` -> the running count if a report is due now, else None."""
 
     def __init__(self, period: float = 1.0) -> None:
         self.period = period
         self.counts: dict[str, int] = {}
         self._reported_at: dict[str, float] = {}
 
-    def count(self, reason: str, now: float) -> int | None:
-        n = self.counts.get(reason, 0) + 1
+    def count(self, reason: str, now: float, events: int = 1) -> int | None:
+        n = self.counts.get(reason, 0) + events
         self.counts[reason] = n
         if now - self._reported_at.get(reason, -math.inf) >= self.period:
             self._reported_at[reason] = now

@@ -39,7 +39,6 @@ class RunState:
     swapped: bool = False
     swap_sent_at: float | None = None
     sim_time: float = 0.0
-    model: dict[str, Any] | None = None
     events: list[dict[str, Any]] = field(default_factory=list)
     analysis_steps: list[dict[str, Any]] = field(default_factory=list)  # analysis/steps records
     push_sent: bool = False
@@ -93,7 +92,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from walker_sim.ros_contract import STEPS_HISTORY, history_qos, latched_qos, stream_qos
+    from walker_sim.ros_contract import STEPS_HISTORY, history_qos, stream_qos
     from walker_sim.ros_gid_subscription import subscribe_from
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -157,11 +156,6 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 flush=True,
             )
 
-    def on_model(msg: String) -> None:
-        model = json_object(msg.data)
-        if model is not None:
-            state.model = model
-
     # Only the simulator's own status and heel strikes (and the analysis node's steps) count: anyone
     # can publish on these topics, and a stranger's "fall" or "finished" would end the run.
     ns = plan.namespace.rstrip("/")
@@ -180,7 +174,6 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         if rec is not None:
             state.analysis_steps.append(rec)
 
-    node.create_subscription(String, "model_description", on_model, latched_qos())
     # (QoS, the only node whose messages count, callback) per gated topic
     gates: dict[str, tuple[QoSProfile, str, Callable[[String], None]]] = {
         "status": (stream_qos(100), sim_node, on_status),

@@ -94,6 +94,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
 
     from walker_sim.ros_contract import STEPS_HISTORY, history_qos, stream_qos
     from walker_sim.ros_gid_subscription import subscribe_from
+    from walker_sim.ros_runtime import StopRequest
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env = executables.child_env()
@@ -193,7 +194,11 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     rc = EXIT_OK
     interrupted = False
     previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    # Ctrl-C sets a flag that the loop polls, not a KeyboardInterrupt: one raised inside a
+    # __del__ (rclpy's Future.__del__, run by the garbage collector in spin_once) is printed as
+    # "Exception ignored" and lost, and bringup then ran on for good (a CI-like run at load 9).
+    stop = StopRequest()
+    signal.signal(signal.SIGINT, stop)
     try:
         for note in plan.notes:
             print(f"bringup: {note}", file=out)
@@ -203,7 +208,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         names = ", ".join(c.spec.name for c in children)
         print(f"bringup: started {names} in {plan.namespace}; waiting for discovery", file=out, flush=True)
         t0 = time.monotonic()
-        while True:
+        while not stop.requested:
             executor.spin_once(timeout_sec=0.05)
             dead = [c for c in children if c.proc.poll() is not None and not c.stopping]
             sim_done = [c for c in dead if c.spec.exe in ("simulator", CONTAINER) and c.proc.returncode == 0]
@@ -259,9 +264,9 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 select_pub.publish(String(data=plan.swap_to))
                 state.swap_sent_at = state.sim_time
                 print(f"bringup: selecting {plan.swap_to} at t ~ {state.sim_time:.3f} s", file=out)
-    except KeyboardInterrupt:
-        interrupted = True
-        print("\nbringup: Ctrl-C: stopping the nodes", file=out)
+        if stop.requested:
+            interrupted = True
+            print("\nbringup: Ctrl-C: stopping the nodes", file=out)
     finally:
         signal.signal(signal.SIGINT, previous)
         _stop(children, out)

@@ -193,12 +193,13 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     log_level = None if args.verbose else "warn"
     rc = EXIT_OK
     interrupted = False
-    previous = signal.getsignal(signal.SIGINT)
-    # Ctrl-C sets a flag that the loop polls, not a KeyboardInterrupt: one raised inside a
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # Ctrl-C (and SIGTERM, or the nodes, each in its own session, would outlive bringup) sets a flag that the loop polls, not a KeyboardInterrupt: one raised inside a
     # __del__ (rclpy's Future.__del__, run by the garbage collector in spin_once) is printed as
     # "Exception ignored" and lost, and bringup then ran on for good (a CI-like run at load 9).
     stop = StopRequest()
-    signal.signal(signal.SIGINT, stop)
+    for sig in previous:
+        signal.signal(sig, stop)
     try:
         for note in plan.notes:
             print(f"bringup: {note}", file=out)
@@ -266,9 +267,10 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 print(f"bringup: selecting {plan.swap_to} at t ~ {state.sim_time:.3f} s", file=out)
         if stop.requested:
             interrupted = True
-            print("\nbringup: Ctrl-C: stopping the nodes", file=out)
+            print("\nbringup: Ctrl-C (or SIGTERM): stopping the nodes", file=out)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         _stop(children, out)
         # A little more spinning collects the last events before the node goes away.
         end = time.monotonic() + 0.2

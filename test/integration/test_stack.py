@@ -333,7 +333,10 @@ def test_bringup_exits_1_when_a_node_dies(tmp_path: Path) -> None:
     assert "mass_hip=-1.0 is invalid" in out.stderr
 
 
-def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path) -> None:
+@pytest.mark.parametrize("how", ["ctrl_c", "sigterm"])
+def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path, how: str) -> None:
+    """Ctrl-C in the terminal (SIGINT to the foreground group), or SIGTERM to bringup alone (as a
+    supervisor sends it): every node stops (each runs in its own session) and the bag is whole."""
     import signal
     import time
 
@@ -363,17 +366,40 @@ def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path) -
                 break
         else:
             raise AssertionError("".join(seen))
-        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal: the whole foreground group
-        rest, _ = proc.communicate(timeout=60)
+        if how == "ctrl_c":
+            os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal: the whole foreground group
+        else:
+            proc.send_signal(signal.SIGTERM)
+        try:
+            rest, _ = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired as exc:  # say what it printed meanwhile
+            proc.kill()
+            raise AssertionError("".join(seen) + str(exc.output or "")) from None
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+        left = _processes_of_domain("42")  # nodes that outlived bringup (each has its own session)
+        for pid in left:
+            os.kill(pid, signal.SIGKILL)
     output = "".join(seen) + rest
     assert proc.returncode == 0, output
-    assert "Ctrl-C" in output and "per-step table" in output
+    assert "stopping the nodes" in output and "per-step table" in output
     if record:
         assert (bag / "metadata.yaml").is_file(), output
+    assert not left, f"nodes outlived bringup: {left}"
+
+
+def _processes_of_domain(domain: str) -> list[int]:
+    """The processes started with ROS_DOMAIN_ID=domain (bringup's nodes inherit its environment)."""
+    pids = []
+    for p in Path("/proc").iterdir():
+        try:
+            if p.name.isdigit() and f"ROS_DOMAIN_ID={domain}\0".encode() in (p / "environ").read_bytes():
+                pids.append(int(p.name))
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+    return pids
 
 
 def test_bringup_reports_a_fall_with_exit_code_3() -> None:

@@ -194,9 +194,10 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     rc = EXIT_OK
     interrupted = False
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    # Ctrl-C (and SIGTERM, or the nodes, each in its own session, would outlive bringup) sets a flag that the loop polls, not a KeyboardInterrupt: one raised inside a
-    # __del__ (rclpy's Future.__del__, run by the garbage collector in spin_once) is printed as
-    # "Exception ignored" and lost, and bringup then ran on for good (a CI-like run at load 9).
+    # Ctrl-C (and SIGTERM, or the nodes, each in its own session, would outlive bringup) sets a
+    # flag that the loop polls, not a KeyboardInterrupt: one raised inside a __del__ (rclpy's
+    # Future.__del__, run by the garbage collector in spin_once) is printed as "Exception ignored"
+    # and lost, and bringup then ran on for good (a CI-like run at load 9).
     stop = StopRequest()
     for sig in previous:
         signal.signal(sig, stop)

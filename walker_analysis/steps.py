@@ -300,6 +300,13 @@ def analyze_steps(
 
 
 # --- the incremental version for the node ----------------------------------------------------------
+# Samples a strike found in the joint states waits for its heel_strike event (0.1 s at 500 Hz).
+# The event leaves the simulator right after its tick's state but on another topic: at load 10
+# it reached the analysis node more than 3 samples late, and the step was timed from the samples
+# (within 1e-9 s, but no longer equal to the offline analysis of the same bag).
+STRIKE_WAIT = 50
+
+
 class StepTracker:
     """Feed joint-state samples one at a time; returns each step's metrics once it is complete.
 
@@ -318,7 +325,11 @@ class StepTracker:
     EVENT_WINDOW = 64  # heel-strike and reset times kept (a strike waits a few samples for its event)
 
     def __init__(
-        self, model: WalkerModel, strike_wait: int = 3, capacity: int = 4096, max_samples: int = 200_000
+        self,
+        model: WalkerModel,
+        strike_wait: int = STRIKE_WAIT,
+        capacity: int = 4096,
+        max_samples: int = 200_000,
     ) -> None:
         self.model = model
         self.max_samples = max_samples

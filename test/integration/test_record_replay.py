@@ -136,6 +136,8 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
     assert stack.spin_until(lambda: len(replayed) >= len(live), timeout=90.0), (
         " ".join(f"{s['step']}:{s['t_start']:.2f}" for s in replayed),
         " ".join(f"{s['step']}:{s['t_start']:.2f}" for s in live),
+        stack.log_text("analysis")[-2000:],  # its warnings name joint states missing on the way
+        stack.log_text("player")[-2000:],
     )
     # Replayed at the recorded timing. A heel_strike event that reaches the node more than
     # strike_wait samples late is timed from the samples instead (to ~1e-9 s,

@@ -39,14 +39,13 @@ Publications (every ``publish_every``-th joint state, stamped with its stamp):
                     specific_resistance, ...), published when the step ends. Step k ends with
                     heel strike k since the start or a reset; step 1 is published too, with
                     ``"partial": true`` (walker_analysis.steps). Reliable, transient_local,
-                    keep-last(STEP_HISTORY): a subscriber that asks for transient_local and
-                    matches late (a bringup or recorder whose discovery lagged ~1.6 s on a
-                    loaded host, CI 2026-12-20) still gets the last STEP_HISTORY steps.
+                    keep-last(STEP_HISTORY): a transient_local subscriber matched late gets them.
   /diagnostics      diagnostic_msgs/DiagnosticArray at 1 Hz (wall clock): OK with the step
                     count and the last step's number, speed and specific resistance; WARN when
                     no joint state came for STALE_AFTER s (or none yet), while the
                     model_description is missing, or when messages not from the simulator were
-                    refused since the last report (``refused``, ``refused_by_sender``).
+                    refused since the last report (``refused``, ``refused_by_sender``);
+                    ``missing_ticks``: joint states missing on the tick grid (also warned).
   analysis/markers  visualization_msgs/MarkerArray at most every ``marker_period`` s of sim time:
                     stick figure, CoM orbit and the f_g arrow at the CoM (Fig. 3), frame world.
 
@@ -54,8 +53,8 @@ Parameters (validated; a rejected value is refused with the reason):
   publish_every  int >= 1, default 10 (50 Hz at 500 Hz): one analysis per N joint states, so the
                  node costs one callback per tick plus a few messages per N ticks.
   marker_period  float >= 0 s of sim time, default 0.05 (20 Hz); 0 disables the markers.
-  strike_wait    int >= 0, default 3: samples to wait for the heel_strike event of a detected
-                 strike before timing it from the samples.
+  strike_wait    int >= 0, default 50 (steps.STRIKE_WAIT): samples a detected strike waits for its
+                 heel_strike event before it is timed from the samples.
   force_scale    float > 0 m/N, default 0.02: arrow length per newton.
   orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).
   simulator      string, default "simulator", read-only: the node whose inputs count, a name in
@@ -95,6 +94,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from walker_analysis import virtual_gravity as vg
+from walker_analysis.bag.ticks import TickCounter
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
 from walker_analysis.live_ground import LiveGround, parse_strike_ground
 from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
@@ -116,6 +116,7 @@ from walker_analysis.steps import (
 from walker_sim.command_gate import ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
+from walker_sim.payloads import finite_number
 from walker_sim.ros_contract import (
     JOINT_STATES_LAYOUT,
     OK,
@@ -173,6 +174,7 @@ class AnalysisNode(Node):
         self.tracker: StepTracker | None = None
         self.samples = 0
         self.dropped = 0
+        self.ticks = TickCounter()  # joint_states missing on the tick grid: warned, on /diagnostics
         # joint states and events (heel_strike, status) that came before the model, in arrival order
         self._early: deque[tuple[str, Any]] = deque(maxlen=EARLY_LIMIT)
         self.steps: deque[StepMetrics] = deque(maxlen=STEP_HISTORY)  # the latest steps only
@@ -185,17 +187,15 @@ class AnalysisNode(Node):
         self._recovery = RecoveryTracker()
         self._count = 0
         self._next_marker = -math.inf
-        # CoM orbit as the marker's own Point objects: one made per analysed sample, not
-        # orbit_length of them per marker array
+        # CoM orbit as the marker's own Points: one made per analysed sample, not per marker array
         self._orbit: deque[Point] = deque(maxlen=self.orbit_length)
         self.ground = LiveGround()  # the stance ground's z from the heel_strike events' ground_step
         # KEEP_ALL: a lagging analysis never drops a sample on its side (the simulator's publisher
         # keeps the last queue_depth ticks for it), as the recorder does.
         reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
         out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
-        # The inputs are taken in batches every BATCH_S (walker_analysis.nodes.batched_takes: no
-        # executor wake-up per message) and handled in the order DDS received them, as a
-        # per-message executor would: a reset event before its state, a heel strike after its tick.
+        # Inputs taken in batches every BATCH_S (batched_takes: no executor wake-up per message),
+        # handled in reception order: a reset event before its state, a heel strike after its tick.
         # Only the simulator's count: anyone can publish plausible joint states or a reset event.
         self.simulator = qualified(str(self.get_parameter("simulator").value), self.get_namespace())
         self.refused_total = 0  # messages not from the simulator, not handed on
@@ -220,10 +220,8 @@ class AnalysisNode(Node):
         # depth 100 like the other outputs: a stalled subscriber misses none of the ~36 marker
         # arrays in the at most 900 ticks the simulator's ack gate lets it fall behind
         self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
-        # Messages reused at every publication (no per-tick allocation of message objects).
-        # The per-sample outputs as pre-serialized CDR (walker_sim.wire, as the simulator publishes):
-        # no rclpy message converted per publication (the node bench sees no difference; cProfile
-        # had put ~65 us on each).
+        # Messages reused at every publication; the per-sample outputs as pre-serialized CDR
+        # (walker_sim.wire): no rclpy message converted per publication (cProfile: ~65 us each).
         self._vec_layout = Vector3StampedLayout("world")
         self._scalars_layout = JointStateLayout(SCALAR_NAMES, len(SCALAR_NAMES), 0, 0)
         self._markers = make_markers()
@@ -263,12 +261,14 @@ class AnalysisNode(Node):
     def _on_model(self, msg: String) -> None:
         # Anyone can publish on model_description: only a complete description is a model.
         try:
-            params, _ = parse_model_description(msg.data)
+            params, desc = parse_model_description(msg.data)
         except ModelDescriptionError as exc:
             n = self._refused.count("model", time.perf_counter())
             if n is not None:
                 self.log.warning(f"model_description rejected: {shorten(str(exc), 200)} ({n} so far)")
             return
+        if finite_number(desc.get("rate")):
+            self.ticks.add_rate(float(desc["rate"]))
         if self.model is not None and self.model.params == params:
             return
         self.model = WalkerModel(params)
@@ -381,6 +381,9 @@ class AnalysisNode(Node):
             self._drop("value", "a joint state with a non-finite or implausibly large value")
             return
         self.samples += 1
+        lost = self.ticks.observe("joint_states", sec * 1_000_000_000 + nanosec)
+        if lost and (n := self._refused.count("lost", time.perf_counter(), lost)) is not None:
+            self.log.warning(f"{n} joint states missing on the tick grid ({lost} before t = {t:.3f} s)")
         try:
             self._publish_steps(tracker.add_sample(t, t1, th, d1, dh, u1, u2))
             self._count += 1
@@ -433,6 +436,7 @@ class AnalysisNode(Node):
             "samples": self.samples,
             "dropped": self.dropped,
             "resets": self.tracker.resets if self.tracker is not None else 0,
+            "missing_ticks": self.ticks.missing().get("joint_states", 0),
             "simulator": self.simulator,
             "refused": self.refused_total,
             "refused_by_sender": {f"{t} from {who}": n for (t, who), n in self._inputs.refused.items()},

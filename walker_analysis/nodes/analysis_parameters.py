@@ -13,6 +13,7 @@ from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
 from walker_analysis import virtual_gravity as vg
+from walker_analysis.steps import STRIKE_WAIT
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -41,7 +42,7 @@ SCALAR_NAMES = (
 PARAMETERS: dict[str, tuple[Any, str]] = {
     "publish_every": (10, "analyse and publish every N-th joint state (int >= 1)"),
     "marker_period": (0.05, "s of sim time between marker arrays (>= 0; 0 = off)"),
-    "strike_wait": (3, "joint states to wait for a heel_strike event (int >= 0)"),
+    "strike_wait": (STRIKE_WAIT, "joint states to wait for a heel_strike event (int >= 0)"),
     "force_scale": (0.02, "marker arrow length per newton [m/N] (> 0)"),
     "orbit_length": (400, "CoM orbit points in the marker (int >= 2)"),
     "simulator": (

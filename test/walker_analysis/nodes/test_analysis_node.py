@@ -261,6 +261,28 @@ def test_deeply_nested_json_from_a_stranger_is_refused(ros: Any) -> None:
         node.destroy_node()
 
 
+def test_joint_states_missing_on_the_tick_grid_are_counted_and_warned(ros: Any) -> None:
+    """A hole in the joint states (lost on the way, as in a replay on a loaded host that merged two
+    steps into one) is counted on /diagnostics and warned about, not silent."""
+    from std_msgs.msg import String
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+
+    run = _run(Feet.FLAT)
+    node = AnalysisNode(context=ros)
+    warnings: list[str] = []
+    node.log = type("Log", (), {"warning": warnings.append, "info": lambda self, m: None})()
+    try:
+        description = {**run.params.to_dict(), "rate": 500.0, "mode": "lockstep", "initial_state": [0.0] * 4}
+        node._on_model(String(data=json.dumps(description)))
+        for k in [*range(0, 40), *range(45, 80)]:  # ticks 40..44 never arrive
+            node._on_joint_state(_joint_state(run.samples, k))
+        assert node.diagnostic_report()[2]["missing_ticks"] == 5
+        assert any("5 joint states missing on the tick grid" in w and "t = 0.090 s" in w for w in warnings)
+    finally:
+        node.destroy_node()
+
+
 # --- only the simulator's inputs count (ROS_DOMAIN_ID 183) -----------------------------------------
 GATE_DOMAIN = 183
 NS = "/walker"

@@ -1,6 +1,7 @@
 """walker_sim/data/fastdds_profile.xml: the writer and reader settings the lockstep stack relies on,
-and Fast DDS itself accepts the file (an element it does not know makes it drop the whole profile,
-silently for the nodes, which then run on Fast DDS's defaults).
+that a participant listens on UDP only (no shared-memory port of its own: see the file), and Fast
+DDS itself accepts the file (an element it does not know makes it drop the whole profile, silently
+for the nodes, which then run on Fast DDS's defaults).
 
 ROS_DOMAIN_ID 199; localhost discovery only.
 """
@@ -34,15 +35,25 @@ def test_profile_settings() -> None:
     # the nack suppression timer is not restarted (a wake-up of the event thread) per sample
     assert 1_000_000 <= _ns(pub.find("p:times/p:nackSupressionDuration", NS)) <= 5_000_000
     assert _ns(sub.find("p:times/p:heartbeatResponseDelay", NS)) == 0
+    # every participant's unicast locators: one UDPv4 locator (any address, default port)
+    part = root.find("p:participant[@is_default_profile='true']", NS)
+    assert part is not None
+    locators = part.findall("p:rtps/p:defaultUnicastLocatorList/p:locator/*", NS)
+    assert [loc.tag for loc in locators] == [f"{{{NS['p']}}}udpv4"] and len(locators[0]) == 0
 
 
 PROBE = """
+import os
 import rclpy
 from std_msgs.msg import String
 rclpy.init()
 node = rclpy.create_node("profile_probe")
 node.create_publisher(String, "probe", 10)
 node.create_subscription(String, "probe", lambda m: None, 10)
+# a shared-memory port this process listens on holds its lock file open
+fds = "/dev/fd"
+links = [os.readlink(f"{fds}/{fd}") for fd in os.listdir(fds) if os.path.islink(f"{fds}/{fd}")]
+print("listening on", sorted(link for link in links if "fastrtps_port" in link))
 node.destroy_node()
 rclpy.shutdown()
 print("probe done")
@@ -70,3 +81,15 @@ def test_fast_dds_parses_the_profile(tmp_path: Path) -> None:
     bad = tmp_path / "bad.xml"
     bad.write_text(FASTDDS_PROFILE.read_text().replace("disable_heartbeat_piggyback", "disable_piggyback"))
     assert "XMLPARSER" in _probe(bad)
+
+
+def test_a_participant_has_no_shared_memory_port(tmp_path: Path) -> None:
+    assert "listening on []" in _probe(FASTDDS_PROFILE)
+    # without the participant profile, Fast DDS listens on shared-memory ports too
+    root = ET.parse(FASTDDS_PROFILE).getroot()
+    part = root.find("p:participant", NS)
+    assert part is not None
+    root.remove(part)
+    shm = tmp_path / "shm.xml"
+    ET.ElementTree(root).write(shm)
+    assert "listening on ['/dev/shm/fastrtps_port" in _probe(shm)

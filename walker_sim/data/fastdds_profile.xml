@@ -23,6 +23,28 @@
     every 5 ms.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <!-- Every participant listens on UDP only: its unicast locators (user data and, derived from
+       them, discovery) are UDPv4 on every interface, so it has no shared-memory port of its own.
+       Why: Fast DDS 2.14 marks a shared-memory port whose listener has not moved for
+       healthy_check_timeout_ms (1 s) as broken; the writers' processes then delete it and create
+       a new one under the same name at each send, and the reader re-creates it when it runs
+       again. These re-creations race: about 1 in 10 frozen-recorder test runs (SIGSTOP 2-4 s)
+       hung, and in a hung one (examined 2026-12-20) the resumed recorder's listener thread waited
+       on a segment that had been unlinked (/proc/<pid>/maps: "fastrtps_port51665 (deleted)")
+       while every writer sent into a new one with no listener: nothing reached the recorder
+       again, so nothing was acknowledged.
+       rmw_fastrtps adds its own shared-memory transport with the default timeout under
+       ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, so the timeout cannot be lengthened here (and a
+       longer stall would still hit it). A stalled UDP reader only overflows its socket buffer;
+       what was dropped is repaired after the next heartbeat. The shared-memory transport stays
+       for sending to processes that do not load this file. -->
+  <participant profile_name="compass_walker_participant" is_default_profile="true">
+    <rtps>
+      <defaultUnicastLocatorList>
+        <locator><udpv4/></locator>
+      </defaultUnicastLocatorList>
+    </rtps>
+  </participant>
   <publisher profile_name="compass_walker_publisher" is_default_profile="true">
     <qos>
       <disable_heartbeat_piggyback>true</disable_heartbeat_piggyback>

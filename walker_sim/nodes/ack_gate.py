@@ -11,13 +11,12 @@ A subscriber's own history is its own choice: KEEP_ALL (or a depth that holds a 
 nothing; DDS acknowledges a KEEP_LAST(10) reader's samples on receipt, even those it overwrites.
 
 One point in a row may be passed unacknowledged after RESUME_AFTER s: with 2 * every < depth the
-queues still hold everything unacknowledged at the next point, which waits for good. Why: after a
-subscriber was frozen (SIGSTOP) and resumed, Fast DDS (2.14, rmw_fastrtps Jazzy) at times never
-completes the acknowledgements while nothing new is published (seen in about 1 of 10 frozen-
-recorder runs, at tick 0 and at tick 450: wait_for_all_acked stayed false for minutes on all
-three per-tick writers). Publishing on was meant to restart the writers' heartbeats and repairs;
-it does not always: 1 of 15 composed runs with it still hung, at the point after the one passed
-during the freeze. The cause inside Fast DDS is not known (README, Known limits).
+queues still hold everything unacknowledged at the next point, which waits for good. It was meant
+for a hang after a frozen (SIGSTOP) subscriber resumed (about 1 in 10 frozen-recorder runs, at
+tick 0 or 450) and does not cure it: Fast DDS 2.14's shared-memory transport at times left the
+resumed subscriber listening on a deleted segment, so nothing sent to it arrived again and the
+next point waited for good. The cure: every node listens on UDP only
+(walker_sim/data/fastdds_profile.xml says why).
 """
 
 from __future__ import annotations

@@ -82,7 +82,7 @@ class CommandPort:
         acknowledgement wait polls here rather than on a timer that this thread would create and
         destroy while the EventsExecutor spins the node in another (rclpy's nodes are not
         thread-safe for that). That timer was not what hung lockstep runs at an acknowledgement
-        point (a Fast DDS hang after a frozen subscriber resumed: walker_sim/nodes/ack_gate.py)."""
+        point (Fast DDS's shared-memory transport after a frozen subscriber resumed: ack_gate.py)."""
         self._poll = callback
         if threading.current_thread() is not self._thread:
             self._wake.trigger_guard_condition()  # the wait picks up the short timeout now

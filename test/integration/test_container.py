@@ -180,7 +180,7 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     stack = make_stack(174)
     bag = tmp_path / "frozen"
     recorder = stack.start("recorder", params={"output": str(bag)})
-    sim = _lockstep(6.0, wait_for_nodes=["tester", "recorder"])
+    sim = _lockstep(6.0, wait_for_nodes=["tester", "recorder"], wait_for_recorders=["recorder"])
     start_container(stack, [("simulator", "simulator", sim), (CTL, CTL, {})])
     stack.wait_event("started", 60.0)
     stack.frozen_for(recorder.pid, 3.0)
@@ -188,6 +188,8 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     ticks = finished["tick"]
     assert ticks == 3000
     assert finished["ack_wait_total_s"] > 1.0  # the freeze did hold the run up (it is ~1 s unfrozen)
+    # the container exits once the recorder has acknowledged the last ticks (flush_publishers)
+    assert stack.procs["container"].wait(timeout=30.0) == 0
     assert stack.stop("recorder", timeout=30.0) == 0
     expected = [k * 2_000_000 for k in range(ticks + 1)]
     with BagReader(bag) as reader:

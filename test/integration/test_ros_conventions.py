@@ -54,13 +54,17 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
     bag = tmp_path / "frozen"
     recorder = stack.start("recorder", params={"output": str(bag)})
     stack.start("uvpdw_controller")
-    _lockstep(stack, 6.0, wait_for_nodes=["tester", "recorder", "uvpdw_controller"])
+    waits = {"wait_for_nodes": ["tester", "recorder", "uvpdw_controller"], "wait_for_recorders": ["recorder"]}
+    _lockstep(stack, 6.0, **waits)
     stack.wait_event("started", 60.0)
     stack.frozen_for(recorder.pid, 4.0)
     finished = stack.finished_after_freeze(120.0)
     ticks = finished["tick"]
     assert ticks == 3000
     assert finished["ack_wait_total_s"] > 1.0  # frozen mid-run (3000 ticks take ~0.5 s unfrozen)
+    # the simulator exits once the recorder has acknowledged its last ticks (flush_publishers);
+    # stopped right after 'finished', the recorder missed the last 115-181 joint states
+    assert stack.procs["simulator"].wait(timeout=30.0) == 0
     assert stack.stop("recorder", timeout=30.0) == 0
     expected = [k * DT_NS for k in range(ticks + 1)]
     with BagReader(bag) as reader:

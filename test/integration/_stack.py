@@ -18,7 +18,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -220,10 +219,12 @@ class Stack:
     def finished_after_freeze(self, timeout: float) -> dict[str, Any]:
         """The 'finished' event of a lockstep run after frozen_for() resumed a subscriber.
 
-        Known open bug (README, Known limits): in about 1 of 10 such runs Fast DDS never completes
-        the acknowledgements after the resume, and the run stays at one acknowledgement point for
-        good. That signature, the simulator held there for FROZEN_HANG_S after the resume, is
-        reported as an expected failure (xfail, with the tick); anything else still fails."""
+        In about 1 of 10 such runs Fast DDS 2.14's shared-memory transport never delivered to the
+        resumed subscriber again, and the run stayed at one acknowledgement point for good (README,
+        Known limits). The profile now keeps every participant off shared memory for receiving
+        (walker_sim/data/fastdds_profile.xml: 0 of 52 hung, 4 of 54 before). That signature, held
+        FROZEN_HANG_S at one point after the resume, fails at once, naming the tick (it used to
+        be reported as an expected failure while the cause was unknown)."""
 
         def hung() -> bool:
             stats = self.events("stats")
@@ -232,9 +233,10 @@ class Stack:
         self.spin_until(lambda: bool(self.events("finished")) or hung(), timeout)
         if not self.events("finished") and hung():
             last = self.events("stats")[-1]
-            pytest.xfail(
-                f"known Fast DDS acknowledgement hang after the resumed subscriber: held "
-                f"{last['ack_waiting_s']:.0f} s at tick {last['tick']}"
+            tails = {n: self.log_text(n).splitlines()[-8:] for n in self.logs}
+            raise AssertionError(
+                f"the acknowledgement hang after the resumed subscriber is back: held "
+                f"{last['ack_waiting_s']:.0f} s at tick {last['tick']}; logs {tails}"
             )
         return self.wait_event("finished", 0.0)
 

@@ -300,11 +300,14 @@ def analyze_steps(
 
 
 # --- the incremental version for the node ----------------------------------------------------------
-# Samples a strike found in the joint states waits for its heel_strike event (0.1 s at 500 Hz).
+# Samples a strike found in the joint states waits for its heel_strike event (1 s at 500 Hz).
 # The event leaves the simulator right after its tick's state but on another topic: at load 10
-# it reached the analysis node more than 3 samples late, and the step was timed from the samples
-# (within 1e-9 s, but no longer equal to the offline analysis of the same bag).
-STRIKE_WAIT = 50
+# it reached the analysis node more than 3, once more than 50 samples late (a lockstep run at 5x
+# real time makes 50 samples 20 ms of wall time; a sample dropped by a full UDP socket buffer is
+# repaired after the next 5 ms heartbeat), and the step was timed from the samples (within
+# 1e-9 s, but no longer equal to the offline analysis of the same bag). Waiting costs only when
+# the event never comes (a bag played without heel_strike): the record then comes 1 s later.
+STRIKE_WAIT = 500
 
 
 class StepTracker:

@@ -142,7 +142,10 @@ def test_replay_into_a_fresh_analysis_node_reproduces_the_live_analysis(
     # Replayed at the recorded timing. A heel_strike event that reaches the node more than
     # strike_wait samples late is timed from the samples instead (to ~1e-9 s,
     # steps.guard_strike_time): 1e-6 relative.
-    _same_steps(replayed[: len(live)], live, rel=1e-6)
+    try:
+        _same_steps(replayed[: len(live)], live, rel=1e-6)
+    except AssertionError as exc:  # with the node's word on missing joint states, if any
+        raise AssertionError(f"{exc}; analysis log: {stack.log_text('analysis')[-2000:]}") from None
     # f_g as published live, sample by sample: the same samples give the very same numbers.
     recorded_fg = {
         stamp: vec

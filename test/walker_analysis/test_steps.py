@@ -106,7 +106,7 @@ def test_tracker_online_equals_offline_bit_for_bit(uvpdw: SampledRun) -> None:
     model = uvpdw.model
     s = uvpdw.samples
     for strikes in ([], uvpdw.strike_times):
-        # without events a strike waits strike_wait samples: these end fewer than 50 after the last
+        # without events a strike waits strike_wait samples: these end fewer than 500 after the last
         tracker = StepTracker(model) if strikes else StepTracker(model, strike_wait=3)
         online = []
         pending = list(strikes)

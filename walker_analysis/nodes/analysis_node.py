@@ -53,7 +53,7 @@ Parameters (validated; a rejected value is refused with the reason):
   publish_every  int >= 1, default 10 (50 Hz at 500 Hz): one analysis per N joint states, so the
                  node costs one callback per tick plus a few messages per N ticks.
   marker_period  float >= 0 s of sim time, default 0.05 (20 Hz); 0 disables the markers.
-  strike_wait    int >= 0, default 50 (steps.STRIKE_WAIT): samples a detected strike waits for its
+  strike_wait    int >= 0, default 500 (steps.STRIKE_WAIT): samples a detected strike waits for its
                  heel_strike event before it is timed from the samples.
   force_scale    float > 0 m/N, default 0.02: arrow length per newton.
   orbit_length   int >= 2, default 400: CoM orbit points kept (one per analysed sample).

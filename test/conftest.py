@@ -41,3 +41,27 @@ def make_stack() -> Iterator[Callable[[int], Any]]:
     finally:
         for stack in made:
             stack.close()
+
+
+@pytest.fixture
+def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[Callable[[int], Any]]:
+    """ros_domain(domain_id) -> an rclpy Context on that ROS domain with localhost discovery only
+    (in this process's environment too, for the nodes it starts); shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    made: list[Any] = []
+
+    def make(domain_id: int) -> Any:
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain_id)
+        made.append(ctx)
+        return ctx
+
+    try:
+        yield make
+    finally:
+        for ctx in made:
+            rclpy.try_shutdown(context=ctx)  # type: ignore[attr-defined]

@@ -31,16 +31,8 @@ def _run(feet: Feet) -> SampledRun:
 
 
 @pytest.fixture
-def ros(monkeypatch: pytest.MonkeyPatch) -> Any:
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
-    yield ctx
-    rclpy.shutdown(context=ctx)
+def ros(ros_domain: Any) -> Any:
+    return ros_domain(DOMAIN_ID)
 
 
 def _spin_until(executor: Any, cond: Any, timeout: float = 20.0) -> bool:
@@ -462,16 +454,8 @@ def _analyse(ctx: Any, run: SampledRun, stranger: bool) -> _Analysed:
 
 
 @pytest.fixture
-def gate_ros(monkeypatch: pytest.MonkeyPatch) -> Any:
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(GATE_DOMAIN))
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=GATE_DOMAIN)
-    yield ctx
-    rclpy.shutdown(context=ctx)
+def gate_ros(ros_domain: Any) -> Any:
+    return ros_domain(GATE_DOMAIN)
 
 
 def test_a_strangers_inputs_leave_every_output_as_the_simulator_alone_gives(gate_ros: Any) -> None:

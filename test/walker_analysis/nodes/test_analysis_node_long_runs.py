@@ -24,16 +24,8 @@ DOMAIN_ID = 163
 
 
 @pytest.fixture
-def ros(monkeypatch: pytest.MonkeyPatch) -> Any:
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID))
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN_ID)
-    yield ctx
-    rclpy.shutdown(context=ctx)
+def ros(ros_domain: Any) -> Any:
+    return ros_domain(DOMAIN_ID)
 
 
 def _run(seconds: float, rate: float) -> SampledRun:

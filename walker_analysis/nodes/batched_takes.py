@@ -17,6 +17,7 @@ counted in ``refused`` by (topic, publishing node) and told to ``on_refused``.
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections.abc import Callable
 from typing import Any
@@ -41,6 +42,10 @@ OTHER_SENDERS = "(other nodes)"
 UNPLACED = "(a publisher the graph did not place)"
 
 Taken = tuple[int, int, str, bytes]  # (reception ns, arrival index, topic, CDR bytes)
+
+
+def _reception(item: Taken) -> int:
+    return item[0]
 
 
 class BatchedTakes:
@@ -86,22 +91,31 @@ class BatchedTakes:
             handle.destroy_when_not_in_use()
 
     def take_all(self) -> list[tuple[str, bytes]]:
-        """Every message waiting (of a gated topic: its owner's), oldest reception first."""
-        taken: list[Taken] = []
+        """Every message waiting (of a gated topic: its owner's): each topic's in the order DDS
+        hands them out (the publisher's), the topics merged by reception time.
+
+        Not one sort by reception time: a sample repaired after a loss (a full UDP socket buffer)
+        is received after the later ones it is handed out before, and sorting put it behind them
+        (a replay's analysis saw 15 joint states jump back in time and got that step wrong)."""
+        lists: list[list[Taken]] = []
         take = self._taker.take_stamped
         for topic, handle in self._subs.items():
+            mine: list[Taken] = []
             held = self._gates.get(topic)
             if held is not None:
-                self._take_gated(topic, handle, held, taken)
-                continue
-            for _ in range(MAX_PER_TOPIC):
-                got = take(handle)
-                if got is None:
-                    break
-                taken.append((got[0], len(taken), topic, got[1]))
-        if len(taken) > 1:
-            taken.sort()
-        return [(topic, data) for _, _, topic, data in taken]
+                self._take_gated(topic, handle, held, mine)
+            else:
+                for _ in range(MAX_PER_TOPIC):
+                    got = take(handle)
+                    if got is None:
+                        break
+                    mine.append((got[0], len(mine), topic, got[1]))
+            if mine:
+                lists.append(mine)
+        if len(lists) == 1:
+            return [(topic, data) for _, _, topic, data in lists[0]]
+        # heapq.merge keeps each list's order and, among equal times, the earlier topic's first
+        return [(topic, data) for _, _, topic, data in heapq.merge(*lists, key=_reception)]
 
     def _take_gated(self, topic: str, handle: Any, held: HeldUntilKnown[Taken], taken: list[Taken]) -> None:
         take, gate, now = self._taker.take_stamped_gid, held.gate, time.perf_counter()

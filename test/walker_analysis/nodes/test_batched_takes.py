@@ -96,6 +96,23 @@ def test_one_call_empties_a_full_reader_history_before_handing_anything_out() ->
     assert backlog.closed
 
 
+def test_a_repaired_sample_keeps_its_place_in_its_topic() -> None:
+    """DDS hands a reliable topic's samples out in the publisher's order; one lost and repaired is
+    received after the later ones it precedes. Each topic keeps DDS's order (a sort by reception
+    time put joint states 3, 4 behind 5, 6: a replay's step came out wrong); topics are merged by
+    reception time."""
+    queues = {
+        "joint_states": [(10, b"s1"), (20, b"s2"), (50, b"s3"), (51, b"s4"), (30, b"s5"), (40, b"s6")],
+        "heel_strike": [(25, b"e2"), (45, b"e6")],
+    }
+    takes = _fake_takes(_Backlog(queues))
+    got = takes.take_all()
+    assert [d for t, d in got if t == "joint_states"] == [b"s1", b"s2", b"s3", b"s4", b"s5", b"s6"]
+    assert [d for t, d in got if t == "heel_strike"] == [b"e2", b"e6"]
+    assert got.index(("heel_strike", b"e2")) == 2  # after s2 (20), before s3
+    takes.close()
+
+
 class _GidBacklog(_Backlog):
     """A backlog whose messages carry their publisher's GID: (reception ns, bytes, GID)."""
 

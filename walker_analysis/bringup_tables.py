@@ -83,10 +83,10 @@ def analysis_rows(
 def steps_not_delivered(rows: Sequence[dict[str, Any]], strikes: Sequence[dict[str, Any]]) -> list[str]:
     """The steps (as ``step@t_end``) that a heel strike ended before the last row's end but that no
     row has: analysis/steps records that never reached bringup, to be reported, never silent."""
-    if not rows:
-        return []
-    last = max(float(r["t_end"]) for r in rows)
     ends = [float(r["t_end"]) for r in rows]
+    if not ends:
+        return []
+    last = max(ends)
     return [
         f"{ev['step']}@{float(ev['time']):.3f}"
         for ev in strikes

@@ -24,6 +24,7 @@ import json
 import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -88,6 +89,11 @@ def rate_from_description(data: bytes | memoryview) -> float | None:
         rate = json.loads(text.decode("utf-8")).get("rate")
     except (ValueError, AttributeError):
         return None
+    return valid_rate(rate)
+
+
+def valid_rate(rate: Any) -> float | None:
+    """A model_description's ``rate`` [Hz] as a float, or None unless it is a number in (0, 1e9)."""
     if isinstance(rate, bool) or not isinstance(rate, int | float) or not 0.0 < float(rate) < 1e9:
         return None
     return float(rate)

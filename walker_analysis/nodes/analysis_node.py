@@ -94,7 +94,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from walker_analysis import virtual_gravity as vg
-from walker_analysis.bag.ticks import TickCounter
+from walker_analysis.bag.ticks import TickCounter, valid_rate
 from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
 from walker_analysis.live_ground import LiveGround, parse_strike_ground
 from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
@@ -116,7 +116,6 @@ from walker_analysis.steps import (
 from walker_sim.command_gate import ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
-from walker_sim.payloads import finite_number
 from walker_sim.ros_contract import (
     JOINT_STATES_LAYOUT,
     OK,
@@ -267,8 +266,9 @@ class AnalysisNode(Node):
             if n is not None:
                 self.log.warning(f"model_description rejected: {shorten(str(exc), 200)} ({n} so far)")
             return
-        if finite_number(desc.get("rate")):
-            self.ticks.add_rate(float(desc["rate"]))
+        rate = valid_rate(desc.get("rate"))
+        if rate is not None:
+            self.ticks.add_rate(rate)
         if self.model is not None and self.model.params == params:
             return
         self.model = WalkerModel(params)

@@ -18,7 +18,7 @@ from walker_analysis import executables
 from walker_analysis.bringup_plan import BRINGUP_NODE, CONTAINER, NodeSpec, Plan, processes
 from walker_analysis.bringup_tables import brief, is_number, step_label
 from walker_sim.payloads import finite_number, json_object
-from walker_sim.ros_runtime import FLUSH_TIMEOUT
+from walker_sim.ros_runtime import FLUSH_TIMEOUT, PARENT_VARIABLE
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
 
@@ -192,7 +192,6 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     children: list[Child] = []
     log_level = None if args.verbose else "warn"
     rc = EXIT_OK
-    interrupted = False
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     # Ctrl-C (and SIGTERM, or the nodes, each in its own session, would outlive bringup) sets a
     # flag that the loop polls, not a KeyboardInterrupt: one raised inside a __del__ (rclpy's
@@ -204,6 +203,9 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
     try:
         for note in plan.notes:
             print(f"bringup: {note}", file=out)
+        # each node in its own session (Ctrl-C reaches bringup alone; it stops them in order), and
+        # told to stop when bringup dies, even by SIGKILL (ros_runtime.stop_with_parent)
+        env = {**env, PARENT_VARIABLE: str(os.getpid())}
         for spec, argv in processes(plan, log_level):
             proc = subprocess.Popen(argv, env=env, start_new_session=True)
             children.append(Child(spec, proc))
@@ -267,7 +269,6 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
                 state.swap_sent_at = state.sim_time
                 print(f"bringup: selecting {plan.swap_to} at t ~ {state.sim_time:.3f} s", file=out)
         if stop.requested:
-            interrupted = True
             print("\nbringup: Ctrl-C (or SIGTERM): stopping the nodes", file=out)
     finally:
         for sig, handler in previous.items():
@@ -289,8 +290,6 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         if c.stopping and code not in (0, -signal.SIGINT, 130) and rc == EXIT_OK:
             print(f"bringup: node {c.spec.name} exited with code {code} while stopping", file=out)
             rc = EXIT_DIED
-    if interrupted and rc == EXIT_OK:
-        rc = EXIT_OK
     for (topic, who), n in sorted(ignored.items()):
         owner = gates[topic][1]
         source = f"from {who}" if who else "from publishers this process's graph never placed"

@@ -36,6 +36,10 @@ from rclpy.utilities import ok, try_shutdown
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 POLL_PERIOD = 0.1  # s: how long a spin loop may take to notice a stop request
 FLUSH_TIMEOUT = 8.0  # s: how long a stopping node waits for its reliable data to be acknowledged
+# Set by a parent that starts nodes in sessions of their own (walker bringup): its pid. The node
+# then stops (as on SIGTERM) when that parent dies, even by SIGKILL, instead of running on for good.
+PARENT_VARIABLE = "WALKER_STOP_WITH_PARENT"
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 class RosArgumentsError(ValueError):
@@ -103,6 +107,7 @@ class RosSession:
         except Exception as exc:  # rcl's own message names the bad argument
             raise RosArgumentsError(f"invalid ROS arguments: {exc}") from None
         self._previous = {sig: signal.signal(sig, self.stop) for sig in STOP_SIGNALS}
+        stop_with_parent(self.stop)
         return self.stop
 
     def __exit__(
@@ -111,6 +116,33 @@ class RosSession:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         try_shutdown()
+
+
+def stop_with_parent(stop: StopRequest, environ: dict[str, str] | None = None) -> int | None:
+    """When PARENT_VARIABLE names this process's parent: SIGTERM (a stop request) when it dies.
+
+    The kernel's parent-death signal (prctl PR_SET_PDEATHSIG), set after the SIGTERM handler, so
+    the node stops in order (the recorder closes its bag). A parent that died before the call is
+    seen by the pid check (we were re-parented): stop at once. The variable is taken out of the
+    environment, so the node's own children do not inherit it. Returns the parent's pid, or None
+    when the variable is unset, malformed (ignored: it is ours, not a user's), or not on Linux.
+    """
+    env = os.environ if environ is None else environ
+    text = env.pop(PARENT_VARIABLE, None)
+    if text is None or not text.strip().isdigit():
+        return None
+    parent = int(text)
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            return None
+    except (OSError, AttributeError):  # no prctl: not Linux
+        return None
+    if os.getppid() != parent:
+        stop.set()
+    return parent
 
 
 def parameter_validator(

@@ -390,6 +390,58 @@ def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path, h
     assert not left, f"nodes outlived bringup: {left}"
 
 
+def test_bringup_killed_by_sigkill_leaves_no_node_running(tmp_path: Path) -> None:
+    """SIGKILL gives bringup no chance to stop its nodes: each stops on its own (the kernel's
+    parent-death SIGTERM, ros_runtime.stop_with_parent), the recorder closing its bag."""
+    import signal
+    import time
+
+    from walker_analysis import executables
+
+    record = executables.available("recorder")
+    bag = tmp_path / "bag"
+    env = dict(os.environ, ROS_DOMAIN_ID="194", PYTHONPATH=str(REPO))
+    args = ["--duration", "0", "--no-analysis"] + (["--record", str(bag)] if record else [])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "walker_analysis.bringup", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )
+    left: list[int] = []
+    try:
+        assert proc.stdout is not None
+        seen = []
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            seen.append(line)
+            if "step    2" in line:
+                break
+        else:
+            raise AssertionError("".join(seen))
+        started = _processes_of_domain("194")
+        assert len(started) >= 2, "".join(seen)  # bringup and its nodes
+        proc.kill()
+        proc.wait()
+        deadline = time.monotonic() + 45  # each node's flush (ros_runtime.FLUSH_TIMEOUT) and exit
+        while time.monotonic() < deadline and _processes_of_domain("194"):
+            time.sleep(0.1)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        left = _processes_of_domain("194")
+        for pid in left:
+            os.kill(pid, signal.SIGKILL)
+    assert not left, f"nodes outlived a SIGKILLed bringup: {left}"
+    if record:
+        assert (bag / "metadata.yaml").is_file()
+
+
 def _processes_of_domain(domain: str) -> list[int]:
     """The processes started with ROS_DOMAIN_ID=domain (bringup's nodes inherit its environment)."""
     pids = []

@@ -1,0 +1,102 @@
+"""walker_sim.ros_runtime.stop_with_parent: a node started by bringup stops when bringup dies.
+
+Each case runs in a child process: the parent-death signal is per process, and pytest's own must
+stay unset."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+
+PROBE = """
+import ctypes, json, os, sys
+from walker_sim.ros_runtime import PARENT_VARIABLE, StopRequest, stop_with_parent
+stop = StopRequest()
+got = stop_with_parent(stop)
+sig = ctypes.c_int(-1)
+ctypes.CDLL(None).prctl(2, ctypes.byref(sig), 0, 0, 0)  # PR_GET_PDEATHSIG
+print(json.dumps({"parent": got, "stop": stop.requested, "pdeathsig": sig.value,
+                  "left": PARENT_VARIABLE in os.environ}))
+"""
+
+
+def _probe(value: str | None) -> dict[str, object]:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env.pop("WALKER_STOP_WITH_PARENT", None)
+    if value is not None:
+        env["WALKER_STOP_WITH_PARENT"] = value
+    out = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    result: dict[str, object] = json.loads(out.stdout)
+    return result
+
+
+def test_the_named_parent_arms_sigterm_and_the_variable_is_not_inherited() -> None:
+    got = _probe(str(os.getpid()))  # the probe's parent is this process
+    assert got == {"parent": os.getpid(), "stop": False, "pdeathsig": int(signal.SIGTERM), "left": False}
+
+
+def test_a_parent_that_is_already_gone_stops_the_node_at_once() -> None:
+    # the probe's parent is this process, not pid 1: as if bringup had died before the node armed
+    got = _probe("1")
+    assert got["stop"] is True and got["parent"] == 1
+
+
+def test_unset_or_malformed_changes_nothing() -> None:
+    for value in (None, "", "bringup", "-5", "12x"):
+        got = _probe(value)
+        assert got == {"parent": None, "stop": False, "pdeathsig": 0, "left": False}, value
+
+
+def test_a_sigkilled_parent_stops_its_node(tmp_path: Path) -> None:
+    """A middle process starts a node-like child (a loop on the stop request, as the nodes'), then
+    is SIGKILLed: the child's stop request is set by the parent-death SIGTERM, and it says so."""
+    said = tmp_path / "said"
+    child = (
+        "import signal, sys\n"
+        "from walker_sim.ros_runtime import StopRequest, stop_with_parent\n"
+        "stop = StopRequest(); signal.signal(signal.SIGTERM, stop)\n"
+        "armed = stop_with_parent(stop) is not None\n"
+        f"open({str(said)!r}, 'w').write(f'armed={{armed}} ')\n"
+        f"open({str(said)!r}, 'a').write('stopped' if stop.wait(60) else 'ran on')\n"
+    )
+    middle = (
+        "import os, subprocess, sys, time\n"
+        "env = dict(os.environ, WALKER_STOP_WITH_PARENT=str(os.getpid()))\n"
+        f"p = subprocess.Popen([sys.executable, '-c', {child!r}], env=env, start_new_session=True)\n"
+        "print(p.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    mid = subprocess.Popen([sys.executable, "-c", middle], env=env, stdout=subprocess.PIPE, text=True)
+    assert mid.stdout is not None
+    pid = int(mid.stdout.readline())
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not said.is_file():  # past stop_with_parent
+            time.sleep(0.05)
+        mid.kill()
+        mid.wait()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and _alive(pid):
+            time.sleep(0.05)
+        assert not _alive(pid), "the node outlived its SIGKILLed parent"
+        assert said.read_text() == "armed=True stopped"
+    finally:
+        if _alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"

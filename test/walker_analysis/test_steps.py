@@ -121,6 +121,31 @@ def test_tracker_online_equals_offline_bit_for_bit(uvpdw: SampledRun) -> None:
         assert all(x.exact_times == bool(strikes) for x in online)
 
 
+@pytest.mark.parametrize("late", [0, 50, 400])
+def test_a_heel_strike_event_arriving_late_still_times_the_step_exactly(uvpdw: SampledRun, late: int) -> None:
+    """The event leaves the simulator on its own topic: under load it reached the analysis node
+    more than 50 samples after the strike's joint state (steps.STRIKE_WAIT). Up to the default
+    wait, the online record stays exact and equal to the offline analysis of the same run."""
+    model = uvpdw.model
+    s = uvpdw.samples
+    tracker = StepTracker(model)
+    online = []
+    due: list[tuple[int, float]] = []  # (sample index the event arrives after, strike time)
+    pending = list(uvpdw.strike_times)
+    for k, row in enumerate(zip(s.t, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, s.u1, s.u2, strict=True)):
+        online += tracker.add_sample(*(float(v) for v in row))
+        while pending and pending[0] <= row[0]:
+            due.append((k + late, pending.pop(0)))
+        while due and due[0][0] <= k:
+            tracker.add_heel_strike(due.pop(0)[1])
+    offline = analyze_steps(model, s, uvpdw.strike_times)
+    # a step whose event arrives after the last sample is still waiting for it
+    arrived = sum(1 for t in uvpdw.strike_times if int(np.searchsorted(s.t, t)) + late < len(s.t))
+    assert len(online) == arrived >= 3
+    assert all(x.exact_times for x in online)
+    assert [x.record() for x in online] == [x.record() for x in offline[: len(online)]]
+
+
 def test_running_quantities_match_the_tracker(uvpdw: SampledRun) -> None:
     model = uvpdw.model
     s = uvpdw.samples

@@ -275,6 +275,34 @@ def test_joint_states_missing_on_the_tick_grid_are_counted_and_warned(ros: Any) 
         node.destroy_node()
 
 
+@pytest.mark.parametrize("rate", [-500.0, 0.0, 1e9, float("nan"), "500", True, None, 100.0])
+def test_only_a_valid_description_rate_sets_the_tick_grid(ros: Any, rate: Any) -> None:
+    """bag.ticks.valid_rate, as the recorder and `walker bag info` apply it: a negative, zero, huge,
+    nan, text or boolean rate is ignored (the grid is then read off the stamps, as without a
+    description); a valid rate the stamps do not follow (100 Hz against 500 Hz ticks) is obeyed:
+    the topic is then not per-tick and no hole is reported. The model is taken either way."""
+    from std_msgs.msg import String
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+
+    run = _run(Feet.FLAT)
+    node = AnalysisNode(context=ros)
+    warnings: list[str] = []
+    node.log = type("Log", (), {"warning": warnings.append, "info": lambda self, m: None})()
+    try:
+        description = {**run.params.to_dict(), "rate": rate, "mode": "lockstep", "initial_state": [0.0] * 4}
+        node._on_model(String(data=json.dumps(description)))
+        assert node.model is not None
+        for k in [*range(0, 40), *range(45, 80)]:  # ticks 40..44 never arrive
+            node._on_joint_state(_joint_state(run.samples, k))
+        assert node.samples == 75
+        valid = rate == 100.0
+        assert node.ticks.rates == ([100.0] if valid else [])
+        assert node.diagnostic_report()[2]["missing_ticks"] == (0 if valid else 5)
+    finally:
+        node.destroy_node()
+
+
 # --- only the simulator's inputs count (ROS_DOMAIN_ID 183) -----------------------------------------
 GATE_DOMAIN = 183
 NS = "/walker"

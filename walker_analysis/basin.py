@@ -342,14 +342,8 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(len(cells), not args.no_progress)
     fn = functools.partial(run_chunk, job)
 
-    def on_done(index: int, result: Sequence[CellResult]) -> None:
-        progress(index, result)
-        # matplotlib's import (0.3-0.5 s) while the workers walk, not after them
-        if workers > 1 or args.scheduler is not None:
-            preload_plotting()
-
     with distributed.open_executor(workers, args.scheduler) as ex:
-        parts = run_chunks(fn, chunks, ex, on_done, lambda: cf.ProcessPoolExecutor(max_workers=workers))
+        parts = run_chunks(fn, chunks, ex, progress, lambda: cf.ProcessPoolExecutor(max_workers=workers))
     results = [r for part in parts for r in part]
     wall = time.monotonic() - t0
     csv_path, png_path = out / "basin.csv", out / "basin.png"
@@ -438,56 +432,25 @@ def read_csv(path: Path) -> list[CellResult]:
     ]
 
 
-def preload_plotting() -> None:
-    """Import matplotlib for :func:`plot` (with the Agg backend): once, in the calling thread."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot
-
-
 def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Path, title: str) -> None:
-    import matplotlib
-
-    preload_plotting()
-    import matplotlib.pyplot as plt
-    import numpy as np
+    """basin.png (:mod:`walker_analysis.basin_png`): converged cells shaded by heel strikes to
+    converge, fell and undecided cells, the fixed point."""
+    from walker_analysis import basin_png
 
     steps = np.full((y.n, x.n), np.nan)
-    kind = np.zeros((y.n, x.n))  # 0 converged, 1 fell, 2 undecided
+    kind = np.zeros((y.n, x.n), dtype=np.int64)  # 0 converged, 1 fell, 2 undecided
+    code = {"converged": 0, "fell": 1, "undecided": 2}
     for ix, iy, _, outcome, n, _ in results:
         if outcome == "converged":
             steps[iy, ix] = n
-        kind[iy, ix] = {"converged": 0, "fell": 1, "undecided": 2}[outcome]
+        kind[iy, ix] = code[outcome]
 
-    def extent(a: Axis) -> tuple[float, float]:  # the outer cell edges of a uniform axis
-        half = 0.5 * (a.hi - a.lo) / (a.n - 1) if a.n > 1 else 0.5 * max(abs(a.lo), 1e-3)
-        return a.lo - half, a.hi + half
+    def span(a: Axis) -> basin_png.AxisSpan:  # the outer cell edges of a uniform axis
+        half = 0.5 * (a.hi - a.lo) / (a.n - 1)
+        return basin_png.AxisSpan(f"{a.name}(0+) [{AXIS_UNIT[a.name]}]", a.lo - half, a.hi + half)
 
-    # imshow of the uniform grid (pcolormesh drew 2 x 40,000 quads: 1.2 s of a 200 x 200 map)
-    box = (*extent(x), *extent(y))
-    fig, ax = plt.subplots(figsize=(8, 6.5))
-    # fixed margins: tight_layout drew the whole figure once more (0.1 s of the plot's 0.3 s)
-    fig.subplots_adjust(left=0.09, right=0.99, bottom=0.08, top=0.95)
-    other = np.ma.masked_where(kind == 0, kind)
-    shown: dict[str, Any] = {"origin": "lower", "extent": box, "aspect": "auto", "interpolation": "nearest"}
-    ax.imshow(other, cmap=matplotlib.colors.ListedColormap(["0.75", "#f5d76e"]), vmin=1, vmax=2, **shown)
-    mesh = ax.imshow(np.ma.masked_invalid(steps), cmap="viridis_r", **shown)
-    fig.colorbar(mesh, ax=ax, label="heel strikes to converge")
-    ax.plot(fp[AXES.index(x.name)], fp[AXES.index(y.name)], "r*", ms=14, mec="k", label="fixed point")
-    from matplotlib.patches import Patch
-
-    handles = [
-        ax.get_legend_handles_labels()[0][0],
-        Patch(color="0.75", label="fell"),
-        Patch(color="#f5d76e", label="undecided"),
-    ]
-    ax.legend(handles=handles, fontsize=8, loc="upper right")
-    ax.set_xlabel(f"{x.name}(0+) [{AXIS_UNIT[x.name]}]")
-    ax.set_ylabel(f"{y.name}(0+) [{AXIS_UNIT[y.name]}]")
-    ax.set_title(f"basin of attraction ({title})", fontsize=9)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    point = (fp[AXES.index(x.name)], fp[AXES.index(y.name)])
+    basin_png.draw(path, kind, steps, span(x), span(y), point, title)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

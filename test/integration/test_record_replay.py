@@ -69,6 +69,10 @@ def test_lockstep_bag_holds_every_tick_without_gaps(recorded: Path) -> None:
     counts = {t.name: t.count for t in reader.topics()}
     assert counts[f"{NS}/com_pose"] == len(ticks)
     assert counts["/clock"] == len(ticks)
+    # the analysis node's scalars too (every publish_every = 10th sample, the 10th the first), all
+    # of them: a recorder that subscribed late would lose the first ones silently (no hole between
+    # the stamps it did get). (Its vectors skip the singular samples: not countable so.)
+    assert counts[f"{NS}/analysis/scalars"] == len(range(9, len(ticks), 10))
 
 
 def test_walker_analyze_of_the_bag_equals_the_live_analysis(recorded: Path) -> None:

@@ -10,8 +10,12 @@ hands them on in order once it can (walker bringup's view of the simulator and t
 the analysis node's view of the simulator: walker_analysis/nodes/batched_takes.py).
 
 :class:`ReportLimiter` counts events per reason and says when one is due for a report: at most one
-per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps,
-the analysis node's refused inputs).
+per ``period`` per reason, the report carrying the count so far (rejected commands, refused swaps).
+
+:class:`Refusals` counts the messages a node refused because they were not from the node it takes
+a topic from (by topic and sender, bounded), warns at most once a second per topic and says how
+many are new since its last /diagnostics report (the analysis node's and the controllers' inputs,
+from the simulator only).
 
 What this protects against and what it does not is in docs/topics.md ("Who may command"): anyone
 can name a node after the controller, and nothing here authenticates a participant (SROS 2 does).
@@ -24,6 +28,11 @@ from collections.abc import Callable, Iterable
 from typing import Generic, TypeVar
 
 M = TypeVar("M")
+
+MAX_SENDERS = 64  # (topic, node) pairs counted apart in Refusals (a fuzzer's random names: bounded)
+OTHER_SENDERS = "(other nodes)"
+UNPLACED = "(a publisher the graph did not place)"
+NAME_SHOWN = 60  # characters of a sender's name in a warning (ros_contract.MAX_NAME_SHOWN)
 
 # What rmw's graph cache reports for an endpoint whose node it has not learnt yet.
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
@@ -144,6 +153,17 @@ class HeldUntilKnown(Generic[M]):
             return False
         return True
 
+    def take(self, gid: bytes, msg: M, now: float) -> list[M]:
+        """:meth:`wanted` then :meth:`offer`, for a message already at hand (raw bytes)."""
+        if gid in self.gate.owned and not self._n_held:  # the usual case: a set lookup, no graph
+            return [msg]
+        return self.offer(gid, msg, now) if self.wanted(gid, now) else []
+
+    def pop_dropped(self) -> list[tuple[str, int]]:
+        """(owning node or '', count) of what was not handed on since the last call."""
+        dropped, self.dropped = self.dropped, []
+        return dropped
+
     def offer(self, gid: bytes, msg: M, now: float) -> list[M]:
         if gid in self.gate.owned:
             earlier = self._held.pop(gid, None)
@@ -182,3 +202,44 @@ class HeldUntilKnown(Generic[M]):
                 if not queue:
                     del self._held[gid]
         return out
+
+
+class Refusals:
+    """Messages refused because they did not come from ``owner`` (a node's one source of a topic).
+
+    ``add(topic, sender, n, now)`` counts them by (topic, sending node), at most ``max_senders``
+    pairs apart and the rest as OTHER_SENDERS ('' is UNPLACED: a publisher the graph never
+    placed), and returns the warning to log if one is due (at most once a ``period`` per topic,
+    naming the sender, with the topic's count so far). ``fresh()``: how many since its last call
+    (a /diagnostics report WARNs while there are); ``values()``: the report's key values.
+    """
+
+    def __init__(self, owner: str, period: float = 1.0, max_senders: int = MAX_SENDERS) -> None:
+        self.owner = owner
+        self.max_senders = max_senders
+        self.counts: dict[tuple[str, str], int] = {}  # (topic, sending node) -> refused
+        self.total = 0
+        self._reported = 0  # total at the last fresh()
+        self._warnings = ReportLimiter(period)
+
+    def add(self, topic: str, sender: str, n: int, now: float) -> str | None:
+        key = (topic, sender or UNPLACED)
+        if key not in self.counts and len(self.counts) >= self.max_senders:
+            key = (topic, OTHER_SENDERS)
+        self.counts[key] = self.counts.get(key, 0) + n
+        self.total += n
+        count = self._warnings.count(topic, now, n)
+        if count is None:
+            return None
+        who = key[1] if len(key[1]) <= NAME_SHOWN else f"{key[1][:NAME_SHOWN]}...({len(key[1])} characters)"
+        return f"refused {topic} from {who}, not {self.owner} ({count} so far)"
+
+    def fresh(self) -> int:
+        fresh, self._reported = self.total - self._reported, self.total
+        return fresh
+
+    def values(self) -> dict[str, object]:
+        return {
+            "refused": self.total,
+            "refused_by_sender": {f"{t} from {who}": n for (t, who), n in self.counts.items()},
+        }

@@ -7,7 +7,8 @@ What a node of this package (or a user's own controller) has to agree on with th
   topic has the same depth, :data:`QUEUE_DEPTH`;
 * command validation (:func:`validate_command`, :func:`saturate`, :data:`REJECT_REASONS`);
 * controller names (:func:`controller_name_error`): ROS's own name rules and lengths, since a name
-  arrives from anyone on ``select_controller``;
+  arrives from anyone on ``select_controller``; the ``simulator`` parameter of the nodes that take
+  the simulator's topics from it alone (:func:`simulator_parameter_error`, :func:`qualified`);
 * the latched model description (:func:`parse_model_description`);
 * /diagnostics (:class:`Diagnostics`).
 
@@ -23,11 +24,12 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidNodeNameException, InvalidTopicNameException
+from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rclpy.validate_full_topic_name import validate_full_topic_name
+from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 from sensor_msgs.msg import JointState
 
@@ -271,6 +273,43 @@ def controller_name_error(name: str, namespace: str = "/") -> str | None:
         first = str(exc).splitlines()[0].rstrip(":")
         return first.replace("Invalid node name: ", "").replace("Invalid topic name: ", "")
     return None
+
+
+def qualified(name: str, namespace: str) -> str:
+    """The fully qualified node name ``name`` refers to from a node in ``namespace``."""
+    return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
+
+
+def node_name_error(name: Any) -> str | None:
+    """Why ``name`` cannot name a node (None if it can), by rcl's own rules (rclpy's validators)."""
+    if not isinstance(name, str):
+        return f"a {type(name).__name__}, not a string"
+    if not name:
+        return "empty"
+    if not name.isascii():
+        return "only ASCII letters, digits, '_' and '/' are allowed in a ROS name"
+    namespace, _, base = qualified(name, "/x").rpartition("/")
+    try:
+        validate_node_name(base)
+        validate_namespace(namespace or "/")
+    except (InvalidNodeNameException, InvalidNamespaceException) as exc:
+        return (
+            str(exc)
+            .splitlines()[0]
+            .rstrip(":")
+            .replace("Invalid node name: ", "")
+            .replace("Invalid namespace: ", "")
+        )
+    return None
+
+
+def simulator_parameter_error(value: Any) -> str | None:
+    """Why ``value`` cannot be a node's read-only ``simulator`` parameter (the node whose topics
+    it takes; the analysis node, the controllers), or None."""
+    why = node_name_error(value)
+    if why is None:
+        return None
+    return f"simulator={value!r}: expected a node name ({SIMULATOR_NODE}, /walker/{SIMULATOR_NODE}): {why}"
 
 
 # --- model description ---------------------------------------------------------------------------

@@ -132,6 +132,16 @@ def publisher_endpoints(node: Node, topic: str) -> list[tuple[str, bytes]]:
     ]
 
 
+def held_from(node: Node, topic: str, owner: str, lookup_interval: float = 0.02) -> HeldUntilKnown[Any]:
+    """What node ``owner`` (fully qualified) publishes on ``topic`` (as ``node`` resolves it), judged
+    by publisher GID against ``node``'s graph: a PublisherGate asking the graph at most every
+    ``lookup_interval`` s, inside a HeldUntilKnown (walker_sim.command_gate). The one construction
+    for every subscriber that takes a topic from one node (subscribe_from, the analysis node's
+    batched takes, the controllers' simulator inputs)."""
+    resolved = node.resolve_topic_name(topic)
+    return HeldUntilKnown(PublisherGate(owner, lambda: publisher_endpoints(node, resolved), lookup_interval))
+
+
 def subscribe_from(
     node: Node,
     msg_type: Any,
@@ -149,17 +159,13 @@ def subscribe_from(
     ``on_refused`` is told the publishing node of each message not handed on ('' if the graph
     never placed it).
     """
-    resolved = node.resolve_topic_name(topic)
-    held: HeldUntilKnown[Any] = HeldUntilKnown(
-        PublisherGate(owner, lambda: publisher_endpoints(node, resolved))
-    )
+    held = held_from(node, topic, owner)
 
     def report() -> None:
-        if on_refused is not None:
-            for who, count in held.dropped:
+        for who, count in held.pop_dropped():
+            if on_refused is not None:
                 for _ in range(count):
                     on_refused(who)
-        held.dropped.clear()
 
     def accept(gid: bytes) -> bool:
         ok = held.wanted(gid, time.perf_counter())

@@ -102,7 +102,6 @@ from walker_analysis.nodes.analysis_parameters import (
     PARAMETERS,
     READ_ONLY,
     SCALAR_NAMES,
-    qualified,
     scalar_values,
     validate_parameter,
 )
@@ -113,7 +112,7 @@ from walker_analysis.steps import (
     parse_heel_strike,
     parse_reset,
 )
-from walker_sim.command_gate import ReportLimiter
+from walker_sim.command_gate import Refusals, ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
@@ -126,6 +125,7 @@ from walker_sim.ros_contract import (
     history_qos,
     latched_qos,
     parse_model_description,
+    qualified,
     shorten,
 )
 from walker_sim.ros_runtime import (
@@ -197,8 +197,7 @@ class AnalysisNode(Node):
         # handled in reception order: a reset event before its state, a heel strike after its tick.
         # Only the simulator's count: anyone can publish plausible joint states or a reset event.
         self.simulator = qualified(str(self.get_parameter("simulator").value), self.get_namespace())
-        self.refused_total = 0  # messages not from the simulator, not handed on
-        self._refused_reported = 0  # refused_total at the last /diagnostics report
+        self.refusals = Refusals(self.simulator)  # messages not from the simulator, not handed on
         self._inputs = BatchedTakes(self, self._on_refused)
         self._handlers: dict[str, Callable[[bytes], None]] = {
             "model_description": self._text_handler(self._on_model),
@@ -304,12 +303,15 @@ class AnalysisNode(Node):
 
         return on_bytes
 
+    @property
+    def refused_total(self) -> int:
+        return self.refusals.total
+
     def _on_refused(self, topic: str, sender: str, n: int) -> None:
         """Messages not from the simulator: counted, warned about at most once a second per topic."""
-        self.refused_total += n
-        count = self._refused.count(f"foreign {topic}", time.perf_counter(), n)
-        if count is not None:
-            self.log.warning(f"refused {topic} from {shorten(sender)}, not {self.simulator} ({count} so far)")
+        warning = self.refusals.add(topic, sender, n, time.perf_counter())
+        if warning is not None:
+            self.log.warning(warning)
 
     def _on_status(self, msg: String) -> None:
         if self.tracker is None:
@@ -438,10 +440,9 @@ class AnalysisNode(Node):
             "resets": self.tracker.resets if self.tracker is not None else 0,
             "missing_ticks": self.ticks.missing().get("joint_states", 0),
             "simulator": self.simulator,
-            "refused": self.refused_total,
-            "refused_by_sender": {f"{t} from {who}": n for (t, who), n in self._inputs.refused.items()},
+            **self.refusals.values(),
         }
-        fresh, self._refused_reported = self.refused_total - self._refused_reported, self.refused_total
+        fresh = self.refusals.fresh()
         now = time.monotonic()
         idle = now - max(self._last_sample_wall, self._started_wall)
         if idle > STALE_AFTER:

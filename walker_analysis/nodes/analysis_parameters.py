@@ -8,12 +8,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
-from rclpy.validate_namespace import validate_namespace
-from rclpy.validate_node_name import validate_node_name
-
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.steps import STRIKE_WAIT
+from walker_sim.ros_contract import simulator_parameter_error
 
 SCALAR_NAMES = (
     "pf_1",  # theta1' u1 / |r_g'| [N] (Eq. 18)
@@ -54,34 +51,6 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 READ_ONLY = frozenset({"simulator"})
 
 
-def qualified(name: str, namespace: str) -> str:
-    """The fully qualified node name ``name`` refers to from a node in ``namespace``."""
-    return name if name.startswith("/") else f"{namespace.rstrip('/')}/{name}"
-
-
-def node_name_error(name: Any) -> str | None:
-    """Why ``name`` cannot name a node (None if it can), by rcl's own rules (rclpy's validators)."""
-    if not isinstance(name, str):
-        return f"a {type(name).__name__}, not a string"
-    if not name:
-        return "empty"
-    if not name.isascii():
-        return "only ASCII letters, digits, '_' and '/' are allowed in a ROS name"
-    namespace, _, base = qualified(name, "/x").rpartition("/")
-    try:
-        validate_node_name(base)
-        validate_namespace(namespace or "/")
-    except (InvalidNodeNameException, InvalidNamespaceException) as exc:
-        return (
-            str(exc)
-            .splitlines()[0]
-            .rstrip(":")
-            .replace("Invalid node name: ", "")
-            .replace("Invalid namespace: ", "")
-        )
-    return None
-
-
 def validate_parameter(name: str, value: Any) -> str | None:
     """None if ``value`` is valid for ``name``, else the reason."""
     if name not in PARAMETERS:
@@ -99,9 +68,7 @@ def validate_parameter(name: str, value: Any) -> str | None:
     if name == "force_scale":
         return None if is_num and value > 0.0 else f"force_scale={value!r}: expected a number > 0 m/N"
     if name == "simulator":
-        why = node_name_error(value)
-        if why is not None:
-            return f"simulator={value!r}: expected a node name (simulator, /walker/simulator): {why}"
+        return simulator_parameter_error(value)
     return None
 
 

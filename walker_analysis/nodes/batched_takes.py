@@ -11,8 +11,8 @@ DDS received them (its reception timestamps), as a per-message executor would ha
 
 A topic added with ``owner`` hands on only what that node publishes (walker_sim.command_gate: the
 graph says which node owns each publisher GID; a message whose publisher the graph cannot place
-yet is held until it can, then handed on in its reception order). What is not handed on is
-counted in ``refused`` by (topic, publishing node) and told to ``on_refused``.
+yet is held until it can, then handed on in its reception order). What is not handed on is told
+to ``on_refused(topic, publishing node or '', count)`` (the node counts it: command_gate.Refusals).
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.type_support import check_is_valid_msg_type
 
-from walker_sim.command_gate import HeldUntilKnown, PublisherGate
+from walker_sim.command_gate import HeldUntilKnown
 from walker_sim.nodes.take_with_gid import GidTaker
-from walker_sim.ros_gid_subscription import publisher_endpoints
+from walker_sim.ros_gid_subscription import held_from
 
 # Messages taken from one subscription per take_all (a flood cannot starve the rest): Fast DDS's
 # default max_samples of a KEEP_ALL reader, so one call empties a full history. A history left
@@ -37,9 +37,6 @@ from walker_sim.ros_gid_subscription import publisher_endpoints
 # Python memory) lost ticks by the tens of thousands once the recorder fell behind (README, Memory).
 MAX_PER_TOPIC = 5000
 GRAPH_REFRESH = 0.05  # s: shortest interval between two graph look-ups of a gated topic's publishers
-MAX_SENDERS = 64  # (topic, node) pairs counted apart in ``refused`` (a fuzzer's random names: bounded)
-OTHER_SENDERS = "(other nodes)"
-UNPLACED = "(a publisher the graph did not place)"
 
 Taken = tuple[int, int, str, bytes]  # (reception ns, arrival index, topic, CDR bytes)
 
@@ -56,8 +53,7 @@ class BatchedTakes:
         self._subs: dict[str, Any] = {}
         self._gates: dict[str, HeldUntilKnown[Taken]] = {}  # topic -> its owner's messages only
         self._taker = GidTaker()
-        self.refused: dict[tuple[str, str], int] = {}  # (topic, publishing node) -> not handed on
-        self.on_refused = on_refused  # (topic, publishing node, count) of each refusal
+        self.on_refused = on_refused  # (topic, publishing node or '', count) of each refusal
 
     def __len__(self) -> int:
         return len(self._subs)
@@ -76,9 +72,7 @@ class BatchedTakes:
                 qos.get_c_qos_profile(),  # type: ignore[no-untyped-call]
             )
         if owner is not None:
-            node, resolved = self._node, self._node.resolve_topic_name(topic)
-            gate = PublisherGate(owner, lambda: publisher_endpoints(node, resolved), GRAPH_REFRESH)
-            self._gates[topic] = HeldUntilKnown(gate)
+            self._gates[topic] = held_from(self._node, topic, owner, GRAPH_REFRESH)
 
     def owner(self, topic: str) -> str | None:
         held = self._gates.get(topic)
@@ -118,30 +112,18 @@ class BatchedTakes:
         return [(topic, data) for _, _, topic, data in heapq.merge(*lists, key=_reception)]
 
     def _take_gated(self, topic: str, handle: Any, held: HeldUntilKnown[Taken], taken: list[Taken]) -> None:
-        take, gate, now = self._taker.take_stamped_gid, held.gate, time.perf_counter()
+        take, now = self._taker.take_stamped_gid, time.perf_counter()
         for _ in range(MAX_PER_TOPIC):
             got = take(handle)
             if got is None:
                 break
-            item = (got[0], len(taken), topic, got[1])
-            if got[2] in gate.owned and not len(held):  # the usual case: a set lookup, no list
-                taken.append(item)
-            elif held.wanted(got[2], now):
-                taken.extend(held.offer(got[2], item, now))
+            taken.extend(held.take(got[2], (got[0], len(taken), topic, got[1]), now))
         if len(held):
             taken.extend(held.recheck(now))
         if held.dropped:
-            for who, n in held.dropped:
-                self._count_refused(topic, who, n)
-            held.dropped.clear()
-
-    def _count_refused(self, topic: str, who: str, n: int) -> None:
-        key = (topic, who or UNPLACED)
-        if key not in self.refused and len(self.refused) >= MAX_SENDERS:
-            key = (topic, OTHER_SENDERS)
-        self.refused[key] = self.refused.get(key, 0) + n
-        if self.on_refused is not None:
-            self.on_refused(topic, key[1], n)
+            for who, n in held.pop_dropped():
+                if self.on_refused is not None:
+                    self.on_refused(topic, who, n)
 
     def close(self) -> None:
         for topic in list(self._subs):

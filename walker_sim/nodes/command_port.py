@@ -1,4 +1,5 @@
-"""The simulator's command inputs: raw subscriptions on their own wait set and thread.
+"""The simulator's command inputs (and a controller's simulator inputs): raw subscriptions on their
+own wait set and thread.
 
 Why not ordinary subscriptions on the node's executor:
 
@@ -14,6 +15,11 @@ obey remapping); the executor does not know them. Callbacks run in this port's t
 node's lock (``walker_sim.ros_runtime.locked``). They get the CDR bytes, not a message: the
 simulator judges the publisher (GID) first and reads the command at fixed offsets
 (``walker_sim.ros_contract.parse_command``), deserializing only commands of another shape.
+
+A controller node takes the simulator's joint_states and model_description the same way, to judge
+their publisher too (rclpy's EventsExecutor hands a Waitable such as GidSubscription only part of
+a burst): on its own port, or, composed with the simulator (walker_control.nodes.container), on
+the simulator's.
 """
 
 from __future__ import annotations
@@ -48,9 +54,11 @@ class CommandPort:
     """Raw subscriptions served by one thread: ``add(topic, type, qos, callback)``, ``start()``,
     ``close()``. ``callback(data, gid)`` gets the serialized message and its publisher's GID."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, name: str = "simulator-commands") -> None:
         self._node = node
+        self._name = name  # the thread's
         self._ports: list[_Port] = []
+        self._retired: list[Any] = []  # removed handles, destroyed by the thread (or close())
         self._changed = True
         self._lock = threading.Lock()
         self._wake = _rclpy.GuardCondition(node.context.handle)
@@ -76,6 +84,25 @@ class CommandPort:
         self._wake.trigger_guard_condition()
         return handle
 
+    def remove(self, handle: Any) -> None:
+        """Stop serving the subscription ``add`` returned; it is destroyed once the thread no longer
+        waits on it (a wait set holds raw pointers: destroyed under a running wait, it would crash)."""
+        with self._lock:
+            kept = [p for p in self._ports if p.handle is not handle]
+            if len(kept) == len(self._ports):
+                return
+            self._ports = kept
+            self._retired.append(handle)
+            self._changed = True
+            if self._thread is None or not self._thread.is_alive():
+                self._destroy_retired()
+        self._wake.trigger_guard_condition()
+
+    def _destroy_retired(self) -> None:
+        for handle in self._retired:
+            handle.destroy_when_not_in_use()
+        self._retired.clear()
+
     def poll(self, callback: Callable[[], None] | None) -> None:
         """Call ``callback`` in this port's thread every POLL_PERIOD_NS (and after each message)
         until ``poll(None)``; asking again with the same callback changes nothing. The lockstep
@@ -91,7 +118,7 @@ class CommandPort:
         return int(handle.get_publisher_count())
 
     def start(self) -> None:
-        self._thread = threading.Thread(target=self._run, name="simulator-commands", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=self._name, daemon=True)
         self._thread.start()
 
     def _run(self) -> None:
@@ -103,6 +130,7 @@ class CommandPort:
             while not self._stop.is_set() and context.ok():
                 with self._lock:
                     if self._changed or wait_set is None:
+                        self._destroy_retired()  # no wait of this thread holds them now
                         ports = list(self._ports)
                         wait_set = _rclpy.WaitSet(len(ports), 1, 0, 0, 0, 0, context.handle)
                         self._changed = False
@@ -141,3 +169,4 @@ class CommandPort:
             for port in self._ports:
                 port.handle.destroy_when_not_in_use()
             self._ports.clear()
+            self._destroy_retired()

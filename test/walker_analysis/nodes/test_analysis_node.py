@@ -342,7 +342,7 @@ class _Publisher:
 
 
 def _refused(node: Any, topic: str, sender: str = f"{NS}/stranger") -> int:
-    return int(getattr(node._inputs, "refused", {}).get((topic, sender), 0))
+    return int(node.refusals.counts.get((topic, sender), 0))
 
 
 class _Analysed(NamedTuple):
@@ -441,7 +441,7 @@ def _analyse(ctx: Any, run: SampledRun, stranger: bool) -> _Analysed:
         sent = other.sent if other is not None else {}
         # every stranger's message reached the node (and was refused)
         reached = _spin_until(ex, lambda: all(_refused(node, t) == c for t, c in sent.items()))
-        assert reached, (node._inputs.refused, sent)
+        assert reached, (node.refusals.counts, sent)
         ex.spin_once(timeout_sec=0.05)
         return _Analysed(got, node, sent, diagnostics)
     finally:
@@ -481,7 +481,7 @@ def test_a_strangers_inputs_leave_every_output_as_the_simulator_alone_gives(gate
     # counted per (topic, publishing node), warned about, on /diagnostics
     stranger = f"{NS}/stranger"
     assert set(sent) == {"joint_states", "heel_strike", "status", "model_description"}
-    assert node._inputs.refused == {(t, stranger): c for t, c in sent.items()}
+    assert node.refusals.counts == {(t, stranger): c for t, c in sent.items()}
     assert node.refused_total == sum(sent.values())
     for topic in sent:
         warned = [w for w in node.log.warnings if w.startswith(f"refused {topic} from {stranger},")]

@@ -133,45 +133,56 @@ class _GidBacklog(_Backlog):
 
 def test_a_gated_topic_hands_on_only_its_owners_messages_in_reception_order() -> None:
     """Only the owner's messages (by publisher GID, as the graph places it) are handed on; a
-    stranger's are refused and counted by (topic, node); a GID the graph cannot place yet is held,
-    then handed on in its reception order (a restarted owner: new GIDs) or refused (a stranger)."""
-    from walker_analysis.nodes.batched_takes import OTHER_SENDERS, UNPLACED
-    from walker_sim.command_gate import HeldUntilKnown, PublisherGate
+    stranger's are refused and told (the node counts them by (topic, node): command_gate.Refusals);
+    a GID the graph cannot place yet is held, then handed on in its reception order (a restarted
+    owner: new GIDs) or refused (a stranger)."""
+    from walker_sim.command_gate import (
+        MAX_SENDERS,
+        OTHER_SENDERS,
+        UNPLACED,
+        HeldUntilKnown,
+        PublisherGate,
+        Refusals,
+    )
 
     owner, old, new, x, late = b"O" * 16, b"o" * 16, b"N" * 16, b"X" * 16, b"L" * 16
     graph = [("/ns/sim", owner), ("/ns/stranger", x)]
     backlog = _GidBacklog({"js": [], "plain": []})
     told: list[tuple[str, str, int]] = []
     takes = _fake_takes(backlog)
-    takes.on_refused = lambda *args: told.append(args)
+    refusals = Refusals("/ns/sim")
+
+    def on_refused(topic: str, who: str, n: int) -> None:
+        told.append((topic, who, n))
+        refusals.add(topic, who, n, 0.0)
+
+    takes.on_refused = on_refused
     takes._gates["js"] = HeldUntilKnown(PublisherGate("/ns/sim", lambda: list(graph), 0.0))
     backlog.push("js", (1, b"a", owner), (2, b"x1", x), (3, b"b", owner), (4, b"n1", new), (5, b"l1", late))
     backlog.queues["plain"].append((6, b"p"))  # an ungated topic: everything, as before
     assert takes.take_all() == [("js", b"a"), ("js", b"b"), ("plain", b"p")]
-    assert takes.refused == {("js", "/ns/stranger"): 1} and told == [("js", "/ns/stranger", 1)]
+    assert refusals.counts == {("js", "/ns/stranger"): 1} and told == [("js", "/ns/stranger", 1)]
     # the graph learns the new GID (the owner restarted) and the late one (a stranger's)
     graph[:] = [("/ns/sim", new), ("/ns/stranger", x), ("/ns/late", late)]
     backlog.push("js", (7, b"n2", new), (8, b"x2", x), (9, b"l2", late), (10, b"a2", old))
     assert takes.take_all() == [("js", b"n1"), ("js", b"n2")]  # n1 held, handed on in its order
-    assert takes.refused == {("js", "/ns/stranger"): 2, ("js", "/ns/late"): 2}
+    assert refusals.counts == {("js", "/ns/stranger"): 2, ("js", "/ns/late"): 2}
     assert len(takes._gates["js"]) == 1  # the old GID: not placed (yet), held
     graph.clear()  # the graph never places it: dropped after hold_s, counted as unplaced
     takes._gates["js"].hold_s = 0.0
     assert takes.take_all() == []
-    assert takes.refused[("js", UNPLACED)] == 1 and len(takes._gates["js"]) == 0
+    assert refusals.counts[("js", UNPLACED)] == 1 and len(takes._gates["js"]) == 0
     # a known stranger's flood costs no graph look-up (its GID is remembered)
     lookups = takes._gates["js"].gate.lookups
     backlog.push("js", *((20 + i, b"x", x) for i in range(1000)))
     assert takes.take_all() == [] and takes._gates["js"].gate.lookups == lookups
-    assert takes.refused[("js", "/ns/stranger")] == 1002
+    assert refusals.counts[("js", "/ns/stranger")] == 1002
     # a flood of senders with random names: counted apart up to MAX_SENDERS, then together
-    from walker_analysis.nodes import batched_takes
-
-    for i in range(batched_takes.MAX_SENDERS + 5):
+    for i in range(MAX_SENDERS + 5):
         graph.append((f"/ns/n{i}", bytes([i]) * 16))
         backlog.push("js", (100 + i, b"f", bytes([i]) * 16))
     takes.take_all()
-    assert len(takes.refused) == batched_takes.MAX_SENDERS + 1
-    assert takes.refused[("js", OTHER_SENDERS)] > 0
-    assert sum(takes.refused.values()) == 1005 + batched_takes.MAX_SENDERS + 5
+    assert len(refusals.counts) == MAX_SENDERS + 1
+    assert refusals.counts[("js", OTHER_SENDERS)] > 0
+    assert refusals.total == sum(refusals.counts.values()) == 1005 + MAX_SENDERS + 5
     takes.close()

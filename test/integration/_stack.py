@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import signal
 import subprocess
 import time
@@ -94,6 +95,28 @@ class Stack:
         )
         self.procs[name] = proc
         return proc
+
+    def start_process(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        """Any command as a child of the stack (its log, its teardown), e.g. a stranger's script."""
+        log_path = f"/tmp/compass_walker_test_{self.domain_id}_{name}.log"
+        log = open(log_path, "wb")  # noqa: SIM115 - closed in close()
+        self.logs[name] = (log, log_path)
+        proc = subprocess.Popen(
+            argv, env=self.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        self.procs[name] = proc
+        return proc
+
+    def start_container(self, nodes: list[tuple[str, str, dict[str, Any]]]) -> subprocess.Popen[bytes]:
+        """The ``container`` executable (child ``container``) with (executable, node name, params) nodes."""
+        argv: list[str] = []
+        for exe, name, params in nodes:
+            words = [exe, "--ros-args", "-r", f"__node:={name}"]
+            for k, v in params.items():
+                words += ["-p", f"{k}:={executables.ros_value(v)}"]
+            argv += ["--node", shlex.join(words)]
+        argv += ["--ros-args", "-r", f"__ns:={self.namespace}", "--log-level", "warn"]
+        return self.start_process("container", executables.command("container", argv))
 
     def log_text(self, name: str) -> str:
         log, path = self.logs[name]

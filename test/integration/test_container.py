@@ -14,7 +14,6 @@ ROS_DOMAIN_IDs 170..174; localhost discovery only.
 from __future__ import annotations
 
 import json
-import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -37,31 +36,6 @@ from walker_sim.ros_contract import REJECT_REASONS, saturate, stream_qos
 REPO = Path(__file__).resolve().parents[2]
 ROGUE = REPO / "test" / "walker_sim" / "nodes" / "rogue_publisher.py"
 CTL = "uvpdw_controller"
-
-
-def _node(exe: str, name: str, params: dict[str, Any]) -> list[str]:
-    words = [exe, "--ros-args", "-r", f"__node:={name}"]
-    for k, v in params.items():
-        words += ["-p", f"{k}:={executables.ros_value(v)}"]
-    return ["--node", shlex.join(words)]
-
-
-def start_process(stack: Any, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
-    """A child process registered with the stack (its log, its teardown)."""
-    log_path = f"/tmp/compass_walker_test_{stack.domain_id}_{name}.log"
-    log = open(log_path, "wb")  # noqa: SIM115 - closed by stack.close()
-    stack.logs[name] = (log, log_path)
-    proc = subprocess.Popen(argv, env=stack.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    stack.procs[name] = proc
-    return proc
-
-
-def start_container(stack: Any, nodes: list[tuple[str, str, dict[str, Any]]]) -> None:
-    argv: list[str] = []
-    for exe, name, params in nodes:
-        argv += _node(exe, name, params)
-    argv += ["--ros-args", "-r", f"__ns:={stack.namespace}", "--log-level", "warn"]
-    start_process(stack, "container", executables.command("container", argv))
 
 
 def _lockstep(duration: float, **extra: Any) -> dict[str, Any]:
@@ -92,7 +66,7 @@ def test_composed_lockstep_equals_the_separate_processes_bit_for_bit(make_stack:
 
     composed = make_stack(171)
     composed.record_states()
-    start_container(composed, [("simulator", "simulator", _lockstep(2.0)), (CTL, CTL, {})])
+    composed.start_container([("simulator", "simulator", _lockstep(2.0)), (CTL, CTL, {})])
     second = _states(composed, 1000)
     finished = composed.events("finished")[0]
     assert [s[0] for s in first] == [k * 2_000_000 for k in range(1001)]  # no tick lost
@@ -111,7 +85,7 @@ def test_composed_controllers_swap_and_a_stranger_is_refused(make_stack: Any) ->
     model = stack.latched("model_description")
     select = stack.node.create_publisher(String, "select_controller", stream_qos(10))
     rogue_argv = [sys.executable, str(ROGUE), f"{CTL}/effort_command", "--answer"]
-    start_process(stack, "rogue", [*rogue_argv, "--ros-args", "-r", f"__ns:={stack.namespace}"])
+    stack.start_process("rogue", [*rogue_argv, "--ros-args", "-r", f"__ns:={stack.namespace}"])
     # A controller in its own process beside the container (ros2 run still works).
     stack.start(CTL, name="uvpdw_own_process", params={"phi": 0.015})
     # No duration: a composed lockstep run is too fast to select by wall time within a few sim
@@ -121,8 +95,7 @@ def test_composed_controllers_swap_and_a_stranger_is_refused(make_stack: Any) ->
         controllers=["uvpdw_fast", "uvpdw_own_process"],
         wait_for_nodes=["tester", "rogue", "uvpdw_fast", "uvpdw_own_process"],
     )
-    start_container(
-        stack,
+    stack.start_container(
         [("simulator", "simulator", sim), (CTL, CTL, {"phi": 0.01}), (CTL, "uvpdw_fast", {"phi": 0.02})],
     )
     # volatile: a selection sent before the simulator's subscription matched would be lost
@@ -181,7 +154,7 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     bag = tmp_path / "frozen"
     recorder = stack.start("recorder", params={"output": str(bag)})
     sim = _lockstep(6.0, wait_for_nodes=["tester", "recorder"], wait_for_recorders=["recorder"])
-    start_container(stack, [("simulator", "simulator", sim), (CTL, CTL, {})])
+    stack.start_container([("simulator", "simulator", sim), (CTL, CTL, {})])
     stack.wait_event("started", 60.0)
     stack.frozen_for(recorder.pid, 3.0)
     finished = stack.finished_after_freeze(120.0)

@@ -3,7 +3,9 @@ every topic the stack's nodes subscribe (fuzz_publisher.py finds them in the gra
 run by `walker bringup` (simulator, controller, analysis, recorder, and bringup's own node). No
 node may die, and in lockstep the walker keeps its gait: after the fuzz it walks at the limit
 cycle's speed. A stranger's "fall" or "finished" on status does not end the run, and the analysis
-node analyses the simulator's inputs only: the fuzz's are refused by sender, none is analysed.
+node analyses the simulator's inputs only: the fuzz's are refused by sender, none is analysed;
+the controller answers the simulator's states only (the fuzz's joint_states and model_description
+are refused by sender, on its /diagnostics).
 
 ROS_DOMAIN_ID 154.
 """
@@ -80,11 +82,14 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     all_up = stack.spin_until(lambda: set(NODES) <= _alive(stack), 30.0)
     assert all_up, (_alive(stack), stack.log_text("bringup"))
     analysis: list[dict[str, str]] = []  # the analysis node's /diagnostics values
+    controller: list[dict[str, str]] = []  # the controller's
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == f"{stack.namespace}/analysis":
                 analysis.append({kv.key: kv.value for kv in status.values})
+            elif status.name == f"{stack.namespace}/uvpdw_controller":
+                controller.append({kv.key: kv.value for kv in status.values})
 
     stack.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, stream_qos(100))
     # A stranger announcing the end of the run: bringup only listens to the simulator.
@@ -141,6 +146,14 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
 
     assert stack.spin_until(refusals_reported, 10.0), analysis[-1:]
     assert analysis[-1]["dropped"] == "0" and int(analysis[-1]["refused"]) > 0, analysis[-1]
+    # ... and the controller answered none of the fuzz's states, nor took its model descriptions
+    fuzzed = [f"{t} from {stack.namespace}/fuzzer" for t in ("joint_states", "model_description")]
+
+    def controller_refused() -> bool:
+        by_sender = json.loads(controller[-1].get("refused_by_sender", "{}")) if controller else {}
+        return all(by_sender.get(key, 0) > 0 for key in fuzzed)
+
+    assert stack.spin_until(controller_refused, 10.0), controller[-1:]
     stack.spin_for(0.5)
     assert bringup.poll() is None, stack.log_text("bringup")
     assert set(NODES) <= _alive(stack), stack.log_text("bringup")

@@ -7,6 +7,14 @@ A law node is a wiring diagram:
   the simulator's;
 * subscribes ``joint_states`` and answers each message with one ``~/effort_command``
   (sensor_msgs/JointState, name + effort) stamped with the state's stamp;
+* takes ``joint_states`` (both subscriptions) and ``model_description`` only from the node its
+  read-only parameter ``simulator`` names (default "simulator", in the node's namespace), judged by
+  publisher GID against the graph as the simulator judges commands (walker_sim.command_gate,
+  walker_sim.ros_gid_subscription.held_from): anyone can publish a plausible state, and the
+  simulator would apply the answer. Others' messages are refused, counted by (topic, sender),
+  warned about at most once a second per topic and reported on /diagnostics. These subscriptions
+  are served with their publisher GIDs by a raw wait set in their own thread
+  (walker_sim.nodes.command_port), the simulator's when composed with it;
 * ``phi``, ``mu`` and ``torque_limit`` are dynamic parameters, validated by building the law with
   the new values (the law's ControlError is the rejection reason).
 
@@ -22,11 +30,12 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -36,9 +45,10 @@ from std_msgs.msg import String
 
 from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
-from walker_sim.command_gate import ReportLimiter
+from walker_sim.command_gate import HeldUntilKnown, Refusals, ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
+from walker_sim.nodes.command_port import CommandPort
 from walker_sim.ros_contract import (
     ANKLE,
     COMMAND_SUFFIX,
@@ -46,6 +56,7 @@ from walker_sim.ros_contract import (
     HIP,
     JOINT_STATES_LAYOUT,
     OK,
+    SIMULATOR_NODE,
     TOPIC_JOINT_STATES,
     TOPIC_MODEL,
     WARN,
@@ -55,9 +66,12 @@ from walker_sim.ros_contract import (
     latched_qos,
     lean_pub,
     parse_model_description,
+    qualified,
     shorten,
+    simulator_parameter_error,
     stream_qos,
 )
+from walker_sim.ros_gid_subscription import RECHECK_S, held_from
 from walker_sim.ros_runtime import (
     RosArgumentsError,
     RosSession,
@@ -72,6 +86,9 @@ EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
 STALE_S = 2.0  # s without a joint state before /diagnostics warns
 BOOTSTRAP_BURST = 0.15  # s: after its first message, the time the history takes to arrive
+GRAPH_REFRESH = 0.05  # s: shortest interval between two graph look-ups of a topic's publishers
+# the inputs taken from the simulator alone, as they are counted when refused
+STATES, BOOTSTRAP, MODEL = "joint_states", "joint_states (bootstrap)", "model_description"
 
 
 def _stamp_ns(msg: JointState) -> int:
@@ -87,7 +104,7 @@ class ControllerNode(Node):
     def __init__(self, node_name: str | None = None, *, state_port: Any = None, **kwargs: Any) -> None:
         """``state_port``: a :class:`walker_sim.nodes.command_port.CommandPort` of a simulator in
         this process (walker_control.nodes.container), whose thread then takes this node's
-        joint_states; None (its own process): the node's executor does."""
+        simulator inputs; None (its own process): a port of its own does, in its own thread."""
         super().__init__(node_name or f"{self.law_name}_controller", **kwargs)
         prime()  # the compiled law loaded now, not at the first state it must answer
         self.log = self.get_logger()  # type: ignore[no-untyped-call]
@@ -114,6 +131,7 @@ class ControllerNode(Node):
             n: self.get_parameter(n).value for n in (*self.gains, "torque_limit")
         }
         self._check_gains(self.values)
+        self.simulator = self._declare_simulator()
         self.add_on_set_parameters_callback(self._on_set_parameters)
         explain_undeclared_parameters(self)
 
@@ -121,43 +139,13 @@ class ControllerNode(Node):
         self._cmd_layout = JointStateLayout((ANKLE, HIP), 0, 0, 2)
         self._hip_index = 1
         self._pending: JointState | None = None
-        # joint_states in (volatile: any publisher matches; raw CDR, parsed at fixed offsets),
-        # effort_command out (pre-serialized CDR).
-        # volatile: transient_local commands made a frozen recorder stall this publisher and with it
-        # the lockstep run (1 in 4 runs beside two CPU hogs); the simulator's start-up wait lets a
-        # polling recorder subscribe before tick 0 instead (walker_sim/nodes/startup_wait.py)
+        # effort_command out (pre-serialized CDR). Volatile: transient_local commands made a frozen
+        # recorder stall this publisher and with it the lockstep run (1 in 4 runs beside two CPU
+        # hogs); the simulator's start-up wait lets a polling recorder subscribe before tick 0
+        # instead (walker_sim/nodes/startup_wait.py)
         self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
-        self.create_subscription(String, TOPIC_MODEL, self._on_model, latched_qos())
-        if state_port is None:
-            self.create_subscription(
-                JointState,
-                TOPIC_JOINT_STATES,
-                self._on_state_raw,
-                stream_qos(),
-                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
-                raw=True,
-            )
-        else:  # the same subscription (this node's, in the graph), served by the simulator's thread
-            state_port.add(
-                TOPIC_JOINT_STATES,
-                JointState,
-                stream_qos(),
-                lambda data, _gid: self._on_state_raw(data),
-                self,
-            )
-        # A controller that (re)starts while a lockstep run waits for it needs the state already
-        # published: a transient_local keep-last(1) subscription gets it from the simulator's
-        # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
-        self._bootstrap: Any = self.create_subscription(
-            JointState,
-            TOPIC_JOINT_STATES,
-            self._on_bootstrap_raw,
-            controller_state_qos(),
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False),
-            raw=True,
-        )
         self._bootstrap_best: JointState | None = None  # the newest state it delivered
         self._bootstrap_first = math.inf  # monotonic time of its first message
         self._bootstrap_until = time.monotonic() + BOOTSTRAP_S
@@ -166,9 +154,54 @@ class ControllerNode(Node):
         self._rx_wall = -math.inf
         self._diag_answered = self._diag_clipped = 0
         self._diag_wall = time.monotonic()
+        self.refusals = Refusals(self.simulator)  # inputs not from the simulator, not handed on
+        # The simulator's inputs as raw CDR with their publisher GIDs (rclpy's executors give no
+        # GID), each held until the graph places its publisher (a restarted simulator: new GIDs).
+        topics = {STATES: TOPIC_JOINT_STATES, BOOTSTRAP: TOPIC_JOINT_STATES, MODEL: TOPIC_MODEL}
+        self._from_sim = {k: held_from(self, t, self.simulator, GRAPH_REFRESH) for k, t in topics.items()}
+        self._handlers: dict[str, Callable[[bytes], None]] = {
+            STATES: self._on_state_raw,
+            BOOTSTRAP: self._on_bootstrap_raw,
+            MODEL: self._on_model_raw,
+        }
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(RECHECK_S, self._recheck_held, clock=steady)
         self.diagnostics = Diagnostics(self, self._diagnostics)
+        # Composed (walker_control.nodes.container): the simulator's command thread takes this
+        # node's joint_states too, so that one thread runs the tick, the law and the next tick.
+        self._own_port = state_port is None
+        self.port: CommandPort = (
+            CommandPort(self, f"{self.get_name()}-inputs") if self._own_port else state_port
+        )
+        with self.lock:  # a composed port's thread serves these at once: after every attribute
+            self.port.add(TOPIC_MODEL, String, latched_qos(), self._gated(MODEL), self)
+            self.port.add(TOPIC_JOINT_STATES, JointState, stream_qos(), self._gated(STATES), self)
+            # A controller that (re)starts while a lockstep run waits for it needs the state already
+            # published: a transient_local keep-last(1) subscription gets it from the simulator's
+            # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
+            self._bootstrap: Any = self.port.add(
+                TOPIC_JOINT_STATES, JointState, controller_state_qos(), self._gated(BOOTSTRAP), self
+            )
+        if self._own_port:
+            self.port.start()
 
     # --- parameters ---------------------------------------------------------------------------
+    def _declare_simulator(self) -> str:
+        """The read-only ``simulator`` parameter, checked, as a fully qualified node name."""
+        text = "the node whose joint_states and model_description count (read-only): a node name in "
+        text += "this node's namespace or fully qualified (/ns/name)"
+        descriptor = ParameterDescriptor(description=text, read_only=True)
+        try:
+            value = self.declare_parameter("simulator", SIMULATOR_NODE, descriptor).value
+        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            raise ControlError(
+                f"simulator: wrong parameter type: expected a string, a node name ({exc})"
+            ) from None
+        why = simulator_parameter_error(value)
+        if why is not None:
+            raise ControlError(why)
+        return qualified(value, self.get_namespace())
+
     def _check_gains(self, values: dict[str, float]) -> None:
         """Validate gains without a model (the model only adds the feet check)."""
         for name, v in values.items():
@@ -247,6 +280,47 @@ class ControllerNode(Node):
         if n is not None:
             self.log.warning(f"{message} ({n} so far)")
 
+    def _gated(self, key: str) -> Callable[[bytes, bytes], None]:
+        """The port's callback for input ``key``: the simulator's messages on to their handler."""
+        held, handle = self._from_sim[key], self._handlers[key]
+
+        def on_data(data: bytes, gid: bytes) -> None:
+            with self.lock:
+                for each in held.take(gid, data, time.perf_counter()):
+                    handle(each)
+                if held.dropped:
+                    self._refused(key, held)
+
+        return on_data
+
+    @locked
+    def _recheck_held(self) -> None:
+        """Hand on what waited for the graph to place its publisher, refuse what it placed elsewhere."""
+        now = time.perf_counter()
+        for key, held in self._from_sim.items():
+            if len(held):
+                for each in held.recheck(now):
+                    self._handlers[key](each)
+            if held.dropped:
+                self._refused(key, held)
+
+    def _refused(self, key: str, held: HeldUntilKnown[bytes]) -> None:
+        now = time.perf_counter()
+        for who, n in held.pop_dropped():
+            warning = self.refusals.add(key, who, n, now)
+            if warning is not None:
+                self.log.warning(warning)
+
+    def _on_model_raw(self, data: bytes) -> None:
+        try:
+            msg = deserialize_message(data, String)
+        except Exception as exc:  # rclpy's RMWError: bytes that are no String
+            self._warn(
+                "model", f"ignored model_description bytes that do not deserialize: {shorten(str(exc), 120)}"
+            )
+            return
+        self._on_model(msg)
+
     def _on_bootstrap_raw(self, data: bytes) -> None:
         msg = self._deserialize(data)
         if msg is not None:
@@ -280,8 +354,9 @@ class ControllerNode(Node):
         if best is not None and _stamp_ns(best) > self._last_stamp:
             self._on_state(best)
         if self._bootstrap is not None:
-            self.destroy_subscription(self._bootstrap)
+            self.port.remove(self._bootstrap)
             self._bootstrap = None
+            self._from_sim.pop(BOOTSTRAP, None)
         self.destroy_timer(self._bootstrap_timer)
 
     @locked
@@ -299,16 +374,34 @@ class ControllerNode(Node):
             "commands": self.answered,
             "clipped": self.clipped,
             "model": "received" if self.model is not None else "waiting for model_description",
+            "simulator": self.simulator,
+            **self.refusals.values(),
         }
+        fresh = self.refusals.fresh()
         if self.fatal is not None:
             return ERROR, self.fatal, values
         if self.model is None:
             return WARN, "waiting for the simulator's model_description", values
         if now - self._rx_wall > STALE_S:
             return WARN, f"no joint_states for {min(now - self._rx_wall, 1e9):.1f} s", values
+        if fresh:
+            return WARN, f"{fresh} messages not from {self.simulator} refused in the last second", values
         if clipped:
             return WARN, f"{clipped} commands clipped at torque_limit in the last second", values
         return OK, f"{self.law_name}: {rate:.0f} commands/s", values
+
+    def failed(self) -> bool:
+        """The law cannot run, or this node's own input thread ended with an error."""
+        return self.fatal is not None or (self._own_port and self.port.error is not None)
+
+    def stop_inputs(self) -> None:
+        """End this node's own input thread (composed, the simulator's port is the container's)."""
+        if self._own_port:
+            self.port.close()
+
+    def destroy_node(self) -> None:
+        self.stop_inputs()
+        super().destroy_node()  # type: ignore[no-untyped-call]
 
     def _die(self, message: str) -> None:
         self.fatal = message
@@ -381,7 +474,9 @@ def controller_help(cls: type[ControllerNode]) -> str:
         "[--ros-args -r __ns:=/walker -r __node:=NAME -p NAME:=VALUE]\n\n"
         f"{(cls.__doc__ or '').strip()}\n\n"
         f"dynamic parameters: {gains}, torque_limit (double, N m)\n"
-        "subscribes joint_states and the latched model_description; publishes ~/effort_command\n"
+        "read-only parameter: simulator (string, default simulator): the node whose inputs count\n"
+        "subscribes joint_states and the latched model_description (the simulator's only); "
+        "publishes ~/effort_command\n"
         "exit codes: 0 stopped normally, 1 law unusable for the simulator's model, 2 invalid parameters\n"
     )
 
@@ -401,11 +496,16 @@ def run_controller(cls: type[ControllerNode], argv: Sequence[str] | None = None)
                 except ControlError as exc:
                     print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
                     return EXIT_USAGE
-                spin(node, stop, until=lambda: node is not None and node.fatal is not None)
-                return EXIT_FATAL if node.fatal is not None else EXIT_OK
+                spin(node, stop, until=lambda: node is not None and node.failed(), on_stop=node.stop_inputs)
+                if node.port.error is not None:
+                    print(
+                        f"{cls.law_name}_controller: its input thread failed: {node.port.error!r}",
+                        file=sys.stderr,
+                    )
+                return EXIT_FATAL if node.failed() else EXIT_OK
             finally:
                 if node is not None:  # only after the executor stopped (ros_runtime)
-                    node.destroy_node()  # type: ignore[no-untyped-call]
+                    node.destroy_node()
     except RosArgumentsError as exc:
         print(f"{cls.law_name}_controller: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -1,8 +1,8 @@
 """Controller nodes as processes: one command per joint_states with its stamp and the law's torque,
 dynamic gains validated, and a law the feet cannot use is a clear, non-zero exit.
 
-The test node plays the simulator (latched model_description, joint_states). ROS_DOMAIN_IDs
-21..23 and 155 (input that is not the simulator's), one per test.
+The test node plays the simulator (a node named simulator: latched model_description, joint_states).
+ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -32,14 +33,18 @@ LAWS = ("passive", "vpdw", "ctr", "uvpdw")
 
 
 class FakeSimulator:
+    """A node named ``simulator`` in the stack's namespace: the only one a controller listens to."""
+
     def __init__(self, stack: Any, params: WalkerParameters, controller: str) -> None:
         self.stack = stack
-        self.model_pub = stack.node.create_publisher(String, "model_description", latched_qos())
+        self.node = Node("simulator", namespace=stack.namespace, context=stack.ctx)
+        stack.executor.add_node(self.node)
+        self.model_pub = self.node.create_publisher(String, "model_description", latched_qos())
         desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
         self.model_pub.publish(String(data=json.dumps(desc)))
-        self.js_pub = stack.node.create_publisher(JointState, "joint_states", stream_qos())
+        self.js_pub = self.node.create_publisher(JointState, "joint_states", stream_qos())
         self.commands: list[JointState] = []
-        self.command_sub = stack.node.create_subscription(
+        self.command_sub = self.node.create_subscription(
             JointState, f"{controller}/effort_command", self.commands.append, stream_qos(100)
         )
 
@@ -183,3 +188,61 @@ def test_controller_survives_garbage_model_descriptions_and_states(make_stack: A
     log = stack.log_text("uvpdw_controller")
     assert "ignored a model_description that is not one" in log and "Traceback" not in log
     assert "non-finite" in log
+
+
+BAD_SIMULATORS = (
+    ("bad name!", "alphanumerics"),
+    ("", "empty"),
+    ("1simulator", "number"),
+    ("/walker/", "empty"),
+    ("/1ns/simulator", "namespace"),
+)
+
+
+def test_the_simulator_parameter_is_checked_and_read_only(ros_domain: Any) -> None:
+    """``simulator`` names the only node whose joint_states and model_description count, as the
+    analysis node's does: checked with rcl's name rules, resolved in the node's namespace, read-only."""
+    from rclpy.parameter import Parameter
+
+    from walker_control.errors import ControlError
+    from walker_control.nodes.uvpdw_controller import UVPDWController
+
+    ctx = ros_domain(186)
+    for bad, why in BAD_SIMULATORS:
+        with pytest.raises(ControlError, match="simulator=") as caught:
+            UVPDWController(context=ctx, parameter_overrides=[Parameter("simulator", value=bad)])
+        assert why in str(caught.value) and "expected a node name" in str(caught.value), str(caught.value)
+    for value, resolved in (
+        (None, "/walker/simulator"),
+        ("player", "/walker/player"),
+        ("/elsewhere/simulator", "/elsewhere/simulator"),
+    ):
+        overrides = [] if value is None else [Parameter("simulator", value=value)]
+        node = UVPDWController(context=ctx, namespace="/walker", parameter_overrides=overrides)
+        try:
+            assert node.simulator == resolved
+            assert all(held.gate.owner == resolved for held in node._from_sim.values())
+            result = node.set_parameters([Parameter("simulator", value="other")])[0]
+            assert not result.successful and "read-only" in result.reason
+            assert node.simulator == resolved
+        finally:
+            node.destroy_node()
+
+
+@pytest.mark.parametrize("container", [False, True], ids=["own_process", "container"])
+def test_a_bad_simulator_parameter_is_a_usage_error(container: bool) -> None:
+    """One line naming the value, what is wrong and what is right; exit code 2, as every usage error."""
+    ros = ["--ros-args", "-p", "simulator:=1simulator"]
+    if container:
+        argv = ["-m", "walker_control.nodes.container", "--node", " ".join(["uvpdw_controller", *ros])]
+        prog = "container"
+    else:
+        argv = ["-m", "walker_control.nodes.uvpdw_controller", *ros]
+        prog = "uvpdw_controller"
+    env = dict(
+        os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID="186", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"
+    )
+    out = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=60, env=env)
+    assert out.returncode == 2, out.stderr
+    line = f"{prog}: error: simulator='1simulator': expected a node name (simulator, /walker/simulator): "
+    assert line in out.stderr and "number" in out.stderr and "Traceback" not in out.stderr, out.stderr

@@ -88,10 +88,14 @@ def test_a_strangers_states_and_model_do_not_move_the_walker(
     assert [s[0] for s in states] == [k * PERIOD_NS for k in range(ticks + 1)], "a tick is missing"
     # the stranger was there all along: it answered the simulator's states
     assert "stranger: subscribed" in stack.log_text("stranger")
-    # No command answers a stranger's state (its off-grid stamps), none is rejected by the simulator.
-    assert stack.spin_until(lambda: len(commands) >= ticks, 10.0)
-    assert [c for c in commands if c % PERIOD_NS] == []
+    # No command answers a stranger's state (its off-grid stamps): none is rejected by the simulator,
+    # which takes every command (an answer to an off-grid state is a bad_stamp there), and none of
+    # those the tester got has such a stamp (it may miss some of a fast composed run's: the
+    # simulator does not wait for its acknowledgements on the controller's volatile topic).
     assert sum(finished["rejected"].values()) == 0, finished["rejected"]
+    last = (ticks - 1) * PERIOD_NS
+    assert stack.spin_until(lambda: bool(commands) and max(commands) >= last, 10.0), len(commands)
+    assert len(commands) > ticks // 2 and [c for c in commands if c % PERIOD_NS] == []
     assert finished["watchdog"] == 0 and finished["falls"] == 0
     # Every applied torque is the law (simulator's model) on the simulator's previous state.
     assert stack.spin_until(lambda: bool(model), 5.0)

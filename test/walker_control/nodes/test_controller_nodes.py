@@ -113,6 +113,13 @@ def test_uvpdw_answers_each_state_with_its_stamp_and_dynamic_phi(make_stack: Any
     assert stack.spin_until(lambda: len(sim.commands) == len(STATES) + 1, 10.0)
     assert sim.commands[-1].effort[0] == _expected(params, "uvpdw", STATES[0], phi=0.02)[1]
 
+    def joint_states_subscriptions() -> int:
+        infos = sim.node.get_subscriptions_info_by_topic("/walker/joint_states")
+        return sum(i.node_name == "uvpdw_controller" for i in infos)
+
+    # the bootstrap subscription is gone once it has done its job (or after BOOTSTRAP_S)
+    assert stack.spin_until(lambda: joint_states_subscriptions() == 1, 15.0), joint_states_subscriptions()
+
 
 def test_ctr_on_flat_feet_commands_both_joints_with_mu(make_stack: Any) -> None:
     stack = make_stack(22)

@@ -9,8 +9,9 @@ no semaphore, no receive thread). On top of that the controllers' joint_states s
 served by the simulator's command thread (``CommandPort``): publishing state k queues it for the
 controller, the same thread then takes it, evaluates the law, publishes the command, takes that
 and integrates tick k+1, with no thread wake-up and no hand-over of the GIL in between.
-Everything else (timers, parameter services, the latched topics) runs on one EventsExecutor in
-the main thread.
+The controllers' model_description and bootstrap subscriptions are served there too, with their
+publisher GIDs (a controller takes them from its ``simulator`` only); everything else (timers,
+parameter services, the simulator's latched topics) runs on one EventsExecutor in the main thread.
 
 Usage (``walker bringup --compose`` builds this command line)::
 

@@ -281,7 +281,9 @@ def test_tick_0_waits_for_a_recorder_of_the_commands(make_stack: Any) -> None:
         finished = stack.wait_event("finished", 120.0)
         ticks = round(duration * 1e9 / DT_NS)
         assert finished["tick"] == ticks
-        assert stack.spin_until(lambda: len(stamps) >= ticks, 20.0), len(stamps)
+        got = stack.spin_until(lambda: len(stamps) >= ticks, 20.0)
+        missing = sorted(set(range(ticks)) - {round(s / DT_NS) for s in stamps})
+        assert got, f"{len(stamps)} of {ticks} commands; missing ticks {missing[:10]}...{missing[-10:]}"
         assert stamps[:ticks] == [k * DT_NS for k in range(ticks)]  # from the answer to tick 0 on
     finally:
         stack.executor.remove_node(recorder)

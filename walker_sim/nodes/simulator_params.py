@@ -17,7 +17,7 @@ from walker_sim.errors import ParameterError, StateError
 from walker_sim.hybrid import SimulationLimits
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import SPECS, Feet, WalkerParameters
-from walker_sim.ros_contract import QUEUE_DEPTH, controller_name_error, shorten
+from walker_sim.ros_contract import QUEUE_DEPTH, controller_name_error, node_name_error, shorten
 from walker_sim.sim_config import (
     DYNAMIC_PARAMS,
     MODEL_PARAMS,
@@ -158,6 +158,7 @@ def declare_and_read(node: Node) -> SimConfig:
                 f"controller name {shorten(n)!r} is invalid ({why}): expected a ROS node name "
                 "(ASCII letters, digits and '_', not starting with a digit)"
             )
+    waits = {name: node_names(name, get_list(name)) for name in ("wait_for_nodes", "wait_for_recorders")}
     terrain = read_terrain(
         get_list("terrain"), get("terrain_sigma"), get("terrain_seed"), get("terrain_steps"), params.l
     )
@@ -176,8 +177,8 @@ def declare_and_read(node: Node) -> SimConfig:
         max_leg_angle=get("max_leg_angle"),
         max_step_time=get("max_step_time"),
         duration=get("duration"),
-        wait_for_nodes=[str(s).strip() for s in get_list("wait_for_nodes") if str(s).strip()],
-        wait_for_recorders=[str(s).strip() for s in get_list("wait_for_recorders") if str(s).strip()],
+        wait_for_nodes=waits["wait_for_nodes"],
+        wait_for_recorders=waits["wait_for_recorders"],
         startup_timeout=get("startup_timeout"),
         queue_depth=depth,
         stats_period=get("stats_period"),
@@ -186,6 +187,24 @@ def declare_and_read(node: Node) -> SimConfig:
         max_push=get("max_push"),
         terrain=terrain,
     )
+
+
+def node_names(parameter: str, values: list[Any]) -> list[str]:
+    """A list of node names to wait for (blank entries dropped), or ConfigError naming the bad one:
+    a name no node can have would be waited for until startup_timeout."""
+    names = []
+    for i, value in enumerate(values):
+        name = str(value).strip()
+        if not name:
+            continue
+        why = node_name_error(name)
+        if why is not None:
+            raise ConfigError(
+                f"{parameter}[{i}]={shorten(name)!r} is invalid ({why}): expected a node name "
+                "(recorder, /walker/recorder)"
+            )
+        names.append(name)
+    return names
 
 
 HELP = f"""usage: simulator [-h] [--ros-args -p NAME:=VALUE ... --params-file FILE -r __ns:=/walker]

@@ -85,6 +85,11 @@ def _sim(args: list[str], domain: int) -> subprocess.CompletedProcess[str]:
         (["-p", "initial_gait.law:=ctr"], "ankle actuator"),
         (["-p", "rate:=-5.0"], "rate=-5.0 is invalid"),
         (["-p", "torque_limit:=0.0"], "torque_limit=0.0 is invalid"),
+        # a node name no node can have would be waited for until startup_timeout
+        (["-p", "wait_for_recorders:=[recorder, 1recorder]"], "wait_for_recorders[1]='1recorder' is invalid"),
+        (["-p", "wait_for_nodes:=['rec order']"], "wait_for_nodes[0]='rec order' is invalid"),
+        (["-p", "wait_for_nodes:=['/walker//analysis']"], "expected a node name"),
+        (["-p", "wait_for_recorders:=['r\u00e9corder']"], "only ASCII"),
     ],
 )
 def test_invalid_startup_parameters_give_one_line_and_exit_2(args: list[str], expected: str) -> None:

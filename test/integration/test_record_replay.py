@@ -69,6 +69,7 @@ def test_lockstep_bag_holds_every_tick_without_gaps(recorded: Path) -> None:
     counts = {t.name: t.count for t in reader.topics()}
     assert counts[f"{NS}/com_pose"] == len(ticks)
     assert counts["/clock"] == len(ticks)
+    assert counts[f"{NS}/uvpdw_controller/effort_command"] == len(ticks)  # the answer to every tick
     # the analysis node's scalars too (every publish_every = 10th sample, the 10th the first), all
     # of them: a recorder that subscribed late would lose the first ones silently (no hole between
     # the stamps it did get). (Its vectors skip the singular samples: not countable so.)

@@ -251,7 +251,7 @@ def test_tick_0_waits_for_a_recorder_of_the_commands(make_stack: Any) -> None:
     (volatile) effort_command, so it gets the answer to every tick (a recorder that subscribed late
     once got none of a run's 1,500 commands)."""
     from rclpy.node import Node
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     stack = make_stack(176)
     stack.start("uvpdw_controller")
@@ -269,7 +269,13 @@ def test_tick_0_waits_for_a_recorder_of_the_commands(make_stack: Any) -> None:
     assert not stack.events("started")  # the controller and the tester are there: it waits for the recorder
     recorder = Node("late_recorder", namespace=NS, context=stack.ctx)
     stamps: list[int] = []
-    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    # as the recorder subscribes (the publishers' durability): a match that comes late on the
+    # controller's side still delivers the first commands from the writer's history
+    keep_all = QoSProfile(
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     recorder.create_subscription(
         JointState,
         f"{NS}/uvpdw_controller/effort_command",

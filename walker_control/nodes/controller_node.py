@@ -56,6 +56,7 @@ from walker_sim.ros_contract import (
     HIP,
     JOINT_STATES_LAYOUT,
     OK,
+    QUEUE_DEPTH,
     SIMULATOR_NODE,
     TOPIC_JOINT_STATES,
     TOPIC_MODEL,
@@ -63,6 +64,7 @@ from walker_sim.ros_contract import (
     Diagnostics,
     ModelDescriptionError,
     controller_state_qos,
+    history_qos,
     latched_qos,
     lean_pub,
     parse_model_description,
@@ -143,7 +145,10 @@ class ControllerNode(Node):
         # recorder stall this publisher and with it the lockstep run (1 in 4 runs beside two CPU
         # hogs); the simulator's start-up wait lets a polling recorder subscribe before tick 0
         # instead (walker_sim/nodes/startup_wait.py)
-        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", stream_qos())
+        # transient_local, as the simulator's per-tick topics: a recorder whose subscription this
+        # writer matches late (the graph knew it, so tick 0 went ahead) still gets the first
+        # commands, from the history a reliable writer keeps anyway (44 of 500 were lost once)
+        self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", history_qos(QUEUE_DEPTH))
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
         self._bootstrap_best: JointState | None = None  # the newest state it delivered

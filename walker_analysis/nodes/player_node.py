@@ -13,11 +13,18 @@ Parameters (read-only once started):
 
 Messages are published as the recorded bytes (no deserialization); each publisher offers the
 reliability and durability the recorded publishers offered (transient_local stays latched).
+No reliable subscriber loses a message to a slow host or a stall: a KEEP_LAST publisher waits for
+its subscribers' acknowledgements every half history (nodes/ack_points.py), so it never overwrites
+a sample not yet acknowledged, and the player waits for the last acknowledgements before it exits.
+Held there, a paced replay falls behind the bag's timing, then catches up: it says so (a warning,
+``behind_s`` on /diagnostics), it does not drop messages to keep time.
 Exits 0 when done (1 when the bag cannot be read: one line naming the file and, for a corrupt
 chunk, its offset and topics; 2 on bad parameters); SIGINT/SIGTERM stop. What the bag layer
 could work around (a garbage metadata.yaml) is logged as a warning. Split bags play as one.
-/diagnostics (1 Hz, from the playing loop): state, published, topics, rate, dropped; WARN after
-a dropped message, ERROR when the bag turns out unreadable. The playing loop runs in the main
+/diagnostics (1 Hz, from the playing loop): state, published, topics, rate, dropped, behind_s
+(most behind the bag's timing so far), ack_wait_s (s waiting for acknowledgements), ack_stalls;
+WARN after a dropped message, a stalled acknowledgement point or more than LATE_WARN_S behind,
+ERROR when the bag turns out unreadable. The playing loop runs in the main
 thread; an executor spins the node in a second one the whole time, so its services (parameters,
 type description) answer while it plays, as ``ros2 param list /player`` expects.
 """
@@ -33,7 +40,6 @@ from typing import Any, cast
 
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.duration import Duration
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -50,6 +56,7 @@ from rosgraph_msgs.msg import Clock
 from walker_analysis.bag.errors import BagError
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.reader import BagReader, TopicSummary
+from walker_analysis.nodes.ack_points import AckPoints
 from walker_sim.ros_contract import DIAGNOSTICS_PERIOD, ERROR, OK, WARN, Diagnostics
 from walker_sim.ros_runtime import (
     RosArgumentsError,
@@ -65,8 +72,14 @@ EXIT_OK = 0
 EXIT_BAG_ERROR = 1
 EXIT_BAD_PARAMETERS = 2
 CLOCK_TOPIC = "/clock"
-ACK_TIMEOUT_S = 5.0  # at the end: wait this long for the subscribers to acknowledge everything
-STALL_TIMEOUT_S = 10.0  # rate 0: give up a message when its subscribers take nothing for this long
+ACK_TIMEOUT_S = 10.0  # at the end: wait this long for the subscribers to acknowledge everything
+# rate 0: give up a message when its subscribers take nothing for this long; an acknowledgement
+# point held this long is given up too
+STALL_TIMEOUT_S = 10.0
+# a reliable KEEP_LAST publisher's history when the bag does not know the recorded depth (rosbag2
+# records 'unknown', depth 0): the stack's own QUEUE_DEPTH (walker_sim.ros_contract)
+REPLAY_DEPTH = 1000
+LATE_WARN_S = 0.1  # a paced message published this much after its time is reported
 SLEEP_SLICE_S = 0.05
 SETTLE_S = 0.2  # after the subscribers matched, let the rest of discovery finish
 RCLError: type[Exception] = cast(Any, rclpy_implementation).RCLError
@@ -114,9 +127,13 @@ def validate_parameter(name: str, value: Any) -> str | None:
 def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> QoSProfile:
     """The publisher QoS replaying a topic recorded with ``profiles``.
 
-    Latched (transient_local) topics keep their recorded depth (1 when unknown) so late joiners
-    get the last message(s), as from the original publisher. Otherwise rate 0 uses reliable
-    KEEP_ALL (publishing blocks while a subscriber is behind) and paced playback KEEP_LAST(1000).
+    Latched (transient_local) topics keep their recorded depth so late joiners get the last
+    message(s), as from the original publisher; REPLAY_DEPTH when unknown, as rosbag2 records it
+    (the stack's latched streams, joint_states among them, keep as many; with depth 1 the player
+    paced joint_states through a one-sample history, and a subscriber lagging by two samples lost
+    one). Otherwise rate 0 uses reliable KEEP_ALL (publishing blocks while a subscriber is behind)
+    and paced playback KEEP_LAST(REPLAY_DEPTH) or the recorded depth if larger. A reliable
+    KEEP_LAST publisher is flow-controlled by acknowledgement points (ack_points).
     """
     reliable = as_fast_as_possible or not profiles or any(p.reliability != "best_effort" for p in profiles)
     latched = bool(profiles) and all(p.durability == "transient_local" for p in profiles)
@@ -127,12 +144,13 @@ def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> Qo
         return cast(
             QoSProfile, qos(history=HistoryPolicy.KEEP_ALL, reliability=reliability, durability=durability)
         )
-    depth = max([p.depth for p in profiles if p.history == "keep_last"] or [1]) if latched else 1000
+    known = [p.depth for p in profiles if p.history == "keep_last" and p.depth > 0]
+    depth = (max(known) if known else REPLAY_DEPTH) if latched else max([*known, REPLAY_DEPTH])
     return cast(
         QoSProfile,
         qos(
             history=HistoryPolicy.KEEP_LAST,
-            depth=max(depth, 1),
+            depth=depth,
             reliability=reliability,
             durability=durability,
         ),
@@ -153,6 +171,9 @@ class PlayerNode(Node):
             self.log.warning(warning)
         self.published = 0
         self.dropped = 0
+        self.behind_s = 0.0  # the most a paced message was published after its time
+        self._late_warned = -float("inf")  # monotonic time of the last 'behind' warning
+        self.acks = AckPoints(STALL_TIMEOUT_S)
         self.state = "waiting for subscribers"
         self.error: BagError | None = None
         # Published from the playing loop (the executor thread only serves the node's services).
@@ -163,7 +184,9 @@ class PlayerNode(Node):
         played = {CLOCK_TOPIC} & set(self._players)
         self._clock_publisher: Publisher | None = None
         if self.settings.clock and not played:
-            self._clock_publisher = self.create_publisher(Clock, CLOCK_TOPIC, self._clock_qos())
+            clock_qos = self._clock_qos()
+            self._clock_publisher = self.create_publisher(Clock, CLOCK_TOPIC, clock_qos)
+            self._track_acks(CLOCK_TOPIC, self._clock_publisher, clock_qos)
         self._last_clock_ns: int | None = None
 
     # -- parameters -----------------------------------------------------------------------------
@@ -204,7 +227,8 @@ class PlayerNode(Node):
     def _clock_qos(self) -> QoSProfile:
         if self.as_fast_as_possible:
             return offered_qos([], True)
-        return cast(QoSProfile, cast(Any, QoSProfile)(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+        qos: Any = QoSProfile
+        return cast(QoSProfile, qos(depth=REPLAY_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
 
     def _setup_publishers(self) -> None:
         available = {topic.name: topic for topic in self.reader.topics()}
@@ -221,6 +245,13 @@ class PlayerNode(Node):
                 continue
             qos = offered_qos(topic.qos, self.as_fast_as_possible)
             self._players[name] = self.create_publisher(message_type, name, qos)
+            self._track_acks(name, self._players[name], qos)
+
+    def _track_acks(self, topic: str, publisher: Publisher, qos: QoSProfile) -> None:
+        """Reliable publishers are waited for at the end; KEEP_LAST ones at points, too."""
+        if qos.reliability == ReliabilityPolicy.RELIABLE:
+            keep_last = qos.history == HistoryPolicy.KEEP_LAST
+            self.acks.add(topic, publisher, qos.depth if keep_last else None)
 
     @property
     def topics(self) -> list[str]:
@@ -235,11 +266,18 @@ class PlayerNode(Node):
             "dropped": self.dropped,
             "topics": len(self._players),
             "rate": self.settings.rate,
+            "behind_s": round(self.behind_s, 4),
+            "ack_wait_s": round(self.acks.waited_s, 4),
+            "ack_stalls": self.acks.stalls,
         }
         if self.error is not None:
             return ERROR, f"cannot read the bag: {self.error}", values
         if self.dropped:
             return WARN, f"{self.state}; dropped {self.dropped} messages (subscribers stalled)", values
+        if self.acks.stalls:
+            return WARN, f"{self.state}; {self.acks.stalls} acknowledgement points given up", values
+        if self.behind_s > LATE_WARN_S:
+            return WARN, f"{self.state}; up to {self.behind_s:.2f} s behind the bag's timing", values
         return OK, f"{self.state}; published {self.published} messages", values
 
     def _tick_diagnostics(self, force: bool = False) -> None:
@@ -273,8 +311,18 @@ class PlayerNode(Node):
             self._tick_diagnostics()
             time.sleep(min(remaining, SLEEP_SLICE_S))
 
+    def _ack_point(self, topic: str, stop: StopRequest) -> None:
+        """Before a publication on ``topic``: at an acknowledgement point, wait for the acks."""
+        acked = self.acks.before_publish(topic, lambda: stop.requested, self._tick_diagnostics)
+        if not acked and not stop.requested:
+            self.log.warning(
+                f"the subscribers of {topic} did not acknowledge everything within "
+                f"{STALL_TIMEOUT_S} s: going on (one that stays behind loses messages)"
+            )
+
     def _publish(self, topic: str, publisher: Publisher, data: bytes, stop: StopRequest) -> None:
         """Publish ``data``; a full KEEP_ALL history (rate 0, subscriber behind) blocks and retries."""
+        self._ack_point(topic, stop)
         deadline: float | None = None
         while True:
             try:
@@ -292,17 +340,33 @@ class PlayerNode(Node):
                     return
         self.published += 1
 
-    def _wait_acked(self, topics: set[str] | None = None) -> None:
-        for name, publisher in self._players.items():
-            if topics is None or name in topics:
-                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
-        if self._clock_publisher is not None:
-            self._clock_publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+    def _wait_acked(self, stop: StopRequest) -> None:
+        """Before exit: every reliable subscriber acknowledged everything (or ACK_TIMEOUT_S passed):
+        a subscriber that is behind would lose what it has not received once the writer is gone."""
+        left = self.acks.wait_all(ACK_TIMEOUT_S, lambda: stop.requested, self._tick_diagnostics)
+        if left and not stop.requested:
+            self.log.warning(
+                f"exiting with messages on {', '.join(left)} not acknowledged by every subscriber "
+                f"after {ACK_TIMEOUT_S} s: they may miss the last ones"
+            )
 
-    def _publish_clock(self, log_time_ns: int) -> None:
+    def _note_lateness(self, due_ns: int) -> None:
+        """A paced message published ``now - due`` late: kept as behind_s, warned once a second."""
+        late = (time.monotonic_ns() - due_ns) / 1e9
+        self.behind_s = max(self.behind_s, late)
+        now = time.monotonic()
+        if late > LATE_WARN_S and now - self._late_warned >= DIAGNOSTICS_PERIOD:
+            self._late_warned = now
+            self.log.warning(
+                f"{late:.2f} s behind the bag's timing (held {self.acks.waited_s:.2f} s in all at "
+                f"acknowledgement points, waiting for subscribers); catching up"
+            )
+
+    def _publish_clock(self, log_time_ns: int, stop: StopRequest) -> None:
         if self._clock_publisher is None or log_time_ns == self._last_clock_ns:
             return
         self._last_clock_ns = log_time_ns
+        self._ack_point(CLOCK_TOPIC, stop)
         sec, nanosec = divmod(log_time_ns, 1_000_000_000)
         self._clock_publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
 
@@ -314,15 +378,18 @@ class PlayerNode(Node):
         for message in self.reader.messages(topics=self.topics, start_ns=start):
             if stop.requested:
                 return
+            due: int | None = None
             if not self.as_fast_as_possible:
                 if wall_start is None:
                     wall_start, bag_start = time.monotonic_ns(), message.log_time_ns
-                offset = (message.log_time_ns - bag_start) / self.settings.rate
-                self._sleep_until(wall_start + int(offset), stop)
+                due = wall_start + int((message.log_time_ns - bag_start) / self.settings.rate)
+                self._sleep_until(due, stop)
                 if stop.requested:
                     return
-            self._publish_clock(message.log_time_ns)
+            self._publish_clock(message.log_time_ns, stop)
             self._publish(message.topic, self._players[message.topic], message.data, stop)
+            if due is not None:
+                self._note_lateness(due)
             self._tick_diagnostics()
 
     def play(self, stop: StopRequest) -> None:
@@ -341,9 +408,14 @@ class PlayerNode(Node):
             raise
         self.state = "done"
         self._tick_diagnostics(force=True)
-        self._wait_acked()
+        self._wait_acked(stop)
+        self._tick_diagnostics(force=True)  # with the final ack wait
         flush_publishers([self], timeout=1.0)  # the last /diagnostics too
-        self.log.info(f"played {self.published} messages from {self.settings.bag}")
+        behind = f", at most {self.behind_s:.2f} s behind its timing" if self.behind_s > LATE_WARN_S else ""
+        self.log.info(
+            f"played {self.published} messages from {self.settings.bag}{behind} "
+            f"({self.acks.points} acknowledgement points, {self.acks.waited_s:.3f} s waiting)"
+        )
 
     def close(self) -> None:
         self.reader.close()

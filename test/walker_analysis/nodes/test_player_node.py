@@ -25,6 +25,7 @@ from std_msgs.msg import String
 
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.writer import BagWriter
+from walker_analysis.nodes.player_node import REPLAY_DEPTH, offered_qos
 
 REPO = Path(__file__).resolve().parents[3]
 PLAYER = [sys.executable, "-m", "walker_analysis.nodes.player_node", "--ros-args"]
@@ -215,3 +216,23 @@ def test_parameter_services_answer_while_playing(ros: Any, tmp_path: Path) -> No
     player.send_signal(signal.SIGINT)
     _out, err = player.communicate(timeout=20)
     assert player.returncode == 0, err
+
+
+def test_offered_qos_keeps_a_history_that_rides_out_a_lagging_subscriber() -> None:
+    """rosbag2 records a publisher's history as 'unknown' (depth 0): a latched stream such as the
+    simulator's joint_states used to be replayed through a one-sample history, and a subscriber
+    two samples behind lost one. Paced or not, a reliable KEEP_LAST publisher gets REPLAY_DEPTH."""
+    unknown_latched = [QosProfile(history="unknown", depth=0, durability="transient_local")]
+    paced = offered_qos(unknown_latched, False)
+    assert (paced.history, paced.depth, paced.durability) == (
+        HistoryPolicy.KEEP_LAST,
+        REPLAY_DEPTH,
+        DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    assert offered_qos(unknown_latched, True).depth == REPLAY_DEPTH  # rate 0: latched stays keep-last
+    # a known latched depth is kept (late joiners get as many as from the recorded publisher)
+    assert offered_qos([QosProfile(depth=7, durability="transient_local")], False).depth == 7
+    volatile = [QosProfile(history="unknown", depth=0)]
+    assert offered_qos(volatile, False).depth == REPLAY_DEPTH
+    assert offered_qos([QosProfile(depth=5000)], False).depth == 5000
+    assert offered_qos(volatile, True).history == HistoryPolicy.KEEP_ALL

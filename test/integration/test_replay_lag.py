@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
+from geometry_msgs.msg import PoseStamped
 
 from walker_analysis.bag.reader import BagReader
 from walker_sim.ros_contract import keep_all_qos
@@ -35,7 +35,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     env = dict(os.environ, ROS_DOMAIN_ID="188", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env["PYTHONPATH"] = str(REPO)
     out = subprocess.run(
-        [sys.executable, "-m", "walker_analysis.bringup", "--duration", "4", "--record", str(bag), "--quiet"],
+        [sys.executable, "-m", "walker_analysis.bringup", "--duration", "6", "--record", str(bag), "--quiet"],
         env=env,
         capture_output=True,
         text=True,
@@ -53,16 +53,21 @@ def test_a_stopped_analysis_node_gets_every_joint_state_of_a_paced_replay(
     n_states = counts[f"{NS}/joint_states"]
     stack = make_stack(189)
     diagnostics: dict[str, dict[str, str]] = {}
+    player_said: list[str] = []  # the player's /diagnostics messages
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+            if status.name == f"{NS}/player":
+                player_said.append(status.message)
 
     stack.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, keep_all_qos())
+    # com_pose, played beside the analysis node's topics, has this test as its only subscriber:
+    # the player waits for it, so its first message tells the replay has begun
     seen: list[int] = []
-    stack.node.create_subscription(JointState, "joint_states", lambda m: seen.append(1), keep_all_qos())
+    stack.node.create_subscription(PoseStamped, "com_pose", lambda m: seen.append(1), keep_all_qos())
     analysis = stack.start("analysis", params={"simulator": "player"})
-    topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike")]
+    topics = [f"{NS}/{t}" for t in ("model_description", "joint_states", "heel_strike", "com_pose")]
     player = stack.start(
         "player",
         params={"bag": str(recorded), "rate": 1.0, "topics": topics, "wait_for_subscribers": 20.0},
@@ -70,7 +75,7 @@ def test_a_stopped_analysis_node_gets_every_joint_state_of_a_paced_replay(
     )
     # stop the analysis node once the replay is under way, for longer than a one-sample history
     # (or a 1000-sample one at the bag's pace) holds
-    assert stack.spin_until(lambda: len(seen) >= 20, 60.0), stack.log_text("player")
+    assert stack.spin_until(lambda: len(seen) >= 1, 60.0), stack.log_text("player")
     stack.frozen_for(analysis.pid, FREEZE_S)
     assert stack.spin_until(lambda: player.poll() is not None, 120.0), stack.log_text("player")
     assert player.returncode == 0, stack.log_text("player")
@@ -83,7 +88,8 @@ def test_a_stopped_analysis_node_gets_every_joint_state_of_a_paced_replay(
     context = (report, stack.log_text("analysis")[-2000:], stack.log_text("player")[-2000:])
     assert report.get("missing_ticks") == "0", context
     assert int(report["samples"]) == n_states, context
-    # held at its acknowledgement points while the node was stopped, the player fell behind the
-    # bag's timing and said so (rather than drop messages to keep time)
-    assert "behind the bag's timing" in stack.log_text("player"), context
+    # held at an acknowledgement point (or, had the replay been over, at its final wait) while the
+    # node was stopped, the player said so on /diagnostics, rather than drop messages to keep time
+    held = f"a subscriber of {NS}/joint_states is behind"
+    assert any(held in said for said in player_said), (player_said, context)
     assert float(diagnostics[f"{NS}/player"]["ack_wait_s"]) > 0.0, context

@@ -45,7 +45,8 @@ def points_every(depth: int) -> int:
 
 class AckPoints:
     """``add(topic, publisher, depth)``; ``before_publish(topic, ...)`` before each publication;
-    ``wait_all(...)`` at the end. ``waited_s`` (s held at points), ``points``, ``stalls``."""
+    ``wait_all(...)`` at the end. ``waited_s`` (s waiting in all), ``points``, ``stalls``, and
+    ``holding`` (the topic and monotonic start of the wait in progress, for the caller's idle())."""
 
     def __init__(self, stall_s: float) -> None:
         if not stall_s > 0.0:
@@ -55,6 +56,7 @@ class AckPoints:
         self.waited_s = 0.0
         self.points = 0
         self.stalls = 0
+        self.holding: tuple[str, float] | None = None
 
     def add(self, topic: str, publisher: Publisher, depth: int | None) -> None:
         """A reliable publisher: KEEP_LAST(depth), or KEEP_ALL with depth None."""
@@ -71,7 +73,7 @@ class AckPoints:
             return True
         tracked.since_point = 1
         self.points += 1
-        acked = self._wait(tracked.publisher, self.stall_s, stopped, idle)
+        acked = self._wait(topic, tracked.publisher, self.stall_s, stopped, idle)
         if not acked and not stopped():
             self.stalls += 1
         return acked
@@ -83,15 +85,21 @@ class AckPoints:
         left: list[str] = []
         for topic, tracked in self._tracked.items():
             remaining = max(deadline - time.monotonic(), 0.0)
-            if not self._wait(tracked.publisher, remaining, stopped, idle):
+            if not self._wait(topic, tracked.publisher, remaining, stopped, idle):
                 left.append(topic)
         return left
 
     def _wait(
-        self, publisher: Publisher, timeout_s: float, stopped: Callable[[], bool], idle: Callable[[], None]
+        self,
+        topic: str,
+        publisher: Publisher,
+        timeout_s: float,
+        stopped: Callable[[], bool],
+        idle: Callable[[], None],
     ) -> bool:
         start = time.monotonic()
         deadline = start + timeout_s
+        self.holding = (topic, start)
         try:
             while not publisher.wait_for_all_acked(_slice(deadline)):
                 if stopped() or time.monotonic() >= deadline:
@@ -99,6 +107,7 @@ class AckPoints:
                 idle()
             return True
         finally:
+            self.holding = None
             self.waited_s += time.monotonic() - start
 
 

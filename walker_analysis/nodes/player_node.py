@@ -23,10 +23,11 @@ chunk, its offset and topics; 2 on bad parameters); SIGINT/SIGTERM stop. What th
 could work around (a garbage metadata.yaml) is logged as a warning. Split bags play as one.
 /diagnostics (1 Hz, from the playing loop): state, published, topics, rate, dropped, behind_s
 (most behind the bag's timing so far), ack_wait_s (s waiting for acknowledgements), ack_stalls;
-WARN after a dropped message, a stalled acknowledgement point or more than LATE_WARN_S behind,
-ERROR when the bag turns out unreadable. The playing loop runs in the main
-thread; an executor spins the node in a second one the whole time, so its services (parameters,
-type description) answer while it plays, as ``ros2 param list /player`` expects.
+WARN after a dropped message, while held at an acknowledgement point (naming the topic), after a
+stalled one or more than LATE_WARN_S behind, ERROR when the bag turns out unreadable. The playing
+loop runs in the main thread; an executor spins the node in a second one the whole time, so its
+services (parameters, type description) answer while it plays, as ``ros2 param list /player``
+expects.
 """
 
 from __future__ import annotations
@@ -274,6 +275,9 @@ class PlayerNode(Node):
             return ERROR, f"cannot read the bag: {self.error}", values
         if self.dropped:
             return WARN, f"{self.state}; dropped {self.dropped} messages (subscribers stalled)", values
+        if self.acks.holding is not None and (held := time.monotonic() - self.acks.holding[1]) > LATE_WARN_S:
+            topic = self.acks.holding[0]
+            return WARN, f"{self.state}; held {held:.1f} s: a subscriber of {topic} is behind", values
         if self.acks.stalls:
             return WARN, f"{self.state}; {self.acks.stalls} acknowledgement points given up", values
         if self.behind_s > LATE_WARN_S:

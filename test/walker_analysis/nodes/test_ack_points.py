@@ -50,11 +50,15 @@ def test_a_lagging_subscriber_holds_the_point_and_the_caller_stays_responsive() 
     acks = AckPoints(stall_s=10.0)
     pub = FakePublisher(acked_after=5)
     acks.add("/s", cast(Any, pub), depth=2)
-    idle: list[int] = []
-    assert acks.before_publish("/s", _never, lambda: idle.append(1))
-    assert acks.before_publish("/s", _never, lambda: idle.append(1))  # the point: 6 waits
-    assert pub.waits == 6 and len(idle) == 5  # diagnostics ticked between two waits
-    assert acks.stalls == 0
+    idle: list[str | None] = []
+
+    def tick() -> None:  # what the player's diagnostics see meanwhile
+        idle.append(None if acks.holding is None else acks.holding[0])
+
+    assert acks.before_publish("/s", _never, tick)
+    assert acks.before_publish("/s", _never, tick)  # the point: 6 waits
+    assert pub.waits == 6 and idle == ["/s"] * 5  # diagnostics ticked between two waits
+    assert acks.holding is None and acks.stalls == 0
 
 
 def test_a_point_held_past_the_stall_time_is_given_up_and_counted() -> None:

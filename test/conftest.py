@@ -25,6 +25,13 @@ def load_stack_helpers() -> ModuleType:
     return sys.modules[name]
 
 
+@pytest.fixture(scope="session")
+def record_bringup() -> Callable[..., Path]:
+    """record_bringup(bag, domain_id, seconds=6.0) -> bag: a lockstep run recorded by bringup."""
+    fn: Callable[..., Path] = load_stack_helpers().record_bringup
+    return fn
+
+
 @pytest.fixture
 def make_stack() -> Iterator[Callable[[int], Any]]:
     """make_stack(domain_id) -> Stack; every stack made is closed (children killed) afterwards."""

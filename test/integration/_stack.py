@@ -15,8 +15,10 @@ import os
 import shlex
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -275,6 +277,26 @@ class Stack:
                 f"last stats {last}, children's logs (last lines) {tails}"
             )
         return self.events(kind)[0]
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def record_bringup(bag: Path, domain: int, seconds: float = 6.0) -> Path:
+    """A lockstep run of ``seconds`` of sim time recorded by ``walker bringup --record bag``."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env["PYTHONPATH"] = str(REPO)
+    cmd = ["--duration", f"{seconds:g}", "--record", str(bag), "--quiet"]
+    out = subprocess.run(
+        [sys.executable, "-m", "walker_analysis.bringup", *cmd],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=REPO,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    return bag
 
 
 def _json_object(text: str) -> dict[str, Any] | None:

@@ -12,6 +12,7 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -31,19 +32,8 @@ COMPARED = ("t_start", "period", "step_length", "speed", "input_work", "impact_l
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    bag = tmp_path_factory.mktemp("rec") / "run"
-    env = dict(os.environ, ROS_DOMAIN_ID="47", PYTHONPATH=str(REPO))
-    out = subprocess.run(
-        [sys.executable, "-m", "walker_analysis.bringup", "--duration", "6", "--record", str(bag), "--quiet"],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=180,
-        cwd=REPO,
-    )
-    assert out.returncode == 0, out.stdout + out.stderr
-    return bag
+def recorded(tmp_path_factory: pytest.TempPathFactory, record_bringup: Callable[..., Path]) -> Path:
+    return record_bringup(tmp_path_factory.mktemp("rec") / "run", 47)
 
 
 def _live_steps(bag: Path) -> list[dict[str, Any]]:

@@ -11,9 +11,7 @@ ROS_DOMAIN_ID 188 (bringup) and 189 (replay); localhost discovery only.
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,20 +28,8 @@ FREEZE_S = 3.0
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    bag = tmp_path_factory.mktemp("rec") / "run"
-    env = dict(os.environ, ROS_DOMAIN_ID="188", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    env["PYTHONPATH"] = str(REPO)
-    out = subprocess.run(
-        [sys.executable, "-m", "walker_analysis.bringup", "--duration", "6", "--record", str(bag), "--quiet"],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=180,
-        cwd=REPO,
-    )
-    assert out.returncode == 0, out.stdout + out.stderr
-    return bag
+def recorded(tmp_path_factory: pytest.TempPathFactory, record_bringup: Callable[..., Path]) -> Path:
+    return record_bringup(tmp_path_factory.mktemp("rec") / "run", 188)
 
 
 def test_a_stopped_analysis_node_gets_every_joint_state_of_a_paced_replay(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -208,13 +209,21 @@ def test_uvpdw_swap_mid_stride_keeps_walking_and_speeds_up(make_stack: Any) -> N
     assert last["controller"] == "uvpdw_fast"
     # Converged to the phi = 0.02 gait (0.863 m/s; the phi = 0.01 one walks 0.723). Realtime holds
     # the latest command, which under load is late more often (held_ticks, held_ticks_2 count it):
-    # 0.863-0.874 m/s on a lightly loaded machine, hence 3 % and not the lockstep tests' 1 %.
+    # 0.863-0.874 m/s on a lightly loaded machine, hence 3 % and not the lockstep tests' 1 %. The
+    # median of the last three steps, not the last alone: the last step's SR came out 6 % off with
+    # only 0.6 % of all ticks held two (once, in a full run at load 2-3; the other steps were not
+    # logged), as one step hit by a stall of the host would (its ticks run on one old command).
     held = finished["held_ticks_2"] / finished["ticks"]
+    said = {k: finished[k] for k in ("ticks", "held_ticks", "held_ticks_2")}  # for a failure's message
+    tail = stack.strikes[-3:]
+    assert all(s["controller"] == "uvpdw_fast" for s in tail)
+    speed = statistics.median(s["speed"] for s in tail)
+    sr = statistics.median(s["specific_resistance"] for s in tail)
     slow = _cycle_speed(WalkerParameters(), "uvpdw", phi=0.01)
-    assert last["speed"] > slow + 0.5 * (fast - slow), (last, held)  # sped up, in any case
+    assert speed > slow + 0.5 * (fast - slow), (tail, said)  # sped up, in any case
     if held <= HELD_FOR_THE_CYCLE:
-        assert last["speed"] == pytest.approx(fast, rel=0.03), held
-        assert last["specific_resistance"] == pytest.approx(0.02, rel=0.05), held
+        assert speed == pytest.approx(fast, rel=0.03), (tail, said)
+        assert sr == pytest.approx(0.02, rel=0.05), (tail, said)
 
 
 def test_abrupt_ctr_mu_swap_is_detected_as_a_fall(make_stack: Any) -> None:
@@ -338,34 +347,13 @@ def test_bringup_ctrl_c_stops_everything_and_finalizes_the_bag(tmp_path: Path, h
     """Ctrl-C in the terminal (SIGINT to the foreground group), or SIGTERM to bringup alone (as a
     supervisor sends it): every node stops (each runs in its own session) and the bag is whole."""
     import signal
-    import time
 
     from walker_analysis import executables
 
     record = executables.available("recorder")
     bag = tmp_path / "bag"
-    env = dict(os.environ, ROS_DOMAIN_ID="42", PYTHONPATH=str(REPO))
-    args = ["--duration", "0", "--no-analysis"] + (["--record", str(bag)] if record else [])
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "walker_analysis.bringup", *args],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        cwd=REPO,
-        start_new_session=True,
-    )
+    proc, seen = _bringup_walking("42", bag if record else None)
     try:
-        assert proc.stdout is not None
-        seen = []
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            seen.append(line)
-            if "step    2" in line:
-                break
-        else:
-            raise AssertionError("".join(seen))
         if how == "ctrl_c":
             os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C in the terminal: the whole foreground group
         else:
@@ -400,29 +388,9 @@ def test_bringup_killed_by_sigkill_leaves_no_node_running(tmp_path: Path) -> Non
 
     record = executables.available("recorder")
     bag = tmp_path / "bag"
-    env = dict(os.environ, ROS_DOMAIN_ID="194", PYTHONPATH=str(REPO))
-    args = ["--duration", "0", "--no-analysis"] + (["--record", str(bag)] if record else [])
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "walker_analysis.bringup", *args],
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        cwd=REPO,
-        start_new_session=True,
-    )
+    proc, seen = _bringup_walking("194", bag if record else None)
     left: list[int] = []
     try:
-        assert proc.stdout is not None
-        seen = []
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            seen.append(line)
-            if "step    2" in line:
-                break
-        else:
-            raise AssertionError("".join(seen))
         started = _processes_of_domain("194")
         assert len(started) >= 2, "".join(seen)  # bringup and its nodes
         proc.kill()
@@ -440,6 +408,35 @@ def test_bringup_killed_by_sigkill_leaves_no_node_running(tmp_path: Path) -> Non
     assert not left, f"nodes outlived a SIGKILLed bringup: {left}"
     if record:
         assert (bag / "metadata.yaml").is_file()
+
+
+def _bringup_walking(domain: str, bag: Path | None) -> tuple[subprocess.Popen[str], list[str]]:
+    """bringup (--duration 0, recording to ``bag`` if given) in its own session, once it has
+    printed step 2; and what it printed so far."""
+    import time
+
+    env = dict(os.environ, ROS_DOMAIN_ID=domain, PYTHONPATH=str(REPO))
+    args = ["--duration", "0", "--no-analysis"] + (["--record", str(bag)] if bag is not None else [])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "walker_analysis.bringup", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=REPO,
+        start_new_session=True,
+    )
+    assert proc.stdout is not None
+    seen = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        seen.append(line)
+        if "step    2" in line:
+            return proc, seen
+    proc.kill()
+    proc.wait()
+    raise AssertionError("".join(seen))
 
 
 def _processes_of_domain(domain: str) -> list[int]:

@@ -24,7 +24,8 @@ the graph cannot place yet is held until it can:
                      "time": t}`` is read: the step numbering restarts at 1 (a partial step)
                      with the joint state stamped t.
 
-Publications (every ``publish_every``-th joint state, stamped with its stamp):
+Publications (every ``publish_every``-th joint state, stamped with its stamp; reliable,
+transient_local, keep-last(OUTPUT_HISTORY) unless said otherwise):
   analysis/virtual_gravity        geometry_msgs/Vector3Stamped, frame world: f_g [N] (Eq. 4), x, z
   analysis/virtual_gravity_ankle  idem, f_1 [N] (Eq. 5)
   analysis/virtual_gravity_hip    idem, f_2 [N] (Eq. 5, Eq. 28)
@@ -146,6 +147,9 @@ EARLY_LIMIT = 2000
 # it keeps the metrics' sums finite when someone publishes 1e308 on joint_states.
 MAX_ABS_SAMPLE = 1e6
 STEP_HISTORY = STEPS_HISTORY  # step records kept in memory (self.steps) and for late subscribers
+# Per-sample outputs (vectors, scalars, markers) kept for late transient_local subscribers and
+# for repair: 100 publications, 1000 ticks at publish_every 10
+OUTPUT_HISTORY = 100
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 
@@ -192,7 +196,9 @@ class AnalysisNode(Node):
         # KEEP_ALL: a lagging analysis never drops a sample on its side (the simulator's publisher
         # keeps the last queue_depth ticks for it), as the recorder does.
         reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-        out = _QOS(depth=100, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        # transient_local, as every per-tick topic of the stack: a recorder whose subscription is
+        # matched after the first outputs (it finds topics by polling) gets them from the history
+        out = history_qos(OUTPUT_HISTORY)
         # Inputs taken in batches every BATCH_S (batched_takes: no executor wake-up per message),
         # handled in reception order: a reset event before its state, a heel strike after its tick.
         # Only the simulator's count: anyone can publish plausible joint states or a reset event.
@@ -215,7 +221,7 @@ class AnalysisNode(Node):
         self.pub_f2 = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity_hip", out)
         self.pub_scalars = self.create_publisher(JointState, "analysis/scalars", out)
         self.pub_steps = self.create_publisher(String, "analysis/steps", history_qos(STEP_HISTORY))
-        # depth 100 like the other outputs: a stalled subscriber misses none of the ~36 marker
+        # OUTPUT_HISTORY like the other outputs: a stalled subscriber misses none of the ~36 marker
         # arrays in the at most 900 ticks the simulator's ack gate lets it fall behind
         self.pub_markers = self.create_publisher(MarkerArray, "analysis/markers", out)
         # Messages reused at every publication; the per-sample outputs as pre-serialized CDR

@@ -141,13 +141,13 @@ class ControllerNode(Node):
         self._cmd_layout = JointStateLayout((ANKLE, HIP), 0, 0, 2)
         self._hip_index = 1
         self._pending: JointState | None = None
-        # effort_command out (pre-serialized CDR). Volatile: transient_local commands made a frozen
-        # recorder stall this publisher and with it the lockstep run (1 in 4 runs beside two CPU
-        # hogs); the simulator's start-up wait lets a polling recorder subscribe before tick 0
-        # instead (walker_sim/nodes/startup_wait.py)
-        # transient_local, as the simulator's per-tick topics: a recorder whose subscription this
-        # writer matches late (the graph knew it, so tick 0 went ahead) still gets the first
-        # commands, from the history a reliable writer keeps anyway (44 of 500 were lost once)
+        # effort_command out (pre-serialized CDR), transient_local as the simulator's per-tick
+        # topics: a recorder whose subscription this writer matches late (the graph knew it, so
+        # tick 0 went ahead) still gets the first commands, from the history a reliable writer
+        # keeps anyway (44 of 500 were lost once). Commit ca0dd3b had made them volatile after a
+        # frozen recorder hung 1 in ~4 lockstep runs beside two CPU hogs: that was Fast DDS's
+        # shared-memory race (fastdds_profile.xml); with the UDP profile the frozen-recorder tests
+        # passed 9 of 9 so beside two hogs (2026-12-22).
         self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", history_qos(QUEUE_DEPTH))
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last

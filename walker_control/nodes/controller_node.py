@@ -147,7 +147,7 @@ class ControllerNode(Node):
         # keeps anyway (44 of 500 were lost once). Commit ca0dd3b had made them volatile after a
         # frozen recorder hung 1 in ~4 lockstep runs beside two CPU hogs: that was Fast DDS's
         # shared-memory race (fastdds_profile.xml); with the UDP profile the frozen-recorder tests
-        # passed 9 of 9 so beside two hogs (2026-12-22).
+        # passed 12 of 12 runs beside two hogs (2026-12-22).
         self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", history_qos(QUEUE_DEPTH))
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last

@@ -63,6 +63,9 @@ QUEUE_DEPTH = 1000
 # analysis/steps (the analysis node's per-step records): transient_local with this many kept, so a
 # late-matching subscriber gets them (history_qos)
 STEPS_HISTORY = 100
+# the analysis node's per-sample outputs (vectors, scalars, markers), transient_local too: 100
+# publications, 1000 ticks at publish_every 10
+OUTPUT_HISTORY = 100
 
 
 def stream_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:

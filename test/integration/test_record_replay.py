@@ -59,7 +59,13 @@ def test_lockstep_bag_holds_every_tick_without_gaps(recorded: Path) -> None:
     counts = {t.name: t.count for t in reader.topics()}
     assert counts[f"{NS}/com_pose"] == len(ticks)
     assert counts["/clock"] == len(ticks)
-    assert counts[f"{NS}/uvpdw_controller/effort_command"] == len(ticks)  # the answer to every tick
+    # the answer to every tick the simulator ran; the one to its final state (tick 3000, after
+    # which it stops) may come too late for the composed controller's own stop
+    commands = [
+        round(decode_joint_state(m.data).stamp_ns * RATE / 1e9)
+        for m in reader.messages(topics=[f"{NS}/uvpdw_controller/effort_command"])
+    ]
+    assert commands[: len(ticks) - 1] == ticks[:-1] and len(commands) in (len(ticks) - 1, len(ticks))
     # the analysis node's scalars too (every publish_every = 10th sample, the 10th the first), all
     # of them: a recorder that subscribed late would lose the first ones silently (no hole between
     # the stamps it did get). (Its vectors skip the singular samples: not countable so.)

@@ -107,18 +107,14 @@ from walker_analysis.nodes.analysis_parameters import (
     validate_parameter,
 )
 from walker_analysis.nodes.batched_takes import BatchedTakes
-from walker_analysis.steps import (
-    StepMetrics,
-    StepTracker,
-    parse_heel_strike,
-    parse_reset,
-)
+from walker_analysis.steps import StepMetrics, StepTracker, parse_heel_strike, parse_reset
 from walker_sim.command_gate import Refusals, ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
 from walker_sim.ros_contract import (
     JOINT_STATES_LAYOUT,
     OK,
+    OUTPUT_HISTORY,
     STEPS_HISTORY,
     WARN,
     Diagnostics,
@@ -147,9 +143,6 @@ EARLY_LIMIT = 2000
 # it keeps the metrics' sums finite when someone publishes 1e308 on joint_states.
 MAX_ABS_SAMPLE = 1e6
 STEP_HISTORY = STEPS_HISTORY  # step records kept in memory (self.steps) and for late subscribers
-# Per-sample outputs (vectors, scalars, markers) kept for late transient_local subscribers and
-# for repair: 100 publications, 1000 ticks at publish_every 10
-OUTPUT_HISTORY = 100
 STALE_AFTER = 2.0  # s (wall clock) without a joint state: /diagnostics WARN
 BATCH_S = 0.002  # s: the per-tick inputs are taken this often (take_inputs)
 

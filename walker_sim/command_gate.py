@@ -153,11 +153,15 @@ class HeldUntilKnown(Generic[M]):
             return False
         return True
 
-    def take(self, gid: bytes, msg: M, now: float) -> list[M]:
-        """:meth:`wanted` then :meth:`offer`, for a message already at hand (raw bytes)."""
-        if gid in self.gate.owned and not self._n_held:  # the usual case: a set lookup, no graph
-            return [msg]
-        return self.offer(gid, msg, now) if self.wanted(gid, now) else []
+    def take(self, gid: bytes, msg: M, now: float, deliver: Callable[[M], None]) -> None:
+        """:meth:`wanted` then :meth:`offer` for a message already at hand (raw bytes), each
+        message handed on to ``deliver`` in order. The usual case (the owner's, nothing held) is a
+        set lookup and one call: no graph query and no list per message on the per-tick path."""
+        if gid in self.gate.owned and not self._n_held:
+            deliver(msg)
+        elif self.wanted(gid, now):
+            for m in self.offer(gid, msg, now):
+                deliver(m)
 
     def pop_dropped(self) -> list[tuple[str, int]]:
         """(owning node or '', count) of what was not handed on since the last call."""

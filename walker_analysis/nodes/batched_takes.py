@@ -112,12 +112,12 @@ class BatchedTakes:
         return [(topic, data) for _, _, topic, data in heapq.merge(*lists, key=_reception)]
 
     def _take_gated(self, topic: str, handle: Any, held: HeldUntilKnown[Taken], taken: list[Taken]) -> None:
-        take, now = self._taker.take_stamped_gid, time.perf_counter()
+        take, now, keep = self._taker.take_stamped_gid, time.perf_counter(), taken.append
         for _ in range(MAX_PER_TOPIC):
             got = take(handle)
             if got is None:
                 break
-            taken.extend(held.take(got[2], (got[0], len(taken), topic, got[1]), now))
+            held.take(got[2], (got[0], len(taken), topic, got[1]), now, keep)
         if len(held):
             taken.extend(held.recheck(now))
         if held.dropped:

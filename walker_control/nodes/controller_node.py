@@ -291,8 +291,7 @@ class ControllerNode(Node):
 
         def on_data(data: bytes, gid: bytes) -> None:
             with self.lock:
-                for each in held.take(gid, data, time.perf_counter()):
-                    handle(each)
+                held.take(gid, data, time.perf_counter(), handle)
                 if held.dropped:
                     self._refused(key, held)
 

@@ -81,6 +81,9 @@ def test_a_strangers_states_and_model_do_not_move_the_walker(
     else:
         stack.start(CTL, params={"phi": 0.01})
         stack.start("simulator", params=sim)
+    # the simulator's model while it lives: a composed run can end before the graph of this node
+    # placed its publisher, and a held message of a publisher that is gone is never handed on
+    assert stack.spin_until(lambda: bool(model), 30.0)
     finished = stack.wait_event("finished", 120.0)
     ticks = finished["ticks"]
     assert stack.spin_until(lambda: len(states_seen) >= ticks + 1, 10.0)
@@ -98,7 +101,6 @@ def test_a_strangers_states_and_model_do_not_move_the_walker(
     assert len(commands) > ticks // 2 and [c for c in commands if c % PERIOD_NS] == []
     assert finished["watchdog"] == 0 and finished["falls"] == 0
     # Every applied torque is the law (simulator's model) on the simulator's previous state.
-    assert stack.spin_until(lambda: bool(model), 5.0)
     desc = json.loads(model[0])
     params = WalkerParameters.from_dict({k: desc[k] for k in WalkerParameters.__dataclass_fields__})
     law = make_law("uvpdw", WalkerModel(params), phi=0.01)

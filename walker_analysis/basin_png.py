@@ -88,10 +88,15 @@ def tick_text(value: float, ticks: Sequence[float]) -> str:
     return f"{value:.{decimals}f}"
 
 
+def steps_span(steps: npt.NDArray[np.float64]) -> float:
+    """The steps value at the colour scale's purple end: the most steps of any cell, 1 if none > 0."""
+    top = float(np.nanmax(steps)) if np.isfinite(steps).any() else 1.0
+    return top if top > 0 else 1.0
+
+
 def cell_colours(kind: npt.NDArray[np.int64], steps: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]:
     """(ny, nx, 3) colours, row 0 the lowest y: kind 0 converged (by steps), 1 fell, 2 undecided."""
-    top = float(np.nanmax(steps)) if np.isfinite(steps).any() else 1.0
-    scaled = np.nan_to_num(steps, nan=0.0) / (top if top > 0 else 1.0)
+    scaled = np.nan_to_num(steps, nan=0.0) / steps_span(steps)
     rgb = viridis_r(scaled)
     rgb[kind == 1] = FELL
     rgb[kind == 2] = UNDECIDED
@@ -181,8 +186,7 @@ def _fit_title(d: ImageDraw.ImageDraw, title: str, font: Font, small: Font, cent
 
 def _colour_bar(img: Image.Image, d: ImageDraw.ImageDraw, steps: npt.NDArray[np.float64], font: Font) -> None:
     left, top, right, bottom = BAR
-    top_value = float(np.nanmax(steps)) if np.isfinite(steps).any() else 1.0
-    span = top_value if top_value > 0 else 1.0
+    span = steps_span(steps)
     ramp = viridis_r(np.linspace(1.0, 0.0, bottom - top)[:, None].repeat(right - left, axis=1))
     img.paste(Image.fromarray(ramp, "RGB"), (left, top))
     d.rectangle((left - 1, top - 1, right, bottom), outline=INK)

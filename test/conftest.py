@@ -12,6 +12,19 @@ from typing import Any
 import pytest
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """The test process and every process it starts (the test nodes, strangers' scripts) load the
+    nodes' Fast DDS profile, as the nodes do (ros_runtime.use_fastdds_profile). Without it the
+    test's reader, matched with the controller before tick 0, once got none of its commands while
+    the simulator's states still came (test_controller_gate beside two CPU hogs): what a reader on
+    Fast DDS's shared-memory port does after a writer's process marks the port broken (see
+    walker_sim/data/fastdds_profile.xml); not seen again in 20 runs since.
+    """
+    from walker_sim.ros_runtime import use_fastdds_profile
+
+    use_fastdds_profile()
+
+
 def load_stack_helpers() -> ModuleType:
     name = "compass_walker_test_stack"
     if name not in sys.modules:

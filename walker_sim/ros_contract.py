@@ -112,6 +112,22 @@ def controller_state_qos() -> QoSProfile:
     )
 
 
+def latched_input_qos() -> QoSProfile:
+    """Reliable + transient_local, keep-all: a subscription to a latched topic that anyone may also
+    publish on, and which hands on one publisher's messages only (model_description).
+
+    Keep-last(1) kept one sample for all publishers together: a stranger who published at a high
+    rate replaced the simulator's one latched sample before the node took it, and the node never
+    had a model (the test of the controller's gate, stranger at ~2,000 messages/s: every run).
+    Keep-all loses nothing: a full history refuses a sample, and its reliable writer sends it again.
+    """
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
 def latched_qos() -> QoSProfile:
     """Reliable + transient_local, depth 1: model_description and active_controller.
 

@@ -2,12 +2,14 @@
 ``simulator``, by publisher GID), in its own process and composed with the simulator.
 
 A stranger (stranger_states.py, node ``stranger``) publishes a plausible model_description of
-another walker and answers every state k with a plausible state stamped k + 1 (it reaches the
-controller before the simulator's) and one stamped off the tick grid. Before the gate the
-controller answered both (and rebuilt its law on the stranger's model): the simulator applied a
-command computed from a fake state, and the off-grid answers were rejected as bad_stamp. Now no
-command carries a stranger's stamp, every applied torque is the law on the simulator's previous
-state, and the refusals are counted by sender, warned about and on the controller's /diagnostics.
+another walker some 2,000 times a second and answers every state k with a plausible state stamped
+k + 1 (it reaches the controller before the simulator's) and one stamped off the tick grid. Before
+the gate the controller answered both (and rebuilt its law on the stranger's model): the simulator
+applied a command computed from a fake state, and the off-grid answers were rejected as bad_stamp.
+Now no command carries a stranger's stamp, every applied torque is the law on the simulator's
+previous state, and the refusals are counted by sender, warned about and on the controller's
+/diagnostics. (That the stranger's model descriptions cannot crowd out the simulator's, whatever
+their rate: test_controller_nodes.py, deterministically.)
 
 ROS_DOMAIN_IDs 184 (own process), 185 (composed).
 """
@@ -21,13 +23,14 @@ from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
-from walker_sim.ros_contract import WARN, latched_qos, saturate, stream_qos
+from walker_sim.ros_contract import WARN, latched_input_qos, saturate, stream_qos
 from walker_sim.ros_gid_subscription import subscribe_from
 
 STRANGER = Path(__file__).resolve().parent / "stranger_states.py"
@@ -50,7 +53,7 @@ def test_a_strangers_states_and_model_do_not_move_the_walker(
     simulator = f"{stack.namespace}/simulator"
     subscribe_from(stack.node, JointState, "joint_states", stream_qos(10000), simulator, on_state)
     commands: list[int] = []  # stamps of the controller's commands
-    stack.node.create_subscription(
+    command_reader = stack.node.create_subscription(
         JointState,
         f"{CTL}/effort_command",
         lambda m: commands.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
@@ -64,25 +67,40 @@ def test_a_strangers_states_and_model_do_not_move_the_walker(
     stack.node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, stream_qos(100))
     model: list[str] = []  # the simulator's
     subscribe_from(
-        stack.node, String, "model_description", latched_qos(), simulator, lambda m: model.append(m.data)
+        stack.node,
+        String,
+        "model_description",
+        latched_input_qos(),
+        simulator,
+        lambda m: model.append(m.data),
     )
-    argv = [sys.executable, str(STRANGER), "--matches", "2", "--ros-args", "-r", f"__ns:={stack.namespace}"]
+    argv = [sys.executable, str(STRANGER), "--matches", "2", "--model-flood", "20"]
+    argv += ["--ros-args", "-r", f"__ns:={stack.namespace}"]
     stack.start_process("stranger", argv)
     sim = {
         "mode": "lockstep",
         "controller": CTL,
         "duration": 4.0,
-        "wait_for_nodes": ["tester", "stranger"],  # the stranger subscribes once it reaches the controller
+        # the stranger subscribes once it reaches the controller; commands_matched: below
+        "wait_for_nodes": ["tester", "stranger", "commands_matched"],
         "stats_period": 0.5,
         "command_timeout": 5.0,
+        # halted, not gone, at the end: this node hands on only what a publisher the graph placed sent,
+        # and beside two CPU hogs a 1.7 s run had ended before this node's graph placed the simulator
+        "hold_at_end": True,
     }
     if composed:
         stack.start_container([("simulator", "simulator", sim), (CTL, CTL, {"phi": 0.01})])
     else:
         stack.start(CTL, params={"phi": 0.01})
         stack.start("simulator", params=sim)
-    # the simulator's model while it lives: a composed run can end before the graph of this node
-    # placed its publisher, and a held message of a publisher that is gone is never handed on
+    # Tick 0 waits for node commands_matched, made once this node's reader of the commands matched
+    # the controller's writer: the simulator sees that this node subscribes, not that DDS matched it
+    # with the controller, and beside two CPU hogs that came after the run had ended now and then
+    # (CI: no command at all; here a reader asking for the history got only the last 1000).
+    assert stack.spin_until(lambda: command_reader.get_publisher_count() > 0, 30.0), "no controller"
+    matched = Node("commands_matched", namespace=stack.namespace, context=stack.ctx)
+    matched.create_subscription(String, "status", lambda m: None, stream_qos())
     assert stack.spin_until(lambda: bool(model), 30.0)
     finished = stack.wait_event("finished", 120.0)
     ticks = finished["ticks"]

@@ -38,6 +38,10 @@ def test_profile_settings() -> None:
     # every participant's unicast locators: one UDPv4 locator (any address, default port)
     part = root.find("p:participant[@is_default_profile='true']", NS)
     assert part is not None
+    # a starting participant announces itself for 2 s, not 0.5 s (a loaded peer misses 5 announcements)
+    announce = part.find("p:rtps/p:builtin/p:discovery_config/p:initialAnnouncements", NS)
+    assert announce is not None and int(announce.findtext("p:count", "0", NS)) == 20
+    assert _ns(announce.find("p:period", NS)) == 100_000_000
     locators = part.findall("p:rtps/p:defaultUnicastLocatorList/p:locator/*", NS)
     assert [loc.tag for loc in locators] == [f"{{{NS['p']}}}udpv4"] and len(locators[0]) == 0
 

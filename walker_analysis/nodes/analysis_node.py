@@ -120,7 +120,7 @@ from walker_sim.ros_contract import (
     Diagnostics,
     ModelDescriptionError,
     history_qos,
-    latched_qos,
+    latched_input_qos,
     parse_model_description,
     qualified,
     shorten,
@@ -206,7 +206,7 @@ class AnalysisNode(Node):
         }
         for topic in self._handlers:
             kind = JointState if topic == "joint_states" else String
-            qos = latched_qos() if topic == "model_description" else reliable
+            qos = latched_input_qos() if topic == "model_description" else reliable
             self._inputs.add(topic, kind, qos, self.simulator)
         self.create_timer(BATCH_S, self.take_inputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)

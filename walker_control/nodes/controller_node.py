@@ -65,7 +65,7 @@ from walker_sim.ros_contract import (
     ModelDescriptionError,
     controller_state_qos,
     history_qos,
-    latched_qos,
+    latched_input_qos,
     lean_pub,
     parse_model_description,
     qualified,
@@ -179,7 +179,7 @@ class ControllerNode(Node):
             CommandPort(self, f"{self.get_name()}-inputs") if self._own_port else state_port
         )
         with self.lock:  # a composed port's thread serves these at once: after every attribute
-            self.port.add(TOPIC_MODEL, String, latched_qos(), self._gated(MODEL), self)
+            self.port.add(TOPIC_MODEL, String, latched_input_qos(), self._gated(MODEL), self)
             self.port.add(TOPIC_JOINT_STATES, JointState, stream_qos(), self._gated(STATES), self)
             # A controller that (re)starts while a lockstep run waits for it needs the state already
             # published: a transient_local keep-last(1) subscription gets it from the simulator's

@@ -40,6 +40,19 @@
        for sending to processes that do not load this file. -->
   <participant profile_name="compass_walker_participant" is_default_profile="true">
     <rtps>
+      <!-- A new participant announces itself 20 times 100 ms apart (Fast DDS: 5 times), then every
+           3 s (the lease announcement). Beside two CPU hogs, a node already running missed all 5
+           of a starting node's announcements in 6 of 20 starts (measured 2026-12-22: it saw the
+           new node after 3.3-3.5 s instead of 0.5-0.8 s), and a test reader that matched the
+           controller after the run had ended got none of its commands (CI). With 20: 0 of 26. -->
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>20</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
+      </builtin>
       <defaultUnicastLocatorList>
         <locator><udpv4/></locator>
       </defaultUnicastLocatorList>

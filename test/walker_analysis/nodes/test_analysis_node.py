@@ -527,6 +527,53 @@ def test_a_strangers_inputs_leave_every_output_as_the_simulator_alone_gives(gate
     assert node.diagnostic_report()[0] == OK  # nothing refused since the last report
 
 
+def _acked(*publishers: Any) -> bool:
+    """Every sample of every publisher acknowledged by every reader (in the readers' histories)."""
+    from rclpy.duration import Duration
+
+    return all(p.wait_for_all_acked(Duration(seconds=10)) for p in publishers)
+
+
+def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulators(gate_ros: Any) -> None:
+    """The node keeps every model_description until it takes them (latched_input_qos: keep-all).
+
+    The simulator's description and then 5 of a stranger's reach the node's history before the
+    node takes anything. A keep-last(1) subscription keeps one sample for all publishers: only
+    the stranger's last, refused, and the node never had a model (a stranger publishing fast
+    enough does that at any time). Deterministic: the node is not spun until both are acked.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    from walker_analysis.nodes.analysis_node import AnalysisNode
+
+    params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
+    description = {**params.to_dict(), "rate": 500.0, "mode": "lockstep", "initial_state": [0.0] * 4}
+    fake = String(data=json.dumps({**description, "mass_hip": 20.0, "radius": 0.3}))
+    node = AnalysisNode(context=gate_ros, namespace=NS)
+    sim, other = _Publisher("simulator"), _Publisher("stranger")
+    ex = SingleThreadedExecutor(context=gate_ros)
+    try:
+        deadline = time.monotonic() + 20.0
+        pubs = [sim.pubs["model_description"], other.pubs["model_description"]]
+        while not all(p.get_subscription_count() for p in pubs):  # DDS matching: no spin needed
+            assert time.monotonic() < deadline, "no match"
+            time.sleep(0.02)
+        sim.send("model_description", String(data=json.dumps(description)))
+        for _ in range(5):
+            other.send("model_description", fake)
+        assert _acked(*pubs)
+        assert node.model is None  # nothing taken yet
+        ex.add_node(node)
+        assert _spin_until(ex, lambda: node.model is not None and _refused(node, "model_description") == 5)
+        assert node.model.params == params
+    finally:
+        ex.shutdown()
+        sim.close()
+        other.close()
+        node.destroy_node()
+
+
 def test_the_simulator_parameter_is_checked_and_read_only(gate_ros: Any) -> None:
     from rclpy.parameter import Parameter
 

@@ -2,7 +2,8 @@
 dynamic gains validated, and a law the feet cannot use is a clear, non-zero exit.
 
 The test node plays the simulator (a node named simulator: latched model_description, joint_states).
-ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter).
+ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter), 191
+(a stranger's burst of model descriptions).
 """
 
 from __future__ import annotations
@@ -234,6 +235,64 @@ def test_the_simulator_parameter_is_checked_and_read_only(ros_domain: Any) -> No
             assert node.simulator == resolved
         finally:
             node.destroy_node()
+
+
+def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulators(ros_domain: Any) -> None:
+    """The controller keeps every model_description until it takes them (latched_input_qos).
+
+    The simulator's description, then 5 of a stranger's, reach the controller's history before it
+    takes anything (its port's thread is started only once all are acknowledged). A keep-last(1)
+    subscription kept only the stranger's last, refused, and the controller never had a model:
+    with a stranger publishing ~16,000 a second the watchdog of every such run took over.
+    """
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+
+    from walker_control.nodes.uvpdw_controller import UVPDWController
+    from walker_sim.nodes.command_port import CommandPort
+
+    ctx = ros_domain(191)
+    contexts, publishers = [], []
+    params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
+    desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
+    host = Node("host", namespace="/walker", context=ctx)
+    port = CommandPort(host)  # started below: until then nothing is taken
+    ctl = UVPDWController(context=ctx, namespace="/walker", state_port=port)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(ctl)
+    try:
+        for name in ("simulator", "stranger"):  # each its own participant, as another process
+            contexts.append(Context())
+            rclpy.init(context=contexts[-1], domain_id=191)
+            node = Node(name, namespace="/walker", context=contexts[-1])
+            publishers.append(node.create_publisher(String, "model_description", latched_qos()))
+        deadline = time.monotonic() + 20.0
+        while not all(p.get_subscription_count() for p in publishers):
+            assert time.monotonic() < deadline, "no match"
+            time.sleep(0.02)
+        sim, stranger = publishers
+        sim.publish(String(data=json.dumps(desc)))
+        for _ in range(5):
+            stranger.publish(String(data=json.dumps({**desc, "radius": 0.3, "mass_hip": 20.0})))
+        assert all(p.wait_for_all_acked(Duration(seconds=10)) for p in publishers)
+        assert ctl.model is None
+        port.start()
+        deadline = time.monotonic() + 20.0
+        refused = ("model_description", "/walker/stranger")
+        while ctl.model is None or ctl.refusals.counts.get(refused, 0) < 5:
+            assert time.monotonic() < deadline, (ctl.model, ctl.refusals.counts)
+            ex.spin_once(timeout_sec=0.02)  # the graph places the GIDs (held until it does)
+        assert ctl.model.params == params and ctl.refusals.counts[refused] == 5
+    finally:
+        port.close()
+        ex.shutdown()
+        ctl.destroy_node()
+        for c in contexts:
+            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("container", [False, True], ids=["own_process", "container"])

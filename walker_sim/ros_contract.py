@@ -82,7 +82,8 @@ def state_qos(depth: int = QUEUE_DEPTH) -> QoSProfile:
     """joint_states as the simulator offers it: reliable, keep-last(depth), transient_local.
 
     transient_local lets a controller that (re)starts while a lockstep run waits for it get the
-    state it has to answer (:func:`controller_state_qos`); volatile subscribers match it too.
+    state it has to answer (its bootstrap subscription, :func:`latched_input_qos`); volatile
+    subscribers match it too.
     """
     return history_qos(depth)
 
@@ -98,28 +99,17 @@ def history_qos(depth: int) -> QoSProfile:
     )
 
 
-def controller_state_qos() -> QoSProfile:
-    """A controller's joint_states subscription: reliable, transient_local, keep-last(1).
-
-    On (re)start it receives the latest state at once (the one a lockstep run waits on); in a run
-    it never has more than one state to answer, since each tick waits for its command.
-    """
-    return QoSProfile(  # type: ignore[no-untyped-call]
-        history=HistoryPolicy.KEEP_LAST,
-        depth=1,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-
-
 def latched_input_qos() -> QoSProfile:
-    """Reliable + transient_local, keep-all: a subscription to a latched topic that anyone may also
-    publish on, and which hands on one publisher's messages only (model_description).
+    """Reliable + transient_local, keep-all: a subscription to a transient_local topic that anyone
+    may also publish on, and which hands on one publisher's messages only: the controllers' and
+    the analysis node's model_description, and a controller's bootstrap joint_states (on
+    (re)start it gets the simulator's history, keeps the newest state and answers it).
 
-    Keep-last(1) kept one sample for all publishers together: a stranger who published at a high
-    rate replaced the simulator's one latched sample before the node took it, and the node never
-    had a model (the test of the controller's gate, stranger at ~2,000 messages/s: every run).
-    Keep-all loses nothing: a full history refuses a sample, and its reliable writer sends it again.
+    Keep-last(1) kept one sample for all publishers together: a stranger's message that arrived
+    before the node took the simulator's replaced it (tests: a stranger's burst of 5 before the
+    first take), and the node never had a model, or a restarted controller never answered the
+    state a lockstep run waited on. Keep-all loses nothing: a full history refuses a sample, and
+    its reliable writer sends it again.
     """
     return QoSProfile(  # type: ignore[no-untyped-call]
         history=HistoryPolicy.KEEP_ALL,

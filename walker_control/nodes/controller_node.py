@@ -63,7 +63,6 @@ from walker_sim.ros_contract import (
     WARN,
     Diagnostics,
     ModelDescriptionError,
-    controller_state_qos,
     history_qos,
     latched_input_qos,
     lean_pub,
@@ -182,10 +181,10 @@ class ControllerNode(Node):
             self.port.add(TOPIC_MODEL, String, latched_input_qos(), self._gated(MODEL), self)
             self.port.add(TOPIC_JOINT_STATES, JointState, stream_qos(), self._gated(STATES), self)
             # A controller that (re)starts while a lockstep run waits for it needs the state already
-            # published: a transient_local keep-last(1) subscription gets it from the simulator's
-            # transient_local writer, once; it is dropped after its first message (or BOOTSTRAP_S).
+            # published: a transient_local subscription gets it from the simulator's transient_local
+            # writer's history, once; it is dropped after that burst (or BOOTSTRAP_S).
             self._bootstrap: Any = self.port.add(
-                TOPIC_JOINT_STATES, JointState, controller_state_qos(), self._gated(BOOTSTRAP), self
+                TOPIC_JOINT_STATES, JointState, latched_input_qos(), self._gated(BOOTSTRAP), self
             )
         if self._own_port:
             self.port.start()

@@ -2,8 +2,8 @@
 dynamic gains validated, and a law the feet cannot use is a clear, non-zero exit.
 
 The test node plays the simulator (a node named simulator: latched model_description, joint_states).
-ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter), 191
-(a stranger's burst of model descriptions).
+ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter), 191, 192
+(a stranger's burst of model descriptions, of joint states).
 """
 
 from __future__ import annotations
@@ -290,6 +290,88 @@ def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulato
     finally:
         port.close()
         ex.shutdown()
+        ctl.destroy_node()
+        for c in contexts:
+            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]
+
+
+def test_a_strangers_states_do_not_crowd_out_the_state_a_restarted_controller_answers(
+    ros_domain: Any,
+) -> None:
+    """A controller (re)started while a lockstep run waits gets the simulator's latest state from
+    its transient_local history (the bootstrap subscription) and answers it, even when a stranger
+    published joint states after it: they reach the same history before the controller takes
+    anything (its port's thread starts once all are acknowledged). A keep-last(1) history kept only
+    the stranger's last, refused, and the controller answered nothing: the run waited for the
+    watchdog.
+    """
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+
+    from walker_control.nodes.uvpdw_controller import UVPDWController
+    from walker_sim.nodes.command_port import CommandPort
+    from walker_sim.ros_contract import QUEUE_DEPTH, history_qos
+
+    ctx = ros_domain(192)
+    params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
+    desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
+    contexts, nodes = [], []
+    for name in ("simulator", "stranger"):  # each its own participant, as another process
+        contexts.append(Context())
+        rclpy.init(context=contexts[-1], domain_id=192)
+        nodes.append(Node(name, namespace="/walker", context=contexts[-1]))
+    sim, stranger = nodes
+    model = sim.create_publisher(String, "model_description", latched_qos())
+    model.publish(String(data=json.dumps(desc)))
+    states = sim.create_publisher(JointState, "joint_states", history_qos(QUEUE_DEPTH))  # as the simulator's
+    # transient_local, as the simulator's: a volatile writer does not match the bootstrap subscription
+    fakes = stranger.create_publisher(JointState, "joint_states", history_qos(10))
+
+    def state(k: int, values: tuple[float, ...]) -> JointState:
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+        msg.name = ["stance_ankle", "hip"]
+        msg.position, msg.velocity, msg.effort = list(values[:2]), list(values[2:]), [0.0, 0.0]
+        return msg
+
+    for k in range(10):  # the run so far, before the controller (re)starts; it waits on tick 9
+        states.publish(state(k, STATES[k % len(STATES)]))
+    host = Node("host", namespace="/walker", context=ctx)
+    port = CommandPort(host)  # started below: until then nothing is taken
+    ctl = UVPDWController(context=ctx, namespace="/walker", state_port=port)
+    commands: list[JointState] = []
+    sim.create_subscription(JointState, "uvpdw_controller/effort_command", commands.append, stream_qos(100))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(ctl)
+    ex_sim = SingleThreadedExecutor(context=contexts[0])
+    ex_sim.add_node(sim)
+    try:
+        deadline = time.monotonic() + 20.0
+        while not (states.get_subscription_count() >= 2 and fakes.get_subscription_count() >= 2):
+            assert time.monotonic() < deadline, "no match"
+            time.sleep(0.02)
+        for k in range(10, 15):  # plausible states of the next ticks, after the simulator's
+            fakes.publish(state(k, STATES[0]))
+        assert all(p.wait_for_all_acked(Duration(seconds=10)) for p in (model, states, fakes))
+        port.start()
+        deadline = time.monotonic() + 20.0
+        while not commands:
+            assert time.monotonic() < deadline, ("no answer", ctl.refusals.counts)
+            ex.spin_once(timeout_sec=0.01)
+            ex_sim.spin_once(timeout_sec=0.01)
+        answer = commands[0]
+        assert answer.header.stamp.nanosec == 9 * 2_000_000 and answer.header.stamp.sec == 0
+        t1, th, d1, dh = STATES[9 % len(STATES)]
+        expected = make_law("uvpdw", WalkerModel(params)).torque(t1, t1 - th, d1, d1 - dh)
+        assert answer.effort[-1] == pytest.approx(expected[1], abs=1e-12)
+    finally:
+        port.close()
+        ex.shutdown()
+        ex_sim.shutdown()
         ctl.destroy_node()
         for c in contexts:
             rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]

@@ -94,9 +94,13 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
 
     from walker_sim.ros_contract import STEPS_HISTORY, history_qos, stream_qos
     from walker_sim.ros_gid_subscription import subscribe_from
-    from walker_sim.ros_runtime import StopRequest
+    from walker_sim.ros_runtime import StopRequest, use_fastdds_profile
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # The nodes' Fast DDS profile for bringup's own participant too (UDP only): its readers of the
+    # status events and steps were the one subscriber of the stack left on a shared-memory port,
+    # which a writer's process may mark broken and stop serving (fastdds_profile.xml).
+    use_fastdds_profile()
     env = executables.child_env()
     state = RunState()
     from rclpy.context import Context

@@ -1,7 +1,7 @@
 """The whole stack as separate processes: pacing, lockstep gait and determinism, controller swaps,
 and `walker bringup` end to end.
 
-ROS_DOMAIN_IDs 31..38 and 190, one per test; localhost discovery only. Processes are started as a user
+ROS_DOMAIN_IDs 31..38, 190 and 193, one per test; localhost discovery only. Processes are started as a user
 starts them (``python -m walker_sim.nodes.simulator_node --ros-args ...`` from a checkout) and always
 stopped by the ``make_stack`` fixture.
 """
@@ -313,6 +313,38 @@ def test_bringup_runs_swaps_and_prints_the_step_table(tmp_path: Path) -> None:
     assert "controller_swap" in out.stdout
     assert "uvpdw_controller_b" in out.stdout.split("per-step table")[1]
     assert "Traceback" not in out.stderr
+
+
+def test_bringup_listens_on_no_shared_memory_port() -> None:
+    """``walker bringup``'s own participant (its readers of the status events and the steps) loads
+    the nodes' Fast DDS profile, as every node does: no shared-memory port of its own, the one a
+    writer's process may mark broken and stop serving (walker_sim/data/fastdds_profile.xml). Run
+    with no profile variable set, as a user would; without it the process listens on one."""
+    import time
+
+    env = dict(os.environ, ROS_DOMAIN_ID="193", PYTHONPATH=str(REPO))
+    for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE"):
+        env.pop(name, None)
+    argv = [sys.executable, "-m", "walker_analysis.bringup", "--duration", "2", "--no-analysis"]
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=REPO)
+    ports: set[str] = set()
+    seen_ros = False
+    try:
+        while proc.poll() is None:
+            fds = Path(f"/proc/{proc.pid}/fd")
+            try:
+                links = [os.readlink(fd) for fd in fds.iterdir()]
+            except OSError:  # the process ended meanwhile, or a descriptor closed
+                continue
+            seen_ros = seen_ros or any("fastrtps" in link or "socket:" in link for link in links)
+            ports.update(link for link in links if "fastrtps_port" in link)
+            time.sleep(0.05)
+        out = proc.communicate(timeout=60)[0].decode(errors="replace")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, out
+    assert seen_ros and ports == set(), (ports, out[-2000:])
 
 
 def test_bringup_rejects_a_law_the_feet_cannot_use() -> None:

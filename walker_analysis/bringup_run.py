@@ -12,13 +12,16 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from walker_analysis import executables
 from walker_analysis.bringup_plan import BRINGUP_NODE, CONTAINER, NodeSpec, Plan, processes
 from walker_analysis.bringup_tables import brief, is_number, step_label
 from walker_sim.payloads import finite_number, json_object
 from walker_sim.ros_runtime import FLUSH_TIMEOUT, PARENT_VARIABLE
+
+if TYPE_CHECKING:
+    from rclpy.qos import QoSProfile
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
 
@@ -85,14 +88,31 @@ def reaches(node: Any, publisher: Any, namespace: str, name: str) -> bool:
     return bool(publisher.get_subscription_count() >= len(infos))
 
 
+def gated_topics(simulator: str, namespace: str) -> dict[str, tuple[QoSProfile, str]]:
+    """bringup's subscriptions that count one node's messages only: topic -> (QoS, that node).
+
+    Keep-all, so that a stranger's burst cannot push the owner's messages out of the history
+    before they are taken (the keep-last(100) status subscription of before lost the simulator's
+    ``finished`` to a burst of 1,200 so: test_bringup_gates.py). analysis/steps is
+    transient_local: matched late (1.6 s on a loaded CI host), it still gets every step the
+    analysis node's history holds.
+    """
+    from walker_sim.ros_contract import input_qos, latched_input_qos
+
+    return {
+        "status": (input_qos(), simulator),
+        "heel_strike": (input_qos(), simulator),
+        "analysis/steps": (latched_input_qos(), f"{namespace}/analysis"),
+    }
+
+
 def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> tuple[int, RunState]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from walker_sim.ros_contract import STEPS_HISTORY, history_qos, stream_qos
+    from walker_sim.ros_contract import stream_qos
     from walker_sim.ros_gid_subscription import subscribe_from
     from walker_sim.ros_runtime import StopRequest, use_fastdds_profile
 
@@ -179,16 +199,11 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         if rec is not None:
             state.analysis_steps.append(rec)
 
-    # (QoS, the only node whose messages count, callback) per gated topic
-    gates: dict[str, tuple[QoSProfile, str, Callable[[String], None]]] = {
-        "status": (stream_qos(100), sim_node, on_status),
-        "heel_strike": (stream_qos(1000), sim_node, on_strike),
-        # transient_local: matched late (1.6 s on a loaded CI host), this still gets every step
-        "analysis/steps": (history_qos(STEPS_HISTORY), f"{ns}/analysis", on_analysis_step),
-    }
+    callbacks = {"status": on_status, "heel_strike": on_strike, "analysis/steps": on_analysis_step}
+    gates = gated_topics(sim_node, ns)
     gated = {
-        topic: subscribe_from(node, String, topic, qos, owner, callback, counter(topic))
-        for topic, (qos, owner, callback) in gates.items()
+        topic: subscribe_from(node, String, topic, qos, owner, callbacks[topic], counter(topic))
+        for topic, (qos, owner) in gates.items()
     }
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)

@@ -99,6 +99,21 @@ def history_qos(depth: int) -> QoSProfile:
     )
 
 
+def input_qos() -> QoSProfile:
+    """Reliable, volatile, keep-all: a subscription that hands on one publisher's messages only
+    (the analysis node's inputs, bringup's status and heel_strike). A keep-last(N) history is
+    shared by every publisher: a stranger's burst of more than N before the node takes them
+    pushed the owner's out (bringup's keep-last(100) status lost the simulator's ``finished``
+    so). Keep-all loses none; Fast DDS's reader resource limits bound it, and a full history
+    holds the writers back.
+    """
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_ALL,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
 def latched_input_qos() -> QoSProfile:
     """Reliable + transient_local, keep-all: a subscription to a transient_local topic that anyone
     may also publish on, and which hands on one publisher's messages only: the controllers' and

@@ -88,7 +88,6 @@ from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -120,6 +119,7 @@ from walker_sim.ros_contract import (
     Diagnostics,
     ModelDescriptionError,
     history_qos,
+    input_qos,
     latched_input_qos,
     parse_model_description,
     qualified,
@@ -134,8 +134,6 @@ from walker_sim.ros_runtime import (
     spin,
 )
 from walker_sim.wire import JointStateLayout, Vector3StampedLayout
-
-_QOS: Any = cast(Any, QoSProfile)  # rclpy's QoSProfile constructor is untyped
 
 # Joint states and events kept while the model_description has not arrived (4 s at 500 Hz).
 EARLY_LIMIT = 2000
@@ -187,8 +185,9 @@ class AnalysisNode(Node):
         self._orbit: deque[Point] = deque(maxlen=self.orbit_length)
         self.ground = LiveGround()  # the stance ground's z from the heel_strike events' ground_step
         # KEEP_ALL: a lagging analysis never drops a sample on its side (the simulator's publisher
-        # keeps the last queue_depth ticks for it), as the recorder does.
-        reliable = _QOS(depth=1000, history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+        # keeps the last queue_depth ticks for it), as the recorder does, and a stranger's burst
+        # cannot push the simulator's messages out before they are taken.
+        reliable = input_qos()
         # transient_local, as every per-tick topic of the stack: a recorder whose subscription is
         # matched after the first outputs (it finds topics by polling) gets them from the history
         out = history_qos(OUTPUT_HISTORY)

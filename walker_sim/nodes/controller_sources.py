@@ -24,6 +24,7 @@ from walker_sim.ros_contract import (
     JOINT_STATE_TYPE,
     controller_name_error,
     format_stamp,
+    input_qos,
     parse_command,
     shorten,
     stream_qos,
@@ -87,7 +88,9 @@ class ControllerSources:
         def on_command(data: bytes, gid: bytes) -> None:
             self.on_command(src, data, gid)
 
-        src.sub = node.port.add(topic, JointState, stream_qos(node.cfg.queue_depth), on_command)
+        # keep-all (input_qos): anyone may publish here, and a stranger's burst larger than a
+        # keep-last depth pushed the controller's command out before the port took it
+        src.sub = node.port.add(topic, JointState, input_qos(), on_command)
         self.by_name[name] = src
         return src
 

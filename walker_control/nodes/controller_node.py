@@ -64,13 +64,13 @@ from walker_sim.ros_contract import (
     Diagnostics,
     ModelDescriptionError,
     history_qos,
+    input_qos,
     latched_input_qos,
     lean_pub,
     parse_model_description,
     qualified,
     shorten,
     simulator_parameter_error,
-    stream_qos,
 )
 from walker_sim.ros_gid_subscription import RECHECK_S, held_from
 from walker_sim.ros_runtime import (
@@ -179,7 +179,9 @@ class ControllerNode(Node):
         )
         with self.lock:  # a composed port's thread serves these at once: after every attribute
             self.port.add(TOPIC_MODEL, String, latched_input_qos(), self._gated(MODEL), self)
-            self.port.add(TOPIC_JOINT_STATES, JointState, stream_qos(), self._gated(STATES), self)
+            # keep-all, as every subscription that hands on one node's messages only: a stranger's
+            # burst larger than a keep-last depth pushed the state to answer out before it was taken
+            self.port.add(TOPIC_JOINT_STATES, JointState, input_qos(), self._gated(STATES), self)
             # A controller that (re)starts while a lockstep run waits for it needs the state already
             # published: a transient_local subscription gets it from the simulator's transient_local
             # writer's history, once; it is dropped after that burst (or BOOTSTRAP_S).

@@ -2,7 +2,7 @@
 dynamic gains validated, and a law the feet cannot use is a clear, non-zero exit.
 
 The test node plays the simulator (a node named simulator: latched model_description, joint_states).
-ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter), 191, 192
+ROS_DOMAIN_IDs 21..23, 155 (input that is not the simulator's), 186 (the simulator parameter), 191, 192, 198
 (a stranger's burst of model descriptions, of joint states).
 """
 
@@ -370,6 +370,75 @@ def test_a_strangers_states_do_not_crowd_out_the_state_a_restarted_controller_an
         assert answer.effort[-1] == pytest.approx(expected[1], abs=1e-12)
     finally:
         port.close()
+        ex.shutdown()
+        ex_sim.shutdown()
+        ctl.destroy_node()
+        for c in contexts:
+            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]
+
+
+def test_a_strangers_burst_of_states_does_not_push_out_the_state_to_answer(ros_domain: Any) -> None:
+    """The controller's joint_states subscription keeps every state until it takes them
+    (input_qos): while the controller is busy (here: the test holds its lock, so its port's thread
+    waits in a callback), the simulator's state and a stranger's 1,200 after it reach the history.
+    A keep-last(1000) history kept only the stranger's, all refused, and the tick the simulator
+    waited on was never answered."""
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+
+    from walker_control.nodes.uvpdw_controller import UVPDWController
+
+    ctx = ros_domain(198)
+    params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
+    desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
+    contexts, nodes = [], []
+    for name in ("simulator", "stranger"):  # each its own participant, as another process
+        contexts.append(Context())
+        rclpy.init(context=contexts[-1], domain_id=198)
+        nodes.append(Node(name, namespace="/walker", context=contexts[-1]))
+    sim, stranger = nodes
+    model = sim.create_publisher(String, "model_description", latched_qos())
+    model.publish(String(data=json.dumps(desc)))
+    states = sim.create_publisher(JointState, "joint_states", stream_qos())  # volatile: no bootstrap
+    fakes = stranger.create_publisher(JointState, "joint_states", stream_qos(2000))
+    ctl = UVPDWController(context=ctx, namespace="/walker")
+    commands: list[JointState] = []
+    sim.create_subscription(JointState, "uvpdw_controller/effort_command", commands.append, stream_qos(100))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(ctl)
+    ex_sim = SingleThreadedExecutor(context=contexts[0])
+    ex_sim.add_node(sim)
+
+    def state(k: int, values: tuple[float, ...]) -> JointState:
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+        msg.name = ["stance_ankle", "hip"]
+        msg.position, msg.velocity, msg.effort = list(values[:2]), list(values[2:]), [0.0, 0.0]
+        return msg
+
+    try:
+        deadline = time.monotonic() + 20.0
+        while ctl.model is None or not (states.get_subscription_count() and fakes.get_subscription_count()):
+            assert time.monotonic() < deadline, "no model or no match"
+            ex.spin_once(timeout_sec=0.02)
+        with ctl.lock:  # the controller busy: its port's thread waits in the first callback
+            fakes.publish(state(1, STATES[0]))
+            time.sleep(0.2)
+            states.publish(state(7, STATES[1]))
+            for k in range(1200):
+                fakes.publish(state(8 + k, STATES[0]))
+            assert all(p.wait_for_all_acked(Duration(seconds=10)) for p in (states, fakes))
+        deadline = time.monotonic() + 20.0
+        while not commands:
+            assert time.monotonic() < deadline, ("no answer", ctl.refusals.counts)
+            ex.spin_once(timeout_sec=0.01)
+            ex_sim.spin_once(timeout_sec=0.01)
+        assert [(c.header.stamp.sec, c.header.stamp.nanosec) for c in commands] == [(0, 7 * 2_000_000)]
+    finally:
         ex.shutdown()
         ex_sim.shutdown()
         ctl.destroy_node()

@@ -39,8 +39,6 @@ def test_every_gated_subscription_is_reliable_and_keeps_all() -> None:
 
 @pytest.mark.parametrize("topic", ["status", "heel_strike", "analysis/steps"])
 def test_a_strangers_burst_does_not_push_out_the_owners_message(ros_domain: Any, topic: str) -> None:
-    import rclpy
-    from rclpy.context import Context
     from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -54,13 +52,12 @@ def test_a_strangers_burst_does_not_push_out_the_owners_message(ros_domain: Any,
     got: list[str] = []
     bringup = Node("walker_bringup", namespace=NS, context=ctx)
     gate = subscribe_from(bringup, String, topic, qos, owner, lambda m: got.append(m.data))
-    contexts, pubs = [], []
     # as the owner and a stranger publish it: transient_local for the steps, volatile otherwise
     offered = history_qos(100) if topic == "analysis/steps" else stream_qos(1000)
-    for name in (owner.rsplit("/", 1)[1], "stranger"):  # each its own participant
-        contexts.append(Context())
-        rclpy.init(context=contexts[-1], domain_id=196)
-        pubs.append(Node(name, namespace=NS, context=contexts[-1]).create_publisher(String, topic, offered))
+    pubs = [  # each its own participant, as another process
+        Node(name, namespace=NS, context=ros_domain(196)).create_publisher(String, topic, offered)
+        for name in (owner.rsplit("/", 1)[1], "stranger")
+    ]
     ex = SingleThreadedExecutor(context=ctx)
     try:
         deadline = time.monotonic() + 20.0
@@ -86,5 +83,3 @@ def test_a_strangers_burst_does_not_push_out_the_owners_message(ros_domain: Any,
         gate.destroy()
         ex.shutdown()
         bringup.destroy_node()
-        for c in contexts:
-            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]

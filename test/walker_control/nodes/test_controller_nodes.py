@@ -13,6 +13,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -237,6 +238,60 @@ def test_the_simulator_parameter_is_checked_and_read_only(ros_domain: Any) -> No
             node.destroy_node()
 
 
+def _peers(ros_domain: Any, domain: int, *names: str) -> list[Node]:
+    """A node per name in /walker, each its own participant (as another process); shut down after."""
+    return [Node(name, namespace="/walker", context=ros_domain(domain)) for name in names]
+
+
+def _publish_model(sim: Node, params: WalkerParameters) -> Any:
+    """Node ``sim`` publishes the simulator's latched model_description of ``params``."""
+    desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
+    model = sim.create_publisher(String, "model_description", latched_qos())
+    model.publish(String(data=json.dumps(desc)))
+    return model
+
+
+class _Answers:
+    """The controller ``ctl`` spun, and the commands node ``sim`` gets from it."""
+
+    def __init__(self, ctl: Any, sim: Node) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.ctl = ctl
+        self.commands: list[JointState] = []
+        sim.create_subscription(
+            JointState, "uvpdw_controller/effort_command", self.commands.append, stream_qos(100)
+        )
+        self.executors = [
+            SingleThreadedExecutor(context=ctl.context),
+            SingleThreadedExecutor(context=sim.context),
+        ]
+        self.executors[0].add_node(ctl)
+        self.executors[1].add_node(sim)
+
+    def spin_until_answered(self, timeout: float = 20.0) -> list[JointState]:
+        deadline = time.monotonic() + timeout
+        while not self.commands:
+            assert time.monotonic() < deadline, ("no answer", self.ctl.refusals.counts)
+            for ex in self.executors:
+                ex.spin_once(timeout_sec=0.01)
+        return self.commands
+
+    def close(self) -> None:
+        for ex in self.executors:
+            ex.shutdown()
+        self.ctl.destroy_node()
+
+
+def _state(k: int, values: tuple[float, ...]) -> JointState:
+    """The simulator's joint state of tick k (2 ms ticks)."""
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
+    msg.name = ["stance_ankle", "hip"]
+    msg.position, msg.velocity, msg.effort = list(values[:2]), list(values[2:]), [0.0, 0.0]
+    return msg
+
+
 def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulators(ros_domain: Any) -> None:
     """The controller keeps every model_description until it takes them (latched_input_qos).
 
@@ -245,10 +300,6 @@ def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulato
     subscription kept only the stranger's last, refused, and the controller never had a model:
     with a stranger publishing ~16,000 a second the watchdog of every such run took over.
     """
-    import time
-
-    import rclpy
-    from rclpy.context import Context
     from rclpy.duration import Duration
     from rclpy.executors import SingleThreadedExecutor
 
@@ -256,7 +307,7 @@ def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulato
     from walker_sim.nodes.command_port import CommandPort
 
     ctx = ros_domain(191)
-    contexts, publishers = [], []
+    publishers = []
     params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
     desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
     host = Node("host", namespace="/walker", context=ctx)
@@ -265,10 +316,7 @@ def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulato
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(ctl)
     try:
-        for name in ("simulator", "stranger"):  # each its own participant, as another process
-            contexts.append(Context())
-            rclpy.init(context=contexts[-1], domain_id=191)
-            node = Node(name, namespace="/walker", context=contexts[-1])
+        for node in _peers(ros_domain, 191, "simulator", "stranger"):
             publishers.append(node.create_publisher(String, "model_description", latched_qos()))
         deadline = time.monotonic() + 20.0
         while not all(p.get_subscription_count() for p in publishers):
@@ -291,8 +339,6 @@ def test_a_strangers_burst_of_model_descriptions_does_not_crowd_out_the_simulato
         port.close()
         ex.shutdown()
         ctl.destroy_node()
-        for c in contexts:
-            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]
 
 
 def test_a_strangers_states_do_not_crowd_out_the_state_a_restarted_controller_answers(
@@ -305,12 +351,7 @@ def test_a_strangers_states_do_not_crowd_out_the_state_a_restarted_controller_an
     the stranger's last, refused, and the controller answered nothing: the run waited for the
     watchdog.
     """
-    import time
-
-    import rclpy
-    from rclpy.context import Context
     from rclpy.duration import Duration
-    from rclpy.executors import SingleThreadedExecutor
 
     from walker_control.nodes.uvpdw_controller import UVPDWController
     from walker_sim.nodes.command_port import CommandPort
@@ -318,63 +359,33 @@ def test_a_strangers_states_do_not_crowd_out_the_state_a_restarted_controller_an
 
     ctx = ros_domain(192)
     params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
-    desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
-    contexts, nodes = [], []
-    for name in ("simulator", "stranger"):  # each its own participant, as another process
-        contexts.append(Context())
-        rclpy.init(context=contexts[-1], domain_id=192)
-        nodes.append(Node(name, namespace="/walker", context=contexts[-1]))
-    sim, stranger = nodes
-    model = sim.create_publisher(String, "model_description", latched_qos())
-    model.publish(String(data=json.dumps(desc)))
+    sim, stranger = _peers(ros_domain, 192, "simulator", "stranger")
+    model = _publish_model(sim, params)
     states = sim.create_publisher(JointState, "joint_states", history_qos(QUEUE_DEPTH))  # as the simulator's
     # transient_local, as the simulator's: a volatile writer does not match the bootstrap subscription
     fakes = stranger.create_publisher(JointState, "joint_states", history_qos(10))
-
-    def state(k: int, values: tuple[float, ...]) -> JointState:
-        msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
-        msg.name = ["stance_ankle", "hip"]
-        msg.position, msg.velocity, msg.effort = list(values[:2]), list(values[2:]), [0.0, 0.0]
-        return msg
-
     for k in range(10):  # the run so far, before the controller (re)starts; it waits on tick 9
-        states.publish(state(k, STATES[k % len(STATES)]))
+        states.publish(_state(k, STATES[k % len(STATES)]))
     host = Node("host", namespace="/walker", context=ctx)
     port = CommandPort(host)  # started below: until then nothing is taken
-    ctl = UVPDWController(context=ctx, namespace="/walker", state_port=port)
-    commands: list[JointState] = []
-    sim.create_subscription(JointState, "uvpdw_controller/effort_command", commands.append, stream_qos(100))
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(ctl)
-    ex_sim = SingleThreadedExecutor(context=contexts[0])
-    ex_sim.add_node(sim)
+    answers = _Answers(UVPDWController(context=ctx, namespace="/walker", state_port=port), sim)
     try:
         deadline = time.monotonic() + 20.0
         while not (states.get_subscription_count() >= 2 and fakes.get_subscription_count() >= 2):
             assert time.monotonic() < deadline, "no match"
             time.sleep(0.02)
         for k in range(10, 15):  # plausible states of the next ticks, after the simulator's
-            fakes.publish(state(k, STATES[0]))
+            fakes.publish(_state(k, STATES[0]))
         assert all(p.wait_for_all_acked(Duration(seconds=10)) for p in (model, states, fakes))
         port.start()
-        deadline = time.monotonic() + 20.0
-        while not commands:
-            assert time.monotonic() < deadline, ("no answer", ctl.refusals.counts)
-            ex.spin_once(timeout_sec=0.01)
-            ex_sim.spin_once(timeout_sec=0.01)
-        answer = commands[0]
+        answer = answers.spin_until_answered()[0]
         assert answer.header.stamp.nanosec == 9 * 2_000_000 and answer.header.stamp.sec == 0
         t1, th, d1, dh = STATES[9 % len(STATES)]
         expected = make_law("uvpdw", WalkerModel(params)).torque(t1, t1 - th, d1, d1 - dh)
         assert answer.effort[-1] == pytest.approx(expected[1], abs=1e-12)
     finally:
         port.close()
-        ex.shutdown()
-        ex_sim.shutdown()
-        ctl.destroy_node()
-        for c in contexts:
-            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]
+        answers.close()
 
 
 def test_a_strangers_burst_of_states_does_not_push_out_the_state_to_answer(ros_domain: Any) -> None:
@@ -383,67 +394,34 @@ def test_a_strangers_burst_of_states_does_not_push_out_the_state_to_answer(ros_d
     waits in a callback), the simulator's state and a stranger's 1,200 after it reach the history.
     A keep-last(1000) history kept only the stranger's, all refused, and the tick the simulator
     waited on was never answered."""
-    import time
-
-    import rclpy
-    from rclpy.context import Context
     from rclpy.duration import Duration
-    from rclpy.executors import SingleThreadedExecutor
 
     from walker_control.nodes.uvpdw_controller import UVPDWController
 
     ctx = ros_domain(198)
     params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
-    desc = {**params.to_dict(), "rate": 500.0, "dt": 0.002, "mode": "lockstep", "torque_limit": 20.0}
-    contexts, nodes = [], []
-    for name in ("simulator", "stranger"):  # each its own participant, as another process
-        contexts.append(Context())
-        rclpy.init(context=contexts[-1], domain_id=198)
-        nodes.append(Node(name, namespace="/walker", context=contexts[-1]))
-    sim, stranger = nodes
-    model = sim.create_publisher(String, "model_description", latched_qos())
-    model.publish(String(data=json.dumps(desc)))
+    sim, stranger = _peers(ros_domain, 198, "simulator", "stranger")
+    _publish_model(sim, params)
     states = sim.create_publisher(JointState, "joint_states", stream_qos())  # volatile: no bootstrap
     fakes = stranger.create_publisher(JointState, "joint_states", stream_qos(2000))
     ctl = UVPDWController(context=ctx, namespace="/walker")
-    commands: list[JointState] = []
-    sim.create_subscription(JointState, "uvpdw_controller/effort_command", commands.append, stream_qos(100))
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(ctl)
-    ex_sim = SingleThreadedExecutor(context=contexts[0])
-    ex_sim.add_node(sim)
-
-    def state(k: int, values: tuple[float, ...]) -> JointState:
-        msg = JointState()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 2_000_000, 1_000_000_000)
-        msg.name = ["stance_ankle", "hip"]
-        msg.position, msg.velocity, msg.effort = list(values[:2]), list(values[2:]), [0.0, 0.0]
-        return msg
-
+    answers = _Answers(ctl, sim)
     try:
         deadline = time.monotonic() + 20.0
         while ctl.model is None or not (states.get_subscription_count() and fakes.get_subscription_count()):
             assert time.monotonic() < deadline, "no model or no match"
-            ex.spin_once(timeout_sec=0.02)
+            answers.executors[0].spin_once(timeout_sec=0.02)
         with ctl.lock:  # the controller busy: its port's thread waits in the first callback
-            fakes.publish(state(1, STATES[0]))
+            fakes.publish(_state(1, STATES[0]))
             time.sleep(0.2)
-            states.publish(state(7, STATES[1]))
+            states.publish(_state(7, STATES[1]))
             for k in range(1200):
-                fakes.publish(state(8 + k, STATES[0]))
+                fakes.publish(_state(8 + k, STATES[0]))
             assert all(p.wait_for_all_acked(Duration(seconds=10)) for p in (states, fakes))
-        deadline = time.monotonic() + 20.0
-        while not commands:
-            assert time.monotonic() < deadline, ("no answer", ctl.refusals.counts)
-            ex.spin_once(timeout_sec=0.01)
-            ex_sim.spin_once(timeout_sec=0.01)
+        commands = answers.spin_until_answered()
         assert [(c.header.stamp.sec, c.header.stamp.nanosec) for c in commands] == [(0, 7 * 2_000_000)]
     finally:
-        ex.shutdown()
-        ex_sim.shutdown()
-        ctl.destroy_node()
-        for c in contexts:
-            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]
+        answers.close()
 
 
 @pytest.mark.parametrize("container", [False, True], ids=["own_process", "container"])

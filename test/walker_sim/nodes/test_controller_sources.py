@@ -24,7 +24,6 @@ BURST = 1200  # more than the 1,000 (queue_depth) a keep-last subscription held
 
 def test_a_strangers_burst_does_not_push_the_controllers_command_out(ros_domain: Any) -> None:
     import rclpy
-    from rclpy.context import Context
     from rclpy.duration import Duration
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -52,14 +51,13 @@ def test_a_strangers_burst_does_not_push_the_controllers_command_out(ros_domain:
         rclpy.serialization.deserialize_message(data, JointState).effort[-1]
     )
     sources.add("uvpdw_controller")
-    contexts, pubs = [], []
-    for name in ("uvpdw_controller", "stranger"):  # each its own participant, as another process
-        contexts.append(Context())
-        rclpy.init(context=contexts[-1], domain_id=197)
-        node = Node(name, namespace=NS, context=contexts[-1])
-        pubs.append(
-            node.create_publisher(JointState, "uvpdw_controller/effort_command", history_qos(QUEUE_DEPTH))
+    topic = "uvpdw_controller/effort_command"
+    pubs = [  # each its own participant, as another process
+        Node(name, namespace=NS, context=ros_domain(197)).create_publisher(
+            JointState, topic, history_qos(QUEUE_DEPTH)
         )
+        for name in ("uvpdw_controller", "stranger")
+    ]
     try:
         deadline = time.monotonic() + 20.0
         while not all(p.get_subscription_count() for p in pubs):
@@ -82,5 +80,3 @@ def test_a_strangers_burst_does_not_push_the_controllers_command_out(ros_domain:
     finally:
         host.port.close()
         host.destroy_node()
-        for c in contexts:
-            rclpy.try_shutdown(context=c)  # type: ignore[attr-defined]

@@ -43,8 +43,9 @@
       <!-- A new participant announces itself 20 times 100 ms apart (Fast DDS: 5 times), then every
            3 s (the lease announcement). Beside two CPU hogs, a node already running missed all 5
            of a starting node's announcements in 6 of 20 starts (measured 2026-12-22: it saw the
-           new node after 3.3-3.5 s instead of 0.5-0.8 s), and a test reader that matched the
-           controller after the run had ended got none of its commands (CI). With 20: 0 of 26. -->
+           new node after 3.3-3.5 s instead of 0.5-0.8 s); a volatile test reader matched with
+           the controller only after a short run had ended gets none of its commands (one way
+           test_controller_gate failed in CI). With 20: 0 of 26. -->
       <builtin>
         <discovery_config>
           <initialAnnouncements>

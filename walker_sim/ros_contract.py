@@ -100,8 +100,9 @@ def history_qos(depth: int) -> QoSProfile:
 
 
 def input_qos() -> QoSProfile:
-    """Reliable, volatile, keep-all: a subscription that hands on one publisher's messages only
-    (the analysis node's inputs, bringup's status and heel_strike). A keep-last(N) history is
+    """Reliable, volatile, keep-all: a subscription that hands on one node's messages only (the
+    simulator's of each controller's effort_command, the controllers' joint_states, the analysis
+    node's inputs, bringup's status and heel_strike). A keep-last(N) history is
     shared by every publisher: a stranger's burst of more than N before the node takes them
     pushed the owner's out (bringup's keep-last(100) status lost the simulator's ``finished``
     so). Keep-all loses none; Fast DDS's reader resource limits bound it, and a full history

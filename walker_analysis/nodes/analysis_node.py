@@ -9,7 +9,7 @@ reception order (batched_takes.py), only from the node ``simulator`` names (publ
 graph places them; walker_sim.command_gate): others' messages are refused, counted per (topic,
 node), warned about at most once a second per topic and on /diagnostics. A message whose publisher
 the graph cannot place yet is held until it can:
-  model_description  std_msgs/String, reliable + transient_local: the simulator's JSON with the
+  model_description  std_msgs/String, reliable + transient_local, KEEP_ALL: the simulator's JSON with the
                      WalkerParameters.to_dict() fields (extra run settings are ignored).
                      Samples and events that arrive before it (topics race at start-up and on
                      replay) are kept, up to EARLY_LIMIT, and analysed once it is there.
@@ -187,7 +187,7 @@ class AnalysisNode(Node):
         # KEEP_ALL: a lagging analysis never drops a sample on its side (the simulator's publisher
         # keeps the last queue_depth ticks for it), as the recorder does, and a stranger's burst
         # cannot push the simulator's messages out before they are taken.
-        reliable = input_qos()
+        gated = input_qos()
         # transient_local, as every per-tick topic of the stack: a recorder whose subscription is
         # matched after the first outputs (it finds topics by polling) gets them from the history
         out = history_qos(OUTPUT_HISTORY)
@@ -205,7 +205,7 @@ class AnalysisNode(Node):
         }
         for topic in self._handlers:
             kind = JointState if topic == "joint_states" else String
-            qos = latched_input_qos() if topic == "model_description" else reliable
+            qos = latched_input_qos() if topic == "model_description" else gated
             self._inputs.add(topic, kind, qos, self.simulator)
         self.create_timer(BATCH_S, self.take_inputs, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.pub_fg = self.create_publisher(Vector3Stamped, "analysis/virtual_gravity", out)

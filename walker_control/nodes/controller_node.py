@@ -86,7 +86,12 @@ from walker_sim.wire import JointStateLayout
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
 BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
 STALE_S = 2.0  # s without a joint state before /diagnostics warns
-BOOTSTRAP_BURST = 0.15  # s: after its first message, the time the history takes to arrive
+# s without a bootstrap message before the newest state it delivered is answered: the writer's
+# history (up to QUEUE_DEPTH states) arrives as one burst, 1,000 states in 40-75 ms here and in
+# 70-107 ms beside two CPU hogs (2026-12-22); the end once fixed at 0.15 s after the first message
+# cut a slower burst short (test_controller_nodes.py)
+BOOTSTRAP_QUIET = 0.1
+BOOTSTRAP_CHECK = 0.05  # s: the period of the bootstrap's check
 GRAPH_REFRESH = 0.05  # s: shortest interval between two graph look-ups of a topic's publishers
 # the inputs taken from the simulator alone, as they are counted when refused
 STATES, BOOTSTRAP, MODEL = "joint_states", "joint_states (bootstrap)", "model_description"
@@ -151,9 +156,10 @@ class ControllerNode(Node):
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
         self._bootstrap_best: JointState | None = None  # the newest state it delivered
-        self._bootstrap_first = math.inf  # monotonic time of its first message
+        self._bootstrap_last = -math.inf  # monotonic time its last message was handled
         self._bootstrap_until = time.monotonic() + BOOTSTRAP_S
-        self._bootstrap_timer = self.create_timer(0.1, self._end_bootstrap)
+        self._bootstrap_timer = self.create_timer(BOOTSTRAP_CHECK, self._check_bootstrap)
+        self._live = False  # the joint_states subscription has delivered a state of the simulator's
         self.clipped = 0
         self._rx_wall = -math.inf
         self._diag_answered = self._diag_clipped = 0
@@ -184,7 +190,8 @@ class ControllerNode(Node):
             self.port.add(TOPIC_JOINT_STATES, JointState, input_qos(), self._gated(STATES), self)
             # A controller that (re)starts while a lockstep run waits for it needs the state already
             # published: a transient_local subscription gets it from the simulator's transient_local
-            # writer's history, once; it is dropped after that burst (or BOOTSTRAP_S).
+            # writer's history, once; its newest is answered when the burst is over, and it is
+            # dropped once the live subscription delivers (or after BOOTSTRAP_S).
             self._bootstrap: Any = self.port.add(
                 TOPIC_JOINT_STATES, JointState, latched_input_qos(), self._gated(BOOTSTRAP), self
             )
@@ -344,25 +351,34 @@ class ControllerNode(Node):
     @locked
     def _on_bootstrap(self, msg: JointState) -> None:
         # The writer's whole history arrives, oldest first: keep the newest state and answer it
-        # once the burst is over (the timer), never the old ones.
-        self._bootstrap_first = min(self._bootstrap_first, time.monotonic())
+        # once the burst is over (_check_bootstrap), never the old ones.
         best = self._bootstrap_best
         if best is None or _stamp_ns(msg) > _stamp_ns(best):
             self._bootstrap_best = msg
+        self._bootstrap_last = time.monotonic()  # after the handling: a slow take is no quiet
 
     @locked
-    def _end_bootstrap(self) -> None:
-        now = time.monotonic()
-        if now - self._bootstrap_first < BOOTSTRAP_BURST and now < self._bootstrap_until:
+    def _check_bootstrap(self) -> None:
+        """Answer the bootstrap's newest state once BOOTSTRAP_QUIET passed without a message; drop
+        the subscription once the live one delivers (the states it has are the newest then) or
+        after BOOTSTRAP_S. Until then a burst that resumes after a quiet spell (its takes held up
+        on a loaded host) is answered again at its newest: the simulator refuses the older
+        answer and keeps waiting for this one."""
+        if self._bootstrap is None:
             return
-        best, self._bootstrap_best = self._bootstrap_best, None
-        if best is not None and _stamp_ns(best) > self._last_stamp:
-            self._on_state(best)
-        if self._bootstrap is not None:
+        now = time.monotonic()
+        expired = now >= self._bootstrap_until
+        best = self._bootstrap_best
+        if (expired or now - self._bootstrap_last >= BOOTSTRAP_QUIET) and not self._live and best is not None:
+            self._bootstrap_best = None
+            if _stamp_ns(best) > self._last_stamp:
+                self._on_state(best)
+        if self._live or expired:
             self.port.remove(self._bootstrap)
             self._bootstrap = None
+            self._bootstrap_best = None
             self._from_sim.pop(BOOTSTRAP, None)
-        self.destroy_timer(self._bootstrap_timer)
+            self.destroy_timer(self._bootstrap_timer)
 
     @locked
     def _diagnostics(self) -> tuple[bytes, str, dict[str, Any]]:
@@ -416,6 +432,7 @@ class ControllerNode(Node):
     def _on_state_raw(self, data: bytes) -> None:
         """joint_states as CDR bytes: the simulator's layout at fixed offsets, anything else via
         rclpy.serialization (a message that does not deserialize is ignored, with a warning)."""
+        self._live = True
         parsed = JOINT_STATES_LAYOUT.parse(data)
         if parsed is not None and self.law is not None:
             sec, nanosec, v = parsed

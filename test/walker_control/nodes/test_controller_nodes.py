@@ -388,6 +388,66 @@ def test_a_strangers_states_do_not_crowd_out_the_state_a_restarted_controller_an
         answers.close()
 
 
+def test_a_restarted_controller_answers_the_newest_of_a_slow_1000_state_history(
+    ros_domain: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The bootstrap subscription answers the newest state of the simulator's whole history (1,000
+    states, QUEUE_DEPTH) even when taking them takes longer than it ever did here (0.4 ms a state,
+    0.4 s for the burst: a loaded host). Its end was once a fixed 0.15 s after the first message:
+    it answered a state some 600 ticks old, dropped the subscription, and a lockstep run waited on
+    tick 999 for good. Once the live subscription delivers a state, the bootstrap one is dropped
+    (the simulator's writer then matches one subscription of this controller's)."""
+    from rclpy.duration import Duration
+
+    from walker_control.nodes.uvpdw_controller import UVPDWController
+    from walker_sim.nodes.command_port import CommandPort
+    from walker_sim.ros_contract import QUEUE_DEPTH, history_qos
+
+    original = UVPDWController._on_bootstrap_raw
+
+    def slow(self: Any, data: bytes) -> None:
+        time.sleep(0.0004)
+        original(self, data)
+
+    monkeypatch.setattr(UVPDWController, "_on_bootstrap_raw", slow)
+    ctx = ros_domain(200)
+    params = WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5)
+    (sim,) = _peers(ros_domain, 200, "simulator")
+    model = _publish_model(sim, params)
+    states = sim.create_publisher(JointState, "joint_states", history_qos(QUEUE_DEPTH))  # as the simulator's
+    for k in range(QUEUE_DEPTH):  # the run so far; it waits on tick 999
+        states.publish(_state(k, STATES[k % len(STATES)]))
+    host = Node("host", namespace="/walker", context=ctx)
+    port = CommandPort(host)  # started below, once the whole history is in the controller's reader
+    answers = _Answers(UVPDWController(context=ctx, namespace="/walker", state_port=port), sim)
+    last = (QUEUE_DEPTH - 1) * 2_000_000
+
+    def stamps() -> list[int]:
+        return [c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec for c in answers.commands]
+
+    def spin_until(cond: Any, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline, (stamps(), answers.ctl.refusals.counts)
+            for ex in answers.executors:
+                ex.spin_once(timeout_sec=0.01)
+
+    try:
+        spin_until(lambda: states.get_subscription_count() >= 2, 20.0)  # live + bootstrap
+        assert model.wait_for_all_acked(Duration(seconds=10))
+        assert states.wait_for_all_acked(Duration(seconds=10))
+        port.start()
+        spin_until(lambda: last in stamps(), 20.0)
+        # an older answer only if the takes stalled for 0.1 s (then the newest follows); in order
+        assert stamps() == sorted(set(stamps())), stamps()
+        states.publish(_state(QUEUE_DEPTH, STATES[0]))  # the simulator's next tick: the live path
+        spin_until(lambda: stamps()[-1] == last + 2_000_000 and states.get_subscription_count() == 1, 10.0)
+        assert stamps().count(last + 2_000_000) == 1  # answered once, though both readers had it
+    finally:
+        port.close()
+        answers.close()
+
+
 def test_a_strangers_burst_of_states_does_not_push_out_the_state_to_answer(ros_domain: Any) -> None:
     """The controller's joint_states subscription keeps every state until it takes them
     (input_qos): while the controller is busy (here: the test holds its lock, so its port's thread

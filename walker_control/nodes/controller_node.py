@@ -43,6 +43,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from walker_control.bootstrap import CHECK as BOOT_CHECK
+from walker_control.bootstrap import Bootstrap
 from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
 from walker_sim.command_gate import HeldUntilKnown, Refusals, ReportLimiter
@@ -84,14 +86,7 @@ from walker_sim.ros_runtime import (
 from walker_sim.wire import JointStateLayout
 
 EXIT_OK, EXIT_FATAL, EXIT_USAGE = 0, 1, 2
-BOOTSTRAP_S = 5.0  # s: how long the transient_local joint_states subscription waits for a state
 STALE_S = 2.0  # s without a joint state before /diagnostics warns
-# s without a bootstrap message before the newest state it delivered is answered: the writer's
-# history (up to QUEUE_DEPTH states) arrives as one burst, 1,000 states in 40-75 ms here and in
-# 70-107 ms beside two CPU hogs (2026-12-22); the end once fixed at 0.15 s after the first message
-# cut a slower burst short (test_controller_nodes.py)
-BOOTSTRAP_QUIET = 0.1
-BOOTSTRAP_CHECK = 0.05  # s: the period of the bootstrap's check
 GRAPH_REFRESH = 0.05  # s: shortest interval between two graph look-ups of a topic's publishers
 # the inputs taken from the simulator alone, as they are counted when refused
 STATES, BOOTSTRAP, MODEL = "joint_states", "joint_states (bootstrap)", "model_description"
@@ -155,11 +150,8 @@ class ControllerNode(Node):
         self.pub = lean_pub(self, JointState, f"~/{COMMAND_SUFFIX}", history_qos(QUEUE_DEPTH))
         self._last_stamp = -1
         self._recent: deque[int] = deque(maxlen=8)  # stamps answered last
-        self._bootstrap_best: JointState | None = None  # the newest state it delivered
-        self._bootstrap_last = -math.inf  # monotonic time its last message was handled
-        self._bootstrap_until = time.monotonic() + BOOTSTRAP_S
-        self._bootstrap_timer = self.create_timer(BOOTSTRAP_CHECK, self._check_bootstrap)
-        self._live = False  # the joint_states subscription has delivered a state of the simulator's
+        self._boot: Bootstrap[JointState] = Bootstrap(time.monotonic())  # walker_control.bootstrap
+        self._bootstrap_timer = self.create_timer(BOOT_CHECK, self._check_bootstrap)
         self.clipped = 0
         self._rx_wall = -math.inf
         self._diag_answered = self._diag_clipped = 0
@@ -190,8 +182,7 @@ class ControllerNode(Node):
             self.port.add(TOPIC_JOINT_STATES, JointState, input_qos(), self._gated(STATES), self)
             # A controller that (re)starts while a lockstep run waits for it needs the state already
             # published: a transient_local subscription gets it from the simulator's transient_local
-            # writer's history, once; its newest is answered when the burst is over, and it is
-            # dropped once the live subscription delivers (or after BOOTSTRAP_S).
+            # writer's history, once (walker_control.bootstrap says which state it answers).
             self._bootstrap: Any = self.port.add(
                 TOPIC_JOINT_STATES, JointState, latched_input_qos(), self._gated(BOOTSTRAP), self
             )
@@ -350,33 +341,17 @@ class ControllerNode(Node):
 
     @locked
     def _on_bootstrap(self, msg: JointState) -> None:
-        # The writer's whole history arrives, oldest first: keep the newest state and answer it
-        # once the burst is over (_check_bootstrap), never the old ones.
-        best = self._bootstrap_best
-        if best is None or _stamp_ns(msg) > _stamp_ns(best):
-            self._bootstrap_best = msg
-        self._bootstrap_last = time.monotonic()  # after the handling: a slow take is no quiet
+        self._boot.offer(_stamp_ns(msg), msg, time.monotonic())
 
     @locked
     def _check_bootstrap(self) -> None:
-        """Answer the bootstrap's newest state once BOOTSTRAP_QUIET passed without a message; drop
-        the subscription once the live one delivers (the states it has are the newest then) or
-        after BOOTSTRAP_S. Until then a burst that resumes after a quiet spell (its takes held up
-        on a loaded host) is answered again at its newest: the simulator refuses the older
-        answer and keeps waiting for this one."""
-        if self._bootstrap is None:
-            return
-        now = time.monotonic()
-        expired = now >= self._bootstrap_until
-        best = self._bootstrap_best
-        if (expired or now - self._bootstrap_last >= BOOTSTRAP_QUIET) and not self._live and best is not None:
-            self._bootstrap_best = None
-            if _stamp_ns(best) > self._last_stamp:
-                self._on_state(best)
-        if self._live or expired:
+        """Answer the bootstrap's newest state when due; drop its subscription when it goes."""
+        answer, drop = self._boot.check(time.monotonic())
+        if answer is not None and answer[0] > self._last_stamp:
+            self._on_state(answer[1])
+        if drop and self._bootstrap is not None:
             self.port.remove(self._bootstrap)
             self._bootstrap = None
-            self._bootstrap_best = None
             self._from_sim.pop(BOOTSTRAP, None)
             self.destroy_timer(self._bootstrap_timer)
 
@@ -432,7 +407,7 @@ class ControllerNode(Node):
     def _on_state_raw(self, data: bytes) -> None:
         """joint_states as CDR bytes: the simulator's layout at fixed offsets, anything else via
         rclpy.serialization (a message that does not deserialize is ignored, with a warning)."""
-        self._live = True
+        self._boot.live = True
         parsed = JOINT_STATES_LAYOUT.parse(data)
         if parsed is not None and self.law is not None:
             sec, nanosec, v = parsed

@@ -119,7 +119,7 @@ def test_uvpdw_answers_each_state_with_its_stamp_and_dynamic_phi(make_stack: Any
         infos = sim.node.get_subscriptions_info_by_topic("/walker/joint_states")
         return sum(i.node_name == "uvpdw_controller" for i in infos)
 
-    # the bootstrap subscription is gone once it has done its job (or after BOOTSTRAP_S)
+    # the bootstrap subscription is gone once the live one delivered (walker_control.bootstrap)
     assert stack.spin_until(lambda: joint_states_subscriptions() == 1, 15.0), joint_states_subscriptions()
 
 

@@ -349,9 +349,10 @@ class ControllerNode(Node):
         answer, drop = self._boot.check(time.monotonic())
         if answer is not None and answer[0] > self._last_stamp:
             self._on_state(answer[1])
-        if drop and self._bootstrap is not None:
-            self.port.remove(self._bootstrap)
-            self._bootstrap = None
+        if drop:
+            if self._bootstrap is not None:
+                self.port.remove(self._bootstrap)
+                self._bootstrap = None
             self._from_sim.pop(BOOTSTRAP, None)
             self.destroy_timer(self._bootstrap_timer)
 

@@ -51,6 +51,7 @@ from walker_sim.nodes.simulator_params import HELP, declare_and_read
 from walker_sim.nodes.simulator_status import SimulatorStatus, model_description
 from walker_sim.nodes.startup_wait import StartupWait, tick_subscribers
 from walker_sim.nodes.state_topics import StateTopics
+from walker_sim.pacing import TickSchedule, timer_phase
 from walker_sim.parameters import Feet
 from walker_sim.ring import Ring
 from walker_sim.ros_contract import REJECT_REASONS, SIMULATOR_NODE, latched_qos, saturate
@@ -116,8 +117,8 @@ class SimulatorNode(Node):
         self.t_published = 0.0  # perf_counter when joint_states(k) went out
         self.watchdog_active = False
         self.degraded = False  # lockstep: the active controller timed out; paced zero-torque ticks
-        self._anchor_wall = 0.0
-        self._anchor_k = 0
+        # realtime and degraded lockstep pacing (walker_sim.pacing); at most 0.1 s caught up
+        self.schedule = TickSchedule(self.period_s, int(0.1 * self.cfg.rate))
         self._start_wall = 0.0
         self.startup = StartupWait(self)
         self._anchor_pending = False
@@ -184,7 +185,7 @@ class SimulatorNode(Node):
             if p.name == "duration" and self.finished and (p.value == 0.0 or p.value > self.sim_time()):
                 self.finished = False
                 self.halted = False
-                self._anchor_wall, self._anchor_k = time.perf_counter(), self.k
+                self._reanchor()
         return SetParametersResult(successful=True)
 
     # --- ticking ------------------------------------------------------------------------------
@@ -341,7 +342,7 @@ class SimulatorNode(Node):
         self.started = True
         now = time.perf_counter()
         self._start_wall = self.status.stats_wall = now
-        self._anchor_wall, self._anchor_k = now, self.k
+        self._reanchor()
         cfg = self.cfg
         self.log.info(
             f"started: {cfg.mode} at {cfg.rate:g} Hz, {cfg.params.feet.value} feet R={cfg.params.radius:g}, "
@@ -353,13 +354,22 @@ class SimulatorNode(Node):
         self._publish_state()
         if cfg.mode == "realtime":
             # A steady-clock timer (CLOCK_MONOTONIC, like perf_counter); the pacer anchors the tick
-            # schedule on its first call, so the timer's phase and the schedule agree.
-            self._anchor_pending = True
+            # schedule on the timer's phase at its first call (walker_sim.pacing).
             self._pacer = self.create_timer(
                 self.period_s, self._pace, clock=RosClock(clock_type=ClockType.STEADY_TIME)
             )
         else:
             self._watchdog_timer = self.create_timer(0.02, self._lockstep_watchdog)
+
+    def _reanchor(self) -> None:
+        """The schedule from now (degraded lockstep); realtime takes the pacer's phase at its next call."""
+        self.schedule.anchor(time.perf_counter(), self.k)
+        self._anchor_pending = True
+
+    def _pacer_phase(self, now: float) -> float:
+        """The nominal time of the pacer's call running at ``now`` (walker_sim.pacing.timer_phase)."""
+        until = self._pacer.time_until_next_call() if self._pacer is not None else None
+        return timer_phase(now, None if until is None else until * 1e-9, self.period_s)
 
     @locked
     def _pace(self) -> None:
@@ -369,17 +379,14 @@ class SimulatorNode(Node):
         now = time.perf_counter()
         if self._anchor_pending:
             self._anchor_pending = False
-            self._anchor_wall, self._anchor_k = now, self.k
-        # A wake-up a little early (timer jitter) still counts for the tick that is due then.
-        due = self._anchor_k + int((now - self._anchor_wall) / self.period_s + 0.1)
-        if due - self.k > max(1, int(0.1 * self.cfg.rate)):
+            self.schedule.anchor(self._pacer_phase(now), self.k)
+        due = self.schedule.due(now)
+        if self.schedule.overrun(due, self.k):
             self.stats["overruns"] += 1
-            self._anchor_wall, self._anchor_k = now, self.k
+            self.schedule.anchor(self._pacer_phase(now), self.k)
             due = self.k + 1
         while self.k < due and not self.halted:
-            lateness = time.perf_counter() - (
-                self._anchor_wall + (self.k + 1 - self._anchor_k) * self.period_s
-            )
+            lateness = time.perf_counter() - self.schedule.deadline(self.k)
             self.lateness.add(max(0.0, lateness))
             if lateness > 0.5 * self.period_s:
                 self.stats["late_ticks"] += 1
@@ -410,11 +417,11 @@ class SimulatorNode(Node):
             if timeout > 0.0 and now - max(self.t_published, self.active.rx_wall) > timeout:
                 self._watchdog_fire(self.active)
                 self.degraded = True
-                self._anchor_wall, self._anchor_k = now, self.k
+                self.schedule.anchor(now, self.k)
             return
         # Degraded: ticks paced by the wall clock (zero torque while the watchdog is active, the
         # latest command once the controller answers again) until it answers the current tick.
-        due = self._anchor_k + int((now - self._anchor_wall) / self.period_s)
+        due = self.schedule.due(now, early=0.0)
         while self.k < due and self.degraded and not self.halted:
             self._tick((0.0, 0.0) if self.watchdog_active else self.active.u)
 
@@ -450,7 +457,7 @@ class SimulatorNode(Node):
         self.episode += 1
         self.stats["resets"] += 1
         self._reset_step_bookkeeping()
-        self._anchor_wall, self._anchor_k = time.perf_counter(), self.k
+        self._reanchor()
         self.log.info(f"reset to the initial state at t={self.sim_time():.4f} s")
         self.status.emit(
             {

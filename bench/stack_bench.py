@@ -104,7 +104,7 @@ def run_isolated(
         check=False,
     )
     if proc.returncode != 0:
-        raise RuntimeError(f"{mode} run failed:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}")
+        raise RuntimeError(f"{mode} run failed:\n{proc.stdout[-2000:]}{proc.stderr[-30000:]}")
     result: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
     return result
 

@@ -18,12 +18,13 @@ from walker_analysis import executables
 from walker_analysis.bringup_plan import BRINGUP_NODE, CONTAINER, NodeSpec, Plan, processes
 from walker_analysis.bringup_tables import brief, is_number, step_label
 from walker_sim.payloads import finite_number, json_object
-from walker_sim.ros_runtime import FLUSH_TIMEOUT, PARENT_VARIABLE
+from walker_sim.ros_runtime import FLUSH_TIMEOUT, PARENT_VARIABLE, STACKS_SIGNAL
 
 if TYPE_CHECKING:
     from rclpy.qos import QoSProfile
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
+STACKS_WAIT = 0.5  # s a node that ignored SIGINT gets to write its stacks before SIGTERM
 
 
 @dataclass
@@ -63,7 +64,15 @@ def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
                 _wait(d, FLUSH_TIMEOUT + 2.0)
     for c in order:
         if not _wait(c, timeout):
-            print(f"bringup: {c.spec.name} ignored SIGINT for {timeout:g} s: terminating", file=out)
+            # its threads' stacks first, on its stderr (ros_runtime.STACKS_SIGNAL): the evidence
+            print(
+                f"bringup: {c.spec.name} ignored SIGINT for {timeout:g} s: its threads' stacks are on "
+                "stderr (SIGUSR1); terminating",
+                file=out,
+                flush=True,
+            )
+            c.proc.send_signal(STACKS_SIGNAL)
+            time.sleep(STACKS_WAIT)
             c.proc.terminate()
             if not _wait(c, 5.0):
                 c.proc.kill()

@@ -11,6 +11,7 @@ then does main() destroy its nodes and shut the context down.
 
 from __future__ import annotations
 
+import faulthandler
 import importlib
 import os
 import signal
@@ -34,6 +35,10 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# Every thread's Python stack to stderr, the process running on: what bringup asks of a node that
+# ignored SIGINT before it terminates it (walker_analysis.bringup_run), so that a hang at the end
+# of a run leaves its evidence in the log (`kill -USR1 <pid>` by hand, too).
+STACKS_SIGNAL = signal.SIGUSR1
 POLL_PERIOD = 0.1  # s: how long a spin loop may take to notice a stop request
 FLUSH_TIMEOUT = 8.0  # s: how long a stopping node waits for its reliable data to be acknowledged
 # Set by a parent that starts nodes in sessions of their own (walker bringup): its pid. The node
@@ -93,7 +98,8 @@ def use_fastdds_profile() -> None:
 
 class RosSession:
     """``with RosSession(argv) as stop:`` -- rclpy.init without rclpy's signal handlers,
-    SIGINT/SIGTERM -> ``stop``, and the previous handlers and a context shutdown on exit."""
+    SIGINT/SIGTERM -> ``stop``, STACKS_SIGNAL -> every thread's stack on stderr, and the previous
+    handlers and a context shutdown on exit."""
 
     def __init__(self, args: Sequence[str]) -> None:
         self.args = list(args)
@@ -107,6 +113,7 @@ class RosSession:
         except Exception as exc:  # rcl's own message names the bad argument
             raise RosArgumentsError(f"invalid ROS arguments: {exc}") from None
         self._previous = {sig: signal.signal(sig, self.stop) for sig in STOP_SIGNALS}
+        faulthandler.register(STACKS_SIGNAL, all_threads=True)
         stop_with_parent(self.stop)
         return self.stop
 
@@ -115,6 +122,7 @@ class RosSession:
     ) -> None:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
+        faulthandler.unregister(STACKS_SIGNAL)
         try_shutdown()
 
 

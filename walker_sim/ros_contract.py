@@ -108,11 +108,7 @@ def input_qos() -> QoSProfile:
     so). Keep-all loses none; Fast DDS's reader resource limits bound it, and a full history
     holds the writers back.
     """
-    return QoSProfile(  # type: ignore[no-untyped-call]
-        history=HistoryPolicy.KEEP_ALL,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    return keep_all_qos()
 
 
 def latched_input_qos() -> QoSProfile:

@@ -269,12 +269,18 @@ class _Answers:
         self.executors[0].add_node(ctl)
         self.executors[1].add_node(sim)
 
-    def spin_until_answered(self, timeout: float = 20.0) -> list[JointState]:
+    def stamps(self) -> list[int]:
+        return [c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec for c in self.commands]
+
+    def spin_until(self, cond: Any, timeout: float) -> None:
         deadline = time.monotonic() + timeout
-        while not self.commands:
-            assert time.monotonic() < deadline, ("no answer", self.ctl.refusals.counts)
+        while not cond():
+            assert time.monotonic() < deadline, (self.stamps() or "no answer", self.ctl.refusals.counts)
             for ex in self.executors:
                 ex.spin_once(timeout_sec=0.01)
+
+    def spin_until_answered(self, timeout: float = 20.0) -> list[JointState]:
+        self.spin_until(lambda: bool(self.commands), timeout)
         return self.commands
 
     def close(self) -> None:
@@ -421,17 +427,7 @@ def test_a_restarted_controller_answers_the_newest_of_a_slow_1000_state_history(
     port = CommandPort(host)  # started below, once the whole history is in the controller's reader
     answers = _Answers(UVPDWController(context=ctx, namespace="/walker", state_port=port), sim)
     last = (QUEUE_DEPTH - 1) * 2_000_000
-
-    def stamps() -> list[int]:
-        return [c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec for c in answers.commands]
-
-    def spin_until(cond: Any, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < deadline, (stamps(), answers.ctl.refusals.counts)
-            for ex in answers.executors:
-                ex.spin_once(timeout_sec=0.01)
-
+    stamps, spin_until = answers.stamps, answers.spin_until
     try:
         spin_until(lambda: states.get_subscription_count() >= 2, 20.0)  # live + bootstrap
         assert model.wait_for_all_acked(Duration(seconds=10))

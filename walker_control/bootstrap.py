@@ -3,7 +3,7 @@ answers, and when its bootstrap subscription goes.
 
 A controller that (re)starts while a lockstep run waits on it must answer the state already
 published: its transient_local subscription gets the simulator's whole history (up to QUEUE_DEPTH
-states, oldest first) as one burst. 1,000 states took 40-75 ms here and 70-107 ms beside two CPU
+states, oldest first) as one burst. 1,000 states took 40-75 ms here and 36-107 ms beside two CPU
 hogs (2026-12-22); an end fixed at 0.15 s after the first message cut a slower burst short, an old
 state was answered and the run waited for good. So the newest state is answered once QUIET passed
 without a message, again if the burst resumes (the simulator refuses the older answer and keeps

@@ -36,12 +36,12 @@ def pong(mode: str) -> None:
 
     from walker_sim.nodes.command_port import CommandPort
     from walker_sim.ros_contract import lean_pub, stream_qos
-    from walker_sim.ros_runtime import use_fastdds_profile
+    from walker_sim.ros_runtime import StopRequest, use_fastdds_profile
 
     use_fastdds_profile()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    stop = StopRequest()  # its handler takes no lock (ros_runtime.StopRequest says why)
+    signal.signal(signal.SIGTERM, stop)
     node: Any = rclpy.create_node("loop_bench_pong")
     pub = lean_pub(node, JointState, "pong", stream_qos())
 
@@ -53,7 +53,7 @@ def pong(mode: str) -> None:
         node.create_subscription(JointState, "ping", answer, stream_qos(), raw=True, event_callbacks=events)
         executor = EventsExecutor(context=node.context)
         executor.add_node(node)
-        while not stop.is_set():
+        while not stop.requested:
             executor.spin_once(timeout_sec=0.1)
         executor.shutdown()
     else:
@@ -61,7 +61,8 @@ def pong(mode: str) -> None:
         port = CommandPort(node)
         port.add("ping", JointState, stream_qos(), answer)
         port.start()
-        stop.wait()
+        while not stop.wait(1.0):
+            pass
         port.close()
     node.destroy_node()
     rclpy.shutdown()

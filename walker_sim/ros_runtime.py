@@ -51,25 +51,43 @@ class RosArgumentsError(ValueError):
     """rcl refused the command line (a malformed --ros-args section)."""
 
 
+WAKE_SLICE = 0.02  # s: how long StopRequest.wait may take to see a signal's request
+
+
 class StopRequest:
-    """Set by SIGINT/SIGTERM (or by code); spin and playback loops poll :attr:`requested`."""
+    """Set by SIGINT/SIGTERM (or by code); spin and playback loops poll :attr:`requested`.
+
+    The signal handler takes no lock. Python runs it in the main thread between two bytecodes,
+    and that can be inside this object's own ``set()`` (spin's ``finally``), which holds the
+    Event's non-reentrant lock: a handler that set the Event waited on that lock for good, and the
+    node ignored every later SIGINT and SIGTERM (2 of 59 realtime bench runs, until bringup killed
+    the simulator; its SIGUSR1 stacks showed Event.set inside Event.set). So the handler only
+    stores a flag, and :meth:`wait` looks at it every WAKE_SLICE.
+    """
 
     def __init__(self) -> None:
         self._event = threading.Event()
+        self._signalled = False  # set by the handler: one attribute store, no lock
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
-        self._event.set()
+        self._signalled = True
 
     def set(self) -> None:
         self._event.set()
 
     @property
     def requested(self) -> bool:
-        return self._event.is_set()
+        return self._signalled or self._event.is_set()  # is_set() takes no lock
 
     def wait(self, timeout: float) -> bool:
         """Sleep up to ``timeout`` s, waking early on a stop request; True if one came."""
-        return self._event.wait(timeout)
+        deadline = time.monotonic() + timeout
+        while not self.requested:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return False
+            self._event.wait(min(left, WAKE_SLICE))
+        return True
 
 
 FASTDDS_PROFILE = Path(__file__).resolve().parent / "data" / "fastdds_profile.xml"

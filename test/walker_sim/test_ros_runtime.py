@@ -1,7 +1,8 @@
-"""walker_sim.ros_runtime.stop_with_parent: a node started by bringup stops when bringup dies.
+"""walker_sim.ros_runtime: StopRequest's signal handler, and stop_with_parent (a node started by
+bringup stops when bringup dies).
 
-Each case runs in a child process: the parent-death signal is per process, and pytest's own must
-stay unset."""
+The stop_with_parent cases run in a child process: the parent-death signal is per process, and
+pytest's own must stay unset."""
 
 from __future__ import annotations
 
@@ -10,10 +11,85 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+from walker_sim.ros_runtime import StopRequest
+
 REPO = Path(__file__).resolve().parents[2]
+
+
+def test_the_stop_handler_takes_no_lock_so_a_signal_inside_set_cannot_deadlock() -> None:
+    """Python runs a signal handler in the main thread between two bytecodes, which can be inside
+    StopRequest.set() holding the Event's non-reentrant lock (spin's finally). The handler then
+    must not take that lock: the old one did, and the node ignored SIGINT and SIGTERM for good."""
+    stop = StopRequest()
+    returned = threading.Event()
+
+    def signal_lands_inside_set() -> None:
+        with stop._event._cond:  # type: ignore[attr-defined]  # what Event.set() holds (CPython)
+            stop(signal.SIGINT, None)
+        returned.set()
+
+    threading.Thread(target=signal_lands_inside_set, daemon=True).start()  # left blocked on failure
+    assert returned.wait(10), "the SIGINT handler blocked on the lock its own thread holds"
+    assert stop.requested
+    assert stop.wait(0.0) and stop.wait(5.0)
+
+
+def test_wait_wakes_on_a_signal_and_times_out_without_one() -> None:
+    stop = StopRequest()
+    t0 = time.monotonic()
+    assert stop.wait(0.1) is False
+    assert time.monotonic() - t0 >= 0.1
+    threading.Timer(0.05, stop, args=(signal.SIGTERM, None)).start()  # the handler's flag alone
+    t0 = time.monotonic()
+    assert stop.wait(30.0) is True
+    assert time.monotonic() - t0 < 10.0
+
+
+# A main thread that calls stop.set() over and over (as spin's finally does once) while SIGINTs
+# arrive every millisecond: with a handler that takes the Event's lock, one of them lands inside
+# set() and the process hangs; it must finish its loop and exit.
+SET_UNDER_SIGNALS = """
+import signal, sys, time
+from walker_sim.ros_runtime import StopRequest
+stop = StopRequest()
+signal.signal(signal.SIGINT, stop)
+print("ready", flush=True)
+end = time.monotonic() + 2.0
+calls = 0
+while time.monotonic() < end:
+    stop.set()
+    calls += 1
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # the signals still coming must not end the exit
+print("done", calls, flush=True)
+"""
+
+
+def test_sigints_landing_while_the_main_thread_sets_the_stop_request_do_not_hang_it() -> None:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", SET_UNDER_SIGNALS], env=env, stdout=subprocess.PIPE, text=True
+    )
+    assert proc.stdout is not None
+    try:
+        assert proc.stdout.readline() == "ready\n"
+        sent, deadline = 0, time.monotonic() + 30.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            proc.send_signal(signal.SIGINT)
+            sent += 1
+            time.sleep(0.001)
+        assert proc.poll() is not None, f"the process hung after {sent} SIGINTs (handler deadlock)"
+        out = proc.stdout.read()
+        assert proc.returncode == 0 and out.startswith("done"), (proc.returncode, out)
+        assert sent > 100  # the signals did arrive during the loop
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
 
 PROBE = """
 import ctypes, json, os, sys

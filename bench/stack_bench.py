@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.proc_cpu import CpuSampler
 from walker_analysis import bringup
 from walker_analysis.bringup_plan import CONTAINER, processes
+from walker_analysis.bringup_run import NATIVE_STACKS_VARIABLE
 
 STEADY = (0.2, 0.8)  # per-tick CPU is measured over this part of the run's wall time
 
@@ -154,6 +155,8 @@ def load() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # a node that hangs at its end (about 1 run in 100-250 here) leaves its native stacks too
+    os.environ.setdefault(NATIVE_STACKS_VARIABLE, "1")
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--duration", type=float, default=10.0, help="sim seconds per lockstep run")

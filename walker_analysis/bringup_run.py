@@ -6,9 +6,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,6 +27,11 @@ if TYPE_CHECKING:
 
 EXIT_OK, EXIT_DIED, EXIT_USAGE, EXIT_FELL = 0, 1, 2, 3
 STACKS_WAIT = 0.5  # s a node that ignored SIGINT gets to write its stacks before SIGTERM
+# Set (to anything but "" or "0"): a node that ignored SIGINT also gets its native stacks taken by
+# gdb, when gdb is on PATH, into a file named in the log. For hangs inside C (rcl, Fast DDS), where
+# the Python stacks end at the call; opt-in, as attaching a debugger is not for every run.
+NATIVE_STACKS_VARIABLE = "WALKER_NATIVE_STACKS"
+GDB_TIMEOUT = 60.0  # s for one gdb attach and backtrace
 
 
 @dataclass
@@ -73,10 +80,30 @@ def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
             )
             c.proc.send_signal(STACKS_SIGNAL)
             time.sleep(STACKS_WAIT)
+            if os.environ.get(NATIVE_STACKS_VARIABLE, "") not in ("", "0"):
+                print(f"bringup: {c.spec.name}: {native_stacks(c)}", file=out, flush=True)
             c.proc.terminate()
             if not _wait(c, 5.0):
                 c.proc.kill()
                 c.proc.wait()
+
+
+def native_stacks(c: Child, gdb: str | None = None) -> str:
+    """Every thread's native stack of a running child by gdb (NATIVE_STACKS_VARIABLE), into a
+    file: what was written, for the log."""
+    gdb = gdb or shutil.which("gdb")
+    if gdb is None:
+        return f"no native stacks: gdb is not on PATH ({NATIVE_STACKS_VARIABLE} is set)"
+    fd, path = tempfile.mkstemp(prefix=f"walker_native_stacks_{c.spec.name}_{c.proc.pid}_", suffix=".txt")
+    cmd = [gdb, "-p", str(c.proc.pid), "-batch", "-nx", "-ex", "info threads", "-ex", "thread apply all bt"]
+    with os.fdopen(fd, "w") as f:
+        try:
+            done = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, timeout=GDB_TIMEOUT, check=False)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            return f"gdb failed ({exc}); its output so far: {path}"
+    if done.returncode != 0:
+        return f"gdb exited with code {done.returncode} (ptrace not permitted?); its output: {path}"
+    return f"native stacks (gdb): {path}"
 
 
 def _wait(c: Child, timeout: float) -> bool:

@@ -1,16 +1,22 @@
 """walker_analysis.bringup_run._stop: a node that ignores SIGINT leaves its threads' stacks in the
-log (walker_sim.ros_runtime.STACKS_SIGNAL) before bringup terminates it."""
+log (walker_sim.ros_runtime.STACKS_SIGNAL), and with WALKER_NATIVE_STACKS its native stacks (gdb)
+in a file, before bringup terminates it."""
 
 from __future__ import annotations
 
 import io
 import os
+import re
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
+import pytest
+
 from walker_analysis.bringup_plan import NodeSpec
-from walker_analysis.bringup_run import Child, _stop
+from walker_analysis.bringup_run import NATIVE_STACKS_VARIABLE, Child, _stop, native_stacks
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -47,3 +53,62 @@ def test_a_node_that_ignores_sigint_dumps_its_stacks_then_is_terminated(tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _stuck(tmp_path: Path, domain: str) -> tuple[subprocess.Popen[bytes], Path]:
+    env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID=domain)
+    err = tmp_path / "stderr"
+    with open(err, "wb") as stderr:
+        argv = [sys.executable, "-c", STUCK]
+        proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=stderr, start_new_session=True)
+    assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
+    return proc, err
+
+
+def _may_attach() -> bool:
+    """gdb may attach to a process that is not its own child: root, or Yama's ptrace_scope 0."""
+    scope = Path("/proc/sys/kernel/yama/ptrace_scope")
+    return os.geteuid() == 0 or not scope.is_file() or scope.read_text().strip() == "0"
+
+
+@pytest.mark.skipif(shutil.which("gdb") is None or not _may_attach(), reason="no gdb or no ptrace")
+def test_with_native_stacks_asked_for_gdb_writes_every_threads_native_stack(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(NATIVE_STACKS_VARIABLE, "1")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    proc, _ = _stuck(tmp_path, "202")
+    try:
+        out = io.StringIO()
+        _stop([Child(NodeSpec("simulator", "simulator"), proc)], out, timeout=1.0)
+        said = out.getvalue()
+        found = re.search(r"simulator: native stacks \(gdb\): (\S+)", said)
+        assert found, said
+        dump = Path(found.group(1)).read_text()
+        assert Path(found.group(1)).parent == tmp_path
+        # every thread (the node's main thread and Fast DDS's), each with its frames
+        assert len(re.findall(r"^Thread \d+ ", dump, re.M)) >= 2, dump[:2000]
+        assert re.search(r"^#0 ", dump, re.M), dump[:2000]
+        assert proc.returncode == 0  # the process ran on after gdb detached; SIGTERM ended it
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_native_stacks_without_gdb_or_when_gdb_fails_says_so(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    child = Child(NodeSpec("recorder", "recorder"), subprocess.Popen(["sleep", "30"]))
+    try:
+        monkeypatch.setattr(shutil, "which", lambda name: None)
+        assert (
+            native_stacks(child) == f"no native stacks: gdb is not on PATH ({NATIVE_STACKS_VARIABLE} is set)"
+        )
+        said = native_stacks(child, gdb="/bin/false")
+        assert said.startswith("gdb exited with code 1 (ptrace not permitted?); its output: "), said
+        assert Path(said.rsplit(" ", 1)[1]).is_file()
+    finally:
+        child.proc.kill()
+        child.proc.wait()

@@ -6,6 +6,7 @@ pytest's own must stay unset."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
@@ -47,6 +48,29 @@ def test_wait_wakes_on_a_signal_and_times_out_without_one() -> None:
     t0 = time.monotonic()
     assert stop.wait(30.0) is True
     assert time.monotonic() - t0 < 10.0
+
+
+def test_a_sigint_inside_a_finalizer_is_a_stop_request_not_a_lost_keyboard_interrupt() -> None:
+    """bringup's loop runs rclpy's Future.__del__ under the garbage collector: a KeyboardInterrupt
+    raised in a finalizer is printed as "Exception ignored" and lost, and bringup ran on for good.
+    With StopRequest as the handler the SIGINT is a flag wherever it lands."""
+    stop = StopRequest()
+    previous = signal.signal(signal.SIGINT, stop)
+    try:
+
+        class Finalized:
+            cycle: object = None
+
+            def __del__(self) -> None:
+                signal.raise_signal(signal.SIGINT)
+
+        garbage = Finalized()
+        garbage.cycle = garbage  # only the collector frees it
+        del garbage
+        gc.collect()
+        assert stop.requested
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # A main thread that calls stop.set() over and over (as spin's finally does once) while SIGINTs

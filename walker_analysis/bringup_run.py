@@ -102,7 +102,11 @@ def native_stacks(c: Child, gdb: str | None = None) -> str:
         except (OSError, subprocess.TimeoutExpired) as exc:
             return f"gdb failed ({exc}); its output so far: {path}"
     if done.returncode != 0:
-        return f"gdb exited with code {done.returncode} (ptrace not permitted?); its output: {path}"
+        return f"gdb exited with code {done.returncode}; its output: {path}"
+    with open(path, errors="replace") as f:  # a failed attach still exits 0
+        refused = next((line.strip() for line in f if line.startswith("ptrace:")), None)
+    if refused is not None:
+        return f"gdb could not attach ({refused}); its output: {path}"
     return f"native stacks (gdb): {path}"
 
 

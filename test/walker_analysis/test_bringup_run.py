@@ -65,13 +65,7 @@ def _stuck(tmp_path: Path, domain: str) -> tuple[subprocess.Popen[bytes], Path]:
     return proc, err
 
 
-def _may_attach() -> bool:
-    """gdb may attach to a process that is not its own child: root, or Yama's ptrace_scope 0."""
-    scope = Path("/proc/sys/kernel/yama/ptrace_scope")
-    return os.geteuid() == 0 or not scope.is_file() or scope.read_text().strip() == "0"
-
-
-@pytest.mark.skipif(shutil.which("gdb") is None or not _may_attach(), reason="no gdb or no ptrace")
+@pytest.mark.skipif(shutil.which("gdb") is None, reason="gdb is not installed")
 def test_with_native_stacks_asked_for_gdb_writes_every_threads_native_stack(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -82,6 +76,8 @@ def test_with_native_stacks_asked_for_gdb_writes_every_threads_native_stack(
         out = io.StringIO()
         _stop([Child(NodeSpec("simulator", "simulator"), proc)], out, timeout=1.0)
         said = out.getvalue()
+        if "could not attach (ptrace: Operation not permitted" in said:
+            pytest.skip("ptrace is not permitted here (Yama ptrace_scope, or no CAP_SYS_PTRACE)")
         found = re.search(r"simulator: native stacks \(gdb\): (\S+)", said)
         assert found, said
         dump = Path(found.group(1)).read_text()
@@ -100,15 +96,19 @@ def test_native_stacks_without_gdb_or_when_gdb_fails_says_so(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    gdb = shutil.which("gdb")
     child = Child(NodeSpec("recorder", "recorder"), subprocess.Popen(["sleep", "30"]))
     try:
-        monkeypatch.setattr(shutil, "which", lambda name: None)
-        assert (
-            native_stacks(child) == f"no native stacks: gdb is not on PATH ({NATIVE_STACKS_VARIABLE} is set)"
-        )
+        with monkeypatch.context() as no_gdb:
+            no_gdb.setattr(shutil, "which", lambda name: None)
+            expected = f"no native stacks: gdb is not on PATH ({NATIVE_STACKS_VARIABLE} is set)"
+            assert native_stacks(child) == expected
         said = native_stacks(child, gdb="/bin/false")
-        assert said.startswith("gdb exited with code 1 (ptrace not permitted?); its output: "), said
+        assert said.startswith("gdb exited with code 1; its output: "), said
         assert Path(said.rsplit(" ", 1)[1]).is_file()
     finally:
         child.proc.kill()
         child.proc.wait()
+    if gdb is not None:  # gdb exits 0 when it cannot attach: that is said all the same
+        said = native_stacks(child, gdb=gdb)  # the child is gone: "ptrace: No such process."
+        assert said.startswith("gdb could not attach (ptrace: No such process.); its output: "), said

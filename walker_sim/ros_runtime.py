@@ -60,7 +60,7 @@ class StopRequest:
     The signal handler takes no lock. Python runs it in the main thread between two bytecodes,
     and that can be inside this object's own ``set()`` (spin's ``finally``), which holds the
     Event's non-reentrant lock: a handler that set the Event waited on that lock for good, and the
-    node ignored every later SIGINT and SIGTERM (2 of 59 realtime bench runs, until bringup killed
+    node ignored every later SIGINT and SIGTERM (3 of 99 realtime bench runs, until bringup killed
     the simulator; its SIGUSR1 stacks showed Event.set inside Event.set). So the handler only
     stores a flag, and :meth:`wait` looks at it every WAKE_SLICE.
     """

@@ -155,7 +155,7 @@ def load() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    # a node that hangs at its end (about 1 run in 100-250 here) leaves its native stacks too
+    # a node that hangs at its end (1 realtime run in 748 here) leaves its native stacks too
     os.environ.setdefault(NATIVE_STACKS_VARIABLE, "1")
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=3)

@@ -34,18 +34,31 @@ with RosSession(sys.argv) as stop:
 """
 
 
-def test_a_node_that_ignores_sigint_dumps_its_stacks_then_is_terminated(tmp_path: Path) -> None:
-    env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID="201")
+def _stuck(tmp_path: Path, domain: str) -> tuple[subprocess.Popen[bytes], Path]:
+    """The STUCK node started and ready, and the file its stderr goes to."""
+    env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID=domain)
     err = tmp_path / "stderr"
     with open(err, "wb") as stderr:
         argv = [sys.executable, "-c", STUCK]
         proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=stderr, start_new_session=True)
+    if proc.stdout is None or proc.stdout.readline() != b"ready\n":
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f"the stuck node did not start: {err.read_text()}")
+    return proc, err
+
+
+def test_a_node_that_ignores_sigint_dumps_its_stacks_then_is_terminated(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv(NATIVE_STACKS_VARIABLE, raising=False)
+    proc, err = _stuck(tmp_path, "201")
     try:
-        assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
         out = io.StringIO()
         _stop([Child(NodeSpec("simulator", "simulator"), proc)], out, timeout=1.0)
         said = out.getvalue()
         assert "simulator ignored SIGINT for 1 s: its threads' stacks are on stderr (SIGUSR1)" in said, said
+        assert "gdb" not in said  # native stacks only when asked for
         dump = err.read_text()
         assert "Current thread" in dump and "stuck_in_shutdown" in dump, dump
         assert proc.returncode == 0  # SIGTERM sufficed: no SIGKILL
@@ -53,16 +66,6 @@ def test_a_node_that_ignores_sigint_dumps_its_stacks_then_is_terminated(tmp_path
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-
-
-def _stuck(tmp_path: Path, domain: str) -> tuple[subprocess.Popen[bytes], Path]:
-    env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID=domain)
-    err = tmp_path / "stderr"
-    with open(err, "wb") as stderr:
-        argv = [sys.executable, "-c", STUCK]
-        proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=stderr, start_new_session=True)
-    assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
-    return proc, err
 
 
 @pytest.mark.skipif(shutil.which("gdb") is None, reason="gdb is not installed")

@@ -59,6 +59,11 @@ def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
     """SIGINT in order (simulator first, recorder last); escalate to SIGTERM/SIGKILL if needed."""
     rank = {"simulator": 0, CONTAINER: 0, "recorder": 2}
     order = sorted(children, key=lambda c: rank.get(c.spec.exe, 1))
+    # A frozen node (SIGSTOP, Ctrl-Z on its terminal) takes no signal but SIGKILL: it would be killed
+    # after the timeout with its last messages unacknowledged (the simulator's flush waits for
+    # them) and a recorder's bag unclosed. So every node runs again first, as systemd continues a
+    # unit's processes when it stops them; the ones that were frozen are named.
+    _continue_stopped(order, out)
     for i, c in enumerate(order):
         if c.proc.poll() is None:
             c.stopping = True
@@ -70,7 +75,10 @@ def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
             for d in order[: i + 1]:
                 _wait(d, FLUSH_TIMEOUT + 2.0)
     for c in order:
-        if not _wait(c, timeout):
+        done = _wait(c, timeout)
+        if not done and _continue_stopped([c], out):  # frozen again while it stopped
+            done = _wait(c, timeout)
+        if not done:
             # its threads' stacks first, on its stderr (ros_runtime.STACKS_SIGNAL): the evidence
             print(
                 f"bringup: {c.spec.name} ignored SIGINT for {timeout:g} s: its threads' stacks are on "
@@ -86,6 +94,35 @@ def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
             if not _wait(c, 5.0):
                 c.proc.kill()
                 c.proc.wait()
+
+
+def is_stopped(pid: int) -> bool:
+    """Whether process ``pid`` is in job-control stop (SIGSTOP, SIGTSTP): state T in
+    /proc/PID/stat. False where /proc is missing, or for a process that is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return False
+    # "pid (comm) state ...": comm may hold spaces and parentheses, so split at the last ")"
+    fields = stat[stat.rfind(b")") + 1 :].split()
+    return bool(fields) and fields[0] == b"T"
+
+
+def _continue_stopped(children: list[Child], out: TextIO) -> bool:
+    """SIGCONT every running child in job-control stop, each named in the log; whether any was."""
+    found = False
+    for c in children:
+        if c.proc.poll() is None and is_stopped(c.proc.pid):
+            found = True
+            print(
+                f"bringup: {c.spec.name} is stopped (SIGSTOP): continuing it (SIGCONT) so that it "
+                "can take its last messages and exit",
+                file=out,
+                flush=True,
+            )
+            c.proc.send_signal(signal.SIGCONT)
+    return found
 
 
 def native_stacks(c: Child, gdb: str | None = None) -> str:

@@ -1,13 +1,16 @@
-"""The stack as ROS users expect it (issue 8): lossless lockstep under a frozen subscriber, one-message
-swaps to an unnamed standby, a restarted controller, /diagnostics, unique node names, the
-simulator's exit at `duration`, the start-up report and stamps in rejections, the start-up wait for a
-recorder of the commands.
+"""The stack as ROS users expect it (issue 8): lossless lockstep under a frozen subscriber (also
+a recorder frozen when bringup stops the stack), one-message swaps to an unnamed standby, a
+restarted controller, /diagnostics, unique node names, the simulator's exit at `duration`, the
+start-up report and stamps in rejections, the start-up wait for a recorder of the commands.
 
-ROS_DOMAIN_IDs 61..68 and 176, one per test; localhost discovery only.
+ROS_DOMAIN_IDs 61..68, 176 and 178, one per test; localhost discovery only.
 """
 
 from __future__ import annotations
 
+import io
+import os
+import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -20,6 +23,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from walker_analysis.bag.reader import BagReader
+from walker_analysis.bringup_plan import NodeSpec
+from walker_analysis.bringup_run import Child, _stop
 from walker_sim.ros_contract import stream_qos
 
 NS = "/walker"
@@ -73,6 +78,46 @@ def test_frozen_recorder_loses_no_tick(make_stack: Any, tmp_path: Path) -> None:
         assert stack.bag_stamps(reader, "/clock", Clock) == expected
         commands = stack.bag_stamps(reader, f"{NS}/uvpdw_controller/effort_command", JointState)
     assert commands[:ticks] == expected[:ticks]  # the answer to every tick that was run
+
+
+def test_recorder_frozen_when_bringup_stops_the_stack_keeps_every_tick(
+    make_stack: Any, tmp_path: Path
+) -> None:
+    """Bringup's stop (bringup_run._stop) with the recorder frozen (SIGSTOP) at that moment: it
+    is continued (SIGCONT), takes the ticks it missed and closes its bag, and every node exits 0.
+    Before, the frozen recorder took no signal and was killed after the timeout, its bag unclosed."""
+    stack = make_stack(178)
+    stack.record_states()
+    bag = tmp_path / "frozen_at_stop"
+    stack.start("recorder", params={"output": str(bag)})
+    stack.start("uvpdw_controller")
+    waits = {"wait_for_nodes": ["tester", "recorder", "uvpdw_controller"], "wait_for_recorders": ["recorder"]}
+    _lockstep(stack, 600.0, **waits)
+    stack.wait_event("started", 60.0)
+    assert stack.spin_until(lambda: len(stack.states) > 500, 60.0)
+    os.kill(stack.procs["recorder"].pid, signal.SIGSTOP)
+    stack.spin_for(1.0)  # the simulator runs on to its next acknowledgement point and waits there
+    names = ("simulator", "uvpdw_controller", "recorder")
+    children = [Child(NodeSpec(n, n), stack.procs.pop(n)) for n in names]
+    try:
+        out = io.StringIO()
+        _stop(children, out, timeout=30.0)
+    finally:
+        for c in children:
+            if c.proc.poll() is None:
+                c.proc.kill()
+                c.proc.wait()
+    said = out.getvalue()
+    assert "bringup: recorder is stopped (SIGSTOP): continuing it (SIGCONT)" in said, said
+    assert "ignored SIGINT" not in said, said
+    assert [c.proc.returncode for c in children] == [0, 0, 0], said
+    stack.spin_for(1.0)  # the states still queued for the tester
+    last = stack.states[-1][0]
+    expected = list(range(0, last + 1, DT_NS))
+    with BagReader(bag) as reader:  # closed: a killed recorder leaves no footer (BagError here)
+        assert stack.bag_stamps(reader, f"{NS}/joint_states", JointState) == expected
+        assert stack.bag_stamps(reader, f"{NS}/com_pose", PoseStamped) == expected
+        assert stack.bag_stamps(reader, "/clock", Clock) == expected
 
 
 def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:

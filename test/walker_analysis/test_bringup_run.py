@@ -8,13 +8,16 @@ import io
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
 
+from walker_analysis import bringup_run
 from walker_analysis.bringup_plan import NodeSpec
 from walker_analysis.bringup_run import NATIVE_STACKS_VARIABLE, Child, _stop, native_stacks
 
@@ -34,12 +37,23 @@ with RosSession(sys.argv) as stop:
 """
 
 
-def _stuck(tmp_path: Path, domain: str) -> tuple[subprocess.Popen[bytes], Path]:
-    """The STUCK node started and ready, and the file its stderr goes to."""
+# A node that stops at once on SIGINT, as every node of the stack does.
+OBEDIENT = """
+import sys
+from walker_sim.ros_runtime import RosSession
+with RosSession(sys.argv) as stop:
+    print("ready", flush=True)
+    while not stop.wait(1.0):
+        pass
+"""
+
+
+def _stuck(tmp_path: Path, domain: str, source: str = STUCK) -> tuple[subprocess.Popen[bytes], Path]:
+    """The STUCK node (or ``source``) started and ready, and the file its stderr goes to."""
     env = dict(os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID=domain)
     err = tmp_path / "stderr"
     with open(err, "wb") as stderr:
-        argv = [sys.executable, "-c", STUCK]
+        argv = [sys.executable, "-c", source]
         proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=stderr, start_new_session=True)
     if proc.stdout is None or proc.stdout.readline() != b"ready\n":
         proc.kill()
@@ -48,17 +62,24 @@ def _stuck(tmp_path: Path, domain: str) -> tuple[subprocess.Popen[bytes], Path]:
     return proc, err
 
 
+@pytest.mark.parametrize(("native", "domain"), [(None, "201"), ("", "203"), ("0", "204")])
 def test_a_node_that_ignores_sigint_dumps_its_stacks_then_is_terminated(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, native: str | None, domain: str
 ) -> None:
-    monkeypatch.delenv(NATIVE_STACKS_VARIABLE, raising=False)
-    proc, err = _stuck(tmp_path, "201")
+    # unset, "" and "0" all mean no gdb: native_stacks must not even be called
+    if native is None:
+        monkeypatch.delenv(NATIVE_STACKS_VARIABLE, raising=False)
+    else:
+        monkeypatch.setenv(NATIVE_STACKS_VARIABLE, native)
+    called: list[Child] = []
+    monkeypatch.setattr(bringup_run, "native_stacks", lambda c, gdb=None: called.append(c) or "called")
+    proc, err = _stuck(tmp_path, domain)
     try:
         out = io.StringIO()
         _stop([Child(NodeSpec("simulator", "simulator"), proc)], out, timeout=1.0)
         said = out.getvalue()
         assert "simulator ignored SIGINT for 1 s: its threads' stacks are on stderr (SIGUSR1)" in said, said
-        assert "gdb" not in said  # native stacks only when asked for
+        assert "gdb" not in said and not called, said  # native stacks only when asked for
         dump = err.read_text()
         assert "Current thread" in dump and "stuck_in_shutdown" in dump, dump
         assert proc.returncode == 0  # SIGTERM sufficed: no SIGKILL
@@ -115,3 +136,44 @@ def test_native_stacks_without_gdb_or_when_gdb_fails_says_so(
     if gdb is not None:  # gdb exits 0 when it cannot attach: that is said all the same
         said = native_stacks(child, gdb=gdb)  # the child is gone: "ptrace: No such process."
         assert said.startswith("gdb could not attach (ptrace: No such process.); its output: "), said
+
+
+def test_a_frozen_node_is_continued_and_stops_cleanly(tmp_path: Path) -> None:
+    """A node frozen (SIGSTOP) when the stack stops takes no SIGINT: it is continued first and
+    exits by itself (code 0), instead of being killed after the timeout with its data unflushed."""
+    proc, _ = _stuck(tmp_path, "205", OBEDIENT)
+    try:
+        os.kill(proc.pid, signal.SIGSTOP)
+        deadline = time.monotonic() + 10.0
+        while not bringup_run.is_stopped(proc.pid):  # the stop is asynchronous
+            assert time.monotonic() < deadline, "SIGSTOP did not stop the node"
+            time.sleep(0.01)
+        out = io.StringIO()
+        _stop([Child(NodeSpec("recorder", "recorder"), proc)], out, timeout=5.0)
+        said = out.getvalue()
+        assert "bringup: recorder is stopped (SIGSTOP): continuing it (SIGCONT)" in said, said
+        assert "ignored SIGINT" not in said, said
+        assert proc.returncode == 0, said
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_is_stopped_reads_the_process_state() -> None:
+    sleeper = subprocess.Popen(["sleep", "30"])
+    try:
+        assert not bringup_run.is_stopped(sleeper.pid)
+        os.kill(sleeper.pid, signal.SIGSTOP)
+        deadline = time.monotonic() + 10.0
+        while not bringup_run.is_stopped(sleeper.pid):
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(sleeper.pid, signal.SIGCONT)
+        while bringup_run.is_stopped(sleeper.pid):
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert not bringup_run.is_stopped(sleeper.pid)  # reaped: no /proc entry

@@ -104,6 +104,7 @@ class SimulatorNode(Node):
             "held_ticks": 0,  # realtime: ticks run on an older command than the answer to their state
             "held_ticks_2": 0,  # of them, on one two or more ticks older
             "overruns": 0,
+            "stalls": 0,  # the simulator itself did not run for half a command_timeout (_note_alive)
             "watchdog": 0,
             "saturated_ticks": 0,
             "swaps": 0,
@@ -120,6 +121,8 @@ class SimulatorNode(Node):
         # realtime and degraded lockstep pacing (walker_sim.pacing); at most 0.1 s caught up
         self.schedule = TickSchedule(self.period_s, int(0.1 * self.cfg.rate))
         self._start_wall = 0.0
+        self._alive_wall = 0.0  # when the pacer or the lockstep watchdog last ran
+        self._resumed_wall = 0.0  # when the simulator ran again after a stall: watchdogs count from it
         self.startup = StartupWait(self)
         self._anchor_pending = False
         self.step_log = StepLog(self.model)
@@ -341,7 +344,7 @@ class SimulatorNode(Node):
     def _start(self) -> None:
         self.started = True
         now = time.perf_counter()
-        self._start_wall = self.status.stats_wall = now
+        self._start_wall = self.status.stats_wall = self._alive_wall = now
         self._reanchor()
         cfg = self.cfg
         self.log.info(
@@ -374,9 +377,10 @@ class SimulatorNode(Node):
     @locked
     def _pace(self) -> None:
         """Realtime: run every tick that is due by the wall clock (catching up at most 0.1 s)."""
+        now = time.perf_counter()
+        self._note_alive(now)
         if not self.started or self.halted:
             return
-        now = time.perf_counter()
         if self._anchor_pending:
             self._anchor_pending = False
             self.schedule.anchor(self._pacer_phase(now), self.k)
@@ -397,7 +401,8 @@ class SimulatorNode(Node):
         timeout = self.cfg.command_timeout
         if src is None:
             return (0.0, 0.0)
-        if timeout > 0.0 and time.perf_counter() - max(src.rx_wall, self._start_wall) > timeout:
+        since = max(src.rx_wall, self._start_wall, self._resumed_wall)
+        if timeout > 0.0 and time.perf_counter() - since > timeout:
             if not self.watchdog_active:
                 self._watchdog_fire(src)
             return (0.0, 0.0)
@@ -409,12 +414,14 @@ class SimulatorNode(Node):
 
     @locked
     def _lockstep_watchdog(self) -> None:
+        now = time.perf_counter()
+        self._note_alive(now)
         if not self.started or self.halted or self.active is None or self.ack_gate.waiting:
             return
         timeout = self.cfg.command_timeout
-        now = time.perf_counter()
         if not self.degraded:
-            if timeout > 0.0 and now - max(self.t_published, self.active.rx_wall) > timeout:
+            since = max(self.t_published, self.active.rx_wall, self._resumed_wall)
+            if timeout > 0.0 and now - since > timeout:
                 self._watchdog_fire(self.active)
                 self.degraded = True
                 self.schedule.anchor(now, self.k)
@@ -424,6 +431,22 @@ class SimulatorNode(Node):
         due = self.schedule.due(now, early=0.0)
         while self.k < due and self.degraded and not self.halted:
             self._tick((0.0, 0.0) if self.watchdog_active else self.active.u)
+
+    def _note_alive(self, now: float) -> None:
+        """The pacer (realtime) or the lockstep watchdog runs at ``now``. If neither ran for half a
+        command_timeout, the simulator itself was stopped (SIGSTOP) or starved by the host: the
+        controller's commands of that time wait unread in its queue, so its silence is not the
+        controller's. The watchdog then counts from now, and the stall is logged and counted
+        (stats ``stalls``; realtime also counts the skipped ticks' re-anchoring in ``overruns``)."""
+        gap = now - self._alive_wall
+        if self.started and self.cfg.command_timeout > 0.0 and gap > 0.5 * self.cfg.command_timeout:
+            self._resumed_wall = now
+            self.stats["stalls"] += 1
+            self.log.warning(
+                f"the simulator did not run for {gap:.3f} s (stopped or starved) at tick {self.k}: "
+                "the watchdog counts the controller's silence from now"
+            )
+        self._alive_wall = now
 
     def _watchdog_fire(self, src: Source) -> None:
         self.watchdog_active = True

@@ -2,7 +2,8 @@
 with the state unharmed, the watchdog, swaps refused, reset, runtime parameter validation.
 
 The test process plays the active controller (node ``tester`` publishing ``tester/effort_command``)
-against a real ``python -m walker_sim.nodes.simulator_node`` process. ROS_DOMAIN_IDs 11..14, one per test.
+against a real ``python -m walker_sim.nodes.simulator_node`` process (a real controller where said).
+ROS_DOMAIN_IDs 11..15, 179 and 180, one per test.
 """
 
 from __future__ import annotations
@@ -239,6 +240,32 @@ def test_watchdog_zero_torque_then_recovers(make_stack: Any) -> None:
 
     assert stack.spin_until(answering, 20.0), "the watchdog did not clear"
     assert k >= 20
+
+
+@pytest.mark.parametrize(("mode", "domain"), [("realtime", 179), ("lockstep", 180)])
+def test_a_stopped_simulator_does_not_blame_its_controller(make_stack: Any, mode: str, domain: int) -> None:
+    """SIGSTOP the simulator itself for 1.5 s (three command_timeouts) while a real controller
+    answers it: once it runs again, the controller's answers wait unread in its queue. That stall
+    is logged and counted (stats ``stalls``), and no watchdog fires: the walker keeps its torques."""
+    stack = make_stack(domain)
+    stack.start("uvpdw_controller")
+    params = {"mode": mode, "controller": "uvpdw_controller", "duration": 600.0}
+    params.update(wait_for_nodes=["tester", "uvpdw_controller"], command_timeout=0.5, stats_period=0.2)
+    sim = stack.start("simulator", params=params)
+    stack.wait_event("started", 60.0)
+    assert stack.spin_until(lambda: _latest_stats(stack)["tick"] > 500, 60.0)
+    assert stack.events("watchdog") == []
+    stack.frozen_for(sim.pid, 1.5)
+    assert stack.spin_until(lambda: stack.events("stats")[-1].get("stalls", 0) >= 1, 30.0), stack.events(
+        "stats"
+    )[-1]
+    stats = stack.events("stats")[-1]
+    stack.spin_for(1.0)
+    assert stack.events("watchdog") == [], stack.events("watchdog")
+    after = _latest_stats(stack)
+    assert after["stalls"] == 1 and after["watchdog"] == 0 and after["tick"] > stats["tick"], after
+    if mode == "realtime":
+        assert after["overruns"] >= 1  # the ticks it missed were skipped, and counted
 
 
 def _set_parameter(stack: Any, name: str, value: ParameterValue) -> tuple[bool, str]:

@@ -1,5 +1,7 @@
 """The simulator node's realtime pacer (SimulatorNode._pace) anchors its schedule on the pacer
-timer's phase (walker_sim.pacing), driven here over a replayed timer and clock: no ROS graph."""
+timer's phase (walker_sim.pacing), and its watchdog does not blame the controller for a stall of
+the simulator itself (SimulatorNode._note_alive); driven here over a replayed timer and clock: no
+ROS graph."""
 
 from __future__ import annotations
 
@@ -41,13 +43,18 @@ class _Node:
 
     _pace = SimulatorNode._pace
     _pacer_phase = SimulatorNode._pacer_phase
+    _note_alive = SimulatorNode._note_alive
 
-    def __init__(self, clock: _Clock) -> None:
+    def __init__(self, clock: _Clock, command_timeout: float = 0.5) -> None:
         self.lock = threading.RLock()
         self.started, self.halted, self._anchor_pending = True, False, True
         self.schedule = TickSchedule(P, 50)
         self.k = 0
-        self.stats = {"overruns": 0, "late_ticks": 0}
+        self.stats = {"overruns": 0, "late_ticks": 0, "stalls": 0}
+        self.cfg = SimpleNamespace(command_timeout=command_timeout)
+        self.warnings: list[str] = []
+        self.log = SimpleNamespace(warning=self.warnings.append)
+        self._alive_wall = self._resumed_wall = self._start_wall = clock.now
         self.late: list[float] = []
         self.lateness = SimpleNamespace(add=self.late.append)
         self.period_s = P
@@ -73,3 +80,62 @@ def test_a_first_pacer_call_that_ran_late_does_not_make_every_tick_late(
     # Anchored on the first call's own time, each tick ran a call late: 998 late ticks of 1.55 ms.
     assert node.stats["late_ticks"] == 0 and node.stats["overruns"] == 0
     assert max(node.late) == pytest.approx(0.00005, abs=1e-6)
+
+
+class _Controlled(_Node):
+    """The pacer with the real watchdog (_realtime_command) over one controller source."""
+
+    _realtime_command = SimulatorNode._realtime_command
+
+    def __init__(self, clock: _Clock) -> None:
+        super().__init__(clock)
+        self.active = SimpleNamespace(name="uvpdw_controller", rx_wall=clock.now, u=(0.0, 0.5), last_tick=0)
+        self.watchdog_active = False
+        self.clock = clock
+        self.fired: list[float] = []  # the clock at each watchdog
+        self.applied: list[tuple[float, float]] = []
+        self.stats.update(held_ticks=0, held_ticks_2=0)
+
+    def _watchdog_fire(self, src: Any) -> None:
+        self.watchdog_active = True
+        self.fired.append(self.clock.now)
+
+    def _tick(self, u: Any) -> None:
+        self.applied.append(u)
+        self.k += 1
+
+
+def test_a_stall_of_the_simulator_itself_is_counted_and_does_not_fire_the_watchdog(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    clock = _Clock()
+    monkeypatch.setattr(simulator_node, "time", SimpleNamespace(perf_counter=clock))
+    node = _Controlled(clock)
+    n = 0
+
+    def run(calls: int, answering: bool) -> None:
+        nonlocal n
+        for _ in range(calls):
+            n += 1
+            clock.now = T0 + n * P
+            node._pace()
+            if answering:  # the controller answers each state at once
+                node.active.rx_wall, node.active.last_tick = clock.now, node.k
+
+    run(100, answering=True)
+    # The simulator stopped (SIGSTOP) for 1.5 s, three command_timeouts: its first call after it
+    # sees no command since before the stop, as the controller's answers wait unread in its queue.
+    n += 750
+    run(1, answering=False)
+    assert node.fired == [], "the watchdog blamed the controller for the simulator's own stall"
+    assert node.stats["stalls"] == 1 and node.stats["overruns"] == 1
+    assert node.warnings and "did not run for 1.502 s" in node.warnings[0], node.warnings
+    assert node.applied[-1] == (0.0, 0.5)  # the held command, not zero torque
+    run(50, answering=True)  # its queue read: the controller answers on
+    assert node.fired == [] and node.stats["stalls"] == 1
+    # A controller that really stops answering still trips it, command_timeout after its last answer.
+    silent_from = clock.now
+    run(400, answering=False)
+    assert len(node.fired) == 1 and node.stats["stalls"] == 1
+    assert node.applied[-1] == (0.0, 0.0)
+    assert 0.5 < node.fired[0] - silent_from < 0.5 + 2 * P

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -94,6 +95,19 @@ def _stop(children: list[Child], out: TextIO, timeout: float = 15.0) -> None:
             if not _wait(c, 5.0):
                 c.proc.kill()
                 c.proc.wait()
+
+
+def _bag_hint(c: Child, out: TextIO) -> None:
+    """After a recorder died: where its bag is and how to get at what it wrote (a killed writer
+    leaves no MCAP footer; every chunk it finished is still there)."""
+    bag = c.spec.params.get("output") if c.spec.exe == "recorder" else None
+    if bag:
+        arg = shlex.quote(str(bag))
+        print(
+            f"bringup: its bag {bag} may be unclosed: `walker bag info {arg}` checks it, "
+            f"`walker bag recover {arg}` makes what it wrote readable",
+            file=out,
+        )
 
 
 def is_stopped(pid: int) -> bool:
@@ -325,6 +339,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
             if dead:
                 for c in dead:
                     print(f"bringup: node {c.spec.name} died (exit code {c.proc.returncode})", file=out)
+                    _bag_hint(c, out)
                 rc = EXIT_DIED
                 break
             if state.fall is not None:
@@ -385,6 +400,7 @@ def run_plan(plan: Plan, args: argparse.Namespace, out: TextIO = sys.stdout) -> 
         code = c.proc.returncode
         if c.stopping and code not in (0, -signal.SIGINT, 130) and rc == EXIT_OK:
             print(f"bringup: node {c.spec.name} exited with code {code} while stopping", file=out)
+            _bag_hint(c, out)
             rc = EXIT_DIED
     for (topic, who), n in sorted(ignored.items()):
         owner = gates[topic][1]

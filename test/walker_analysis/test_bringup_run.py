@@ -177,3 +177,17 @@ def test_is_stopped_reads_the_process_state() -> None:
         sleeper.kill()
         sleeper.wait()
     assert not bringup_run.is_stopped(sleeper.pid)  # reaped: no /proc entry
+
+
+def test_a_dead_recorder_is_followed_by_where_its_bag_is_and_how_to_recover_it() -> None:
+    sleeper = subprocess.Popen(["sleep", "0"])
+    sleeper.wait()
+    out = io.StringIO()
+    bringup_run._bag_hint(Child(NodeSpec("recorder", "recorder", {"output": "/data/run 1"}), sleeper), out)
+    said = out.getvalue()
+    assert "its bag /data/run 1 may be unclosed" in said, said
+    assert "`walker bag recover '/data/run 1'`" in said and "`walker bag info '/data/run 1'`" in said
+    out = io.StringIO()
+    bringup_run._bag_hint(Child(NodeSpec("simulator", "simulator", {"output": "x"}), sleeper), out)
+    bringup_run._bag_hint(Child(NodeSpec("recorder", "recorder"), sleeper), out)
+    assert out.getvalue() == ""

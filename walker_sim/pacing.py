@@ -47,3 +47,24 @@ class TickSchedule:
     def overrun(self, due: int, k: int) -> bool:
         """More ticks due than the pacer catches up (the process was stopped, or far too slow)."""
         return due - k > self.max_catch_up
+
+
+class StallWatch:
+    """Whether the simulator's own loop ran: a controller's silence counts only while it does.
+
+    The pacer (realtime) and the lockstep watchdog call :meth:`beat` at each of their calls. A gap
+    longer than ``limit`` (half the command_timeout) means the simulator itself was stopped
+    (SIGSTOP) or starved by the host: the controller's commands of that time wait unread in its
+    queue, so its watchdog counts from :attr:`resumed`, the call after the gap, instead."""
+
+    def __init__(self) -> None:
+        self.alive = 0.0  # the last call
+        self.resumed = 0.0  # the first call after the last stall
+
+    def beat(self, now: float, limit: float) -> float:
+        """A call at ``now``: the gap before it if that was a stall (0 < limit < gap), else 0."""
+        gap, self.alive = now - self.alive, now
+        if 0.0 < limit < gap:
+            self.resumed = now
+            return gap
+        return 0.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from walker_sim.pacing import EARLY, TickSchedule, timer_phase
+from walker_sim.pacing import EARLY, StallWatch, TickSchedule, timer_phase
 
 P = 0.002  # 500 Hz
 
@@ -61,3 +61,13 @@ def test_due_and_deadline_with_the_early_allowance() -> None:
     assert s.due(1.0 + P * (1 - EARLY) - 1e-6) == 7
     assert s.due(1.0 + P * 0.95, early=0.0) == 7  # degraded lockstep: no allowance
     assert not s.overrun(57, 7) and s.overrun(58, 7)
+
+
+def test_stall_watch_reports_only_gaps_beyond_the_limit() -> None:
+    w = StallWatch()
+    w.alive = 10.0
+    assert w.beat(10.2, 0.25) == 0.0 and w.resumed == 0.0  # a slow call, not a stall
+    assert w.beat(10.7, 0.25) == pytest.approx(0.5) and w.resumed == 10.7
+    assert w.beat(10.71, 0.25) == 0.0 and w.resumed == 10.7 and w.alive == 10.71
+    assert w.beat(20.0, 0.0) == 0.0 and w.resumed == 10.7  # limit 0: no watchdog, no stalls
+    assert w.beat(20.25, 0.25) == 0.0  # exactly the limit is not beyond it

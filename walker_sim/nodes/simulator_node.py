@@ -51,7 +51,7 @@ from walker_sim.nodes.simulator_params import HELP, declare_and_read
 from walker_sim.nodes.simulator_status import SimulatorStatus, model_description
 from walker_sim.nodes.startup_wait import StartupWait, tick_subscribers
 from walker_sim.nodes.state_topics import StateTopics
-from walker_sim.pacing import TickSchedule, timer_phase
+from walker_sim.pacing import StallWatch, TickSchedule, timer_phase
 from walker_sim.parameters import Feet
 from walker_sim.ring import Ring
 from walker_sim.ros_contract import REJECT_REASONS, SIMULATOR_NODE, latched_qos, saturate
@@ -121,8 +121,7 @@ class SimulatorNode(Node):
         # realtime and degraded lockstep pacing (walker_sim.pacing); at most 0.1 s caught up
         self.schedule = TickSchedule(self.period_s, int(0.1 * self.cfg.rate))
         self._start_wall = 0.0
-        self._alive_wall = 0.0  # when the pacer or the lockstep watchdog last ran
-        self._resumed_wall = 0.0  # when the simulator ran again after a stall: watchdogs count from it
+        self.stall = StallWatch()  # the watchdogs count from its `resumed`
         self.startup = StartupWait(self)
         self._anchor_pending = False
         self.step_log = StepLog(self.model)
@@ -298,17 +297,7 @@ class SimulatorNode(Node):
         self.fall_reason = reason
         self.stats["falls"] += 1
         self.log.error(f"FALL at t={self.sim_time():.4f} s: {reason}; call reset to restart")
-        self.status.emit(
-            {
-                "event": "fall",
-                "reason": reason,
-                "time": self.sim_time(),
-                "tick": self.k,
-                "state": list(state),
-                "steps": self.sim.steps,
-                "episode": self.episode,
-            }
-        )
+        self.event("fall", reason=reason, state=list(state), steps=self.sim.steps, episode=self.episode)
 
     def _finish(self) -> None:
         self.halted = True
@@ -344,16 +333,14 @@ class SimulatorNode(Node):
     def _start(self) -> None:
         self.started = True
         now = time.perf_counter()
-        self._start_wall = self.status.stats_wall = self._alive_wall = now
+        self._start_wall = self.status.stats_wall = self.stall.alive = now
         self._reanchor()
         cfg = self.cfg
         self.log.info(
             f"started: {cfg.mode} at {cfg.rate:g} Hz, {cfg.params.feet.value} feet R={cfg.params.radius:g}, "
             f"initial state from {cfg.initial_state_source}, active controller {cfg.controller or '(none)'}"
         )
-        self.status.emit(
-            {"event": "started", "mode": cfg.mode, "rate": cfg.rate, "tick": self.k, "time": self.sim_time()}
-        )
+        self.event("started", mode=cfg.mode, rate=cfg.rate)
         self._publish_state()
         if cfg.mode == "realtime":
             # A steady-clock timer (CLOCK_MONOTONIC, like perf_counter); the pacer anchors the tick
@@ -399,12 +386,11 @@ class SimulatorNode(Node):
     def _realtime_command(self) -> tuple[float, float]:
         src = self.active
         timeout = self.cfg.command_timeout
-        if src is None:
+        if src is None or self.watchdog_active:  # zero torque until the controller answers again
             return (0.0, 0.0)
-        since = max(src.rx_wall, self._start_wall, self._resumed_wall)
+        since = max(src.rx_wall, self._start_wall, self.stall.resumed)
         if timeout > 0.0 and time.perf_counter() - since > timeout:
-            if not self.watchdog_active:
-                self._watchdog_fire(src)
+            self._watchdog_fire(src)
             return (0.0, 0.0)
         if src.last_tick < self.k:  # the answer to state k is not in yet: the older one is held
             self.stats["held_ticks"] += 1
@@ -420,7 +406,7 @@ class SimulatorNode(Node):
             return
         timeout = self.cfg.command_timeout
         if not self.degraded:
-            since = max(self.t_published, self.active.rx_wall, self._resumed_wall)
+            since = max(self.t_published, self.active.rx_wall, self.stall.resumed)
             if timeout > 0.0 and now - since > timeout:
                 self._watchdog_fire(self.active)
                 self.degraded = True
@@ -433,20 +419,13 @@ class SimulatorNode(Node):
             self._tick((0.0, 0.0) if self.watchdog_active else self.active.u)
 
     def _note_alive(self, now: float) -> None:
-        """The pacer (realtime) or the lockstep watchdog runs at ``now``. If neither ran for half a
-        command_timeout, the simulator itself was stopped (SIGSTOP) or starved by the host: the
-        controller's commands of that time wait unread in its queue, so its silence is not the
-        controller's. The watchdog then counts from now, and the stall is logged and counted
-        (stats ``stalls``; realtime also counts the skipped ticks' re-anchoring in ``overruns``)."""
-        gap = now - self._alive_wall
-        if self.started and self.cfg.command_timeout > 0.0 and gap > 0.5 * self.cfg.command_timeout:
-            self._resumed_wall = now
+        """A stall of the simulator itself (walker_sim.pacing.StallWatch) is logged and counted."""
+        if gap := self.stall.beat(now, 0.5 * self.cfg.command_timeout if self.started else 0.0):
             self.stats["stalls"] += 1
             self.log.warning(
                 f"the simulator did not run for {gap:.3f} s (stopped or starved) at tick {self.k}: "
                 "the watchdog counts the controller's silence from now"
             )
-        self._alive_wall = now
 
     def _watchdog_fire(self, src: Source) -> None:
         self.watchdog_active = True
@@ -454,17 +433,13 @@ class SimulatorNode(Node):
         self.log.warning(
             f"watchdog: no command from {src.name} for {self.cfg.command_timeout:g} s: applying zero torque"
         )
-        self.status.emit(
-            {"event": "watchdog", "controller": src.name, "tick": self.k, "time": self.sim_time()}
-        )
+        self.event("watchdog", controller=src.name)
 
     def watchdog_clear(self) -> None:
         self.watchdog_active = False
         name = self.active.name if self.active else ""
         self.log.info(f"watchdog cleared: {name} is answering again")
-        self.status.emit(
-            {"event": "watchdog_cleared", "controller": name, "tick": self.k, "time": self.sim_time()}
-        )
+        self.event("watchdog_cleared", controller=name)
 
     # --- reset, events, latched topics --------------------------------------------------------
     @locked
@@ -482,20 +457,16 @@ class SimulatorNode(Node):
         self._reset_step_bookkeeping()
         self._reanchor()
         self.log.info(f"reset to the initial state at t={self.sim_time():.4f} s")
-        self.status.emit(
-            {
-                "event": "reset",
-                "tick": self.k,
-                "time": self.sim_time(),
-                "state": list(self.cfg.initial_state),
-                "episode": self.episode,
-            }
-        )
+        self.event("reset", state=list(self.cfg.initial_state), episode=self.episode)
         if self.started:
             self._publish_state()
         response.success = True
         response.message = f"reset to {list(self.cfg.initial_state)} at tick {self.k}"
         return response
+
+    def event(self, kind: str, **fields: Any) -> None:
+        """A ``status`` event stamped with the tick and sim time it happened at."""
+        self.status.emit({"event": kind, "tick": self.k, "time": self.sim_time(), **fields})
 
     def _publish_model(self) -> None:
         self.pub_model.publish(String(data=json.dumps(model_description(self.cfg, self.dt))))

@@ -13,7 +13,7 @@ import pytest
 
 from walker_sim.nodes import simulator_node
 from walker_sim.nodes.simulator_node import SimulatorNode
-from walker_sim.pacing import TickSchedule
+from walker_sim.pacing import StallWatch, TickSchedule
 
 P = 0.002  # 500 Hz
 T0 = 100.0
@@ -54,7 +54,9 @@ class _Node:
         self.cfg = SimpleNamespace(command_timeout=command_timeout)
         self.warnings: list[str] = []
         self.log = SimpleNamespace(warning=self.warnings.append)
-        self._alive_wall = self._resumed_wall = self._start_wall = clock.now
+        self._start_wall = clock.now
+        self.stall = StallWatch()
+        self.stall.alive = clock.now
         self.late: list[float] = []
         self.lateness = SimpleNamespace(add=self.late.append)
         self.period_s = P
@@ -139,3 +141,9 @@ def test_a_stall_of_the_simulator_itself_is_counted_and_does_not_fire_the_watchd
     assert len(node.fired) == 1 and node.stats["stalls"] == 1
     assert node.applied[-1] == (0.0, 0.0)
     assert 0.5 < node.fired[0] - silent_from < 0.5 + 2 * P
+    # A stall while the watchdog holds zero torque does not bring the dead controller's last
+    # command back: zero torque until it answers again.
+    n += 750
+    run(100, answering=False)
+    assert node.stats["stalls"] == 2 and len(node.fired) == 1
+    assert node.applied[-100:] == [(0.0, 0.0)] * 100

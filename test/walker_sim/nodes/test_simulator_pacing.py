@@ -69,11 +69,17 @@ class _Node:
         self.k += 1
 
 
+def _replayed_clock(monkeypatch: pytest.MonkeyPatch) -> _Clock:
+    """A clock the test moves by hand, standing in for the node's time.perf_counter."""
+    clock = _Clock()
+    monkeypatch.setattr(simulator_node, "time", SimpleNamespace(perf_counter=clock))
+    return clock
+
+
 def test_a_first_pacer_call_that_ran_late_does_not_make_every_tick_late(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    clock = _Clock()
-    monkeypatch.setattr(simulator_node, "time", SimpleNamespace(perf_counter=clock))
+    clock = _replayed_clock(monkeypatch)
     node = _Node(clock)
     for n in range(1000):  # the first call 0.5 ms late, the others 50 us
         clock.now = T0 + n * P + (0.0005 if n == 0 else 0.00005)
@@ -110,8 +116,7 @@ class _Controlled(_Node):
 def test_a_stall_of_the_simulator_itself_is_counted_and_does_not_fire_the_watchdog(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    clock = _Clock()
-    monkeypatch.setattr(simulator_node, "time", SimpleNamespace(perf_counter=clock))
+    clock = _replayed_clock(monkeypatch)
     node = _Controlled(clock)
     n = 0
 

@@ -29,9 +29,12 @@ HERE = Path(__file__).resolve().parent
 MODULE = "_aot"
 STAMP = HERE / f"{MODULE}.stamp"
 
-F1 = "float64[:]"
-F2 = "float64[:, :]"
-I1 = "int64[:]"
+# C-contiguous arrays, as every caller passes (numpy's default): the kernels the exports call are
+# compiled (and cached) for exactly the types the JIT sees, so `python -m walker_sim.engine.warm`
+# after this build loads them instead of compiling a second set for any-layout arrays.
+F1 = "float64[::1]"
+F2 = "float64[:, ::1]"
+I1 = "int64[::1]"
 F = "float64"
 
 # (engine module, kernel, signature): what walker_sim.hybrid, batch, integrator, impact,

@@ -32,14 +32,17 @@ def needs_quadrature(p: Array) -> bool:
 @kernel
 def power_root(p: Array, y: Array, k: Array, ch: int, lo: float, hi: float, scratch: Array) -> float:
     """tau in [lo, hi] where power channel ch vanishes on the re-stepped solution; NaN if none."""
+    # bool(): a non-literal flag, as walker_sim.engine.dop853 passes it, so the DOP853 step is
+    # typed (and compiled) once; a default or a literal True compiles it again (about a minute).
+    quad = bool(True)  # noqa: UP018
     a, b = lo, hi
     if a > 0.0:
-        dop853_step(p, y[0], y[1], y[2], y[3], k, a, scratch)
+        dop853_step(p, y[0], y[1], y[2], y[3], k, a, scratch, quad)
         fa = scratch[N_STAGES, ch]
     else:
         fa = k[ch]
     if b > 0.0:
-        dop853_step(p, y[0], y[1], y[2], y[3], k, b, scratch)
+        dop853_step(p, y[0], y[1], y[2], y[3], k, b, scratch, quad)
         fb = scratch[N_STAGES, ch]
     else:
         fb = k[ch]
@@ -51,7 +54,7 @@ def power_root(p: Array, y: Array, k: Array, ch: int, lo: float, hi: float, scra
         c_prev = c
         c = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
         if c > 0.0:
-            dop853_step(p, y[0], y[1], y[2], y[3], k, c, scratch)
+            dop853_step(p, y[0], y[1], y[2], y[3], k, c, scratch, quad)
             fc = scratch[N_STAGES, ch]
         else:
             fc = k[ch]
@@ -75,6 +78,7 @@ def abs_power_integral(
     p: Array, y: Array, k: Array, h: float, ks: Array, dq0: float, dq1: float, scratch: Array
 ) -> float:
     """int_0^h |p_ankle| + |p_hip| dt over one step, split at the powers' zeros."""
+    quad = bool(True)  # noqa: UP018 (non-literal: see power_root)
     total = 0.0
     for ch in (4, 5):
         signed = dq0 if ch == 4 else dq1
@@ -125,7 +129,7 @@ def abs_power_integral(
             if tau == h:
                 integral = signed
             else:
-                qd = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, scratch)
+                qd = dop853_step(p, y[0], y[1], y[2], y[3], k, tau, scratch, quad)
                 integral = qd[ch]  # (y_new (4), q_ankle, q_hip, q_virtual): ch 4, 5 -> index 4, 5
             if tau > prev_tau:
                 total += abs(integral - prev_int)

@@ -161,6 +161,8 @@ def step(p: Array, start: Array, t_start: float, x_offset: float, traj: Array, o
                     t_tick = t + dt  # as the simulator's tick: from its time to time + dt
                 t_stop = min(t_stop, t_tick)
                 res[RES_ACCEPTED] = 0.0  # a tick is a few integration steps, never a stall
+            # literal flags: numba compiles integrate specialized on them for this, the hot caller
+            # (basins, sweeps, simulate); the other callers share one non-literal copy (tick)
             status, n_traj = integrate(q, t, y, t_stop, h_guess, mode, True, True, traj, n_traj, res)
             if status == TRAJECTORY_FULL:
                 return TRAJECTORY_FULL, 0
@@ -317,7 +319,10 @@ def tick(
         h = heights[n_strikes]
         p[GROUND_STEP] = h
         mode, final = segment_event(h, level_passed)
-        status, _ = integrate(p, t, y, t_end, out[T_H], mode, True, False, no_traj, 0, res)
+        # bool(), int(): non-literal, so this call shares the copy of integrate that the Python API
+        # compiles (walker_sim.integrator) instead of compiling a third (about 35 s)
+        use_rate, watching, n0 = bool(True), bool(False), int(0)  # noqa: UP018, RUF046
+        status, _ = integrate(p, t, y, t_end, out[T_H], mode, use_rate, watching, no_traj, n0, res)
         if status == UNDERFLOW:
             out[T_ERROR_T] = res[RES_T]
             for i in range(4):

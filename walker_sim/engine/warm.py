@@ -5,7 +5,9 @@ missing or stale, and runs the parallel batch kernel).
 numba compiles each kernel on its first call and caches the machine code in
 walker_sim/engine/__pycache__ (``cache=True``); later processes load it in milliseconds. This
 module calls every entry point once with the argument types the wrappers use, so no user
-command pays the compile (about 17 s of CPU on this machine; see the README).
+command pays the compile: about 20 s after the ahead-of-time build, which compiled and cached the
+kernels its exports call with the same (C-contiguous) types, 2-2.5 min of CPU without it (see the
+README).
 """
 
 from __future__ import annotations
@@ -52,7 +54,7 @@ def note_if_cold(stream: TextIO | None = None) -> None:
     """One line on stderr when this run will compile the engine."""
     if not is_cached():
         print(
-            "walker: compiling the simulation engine on first use (about 20 s of CPU, once; "
+            "walker: compiling the simulation engine on first use (1-2 min of CPU, once; "
             "`make venv` does it ahead)",
             file=stream or sys.stderr,
         )

@@ -162,9 +162,7 @@ class ControllerSources:
         node.stats["swaps"] += 1
         node.publish_active()
         node.log.info(f"controller swap {old or '(none)'} -> {name} at t={node.sim_time():.4f} s")
-        node.status.emit(
-            {"event": "controller_swap", "from": old, "to": name, "tick": node.k, "time": node.sim_time()}
-        )
+        node.event("controller_swap", **{"from": old, "to": name})
         if node.started and not node.halted and node.cfg.mode == "lockstep" and src.last_tick == node.k:
             node.lockstep_step(src)
 

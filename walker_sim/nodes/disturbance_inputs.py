@@ -36,9 +36,7 @@ class DisturbanceInputs:
         out = validate_push(msg.header.frame_id, v.x, v.y, v.z, node.cfg.max_push)
         if isinstance(out, str):
             node.log.warning(f"push rejected: {out}")
-            node.status.emit(
-                {"event": "push_rejected", "reason": out, "tick": node.k, "time": node.sim_time()}
-            )
+            node.event("push_rejected", reason=out)
             return
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         self.pushes.append((stamp, out[0], out[1]))

@@ -54,7 +54,8 @@ def test_the_cache_holds_one_dop853_step_and_two_integrates_at_most() -> None:
     # make venv (the test target's prerequisite) built the AOT module, then the JIT cache
     assert warm.is_cached(), "no engine cache: run `make venv`"
     step, integrate = _cached_signatures("rk_step.dop853_step"), _cached_signatures("dop853.integrate")
-    # a second copy of the step came from quadrature's calls that left `quad` at its default
+    # a second copy of the step comes from a caller passing a literal flag (quadrature's calls once
+    # left `quad` at a default, which the generated step no longer has)
     assert len(step) == 1, step
     # walking.step's literal flags (its own specialization, the hot path); everyone else's one copy
     assert len(integrate) == 2, integrate

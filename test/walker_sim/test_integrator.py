@@ -127,7 +127,7 @@ def test_method_dop853_is_eighth_order_in_state_and_quadrature(monkeypatch: pyte
         k = np.array(rhs(*y))
         q = 0.0
         for _ in range(round(T / h)):
-            out = dop853.dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks)
+            out = dop853.dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks, True)
             y, k = out[:4], ks[dop853.N_STAGES].copy()
             q += out[5]
         errors.append(max(abs(a - b) for a, b in zip(y, exact, strict=True)))

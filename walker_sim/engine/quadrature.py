@@ -33,7 +33,7 @@ def needs_quadrature(p: Array) -> bool:
 def power_root(p: Array, y: Array, k: Array, ch: int, lo: float, hi: float, scratch: Array) -> float:
     """tau in [lo, hi] where power channel ch vanishes on the re-stepped solution; NaN if none."""
     # bool(): a non-literal flag, as walker_sim.engine.dop853 passes it, so the DOP853 step is
-    # typed (and compiled) once; a default or a literal True compiles it again (about a minute).
+    # typed (and compiled) once; a literal True compiles it again (about a minute).
     quad = bool(True)  # noqa: UP018
     a, b = lo, hi
     if a > 0.0:

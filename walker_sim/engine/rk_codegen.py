@@ -41,8 +41,9 @@ def step_source() -> str:
     lines = [
         "@kernel",
         "def dop853_step(",
-        "    p: Array, y0: float, y1: float, y2: float, y3: float, k: Array, h: float, ks: Array, "
-        "quad: bool = True",
+        # no default for quad: a caller leaving it out would make numba type (and compile) the
+        # step a second time (walker_sim.engine.quadrature); every caller passes a bool variable
+        "    p: Array, y0: float, y1: float, y2: float, y3: float, k: Array, h: float, ks: Array, quad: bool",
         ") -> tuple[float, float, float, float, float, float, float]:",
         '    """One DOP853 step of size h from y with k = rhs(y) (7 values); the stages go to ks (13 x 7),',
         "    rhs(y_new) to ks[12]. Returns (y_new, the three power channels integrated over the step; 0",

@@ -27,7 +27,9 @@ from collections.abc import Callable, Sequence
 
 import pytest
 
+from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, FailureKind, StepRecord, simulate_step
 from walker_sim.impact import heel_strike_reset, impact_velocities
+from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
 from walker_sim.state import WalkerState
@@ -291,3 +293,55 @@ def test_virtual_flat_uses_semicircular_impact(R: float) -> None:
         assert (x1 + a.x_offset_advance, z1) == pytest.approx((x0, z0), abs=1e-13)
         assert a.energy_loss == pytest.approx(vf.kinetic_energy(pre) - vf.kinetic_energy(a.state), abs=1e-13)
         assert a.energy_loss > 0.0
+
+
+def trailing_foot_vz(p: WalkerParameters, R: float, post: WalkerState) -> float:
+    """Vertical velocity of the lowest point of the trailing foot's arc just after the impact: the
+    new swing leg (angle theta2^+) in the new stance frame; the arc is rigid, so its lowest material
+    point moves vertically as the arc's centre does."""
+
+    def centre_z(s: float) -> float:
+        t1, t2 = post.theta1 + s * post.dtheta1, post.theta2 + s * post.dtheta2
+        hip_z = positions(p, R, t1, t2)[1][1]
+        return hip_z - (p.l - R) * math.cos(t2)
+
+    return d1(centre_z)
+
+
+@pytest.mark.parametrize("feet,R", [(Feet.FLAT, 0.0), (Feet.SEMICIRCULAR, 0.3)])
+def test_trailing_foot_lifts_exactly_when_its_foot_moves_up(feet: Feet, R: float) -> None:
+    # The flag (no double support: simulate fails with NO_LIFT_OFF where it is False) must follow the
+    # sign of the trailing foot's vertical velocity after the impact, both ways: the grid holds
+    # impacts that lift it and impacts that would pull it into the ground (a slow stance leg, a
+    # fast swing leg). An impact that used the swing leg's rate for it disagreed on 313 of 2,250.
+    p = WalkerParameters(feet=feet, radius=R)
+    model = WalkerModel(p)
+    seen = {True: 0, False: 0}
+    for alpha, w1, w2 in itertools.product((0.1, 0.2, 0.3), (0.1, 0.2, 0.5, 1.0), (-0.5, 0.5, 1.5, 3.0)):
+        res = heel_strike_reset(model, pre_impact(alpha, w1, w2))
+        vz = trailing_foot_vz(p, R, res.state)
+        if abs(vz) < 1e-8:
+            continue
+        assert res.trailing_foot_lifts == (vz > 0.0), (alpha, w1, w2, vz)
+        seen[res.trailing_foot_lifts] += 1
+    assert seen[True] > 0 and seen[False] > 0, seen
+
+
+def test_a_strike_that_does_not_lift_the_trailing_foot_fails_the_step() -> None:
+    # Starts just before the guard (theta1 + theta2 = -1e-3, armed): the strike comes within a
+    # millisecond. A slow stance leg and a fast swing leg pull the trailing foot into the ground.
+    p = WalkerParameters(feet=Feet.FLAT, radius=0.0)
+    model = WalkerModel(p)
+    passive = make_law("passive", model).torque_flagged
+    out = simulate_step(model, passive, WalkerState(0.1, -0.101, 0.2, 1.5))
+    assert isinstance(out, Failure) and out.kind is FailureKind.NO_LIFT_OFF, out
+    assert out.state.theta1 + out.state.theta2 == pytest.approx(0.0, abs=1e-12)
+    assert trailing_foot_vz(p, 0.0, heel_strike_reset(model, out.state).state) < 0.0
+    assert "trailing foot" in out.message
+    # the simulator's limits let it through, and say so in the record
+    rec = simulate_step(model, passive, WalkerState(0.1, -0.101, 0.2, 1.5), limits=SIMULATOR_LIMITS)
+    assert isinstance(rec, StepRecord) and not rec.impact.trailing_foot_lifts
+    # a brisk stance leg lifts it: the same start otherwise
+    rec = simulate_step(model, passive, WalkerState(0.1, -0.101, 1.1, 0.8))
+    assert isinstance(rec, StepRecord) and rec.impact.trailing_foot_lifts
+    assert trailing_foot_vz(p, 0.0, rec.next_start) > 0.0

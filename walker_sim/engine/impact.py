@@ -100,8 +100,10 @@ def heel_strike(p: Array, t1: float, t2: float, d1: float, d2: float, out: Array
     if not solve(a, 6):
         return False
     q2, q3 = a[2, 6], a[3, 6]
-    # trailing foot: the velocity of its lowest point after impact must point away from the ground
-    vz_trailing = 0.0 * a[0, 6] + 1.0 * a[1, 6] + 0.0 * q2 + (lr * math.sin(t1)) * q3
+    # trailing foot (the old stance leg, at theta1, turning at q2 = theta1'^+): the vertical
+    # velocity of its lowest point after the impact, z_hip' + (l - R) sin(theta1) theta1'^+, must
+    # point away from the ground (no double support)
+    vz_trailing = a[1, 6] + (lr * math.sin(t1)) * q2
     r = p[R]
     out[0] = t2
     out[1] = t1

@@ -18,8 +18,8 @@ current ground, so the heel strike is
 
     (l - R)(cos theta1 - cos theta2) + h = 0,
 
-which for h = 0 is the level guard theta1 + theta2 = 0 (:mod:`walker_sim.guard`, used unchanged
-then). A step down is found in two stages: the swing foot first passes the level strike point
+which for h = 0 is the level guard theta1 + theta2 = 0 (walker_sim.engine.dop853.event_value,
+used unchanged then). A step down is found in two stages: the swing foot first passes the level strike point
 (theta1 + theta2 crossing 0, as on level ground), then descends to -h. A step up lands while the
 swing foot is ahead and still above the level strike point (theta1 > 0, theta2 < theta1); a
 swing foot that reaches the level strike point without having landed has hit the riser (a fall).
@@ -44,7 +44,6 @@ from walker_sim.model import Mat2, Vec2, WalkerModel
 from walker_sim.state import WalkerState
 
 State4 = tuple[float, float, float, float]
-Deriv = tuple[float, float, float, float, float, float, float]
 
 # Bounds of the inputs (a disturbance beyond them is a usage error, not a physics question).
 MAX_PUSH = 1000.0  # N s: 50 times the default walker's momentum at walking speed
@@ -166,39 +165,7 @@ def apply_push(model: WalkerModel, state: WalkerState, px: float, pz: float, tim
     return push_result(model, time, px, pz, state, after)
 
 
-def midstance_event(y: State4) -> float:
-    """theta1: crosses 0 upwards at midstance (the stance leg upright)."""
-    return y[0]
-
-
-def midstance_event_rate(y: State4, dy: Deriv) -> float:
-    return dy[0]
-
-
 # --- ground step ------------------------------------------------------------------------------
-def swing_sole_height(lR: float, y: State4) -> float:
-    """Lowest point of the swing foot above the current ground, (l - R)(cos theta1 - cos theta2)."""
-    return lR * (math.cos(y[0]) - math.cos(y[1]))
-
-
-def step_guard(lR: float, h: float, y: State4) -> float:
-    """-(sole height + h): negative while the swing sole is above the ground at -h, 0 on touching."""
-    return -(lR * (math.cos(y[0]) - math.cos(y[1])) + h)
-
-
-def step_guard_rate(lR: float, y: State4, dy: Deriv) -> float:
-    """d/dt of :func:`step_guard`."""
-    return -lR * (-math.sin(y[0]) * dy[0] + math.sin(y[1]) * dy[1])
-
-
-def step_up_armed(y: State4) -> bool:
-    """The swing foot ahead of the stance foot (theta2 < theta1), the stance leg past upright.
-
-    Not "above the level strike point" as well: the foot may land on the step and pass that
-    point within one integration step, and the event is only armed where the step ends."""
-    return y[0] > 0.0 and y[1] < y[0]
-
-
 def hit_riser(y: State4) -> bool:
     """On a step up: the swing foot reached the level strike point without landing on the step."""
     return y[0] > 0.0 and y[0] + y[1] >= 0.0

@@ -21,9 +21,8 @@ import numpy as np
 import pytest
 
 from walker_sim.engine import dop853, rk_step
-from walker_sim.engine.layout import LAW, LAW_HELD, SIZE
-from walker_sim.guard import heel_strike_armed, heel_strike_guard, heel_strike_guard_rate
-from walker_sim.hybrid import StepRecord, simulate_step
+from walker_sim.engine.layout import GROUND_STEP, LAW, LAW_HELD, SIZE
+from walker_sim.hybrid import StepRecord, engine_params, simulate_step
 from walker_sim.integrator import Deriv, IntegrationResult, State4, Tolerances, integrate
 from walker_sim.laws import make_law
 from walker_sim.model import WalkerModel
@@ -220,7 +219,7 @@ def test_method_event_is_upward_armed_crossing_of_closed_form_motion(monkeypatch
         )
         assert res.event
         assert res.t == pytest.approx(strike, abs=1e-10)
-        assert heel_strike_guard(res.y) == pytest.approx(0.0, abs=1e-12)
+        assert res.y[0] + res.y[1] == pytest.approx(0.0, abs=1e-12)
         assert res.y == pytest.approx(_state_exact(res.t), abs=1e-9)
         # the quadrature stops at the event too, not at the end of the step that crossed
         assert res.quad[0] == pytest.approx(strike, abs=1e-10)
@@ -253,18 +252,44 @@ def test_method_event_not_triggered_at_start_on_the_guard(monkeypatch: pytest.Mo
     assert not res.event and res.t == 0.5
 
 
-def test_guard_definitions() -> None:
+def test_event_functions_of_the_engine() -> None:
     # theta1 + theta2 is zero where the swing foot's lowest point, (l - R)(cos theta1 - cos theta2),
     # touches the ground with theta1 = -theta2; armed only with the swing foot ahead (theta1 > 0).
-    assert heel_strike_guard((0.3, -0.3, 1.0, 2.0)) == 0.0
-    assert heel_strike_guard((0.2, -0.3, 0.0, 0.0)) == pytest.approx(-0.1)
-    assert heel_strike_guard_rate((0.0, 0.0, 0.0, 0.0), (1.0, 2.5, 0.0, 0.0, 0.0, 0.0, 0.0)) == 3.5
-    assert heel_strike_armed((0.1, -0.1, 0.0, 0.0))
-    assert not heel_strike_armed((-0.1, 0.1, 0.0, 0.0))
     model = WalkerModel(WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5))
+    p = engine_params(model, make_law("passive", model).torque_flagged)
+    armed, down, up, mid = (
+        dop853.EVENT_ARMED,
+        dop853.EVENT_STEP_DOWN,
+        dop853.EVENT_STEP_UP,
+        dop853.EVENT_MIDSTANCE,
+    )
+    assert dop853.event_value(p, armed, 0.3, -0.3) == 0.0
+    assert dop853.event_value(p, armed, 0.2, -0.3) == pytest.approx(-0.1)
+    assert dop853.event_rate(p, armed, 0.0, 0.0, 1.0, 2.5) == 3.5
+    assert dop853.event_armed(armed, 0.1, -0.1) and not dop853.event_armed(armed, -0.1, 0.1)
     assert model.swing_foot_height(0.3, -0.3) == pytest.approx(0.0, abs=1e-15)
     assert model.swing_foot_height(0.3, -0.2) < 0.0  # past the guard (g > 0): below ground
     assert model.swing_foot_height(0.3, -0.35) > 0.0  # before it (g < 0): above ground
+    assert (
+        dop853.event_value(p, mid, 0.05, 0.3) == 0.05 and dop853.event_rate(p, mid, 0.0, 0.0, 0.7, 9.0) == 0.7
+    )
+    # a step down h: the event is the swing sole reaching the ground h below, -(height + h)
+    for h, mode in ((0.02, down), (-0.02, up)):
+        p[GROUND_STEP] = h
+        for t1, t2 in ((0.3, -0.3), (0.25, -0.32), (0.3, -0.2)):
+            assert dop853.event_value(p, mode, t1, t2) == pytest.approx(
+                -(model.swing_foot_height(t1, t2) + h), abs=1e-15
+            )
+            # the rate: d/dt along (t1', t2') = (0.9, 1.7), by a central difference
+            e = 1e-6
+            fd = (
+                dop853.event_value(p, mode, t1 + 0.9 * e, t2 + 1.7 * e)
+                - dop853.event_value(p, mode, t1 - 0.9 * e, t2 - 1.7 * e)
+            ) / (2 * e)
+            assert dop853.event_rate(p, mode, t1, t2, 0.9, 1.7) == pytest.approx(fd, abs=1e-8)
+    # a step up is armed with the stance leg past upright and the swing foot ahead of it
+    assert dop853.event_armed(up, 0.1, -0.2) and not dop853.event_armed(up, -0.01, -0.2)
+    assert not dop853.event_armed(up, 0.1, 0.2) and dop853.event_armed(down, -0.3, 0.3)
 
 
 # --- the walker ---------------------------------------------------------------------------------

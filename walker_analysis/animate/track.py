@@ -283,7 +283,7 @@ def ground_edges(
     """A :class:`GroundEdge` per strike with h != 0, placed where the swing foot clears it (see
     the module's text). The swing sole's lowest point, in the stance frame, is at
     x = R theta1 + (l - R)(sin theta1 - sin theta2), z = (l - R)(cos theta1 - cos theta2)
-    (:func:`walker_sim.disturbances.swing_sole_height`)."""
+    (:meth:`walker_sim.model.WalkerModel.swing_foot_height`)."""
     lR, R = model.l - model.R, model.R
     th1, th2 = samples.theta1, samples.theta2
     out: list[GroundEdge] = []

@@ -123,6 +123,12 @@ def event_rate(p: Array, mode: int, y0: float, y1: float, dy0: float, dy1: float
 
 @inline_kernel
 def event_armed(mode: int, y0: float, y1: float) -> bool:
+    """Whether an upward crossing of :func:`event_value` counts. The heel strike, theta1 + theta2
+    = 0, is where the swing foot's lowest point, (l - R)(cos theta1 - cos theta2) high, touches the
+    ground with the swing foot ahead; theta1 = theta2, the legs passing at midstance, is where a
+    rigid compass gait's swing foot scuffs through the ground, which this model ignores as Goswami's
+    and Drake's compass gaits do (a real walker folds its knee): so the strike is armed only once
+    theta1 > 0. A step up is armed with the swing foot ahead of the stance foot as well."""
     if mode == EVENT_ARMED:
         return y0 > 0.0
     if mode == EVENT_STEP_UP:

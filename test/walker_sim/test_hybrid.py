@@ -306,9 +306,12 @@ def test_failures_are_detected_and_named() -> None:
     model = WalkerModel(WalkerParameters(feet=Feet.SEMICIRCULAR, radius=0.5))
     passive = make_law("passive", model).torque_flagged
     # too slow to pass midstance: theta1' reaches 0
-    out = simulate_step(model, passive, WalkerState(-0.3, 0.3, 0.3, 0.0))
+    traj: list[tuple[float, WalkerState]] = []
+    out = simulate_step(model, passive, WalkerState(-0.3, 0.3, 0.3, 0.0), trajectory=traj)
     assert isinstance(out, Failure) and out.kind is FailureKind.BACKWARD
-    assert out.state.dtheta1 <= 0.0 or out.state.dtheta1 == pytest.approx(0.0, abs=0.05)
+    # it stops at the first accepted point with theta1' <= 0: the one before still moved forward
+    assert out.state.dtheta1 <= 0.0
+    assert len(traj) >= 2 and traj[-1][1] == out.state and traj[-2][1].dtheta1 > 0.0
     assert "backwards" in out.message
     # hip below fall_height * l (point feet: with R = 0.5 the hip never gets below R = 0.5 l)
     flat = WalkerModel(WalkerParameters(feet=Feet.FLAT, radius=0.0))

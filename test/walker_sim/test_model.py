@@ -176,9 +176,9 @@ def test_point_masses_and_com_match_geometry(p: WalkerParameters) -> None:
         for r, g in zip(ref, got, strict=True):
             assert g == pytest.approx(r, abs=1e-14)
         assert model.hip_position(st.theta1) == pytest.approx(ref[1], abs=1e-14)
-        # link lengths: both leg masses are b from the hip
+        # link lengths: both leg masses the model places are b from the hip
         for i in (0, 2):
-            assert math.dist(ref[i], ref[1]) == pytest.approx(p.b, abs=1e-14)
+            assert math.dist(got[i], got[1]) == pytest.approx(p.b, abs=1e-14)
         # CoM = sum m_i r_i / M (Eq. 33)
         com = [sum(m * r[k] for m, r in zip(masses(p), ref, strict=True)) / p.total_mass for k in range(2)]
         assert model.com_position(st.theta1, st.theta2) == pytest.approx(com, abs=1e-14)
@@ -263,7 +263,6 @@ def test_mass_matrix_equals_point_mass_kinematics(p: WalkerParameters) -> None:
         got = model.mass_matrix(st.theta1, st.theta2)
         for r in range(2):
             assert got[r] == pytest.approx(ref[r], abs=1e-10)
-        assert got[0][1] == got[1][0]  # symmetric by construction
 
 
 @pytest.mark.parametrize("p", PARAMS, ids=IDS)

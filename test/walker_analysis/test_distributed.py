@@ -14,9 +14,8 @@ import signal
 import socket
 import subprocess
 import sys
-import time
-from collections.abc import Iterator
-from contextlib import redirect_stderr, redirect_stdout
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager, redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -93,6 +92,49 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
                 p.kill()
 
 
+@dataclass
+class Ran:
+    """What the cluster's scheduler saw while a ``_on_the_cluster`` block ran: the tasks that
+    finished (key, worker address), in order, and the workers by pid."""
+
+    tasks: list[tuple[str, str]]
+    workers: dict[int, str]
+
+
+@contextmanager
+def _on_the_cluster(cluster: Cluster) -> Iterator[tuple[Ran, Any]]:
+    """The tasks the scheduler saw finish (its task stream) during the block, and a client of
+    the block's own to ask the scheduler more."""
+    from dask.utils import key_split
+    from distributed import get_task_stream
+
+    client = distributed.connect(cluster.address, timeout=60.0)
+    try:
+        workers = {pid: addr for addr, pid in client.run(os.getpid).items()}
+        ran = Ran([], workers)
+        with get_task_stream(client=client) as stream:
+            yield ran, client
+        for task in stream.data:
+            assert task["status"] == "OK", task
+            ran.tasks.append((str(task["key"]), str(task["worker"])))
+            assert key_split(task["key"]) in ("safe_sweep_chunk", "run_chunk"), task["key"]
+    finally:
+        client.close()
+
+
+def _count_chunks(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The number of chunks of each distributed.run_chunks call from now on."""
+    counts: list[int] = []
+    real: Callable[..., Any] = distributed.run_chunks
+
+    def counting(fn: Any, chunks: Any, *args: Any, **kwargs: Any) -> Any:
+        counts.append(len(chunks))
+        return real(fn, chunks, *args, **kwargs)
+
+    monkeypatch.setattr(distributed, "run_chunks", counting)
+    return counts
+
+
 def _walker(*argv: str) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with redirect_stdout(out), redirect_stderr(err):
@@ -105,11 +147,19 @@ MAP = ("sweep", "--param", "phi", "--values", "0.01:0.02:0.005", "--param2", "ra
 BASIN = ("basin", "--x", "theta1:-0.36:-0.24:5", "--y", "dtheta2:0.3:1.4:4", "--steps", "15", "--no-progress")
 
 
-def test_two_parameter_sweep_on_dask_equals_the_local_run(cluster: Cluster, tmp_path: Path) -> None:
+def test_two_parameter_sweep_on_dask_equals_the_local_run(
+    cluster: Cluster, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     code, _, err = _walker(*MAP, "--workers", "1", "--out", str(tmp_path / "local"))
     assert code == 0, err
-    code, _, err = _walker(*MAP, "--scheduler", cluster.address, "--out", str(tmp_path / "dask"))
+    chunks = _count_chunks(monkeypatch)
+    with _on_the_cluster(cluster) as (ran, _client):
+        code, _, err = _walker(*MAP, "--scheduler", cluster.address, "--out", str(tmp_path / "dask"))
     assert code == 0, err
+    # every chunk ran as a task on the cluster's workers, once
+    assert len(chunks) == 1 and len(ran.tasks) == chunks[0] >= 2, (chunks, ran.tasks)
+    assert len({key for key, _w in ran.tasks}) == chunks[0]
+    assert {worker for _k, worker in ran.tasks} <= set(ran.workers.values())
     local = (tmp_path / "local" / "sweep_phi_radius.csv").read_text()
     assert (tmp_path / "dask" / "sweep_phi_radius.csv").read_text() == local
     rows = local.splitlines()
@@ -117,11 +167,19 @@ def test_two_parameter_sweep_on_dask_equals_the_local_run(cluster: Cluster, tmp_
     assert (tmp_path / "local" / "sweep_phi_radius.png").stat().st_size > 10_000
 
 
-def test_basin_on_dask_equals_the_local_run(cluster: Cluster, tmp_path: Path) -> None:
+def test_basin_on_dask_equals_the_local_run(
+    cluster: Cluster, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     code, _, err = _walker(*BASIN, "--workers", "1", "--out", str(tmp_path / "local"))
     assert code == 0, err
-    code, _, err = _walker(*BASIN, "--scheduler", cluster.address, "--out", str(tmp_path / "dask"))
+    chunks = _count_chunks(monkeypatch)
+    with _on_the_cluster(cluster) as (ran, _client):
+        code, _, err = _walker(*BASIN, "--scheduler", cluster.address, "--out", str(tmp_path / "dask"))
     assert code == 0, err
+    # every chunk ran as a task on the cluster's workers, once
+    assert len(chunks) == 1 and len(ran.tasks) == chunks[0] >= 1, (chunks, ran.tasks)
+    assert len({key for key, _w in ran.tasks}) == chunks[0]
+    assert {worker for _k, worker in ran.tasks} <= set(ran.workers.values())
     local = (tmp_path / "local" / "basin.csv").read_text()
     assert (tmp_path / "dask" / "basin.csv").read_text() == local
     assert len(local.splitlines()) == 1 + 20
@@ -149,17 +207,32 @@ def test_a_worker_killed_mid_run_loses_no_cell(cluster: Cluster) -> None:
     local = distributed.run_chunks(fn, chunks, None)
     victim = cluster.workers[1]
     done: list[int] = []
+    in_flight: list[str] = []  # the chunks (task keys) the victim had when it was killed
 
-    def kill_after_first(i: int, _r: object) -> None:
-        done.append(i)
-        if len(done) == 1:
-            victim.send_signal(signal.SIGKILL)
+    with _on_the_cluster(cluster) as (ran, client):
+        killed = ran.workers[victim.pid]
+        (survivor,) = set(ran.workers.values()) - {killed}
 
-    with distributed.open_executor(scheduler=cluster.address) as ex:
-        remote = distributed.run_chunks(fn, chunks, ex, kill_after_first)
+        def kill_after_first(i: int, _r: object) -> None:
+            done.append(i)
+            if len(done) == 1:
+                victim.send_signal(signal.SIGSTOP)  # frozen, it finishes nothing more: then ask
+                in_flight.extend(client.processing(workers=[killed]).get(killed, ()))
+                victim.send_signal(signal.SIGKILL)
+
+        with distributed.open_executor(scheduler=cluster.address) as ex:
+            remote = distributed.run_chunks(fn, chunks, ex, kill_after_first)
     assert victim.wait(timeout=10) == -signal.SIGKILL
     assert remote == local  # every cell, in order, the same outcome
     assert sorted(done) == list(range(len(chunks)))
+    # Every chunk ran on the cluster, and the victim was killed with chunks in flight, which
+    # the survivor ran again (all but any that finished just as the victim was frozen).
+    assert len({key for key, _w in ran.tasks}) == len(chunks)
+    assert {worker for _k, worker in ran.tasks} <= {killed, survivor}
+    assert in_flight, "the victim had no chunk in flight when killed: the test proves nothing"
+    rerun = {key for key in in_flight if (key, survivor) in ran.tasks}
+    finished_on_victim = {key for key in in_flight if (key, killed) in ran.tasks}
+    assert rerun and rerun == set(in_flight) - finished_on_victim, (in_flight, ran.tasks)
 
 
 def _die_once(marker: str, chunk: list[int]) -> int:
@@ -181,13 +254,11 @@ def test_a_dead_local_worker_is_replaced_and_its_chunk_rerun(tmp_path: Path) -> 
 
 def test_unreachable_scheduler_is_one_error_line(tmp_path: Path) -> None:
     port = _free_port()  # nobody listens there
-    t0 = time.monotonic()
     code, out, err = _walker(*MAP, "--scheduler", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path))
-    elapsed = time.monotonic() - t0
     assert code == 1 and out == ""
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "no Dask scheduler answered" in lines[0] and str(port) in lines[0], err
-    assert elapsed < 60  # not a hang (the connect timeout is 5 s; generous for a loaded machine)
+    assert "within 5 s" in lines[0]  # not a hang: the CLI gave up after its connect timeout, 5 s
     assert not (tmp_path / "sweep_phi_radius.csv").exists()
 
 

@@ -425,8 +425,9 @@ class AnalysisNode(Node):
         tracker = self.tracker.kept_items() if self.tracker is not None else 0
         return len(self.steps) + len(self._early) + len(self._orbit) + tracker
 
-    def diagnostic_report(self) -> tuple[bytes, str, dict[str, Any]]:
-        """/diagnostics: (level, message, key values); see the module docstring."""
+    def diagnostic_report(self, now: float | None = None) -> tuple[bytes, str, dict[str, Any]]:
+        """/diagnostics: (level, message, key values); see the module docstring. ``now``: the
+        time.monotonic() to judge staleness at (the current one when None)."""
         last = self.steps[-1] if self.steps else None
         values: dict[str, Any] = {
             "steps": self.steps_total,
@@ -441,7 +442,7 @@ class AnalysisNode(Node):
             **self.refusals.values(),
         }
         fresh = self.refusals.fresh()
-        now = time.monotonic()
+        now = time.monotonic() if now is None else now
         idle = now - max(self._last_sample_wall, self._started_wall)
         if idle > STALE_AFTER:
             what = "since the last one" if self._last_sample_wall > -math.inf else "since start (none yet)"

@@ -158,6 +158,13 @@ def offered_qos(profiles: Sequence[QosProfile], as_fast_as_possible: bool) -> Qo
     )
 
 
+def due_ns(log_time_ns: int, bag_start_ns: int, wall_start_ns: int, rate: float) -> int:
+    """When (monotonic ns) a paced message logged at ``log_time_ns`` is due: its distance in the
+    bag from the first one played (logged at ``bag_start_ns``, published at ``wall_start_ns``),
+    divided by ``rate`` (> 0; rate 0 plays as fast as possible, unpaced)."""
+    return wall_start_ns + int((log_time_ns - bag_start_ns) / rate)
+
+
 class PlayerNode(Node):
     """Publishes a bag's messages with their recorded timing (scaled by ``rate``)."""
 
@@ -386,7 +393,7 @@ class PlayerNode(Node):
             if not self.as_fast_as_possible:
                 if wall_start is None:
                     wall_start, bag_start = time.monotonic_ns(), message.log_time_ns
-                due = wall_start + int((message.log_time_ns - bag_start) / self.settings.rate)
+                due = due_ns(message.log_time_ns, bag_start, wall_start, self.settings.rate)
                 self._sleep_until(due, stop)
                 if stop.requested:
                     return

@@ -61,12 +61,40 @@ def test_a_lagging_subscriber_holds_the_point_and_the_caller_stays_responsive() 
     assert acks.holding is None and acks.stalls == 0
 
 
-def test_a_point_held_past_the_stall_time_is_given_up_and_counted() -> None:
-    acks = AckPoints(stall_s=0.01)
-    acks.add("/s", cast(Any, FakePublisher(acked_after=None)), depth=1)
+class _Clock:
+    """time.monotonic for walker_analysis.nodes.ack_points: moved only by a blocking wait."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class BlockingPublisher(FakePublisher):
+    """Never acknowledged: each wait_for_all_acked blocks its whole timeout on ``clock``."""
+
+    def __init__(self, clock: _Clock) -> None:
+        super().__init__(acked_after=None)
+        self.clock = clock
+
+    def wait_for_all_acked(self, timeout: Any) -> bool:
+        self.clock.now += timeout.nanoseconds / 1e9
+        return super().wait_for_all_acked(timeout)
+
+
+def test_a_point_held_past_the_stall_time_is_given_up_and_counted(monkeypatch: pytest.MonkeyPatch) -> None:
+    clock = _Clock()
+    monkeypatch.setattr("walker_analysis.nodes.ack_points.time.monotonic", clock)
+    stall_s = 0.03125  # less than one WAIT_SLICE_S, a binary fraction: the sums below are exact
+    acks = AckPoints(stall_s=stall_s)
+    pub = BlockingPublisher(clock)
+    acks.add("/s", cast(Any, pub), depth=1)
     assert acks.before_publish("/s", _never, lambda: None)
     assert not acks.before_publish("/s", _never, lambda: None)
-    assert acks.stalls == 1 and acks.waited_s >= 0.01
+    # one wait of the whole stall time, then given up
+    assert pub.waits == 1 and clock.now == 100.0 + stall_s
+    assert acks.stalls == 1 and acks.waited_s == stall_s and acks.holding is None
 
 
 def test_a_stop_ends_the_wait_without_counting_a_stall() -> None:

@@ -143,13 +143,16 @@ def test_diagnostics_ok_and_warn_on_silence(ros: Any) -> None:
     ex.add_node(node)
     ex.add_node(listener)
     try:
-        level, message, _ = node.diagnostic_report()  # just started, the model known: not stale yet
+        # Staleness is judged at a given monotonic time (``now``), counted from the start (none
+        # yet) or from the last joint state; STALE_AFTER = 2 s.
+        started = node._started_wall
+        level, message, _ = node.diagnostic_report(now=started + 1.99)  # the model known: not stale yet
         assert level == DiagnosticStatus.OK and "no step yet" in message
-        node._started_wall -= 3.0
-        level, message, _ = node.diagnostic_report()
-        assert level == DiagnosticStatus.WARN and "no joint_states" in message
+        level, message, _ = node.diagnostic_report(now=started + 3.0)
+        assert (level, message) == (DiagnosticStatus.WARN, "no joint_states for 3.0 s since start (none yet)")
         _feed(node, run)
-        level, message, values = node.diagnostic_report()
+        last = node._last_sample_wall
+        level, message, values = node.diagnostic_report(now=last + 1.99)
         assert level == DiagnosticStatus.OK, message
         assert values["steps"] == len(run.strike_times) and values["last_step"] == len(run.strike_times)
         assert values["last_speed"] == node.steps[-1].speed
@@ -165,11 +168,8 @@ def test_diagnostics_ok_and_warn_on_silence(ros: Any) -> None:
         assert float(keys["last_specific_resistance"]) == pytest.approx(
             node.steps[-1].specific_resistance, rel=1e-5
         )
-        node._last_sample_wall -= 3.0  # the joint states stopped 3 s ago
-        level, message, _ = node.diagnostic_report()
-        # 3 s plus the wait for the 1 Hz /diagnostics message above (up to 1 s)
-        assert level == DiagnosticStatus.WARN and message.startswith("no joint_states for ")
-        assert 3.0 <= float(message.split("for ")[1].split()[0]) < 4.6, message
+        level, message, _ = node.diagnostic_report(now=last + 3.26)  # joint states stopped 3.26 s ago
+        assert (level, message) == (DiagnosticStatus.WARN, "no joint_states for 3.3 s since the last one")
     finally:
         ex.shutdown()
         listener.destroy_node()

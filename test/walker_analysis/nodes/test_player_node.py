@@ -10,12 +10,11 @@ import signal
 import subprocess
 import sys
 import time
-import uuid
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, cast
 
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from ros_harness import joint_state
@@ -24,8 +23,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from walker_analysis.bag.qos import QosProfile
+from walker_analysis.bag.reader import BagMessage
 from walker_analysis.bag.writer import BagWriter
-from walker_analysis.nodes.player_node import REPLAY_DEPTH, offered_qos
+from walker_analysis.nodes import player_node
+from walker_analysis.nodes.player_node import REPLAY_DEPTH, PlayerNode, offered_qos
+from walker_sim.ros_runtime import StopRequest
 
 REPO = Path(__file__).resolve().parents[3]
 PLAYER = [sys.executable, "-m", "walker_analysis.nodes.player_node", "--ros-args"]
@@ -97,27 +99,10 @@ def test_replays_every_message_as_fast_as_the_subscriber_takes_them_with_clock(
 
 
 def test_rate_start_offset_topic_filter_and_no_clock(ros: Any, tmp_path: Path) -> None:
+    # the pacing itself (rate) is test_rate_divides_the_bag_times_of_the_schedule's, on a fake clock
     n = 100  # 0.99 s of bag
     make_bag(tmp_path / "bag", ros.prefix, n)
     sink = Sink(ros)
-    # The publisher's send times (DDS source timestamps) show the pacing, whatever delays the
-    # test process has; message info needs the SingleThreadedExecutor.
-    sent: list[int] = []
-    pace = Node(f"pace_{uuid.uuid4().hex[:8]}", context=ros.context)
-    pace.create_subscription(
-        JointState,
-        f"{ros.prefix}/joint_states",
-        lambda _raw, info: sent.append(info["source_timestamp"]),
-        qos(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE),
-        raw=True,
-    )
-    pace_executor = SingleThreadedExecutor(context=ros.context)
-    pace_executor.add_node(pace)
-
-    def spin_both() -> bool:
-        pace_executor.spin_once(timeout_sec=0.0)
-        return False
-
     player = ros.start(
         [
             *PLAYER,
@@ -135,18 +120,65 @@ def test_rate_start_offset_topic_filter_and_no_clock(ros: Any, tmp_path: Path) -
             "wait_for_subscribers:=20.0",
         ]
     )
-    assert ros.spin_until(lambda: spin_both() or player.poll() is not None, 60.0)
-    ros.spin_until(lambda: spin_both() or len(sent) >= n - 50, 5.0)
-    pace_executor.shutdown()
-    cast(Any, pace).destroy_node()
+    assert ros.spin_until(lambda: player.poll() is not None, 60.0)
+    ros.spin_until(lambda: len(sink.states) >= n - 50, 5.0)
     _out, err = player.communicate(timeout=10)
     assert player.returncode == 0, err
     positions = [deserialize_message(raw, JointState).position[0] for _t, raw in sink.states]
     assert positions == [float(k) for k in range(50, n)]  # from 0.5 s on
     assert sink.models == [] and sink.clocks == []
-    # 49 steps of 10 ms at twice the speed: ~0.245 s between the first and the last send.
-    assert len(sent) == n - 50
-    assert (max(sent) - min(sent)) / 1e9 >= 0.22
+
+
+class _PlayLoop:
+    """What PlayerNode.play_once uses of its node, without ROS: a bag of messages on /s logged
+    at ``log_times``; records the deadline of each sleep (the schedule) and each publication."""
+
+    def __init__(self, rate: float, log_times: list[int]) -> None:
+        self.settings = SimpleNamespace(rate=rate, start_offset=0.0)
+        self.as_fast_as_possible = rate == 0.0
+        self.topics = ["/s"]
+        self._players = {"/s": None}
+        messages = [BagMessage("/s", "std_msgs/msg/String", t, b"") for t in log_times]
+        self.reader = SimpleNamespace(
+            start_ns=log_times[0],
+            messages=lambda topics, start_ns: [m for m in messages if m.log_time_ns >= start_ns],
+        )
+        self.sleeps: list[int] = []
+        self.published: list[int] = []
+
+    def _sleep_until(self, deadline_ns: int, _stop: object) -> None:
+        self.sleeps.append(deadline_ns)
+
+    def _publish_clock(self, _log_time_ns: int, _stop: object) -> None:
+        pass
+
+    def _publish(self, _topic: str, _publisher: object, _data: bytes, _stop: object) -> None:
+        self.published.append(len(self.sleeps))
+
+    def _note_lateness(self, _due_ns: int) -> None:
+        pass
+
+    def _tick_diagnostics(self) -> None:
+        pass
+
+
+def test_rate_divides_the_bag_times_of_the_schedule(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each paced message is due at the first one's (monotonic) time plus its distance in the bag
+    divided by rate: exact due times on a clock that reads 5 s when the first message comes."""
+    log_times = [T0 + 1 + k * STEP_NS for k in range(5)]
+    wall_start = 5_000_000_000
+    monkeypatch.setattr("walker_analysis.nodes.player_node.time.monotonic_ns", lambda: wall_start)
+    due: dict[float, list[int]] = {}
+    for rate in (1.0, 2.0, 0.0):
+        loop = _PlayLoop(rate, log_times)
+        PlayerNode.play_once(cast(Any, loop), StopRequest())
+        assert loop.published == ([1, 2, 3, 4, 5] if rate else [0] * 5)  # each after its sleep
+        due[rate] = loop.sleeps
+    assert due[1.0] == [wall_start + k * STEP_NS for k in range(5)]
+    assert due[2.0] == [wall_start + k * STEP_NS // 2 for k in range(5)]  # twice the speed
+    assert due[0.0] == []  # as fast as possible: never waits
+    assert player_node.due_ns(T0 + 490_000_001, T0 + 1, wall_start, 2.0) == wall_start + 245_000_000
+    assert player_node.due_ns(T0 + 490_000_001, T0 + 1, wall_start, 0.5) == wall_start + 980_000_000
 
 
 def test_bad_bag_or_parameters_exit_with_one_line(ros: Any, tmp_path: Path) -> None:

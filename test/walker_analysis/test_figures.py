@@ -31,6 +31,7 @@ from walker_analysis import figures
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.limit_cycle import find_limit_cycle
 from walker_analysis.offline import simulate_samples, write_run_bag
+from walker_analysis.samples import JointSamples
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
@@ -66,18 +67,12 @@ def drawn(monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, Figure]]:
 
 
 # --- the reference quantities ---------------------------------------------------------------------
-@dataclass
-class Trajectory:
-    """Joint-state columns, the model, and their virtual-gravity evaluation."""
+@dataclass(frozen=True)
+class Trajectory(JointSamples):
+    """Joint-state columns (walker_analysis.samples), the model, and their virtual-gravity
+    evaluation."""
 
     model: WalkerModel
-    t: Array
-    theta1: Array
-    theta_h: Array
-    dtheta1: Array
-    dtheta_h: Array
-    u1: Array
-    u2: Array
 
     @property
     def r(self) -> vg.VirtualGravity:
@@ -98,7 +93,7 @@ def _limit_cycle(feet: Feet, controller: str, phi: float, mu: float = 2.5, steps
     assert lc.fixed_point is not None and lc.step is not None
     run = simulate_samples(model, law.torque_flagged, lc.fixed_point, lc.step.period * (steps + 0.05), 1000.0)
     s = run.samples
-    return Trajectory(model, s.t, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, s.u1, s.u2)
+    return Trajectory(s.t, s.theta1, s.theta_h, s.dtheta1, s.dtheta_h, s.u1, s.u2, model)
 
 
 def _bag_joint_states(bag: Path, model: WalkerModel, topic: str = "/walker/joint_states") -> Trajectory:
@@ -115,7 +110,7 @@ def _bag_joint_states(bag: Path, model: WalkerModel, topic: str = "/walker/joint
             rows.append((stamp * 1e-9, *m.position, *m.velocity, *m.effort))
     a = np.asarray(rows, dtype=np.float64)
     assert a.shape[1] == 7
-    return Trajectory(model, *(a[:, k].copy() for k in range(7)))
+    return Trajectory(*(a[:, k].copy() for k in range(7)), model)
 
 
 # --- reading the figures ----------------------------------------------------------------------------

@@ -14,9 +14,14 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
 
-from walker_sim.ros_runtime import StopRequest
+import pytest
+
+from walker_sim import ros_runtime
+from walker_sim.ros_runtime import WAKE_SLICE, StopRequest
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -39,15 +44,52 @@ def test_the_stop_handler_takes_no_lock_so_a_signal_inside_set_cannot_deadlock()
     assert stop.wait(0.0) and stop.wait(5.0)
 
 
-def test_wait_wakes_on_a_signal_and_times_out_without_one() -> None:
+class _ReplayedClock:
+    """ros_runtime's time.monotonic, moved only by the Event waits of the StopRequest under test."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.slices: list[float] = []  # the timeout of each Event.wait, in order
+        self.on_slice: Callable[[int], None] = lambda n: None  # called after the n-th slice
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def wait(self, timeout: float | None = None) -> bool:  # threading.Event.wait, timing out
+        assert timeout is not None and timeout > 0.0
+        self.slices.append(timeout)
+        self.now += timeout
+        self.on_slice(len(self.slices))
+        return False
+
+
+def _replayed(monkeypatch: pytest.MonkeyPatch, stop: StopRequest) -> _ReplayedClock:
+    clock = _ReplayedClock()
+    monkeypatch.setattr(ros_runtime, "time", SimpleNamespace(monotonic=clock.monotonic))
+    monkeypatch.setattr(stop._event, "wait", clock.wait)
+    return clock
+
+
+def test_wait_times_out_after_its_timeout_in_slices_of_wake_slice(monkeypatch: pytest.MonkeyPatch) -> None:
     stop = StopRequest()
-    t0 = time.monotonic()
+    clock = _replayed(monkeypatch, stop)
     assert stop.wait(0.1) is False
-    assert time.monotonic() - t0 >= 0.1
-    threading.Timer(0.05, stop, args=(signal.SIGTERM, None)).start()  # the handler's flag alone
-    t0 = time.monotonic()
+    # 0.1 s in slices of at most WAKE_SLICE (0.02 s): five of them, the whole timeout and no more
+    assert clock.now == pytest.approx(0.1, abs=1e-9)
+    assert len(clock.slices) == 5 and all(s <= WAKE_SLICE + 1e-12 for s in clock.slices), clock.slices
+
+
+def test_wait_wakes_within_a_slice_of_a_signal_that_only_sets_the_flag(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    stop = StopRequest()
+    clock = _replayed(monkeypatch, stop)
+    # The handler's flag alone (no Event.set) lands during the third slice of a 30 s wait.
+    clock.on_slice = lambda n: stop(signal.SIGTERM, None) if n == 3 else None
     assert stop.wait(30.0) is True
-    assert time.monotonic() - t0 < 10.0
+    assert len(clock.slices) == 3, f"woke {len(clock.slices)} slices in, not at the first after the signal"
+    assert clock.now == pytest.approx(3 * WAKE_SLICE, abs=1e-9)
+    assert stop.wait(0.0) and len(clock.slices) == 3  # already requested: no wait at all
 
 
 def test_a_sigint_inside_a_finalizer_is_a_stop_request_not_a_lost_keyboard_interrupt() -> None:
@@ -75,20 +117,25 @@ def test_a_sigint_inside_a_finalizer_is_a_stop_request_not_a_lost_keyboard_inter
 
 # A main thread that calls stop.set() over and over (as spin's finally does once) while SIGINTs
 # arrive every millisecond: with a handler that takes the Event's lock, one of them lands inside
-# set() and the process hangs; it must finish its loop and exit.
-SET_UNDER_SIGNALS = """
-import signal, sys, time
+# set() and the process hangs; it must finish its loop and exit. The loop ends on a count of
+# handled signals, not on a clock: each pass sees whether the handler ran since the last one
+# (its flag, cleared again), and it stops once HANDLED passes have seen one.
+HANDLED = 1000
+SET_UNDER_SIGNALS = f"""
+import signal
 from walker_sim.ros_runtime import StopRequest
 stop = StopRequest()
 signal.signal(signal.SIGINT, stop)
 print("ready", flush=True)
-end = time.monotonic() + 2.0
-calls = 0
-while time.monotonic() < end:
+calls = handled = 0
+while handled < {HANDLED}:
     stop.set()
     calls += 1
+    if stop._signalled:
+        handled += 1
+        stop._signalled = False
 signal.signal(signal.SIGINT, signal.SIG_IGN)  # the signals still coming must not end the exit
-print("done", calls, flush=True)
+print("done", handled, calls, flush=True)
 """
 
 
@@ -108,7 +155,9 @@ def test_sigints_landing_while_the_main_thread_sets_the_stop_request_do_not_hang
         assert proc.poll() is not None, f"the process hung after {sent} SIGINTs (handler deadlock)"
         out = proc.stdout.read()
         assert proc.returncode == 0 and out.startswith("done"), (proc.returncode, out)
-        assert sent > 100  # the signals did arrive during the loop
+        handled, calls = (int(n) for n in out.split()[1:3])
+        # the signals did arrive during the loop: HANDLED of them, each between two set() calls
+        assert handled == HANDLED and calls >= HANDLED and sent >= HANDLED, (out, sent)
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -70,6 +70,56 @@ class FakeSimulator:
 
 STATES = [(-0.30, -0.60, 1.12, 0.28), (-0.1, -0.1, 0.9, 0.5), (0.05, 0.3, 0.8, 0.9)]
 
+# The laws' torques for states of STATES, worked out by hand from the paper (seed-paper.md), not
+# by walker_sim.laws: Table I, M = m_H + 2 m = 20 kg, K0 = m_H l + m a + m l = 17.5 kg m,
+# m b = 2.5 kg m, g = 9.81. A joint state is [theta1, theta_H] with theta_H = theta1 - theta2
+# (docs/topics.md), so theta2 = theta1 - theta_H and theta2' = theta1' - theta_H'.
+# X_g' (Eq. 34) = R theta1' (1 - cos theta1) + (K0 theta1' cos theta1 - m b theta2' cos theta2) / M.
+HAND_TOL = 1e-8  # N m: the numbers below are rounded to 1e-9
+# UVPDW (Eq. 23), semicircular feet R = 0.5, phi = 0.01: M g tan(phi) = 196.2 * 0.010000333 =
+# 1.962065403; u_H = M g tan(phi) X_g' / theta_H'.
+#  STATES[0]: theta2 = -0.30 + 0.60 = 0.30, theta2' = 1.12 - 0.28 = 0.84, cos 0.3 = 0.955336489:
+#   X_g' = 0.5 * 1.12 * 0.044663511 + (17.5 * 1.12 - 2.5 * 0.84) * 0.955336489 / 20
+#        = 0.025011566 + 0.835919428 = 0.860930994; u_H = 1.962065403 * 0.860930994 / 0.28
+#  STATES[1]: theta2 = 0, theta2' = 0.4, cos 0.1 = 0.995004165:
+#   X_g' = 0.45 * 0.004995835 + (15.75 * 0.995004165 - 1.0) / 20 = 0.735813906; / 0.5
+#  STATES[2]: theta2 = -0.25, theta2' = -0.1, cos 0.05 = 0.998750260, cos 0.25 = 0.968912422:
+#   X_g' = 0.4 * 0.001249740 + (14.0 * 0.998750260 + 0.25 * 0.968912422) / 20 = 0.711736483; / 0.9
+HAND_UVPDW = (6.032867563, 2.887430015, 1.551637255)
+# phi = 0.02: M g tan(phi) = 196.2 * 0.020002667 = 3.924523284; STATES[0]: * 0.860930994 / 0.28
+HAND_UVPDW_PHI_002 = 12.066941900
+# CTR (Eq. 12), flat feet (R = 0), phi = 0.02, mu = 8, STATES[1]: theta2 = 0, theta2' = 0.4;
+#  X_g' = (17.5 * 0.9 * 0.995004165 - 2.5 * 0.4) / 20 = 0.733565780,
+#  (mu + 1) theta1' - theta2' = 9 * 0.9 - 0.4 = 7.7; S u = [mu + 1, -1]^T M g tan(phi) X_g' / 7.7,
+#  so u2 = 3.924523284 * 0.733565780 / 7.7 = 0.373882595 and u1 = mu u2 = 2.991060763.
+HAND_CTR = (2.991060763, 0.373882595)
+# Uniform virtual gravity (Eq. 8), flat feet, phi = 0.02, STATES[1]: S u = M g tan(phi) J_Xg^T with
+#  M J_Xg = [K0 cos theta1, -m b cos theta2] = [17.412572892, -2.5], so S u = 3.924523284 / 20 *
+#  [17.412572892, -2.5] = [3.416802387, -0.490565410]; S = [[1, 1], [0, -1]]: u2 = 0.490565410,
+#  u1 = 3.416802387 - 0.490565410 = 2.926236977. (Its power theta'^T S u = M g tan(phi) X_g', Eq. 9.)
+HAND_VPDW = (2.926236977, 0.490565410)
+
+
+def test_the_laws_give_the_torques_worked_out_by_hand_from_the_paper() -> None:
+    """The laws in the paper's coordinates (theta1, theta2), against the numbers above."""
+    semicircular, flat = (
+        WalkerModel(WalkerParameters()),
+        WalkerModel(WalkerParameters(feet=Feet.FLAT, radius=0.0)),
+    )
+    for st, hand in zip(STATES, HAND_UVPDW, strict=True):
+        t1, th, d1, dh = st
+        u = make_law("uvpdw", semicircular, phi=0.01).torque(t1, t1 - th, d1, d1 - dh)
+        assert u == pytest.approx((0.0, hand), abs=HAND_TOL), st
+    assert make_law("uvpdw", semicircular, phi=0.02).torque(-0.30, 0.30, 1.12, 0.84) == pytest.approx(
+        (0.0, HAND_UVPDW_PHI_002), abs=HAND_TOL
+    )
+    assert make_law("ctr", flat, phi=0.02, mu=8.0).torque(-0.1, 0.0, 0.9, 0.4) == pytest.approx(
+        HAND_CTR, abs=HAND_TOL
+    )
+    assert make_law("vpdw", flat, phi=0.02).torque(-0.1, 0.0, 0.9, 0.4) == pytest.approx(
+        HAND_VPDW, abs=HAND_TOL
+    )
+
 
 def _expected(
     params: WalkerParameters, law: str, state: tuple[float, ...], **gains: float
@@ -106,13 +156,15 @@ def test_uvpdw_answers_each_state_with_its_stamp_and_dynamic_phi(make_stack: Any
     for k, (cmd, st) in enumerate(zip(sim.commands, STATES, strict=True)):
         assert cmd.header.stamp.sec * 1_000_000_000 + cmd.header.stamp.nanosec == k * 2_000_000
         assert list(cmd.name) == ["hip"]  # semicircular feet: hip only
-        assert cmd.effort[0] == _expected(params, "uvpdw", st, phi=0.01)[1]
+        assert cmd.effort[0] == pytest.approx(HAND_UVPDW[k], abs=HAND_TOL), st  # by hand (above)
+        assert cmd.effort[0] == _expected(params, "uvpdw", st, phi=0.01)[1]  # and bit for bit
     # phi is dynamic; invalid values are refused with the reason and change nothing.
     assert _set(stack, "uvpdw_controller", "phi", 0.02) == (True, "")
     ok, reason = _set(stack, "uvpdw_controller", "phi", 0.7)
     assert not ok and "phi=0.7" in reason
     sim.publish_state(10, *STATES[0])
     assert stack.spin_until(lambda: len(sim.commands) == len(STATES) + 1, 10.0)
+    assert sim.commands[-1].effort[0] == pytest.approx(HAND_UVPDW_PHI_002, abs=HAND_TOL)
     assert sim.commands[-1].effort[0] == _expected(params, "uvpdw", STATES[0], phi=0.02)[1]
 
     def joint_states_subscriptions() -> int:
@@ -133,6 +185,7 @@ def test_ctr_on_flat_feet_commands_both_joints_with_mu(make_stack: Any) -> None:
     assert stack.spin_until(lambda: len(sim.commands) == 1, 10.0)
     cmd = sim.commands[0]
     assert list(cmd.name) == ["stance_ankle", "hip"]
+    assert tuple(cmd.effort) == pytest.approx(HAND_CTR, abs=HAND_TOL)  # by hand (above)
     assert tuple(cmd.effort) == _expected(params, "ctr", STATES[1], phi=0.02, mu=8.0)
     ok, reason = _set(stack, "ctr_controller", "mu", -1.0)
     assert not ok and "mu=-1.0" in reason

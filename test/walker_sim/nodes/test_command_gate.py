@@ -9,9 +9,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
+
+import pytest
+from controller_stand_ins import controller_sources_on_a_replayed_clock
 
 from walker_sim.command_gate import (
     UNKNOWN_NAMESPACE,
@@ -102,6 +104,42 @@ def test_held_until_known_hands_on_early_messages_in_order_and_drops_strangers()
     assert held.recheck(6.1) == [] and held.dropped[-1] == ("/w/other", 2) and len(held) == 0
 
 
+def test_rejections_are_reported_once_a_second_per_reason_on_the_simulators_clock(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """ControllerSources._reject's rate limit, on a replayed clock: a stranger's flood of 1024
+    commands a second for 6 s is reported at its first command and then every 1.0 s, with the
+    count so far; a malformed command in between has a budget of its own."""
+    from walker_sim.nodes.controller_sources import Source
+
+    t0 = 100.0
+    sources, node, clock = controller_sources_on_a_replayed_clock(monkeypatch, t0)
+    own, rogue = b"A" * 24, b"R" * 24
+    graph = [(f"/walker/{CTL}", own), ("/walker/rogue", rogue)]
+    src = Source(name=CTL, topic=f"{CTL}/effort_command", node=f"/walker/{CTL}")
+    src.gate = PublisherGate(src.node, lambda: list(graph), lookup_interval=0.05)
+    step = 2.0**-10  # s: exact in binary, so that 1024 steps are exactly 1 s
+    for i in range(6 * 1024):
+        clock.now = t0 + i * step
+        sources.on_command(src, b"any bytes", rogue)
+        if i == 512:  # half a second in: another reason, reported at once
+            sources.on_command(src, b"no JointState", own)
+    foreign = [e for e in node.events if e["reason"] == "foreign_publisher"]
+    # reported at commands 0, 1024, ..., 5120: the running count is the command's number + 1
+    assert [e["counts"]["foreign_publisher"] for e in foreign] == [1, 1025, 2049, 3073, 4097, 5121]
+    assert all("published by /walker/rogue " in e["detail"] for e in foreign)
+    assert [e["counts"]["malformed"] for e in node.events if e["reason"] == "malformed"] == [1]
+    assert len(node.warnings) == len(node.events) == 7
+    assert node.counters["foreign_publisher"] == 6 * 1024 and node.counters["malformed"] == 1
+    # just under a second after the last report: still quiet; at the second: reported
+    clock.now = t0 + 5 * 1024 * step + 1.0 - step
+    sources.on_command(src, b"any bytes", rogue)
+    assert len(node.events) == 7
+    clock.now = t0 + 5 * 1024 * step + 1.0
+    sources.on_command(src, b"any bytes", rogue)
+    assert len(node.events) == 8 and node.events[-1]["counts"]["foreign_publisher"] == 6 * 1024 + 2
+
+
 def test_foreign_publisher_is_a_reject_reason() -> None:
     assert "foreign_publisher" in REJECT_REASONS
 
@@ -144,12 +182,40 @@ def law_torques(desc: dict[str, Any], states: list[tuple[Any, ...]]) -> list[tup
     return out
 
 
+def test_law_torques_is_the_papers_uvpdw_worked_out_by_hand() -> None:
+    """law_torques, the attacked run's reference, against Eq. (23) by hand (not walker_sim.laws).
+
+    The defaults: Table I, semicircular feet R = 0.5, phi = 0.01, torque_limit 20 N m. M = 20 kg,
+    K0 = m_H l + m a + m l = 17.5, m b = 2.5, M g tan(phi) = 196.2 * 0.010000333 = 1.962065403.
+    A joint state [theta1, theta_H], [theta1', theta_H']: theta2 = theta1 - theta_H.
+
+    * [-0.30, -0.60], [1.12, 0.28]: theta2 = 0.30, theta2' = 0.84, cos 0.3 = 0.955336489;
+      X_g' (Eq. 34) = 0.5 * 1.12 * (1 - 0.955336489) + (17.5 * 1.12 - 2.5 * 0.84) * 0.955336489 / 20
+      = 0.025011566 + 0.835919428 = 0.860930994; u_H = 1.962065403 * 0.860930994 / 0.28 = 6.032867563.
+    * [0.20, 0.50], [0.60, 1.50]: theta2 = -0.30, theta2' = -0.90, cos 0.2 = 0.980066578;
+      X_g' = 0.3 * 0.019933422 + (17.5 * 0.6 * 0.980066578 + 2.5 * 0.9 * 0.955336489) / 20
+      = 0.005980027 + 0.622010308 = 0.627990335; u_H = 1.962065403 * 0.627990335 / 1.5 = 0.821438740.
+    * [-0.30, -0.60], [1.12, 0.02]: theta2' = 1.10, X_g' = 0.025011566 + (19.6 - 2.75) * 0.955336489
+      / 20 = 0.829882558; u_H = 1.962065403 * 0.829882558 / 0.02 = 81.4 > 20: clipped to +20.
+    """
+    desc = {**WalkerParameters().to_dict(), "torque_limit": 20.0}
+    states = [
+        (0, (-0.30, -0.60), (1.12, 0.28), (0.0, 0.0)),
+        (2_000_000, (0.20, 0.50), (0.60, 1.50), (0.0, 0.0)),
+        (4_000_000, (-0.30, -0.60), (1.12, 0.02), (0.0, 0.0)),
+    ]
+    got = law_torques(desc, states)
+    hand = [(0.0, 6.032867563), (0.0, 0.821438740), (0.0, 20.0)]
+    assert len(got) == len(hand)
+    for u, h in zip(got, hand, strict=True):
+        assert u == pytest.approx(h, abs=1e-8), (got, hand)  # the numbers above: rounded to 1e-9
+
+
 def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: Any) -> None:
     stack = make_stack(150)
     stack.record_states()
     model = stack.latched("model_description")
     topic = f"{CTL}/effort_command"
-    flood_start = time.monotonic()
     start_rogue(stack, "rogue", topic, "--answer", "--flood", "3000")
     stack.start(CTL)
     stack.start(
@@ -176,9 +242,13 @@ def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: 
     assert rejected["foreign_publisher"] > 100, rejected
     assert all(rejected[r] == 0 for r in REJECT_REASONS if r != "foreign_publisher"), rejected
     warnings = [e for e in stack.events("rejected") if e["reason"] == "foreign_publisher"]
-    # At most one a second from the first: the flood lasts from before the start-up wait on.
-    span = time.monotonic() - flood_start
-    assert 1 <= len(warnings) <= span + 1.0, f"{len(warnings)} rejection reports in {span:.1f} s"
+    # Reported from the first refusal on, each report with the count so far. How often: at most
+    # once a second on the simulator's own clock, a rule checked on a replayed clock by
+    # test_rejections_are_reported_once_a_second_per_reason_on_the_simulators_clock (not here
+    # against this machine's wall clock).
+    counted = [e["counts"]["foreign_publisher"] for e in warnings]
+    assert counted and counted[0] == 1 and counted == sorted(set(counted)), counted
+    assert len(warnings) < rejected["foreign_publisher"], "every refusal was reported"
     log = stack.log_text("simulator")
     # The (rate-limited) warning names the stranger that was refused first: the rogue or the flooder.
     assert "foreign_publisher" in log

@@ -18,6 +18,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from std_msgs.msg import String
 
+from walker_sim.nodes import command_port
 from walker_sim.nodes.command_port import CommandPort
 from walker_sim.ros_contract import stream_qos
 
@@ -42,7 +43,12 @@ def _until(cond: Callable[[], bool], timeout: float = 5.0) -> bool:
     return cond()
 
 
-def test_poll_runs_in_the_port_thread_until_withdrawn(node: Node) -> None:
+def test_poll_runs_in_the_port_thread_until_withdrawn(node: Node, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Counted, not timed: the idle wait's timeout is an hour here, so nothing but the guard
+    # condition can end it, and polls can only come one after another if every wait while a poll
+    # is requested is a short one (POLL_PERIOD_NS): a port that kept the idle timeout would
+    # poll at most once. The deadlines below only bound a hang.
+    monkeypatch.setattr(command_port, "WAIT_TIMEOUT_NS", 3600 * 1_000_000_000)
     port = CommandPort(node)
     got: list[bytes] = []
     port.add("cmd", String, stream_qos(10), lambda data, gid: got.append(data))
@@ -52,16 +58,20 @@ def test_poll_runs_in_the_port_thread_until_withdrawn(node: Node) -> None:
         time.sleep(0.3)
         assert threads == []  # nothing polls until asked
         port.poll(lambda: threads.append(threading.current_thread().name))
-        # Asked from another thread while the port waits (0.1 s timeout): the guard condition
-        # wakes it, so polls come every 2 ms, not every 0.1 s.
-        assert _until(lambda: len(threads) >= 20, 1.0), len(threads)
+        # Asked from another thread while the port waits: the guard condition wakes it, and it
+        # polls every POLL_PERIOD_NS from then on, with no message to wake it.
+        assert _until(lambda: len(threads) >= 20, 30.0), len(threads)
         assert set(threads) == {"simulator-commands"}
+        assert got == []  # no message woke it
         pub = node.create_publisher(String, "cmd", stream_qos(10))
         assert _until(lambda: pub.get_subscription_count() > 0)
         pub.publish(String(data="x"))
         assert _until(lambda: len(got) == 1)  # messages still served while polling
         port.poll(None)
-        time.sleep(0.05)
+        # A message handled after the withdrawal: the port's loop went round since, so a poll
+        # that was running when it was withdrawn has returned.
+        pub.publish(String(data="y"))
+        assert _until(lambda: len(got) == 2)
         n = len(threads)
         time.sleep(0.3)
         assert len(threads) == n  # withdrawn: no more calls

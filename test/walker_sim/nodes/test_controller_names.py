@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from controller_stand_ins import controller_sources_on_a_replayed_clock
 from std_msgs.msg import String
 
 from walker_sim.ros_contract import stream_qos
@@ -58,6 +59,38 @@ def test_bad_controller_names_at_startup_give_one_line_and_exit_2(arg: str) -> N
     assert len(lines[0]) < 300, "the name is shortened in the message"
 
 
+def test_swap_refusals_are_reported_once_a_second_per_kind_on_the_simulators_clock(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """ControllerSources._refuse's rate limit on a replayed clock (no ROS graph): every refusal
+    is counted; one of a kind is reported (warning and swap_refused) at its first, then not
+    before a second has passed since the last report, with the count so far; another kind has
+    its own budget."""
+    t0 = 100.0
+    sources, node, clock = controller_sources_on_a_replayed_clock(monkeypatch, t0)
+    events, warnings = node.events, node.warnings
+
+    def select(name: str, at: float) -> None:
+        clock.now = at
+        sources.on_select(String(data=name))
+
+    step = 2.0**-6  # s: exact in binary
+    select(LONG, t0)
+    for i in range(1, 31):  # a burst over the next 0.47 s
+        select(LONG, t0 + i * step)
+    select("nobody_here", t0 + 32 * step)  # another kind (unknown_controller): reported at once
+    select(UNICODE, t0 + 1.0 - step)  # invalid_name again, just under a second on: counted only
+    assert [(e["kind"], e["counts"]) for e in events] == [
+        ("invalid_name", {"invalid_name": 1}),
+        ("unknown_controller", {"invalid_name": 31, "unknown_controller": 1}),
+    ]
+    select(UNICODE, t0 + 1.0)  # a second after the last invalid_name report: reported
+    assert len(events) == 3 and events[-1]["controller"] == UNICODE and "ASCII" in events[-1]["reason"]
+    assert events[-1]["counts"] == {"invalid_name": 33, "unknown_controller": 1}
+    assert node.stats["swaps_refused"] == 34 and len(warnings) == 3
+    assert "(33 invalid_name so far)" in warnings[-1]
+
+
 def _refusal_warnings(stack: Any) -> list[str]:
     return [line for line in stack.log_text("simulator").splitlines() if "select_controller" in line]
 
@@ -79,20 +112,32 @@ def test_unresolvable_names_on_select_controller_are_refused_and_the_simulator_k
     first = stack.wait_event("swap_refused", 10.0)
     assert first["kind"] == "invalid_name" and first["active"] == "uvpdw_controller"
     assert first["controller"].endswith("(225 characters)")
-    # A burst of the same: counted, but reported at most once a second.
+    # A burst of the same: counted, but reported at most once a second (the rule, on a replayed
+    # clock: test_swap_refusals_are_reported_once_a_second_per_kind_on_the_simulators_clock).
     for _ in range(30):
         select.publish(String(data=LONG))
-    stack.spin_for(0.5)
-    # After a second, the non-ASCII name is refused and reported again, with the count so far.
-    stack.spin_for(0.6)
-    select.publish(String(data=UNICODE))
-    assert stack.spin_until(lambda: len(stack.events("swap_refused")) >= 2, 10.0)
+    # Then the non-ASCII name, one every 100 ticks until it is refused and reported (a second or
+    # more after the first report), with the count so far. Counted, not timed.
+    sent, base = 0, len(stack.states)
+
+    def unicode_reported() -> bool:
+        nonlocal sent
+        if any(e["controller"] == UNICODE for e in stack.events("swap_refused")):
+            return True
+        if len(stack.states) >= base + 100 * sent:
+            select.publish(String(data=UNICODE))
+            sent += 1
+        return False
+
+    assert stack.spin_until(unicode_reported, 60.0), (sent, stack.events("swap_refused"))
     events = stack.events("swap_refused")
-    assert len(events) <= 3, "refusals are rate-limited"
-    last = events[-1]
-    assert last["controller"] == UNICODE and "ASCII" in last["reason"]
+    last = next(e for e in events if e["controller"] == UNICODE)
+    assert "ASCII" in last["reason"]
+    reported = events[: events.index(last) + 1]
     # (select_controller is a 10-deep queue: part of the burst may be dropped before it is read)
-    assert 3 <= last["counts"]["invalid_name"] <= 32
+    assert 3 <= last["counts"]["invalid_name"] <= 1 + 30 + sent, (last, sent)
+    # rate-limited: fewer reports than refusals (the burst took no report of its own each)
+    assert len(reported) < last["counts"]["invalid_name"], (reported, last)
     # Alive and ticking, still under its controller.
     n = len(stack.states)
     assert stack.spin_until(lambda: len(stack.states) > n + 100, 20.0)

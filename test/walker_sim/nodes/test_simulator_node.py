@@ -224,22 +224,38 @@ def test_watchdog_zero_torque_then_recovers(make_stack: Any) -> None:
     assert event["controller"] == "tester"
     assert stack.spin_until(lambda: len(stack.states) > 20, 5.0)
     assert all(s[3] == (0.0, 0.0) for s in stack.states[7:20])
-    # The controller answers the current tick again: lockstep resumes, the warning clears.
-    k = len(stack.states) - 1
-    answered = -1
+    # The controller answers the current tick again: the warning clears, lockstep resumes. Each
+    # state is answered with a hip torque of its own, so that a tick run on the answer to its
+    # state (lockstep) is told from a paced one (run on whatever command came last).
+    P = 2_000_000
+    sent: dict[int, float] = {}  # stamp -> the hip torque answered to that state
 
-    def answering() -> bool:
+    def answer_the_latest() -> None:
         # as a controller does: answer each new state (under load, one answer may arrive after
         # the paced simulator moved on, and is rejected as stale; the next one lands)
-        nonlocal answered
         latest = stack.states[-1][0]
-        if latest != answered:
-            ctl.send(latest, ["hip"], [0.5])
-            answered = latest
+        if latest not in sent:
+            sent[latest] = 0.5 + (latest // P % 1000) * 1e-4
+            ctl.send(latest, ["hip"], [sent[latest]])
+
+    def cleared() -> bool:
+        answer_the_latest()
         return bool(stack.events("watchdog_cleared"))
 
-    assert stack.spin_until(answering, 20.0), "the watchdog did not clear"
-    assert k >= 20
+    assert stack.spin_until(cleared, 20.0), "the watchdog did not clear"
+
+    def in_lockstep() -> bool:
+        efforts = {s[0]: s[3] for s in stack.states}
+        if any(efforts.get(stamp + P) == (0.0, u) for stamp, u in sent.items()):
+            return True
+        answer_the_latest()
+        return False
+
+    assert stack.spin_until(in_lockstep, 20.0), "no tick ran on the answer to its own state"
+    # Lockstep, not the watchdog's paced ticks: silent again, the controller trips the watchdog
+    # again, at the first tick it did not answer (paced ticks would run on without it).
+    assert stack.spin_until(lambda: len(stack.events("watchdog")) >= 2, 20.0), "no second watchdog"
+    assert stack.events("watchdog")[1]["tick"] == max(sent) // P + 1, (stack.events("watchdog"), max(sent))
 
 
 @pytest.mark.parametrize(("mode", "domain"), [("realtime", 179), ("lockstep", 180)])

@@ -87,23 +87,23 @@ def test_realtime_counts_the_ticks_run_on_an_older_command(make_stack: Any) -> N
     stack.start("simulator", params=params)
     finished = stack.wait_event("finished", 60.0)
     assert finished["ticks"] == 500
+    # The odd states are never answered, so the 250 ticks from them are held whatever the timing;
+    # the exact counts, on a replayed clock: test/walker_sim/nodes/test_simulator_pacing.py.
     assert finished["ticks"] // 2 <= finished["held_ticks"] <= finished["ticks"], finished
     assert 0 <= finished["held_ticks_2"] <= finished["held_ticks"], finished
 
 
-def test_realtime_keeps_the_wall_clock_pace_or_reports_its_late_ticks(make_stack: Any) -> None:
-    """Realtime mode: tick k is published at its deadline t_0 + k / rate, never before; when load
-    makes it late, its stats count the late ticks. Read from the DDS source timestamps (when the
-    simulator published each state), so the test process's own delays do not enter; no bound on
-    the rate itself (the machine is shared: the measured rates are in the README's benchmarks)."""
+def test_realtime_publishes_every_tick_and_reports_its_pacing(make_stack: Any) -> None:
+    """Realtime mode end to end: every tick of the grid published, none lost, and the stats carry
+    its pacing figures. No wall-clock bound (the machine is shared and noisy): when a tick counts
+    late, and its exact lateness, are checked on a replayed clock in
+    test/walker_sim/nodes/test_simulator_pacing.py; here only what holds by definition."""
     stack = make_stack(31)
-    sent: list[tuple[int, int]] = []  # (stamp ns, source timestamp ns)
+    stamps: list[int] = []  # ns
     stack.node.create_subscription(
         JointState,
         "joint_states",
-        lambda msg, info: sent.append(
-            (msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, info["source_timestamp"])
-        ),
+        lambda msg: stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec),
         stream_qos(10000),
     )
     stack.start("uvpdw_controller")
@@ -112,16 +112,22 @@ def test_realtime_keeps_the_wall_clock_pace_or_reports_its_late_ticks(make_stack
         params={"mode": "realtime", "controller": "uvpdw_controller", "wait_for_nodes": ["tester"]},
     )
     stack.wait_event("started", 30.0)
-    assert stack.spin_until(lambda: len(sent) >= 1500 and len(stack.events("stats")) >= 4, 60.0)
-    stamps = [k for k, _ in sent]
+
+    def stats_after_1500_ticks() -> list[dict[str, Any]]:
+        return [e for e in stack.events("stats") if e["ticks"] >= 1500]
+
+    assert stack.spin_until(lambda: len(stamps) >= 1500 and bool(stats_after_1500_ticks()), 60.0)
     assert stamps == [k * 2_000_000 for k in range(len(stamps))]  # the tick grid, none lost
-    t0 = sent[0][1]
-    lag = [(src - t0) - stamp for stamp, src in sent]  # wall time behind the tick's deadline [ns]
-    assert min(lag) > -1_000_000, "a tick was published more than 1 ms before its deadline"
-    stats = stack.events("stats")[-1]
-    assert stats["lateness_ms"] is not None and stats["command_latency_ms"] is not None
-    if max(lag) > 4_000_000:  # two ticks behind at some point: the simulator must have said so
-        assert stats["late_ticks"] > 0, (max(lag), stats)
+    stats = stats_after_1500_ticks()[0]
+    assert isinstance(stats["ticks"], int), stats
+    assert isinstance(stats["late_ticks"], int) and 0 <= stats["late_ticks"] <= stats["ticks"], stats
+    # Percentiles (p50, p99, max) of durations: lateness is max(0, now - deadline), the command
+    # latency a perf_counter difference, from a command's receipt back to its state's publication.
+    for key in ("lateness_ms", "command_latency_ms"):
+        p = stats[key]
+        assert isinstance(p, dict) and set(p) == {"p50", "p99", "max"}, (key, stats)
+        assert all(isinstance(v, float) for v in p.values()), (key, p)
+        assert 0.0 <= p["p50"] <= p["p99"] <= p["max"], (key, p)
     assert not stack.events("fall")
 
 

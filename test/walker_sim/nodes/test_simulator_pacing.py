@@ -152,3 +152,81 @@ def test_a_stall_of_the_simulator_itself_is_counted_and_does_not_fire_the_watchd
     run(100, answering=False)
     assert node.stats["stalls"] == 2 and len(node.fired) == 1
     assert node.applied[-100:] == [(0.0, 0.0)] * 100
+
+
+def test_ticks_later_than_half_a_period_are_counted_late_with_their_lateness(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """_pace counts tick k -> k+1 late when it runs more than half a period after its deadline
+    (schedule.deadline(k), T0 + (k + 1) P here) and adds every tick's lateness, max(0, now -
+    deadline), to node.lateness: on the replayed clock both are exact."""
+    clock = _replayed_clock(monkeypatch)
+    node = _Node(clock)
+    n = 0
+
+    def call(late: float, skip: int = 0) -> None:
+        """The pacer's call n (after `skip` calls that did not run), `late` s after its time."""
+        nonlocal n
+        n += 1 + skip
+        clock.now = T0 + n * P + late
+        node._pace()
+
+    clock.now = T0 + 0.00005
+    node._pace()  # anchors on the timer's phase T0; no tick due yet
+    for _ in range(100):
+        call(0.00005)  # on time: one tick a call, 50 us late
+    for _ in range(10):
+        call(0.45 * P)  # 0.9 ms late: under half a period, not a late tick
+    for _ in range(10):
+        call(0.55 * P)  # 1.1 ms late: over half a period, a late tick each
+    for _ in range(5):
+        # A call that did not run: the next one runs two ticks, the first a period + 50 us late.
+        call(0.00005, skip=1)
+    assert node.k == 100 + 10 + 10 + 5 * 2 and node.stats["overruns"] == 0
+    assert node.stats["late_ticks"] == 10 + 5
+    expected = [0.00005] * 100 + [0.45 * P] * 10 + [0.55 * P] * 10 + [P + 0.00005, 0.00005] * 5
+    assert node.late == pytest.approx(expected, abs=1e-9)
+
+
+def test_realtime_counts_the_ticks_run_on_an_older_command_exactly(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """held_ticks (SimulatorNode._realtime_command): a tick from state k run while the active
+    controller's latest answer is to a state before k (src.last_tick < k); held_ticks_2: of those,
+    the ones whose latest answer is two or more states old (src.last_tick < k - 1). Here the
+    controller answers state k (last_tick = k) right after the call that published it, or not."""
+    clock = _replayed_clock(monkeypatch)
+    node = _Controlled(clock)
+    n = 0
+
+    def run(ticks: int, answers: Any, skip: int = 0) -> None:
+        """`ticks` pacer calls, each `skip` calls after the last; the controller answers the state
+        each call leaves when answers(k) (k counted from this run's first state, answered)."""
+        nonlocal n
+        first = node.k
+        assert node.active.last_tick == first
+        for _ in range(ticks):
+            n += 1 + skip
+            clock.now = T0 + n * P + 0.00005
+            node._pace()
+            if answers(node.k - first):
+                node.active.rx_wall, node.active.last_tick = clock.now, node.k
+
+    clock.now = T0 + 0.00005
+    node._pace()  # anchors; no tick due yet
+    run(100, lambda k: k % 2 == 0)
+    # Only the even states answered: the 50 ticks from states 1, 3, ..., 99 run on the answer
+    # to the state before (one tick old), none on an older one.
+    assert node.k == 100
+    assert node.stats["held_ticks"] == 50 and node.stats["held_ticks_2"] == 0
+    run(99, lambda k: k % 3 == 0)
+    # Two answers skipped in a row, 33 times: from 3m + 1 on the answer to 3m (held), from
+    # 3m + 2 on it too (held, two states old: held_2); from 3m on its own answer.
+    assert node.k == 199
+    assert node.stats["held_ticks"] == 50 + 66 and node.stats["held_ticks_2"] == 33
+    run(10, lambda k: True, skip=1)
+    # Every state answered, but each call runs two ticks (the call before it did not run): the
+    # second, from a state published in the same call, runs on the answer to the one before.
+    assert node.k == 219
+    assert node.stats["held_ticks"] == 50 + 66 + 10 and node.stats["held_ticks_2"] == 33
+    assert node.fired == [] and node.stats["overruns"] == 0 and node.stats["late_ticks"] == 10

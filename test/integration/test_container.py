@@ -6,7 +6,8 @@
   every applied torque is the active controller's law, while a stranger answering every tick on
   the first controller's topic is refused (foreign_publisher);
 * a recorder frozen (SIGSTOP) for 3 s of a composed lockstep run loses no tick;
-* ``walker bringup --compose`` records a bag with no tick missing.
+* ``walker bringup --compose`` records a bag with every tick, from tick 0 to the last, of every
+  per-tick topic (read from the bag, not only the holes between its stamps).
 
 ROS_DOMAIN_IDs 170..174; localhost discovery only.
 """
@@ -22,6 +23,7 @@ from typing import Any
 import pytest
 from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -36,6 +38,17 @@ from walker_sim.ros_contract import REJECT_REASONS, saturate, stream_qos
 REPO = Path(__file__).resolve().parents[2]
 ROGUE = REPO / "test" / "walker_sim" / "nodes" / "rogue_publisher.py"
 CTL = "uvpdw_controller"
+PERIOD_NS = 2_000_000  # 500 Hz: tick k is stamped k * PERIOD_NS exactly
+
+
+def _bag_stamps(reader: BagReader, topic: str, msg_type: Any) -> list[int]:
+    """The stamps [ns] of ``topic``'s messages in the bag, in order (a Header's, or a Clock's)."""
+    out = []
+    for m in reader.messages(topics=[topic]):
+        msg = deserialize_message(m.data, msg_type)
+        stamp = msg.clock if msg_type is Clock else msg.header.stamp
+        out.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+    return out
 
 
 def _lockstep(duration: float, **extra: Any) -> dict[str, Any]:
@@ -202,6 +215,27 @@ def test_bringup_compose_records_every_tick(tmp_path: Path) -> None:
     missing = [line for line in info.stdout.splitlines() if "Missing:" in line]
     assert len(missing) == 5, info.stdout  # /clock, com_pose, joint_states, two effort_commands
     assert all("Missing: 0 " in line for line in missing), info.stdout
+    # "Missing: 0" counts only holes between recorded stamps: a recorder that lost the first ticks
+    # (or the last) passes it. The bag itself must hold ticks 0..duration * rate, each once.
+    ticks = 1500  # 3 s at 500 Hz
+    expected = [k * PERIOD_NS for k in range(ticks + 1)]
+    with BagReader(bag) as reader:
+        [description] = list(reader.messages(topics=["/walker/model_description"]))
+        assert json.loads(deserialize_message(description.data, String).data)["rate"] == 500.0
+        for topic, msg_type in (
+            ("/walker/joint_states", JointState),
+            ("/walker/com_pose", PoseStamped),
+            ("/clock", Clock),
+        ):
+            stamps = _bag_stamps(reader, topic, msg_type)
+            assert stamps == expected, (topic, len(stamps), stamps[:2], stamps[-2:])
+        for controller in (CTL, f"{CTL}_b"):  # the active one and the standby swapped to
+            topic = f"/walker/{controller}/effort_command"
+            commands = _bag_stamps(reader, topic, JointState)
+            # the answer to every tick the simulator ran; the one to its final state (after which
+            # it stops) may come too late for the composed controller's own stop
+            assert commands[:ticks] == expected[:ticks], (topic, len(commands), commands[:2])
+            assert len(commands) in (ticks, ticks + 1), (topic, len(commands), commands[-2:])
 
 
 @pytest.mark.parametrize(

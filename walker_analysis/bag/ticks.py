@@ -14,13 +14,25 @@ looked at; their median must be ``1 / rate`` (within :data:`STEP_TOLERANCE`) for
 announces (the latched ``model_description`` JSON's ``rate``), or, when no rate is known, at
 least 3/4 of them must equal the median (a regular grid, its step inferred). The recorder
 (streaming, :class:`TickCounter`) and ``walker bag info`` (arrays, :func:`count_missing`) apply
-the same rule, so they report the same counts. Holes before the first or after the last
-received message cannot be seen.
+the same rule, so they report the same counts of holes between stamps. Holes after the last received
+message cannot be seen.
+
+Ticks lost before the first received message (the recorder's side only, :class:`TickCounter`):
+the simulator's run starts at tick 0 (stamp 0: tick ``k`` is stamped ``k / rate``), and it says
+so on its ``status`` topic: ``stats`` events with ``"started": false`` while it waits for its
+peers, then a ``started`` event at the first tick (:func:`run_start`). A recorder that took one of
+those events was there before the run started; a per-tick topic it was already recording then
+(subscribed: its publisher existed) whose first recorded stamp is tick ``k`` after the start has
+lost the ticks in between, and they are counted as missing ("... before its first recorded tick
+k"). Otherwise the recorder cannot tell a loss from a late start (a recorder started on a running
+simulator, or a topic whose publisher appeared mid-run, e.g. a controller started later): a first
+recorded tick ``k > 0`` is then reported as "started at tick k", not as missing. Only topics on
+the grid of a known rate (a model_description's or the ``started`` event's) have tick numbers.
+``walker bag info`` counts the holes between stamps only.
 """
 
 from __future__ import annotations
 
-import json
 import struct
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -28,6 +40,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from walker_sim import payloads
 
 NS_PER_S = 1_000_000_000
 PROBE = 16  # stamp differences looked at to decide whether a topic is per-tick
@@ -79,17 +93,24 @@ def stamp_ns(data: bytes | memoryview) -> int | None:
     return int(sec) * NS_PER_S + int(nanosec)
 
 
-def rate_from_description(data: bytes | memoryview) -> float | None:
-    """``rate`` [Hz] of a serialized std_msgs/String holding the model_description JSON, or None."""
+def json_object(data: bytes | memoryview) -> dict[str, Any] | None:
+    """The JSON object a serialized std_msgs/String holds, or None (not CDR_LE, not a JSON object)."""
     if len(data) < 8 or (data[0], data[1]) != CDR_LITTLE_ENDIAN:
         return None
     (length,) = struct.unpack_from("<I", data, 4)
-    text = bytes(data[8 : 8 + length]).rstrip(b"\x00")
     try:
-        rate = json.loads(text.decode("utf-8")).get("rate")
-    except (ValueError, AttributeError):
+        text = bytes(data[8 : 8 + length]).rstrip(b"\x00").decode("utf-8")
+    except UnicodeDecodeError:
         return None
-    return valid_rate(rate)
+    # walker_sim.payloads: also RecursionError, which json raises on deep nesting (anyone may
+    # publish on status or model_description; the recorder must not die of it)
+    return payloads.json_object(text)
+
+
+def rate_from_description(data: bytes | memoryview) -> float | None:
+    """``rate`` [Hz] of a serialized std_msgs/String holding the model_description JSON, or None."""
+    description = json_object(data)
+    return None if description is None else valid_rate(description.get("rate"))
 
 
 def valid_rate(rate: Any) -> float | None:
@@ -101,6 +122,36 @@ def valid_rate(rate: Any) -> float | None:
 
 def is_model_description(topic: str, type_name: str) -> bool:
     return type_name == "std_msgs/msg/String" and topic.rstrip("/").endswith("model_description")
+
+
+def is_simulator_status(topic: str, type_name: str) -> bool:
+    """The simulator's JSON ``status`` events (walker_sim.ros_contract.TOPIC_STATUS)."""
+    return type_name == "std_msgs/msg/String" and topic.rstrip("/").rsplit("/", 1)[-1] == "status"
+
+
+@dataclass(frozen=True)
+class RunStart:
+    """Where a simulator's run starts, from one of its ``status`` events (:func:`run_start`)."""
+
+    tick: int  # the run's first tick (0 unless reset before it started)
+    started: bool  # the ``started`` event itself (else a ``stats`` event from before the start)
+    rate: float | None  # [Hz], from the ``started`` event
+
+
+def run_start(event: dict[str, Any] | None) -> RunStart | None:
+    """The run's start if the status ``event`` was sent at or before it: the ``started`` event, or a
+    ``stats`` event with ``"started": false`` (the simulator still waiting for its peers); else None
+    (any later event: a recorder taking only those came after the start)."""
+    if event is None:
+        return None
+    tick = event.get("tick")
+    if isinstance(tick, bool) or not isinstance(tick, int) or tick < 0:
+        return None
+    if event.get("event") == "started":
+        return RunStart(tick, True, valid_rate(event.get("rate")))
+    if event.get("event") == "stats" and event.get("started") is False:
+        return RunStart(tick, False, None)
+    return None
 
 
 def grid_step(differences: Sequence[int], rates: Iterable[float]) -> float | None:
@@ -142,6 +193,7 @@ def count_missing(stamps: npt.NDArray[np.int64], rates: Iterable[float]) -> tupl
 
 @dataclass
 class _TopicTicks:
+    first: int | None = None
     last: int | None = None
     probe: list[int] = field(default_factory=list)
     step: float | None = None
@@ -154,12 +206,18 @@ class TickCounter:
 
     ``add_rate`` with each model_description's rate; ``observe(topic, stamp_ns)`` per message.
     Until a topic has :data:`PROBE` positive steps it is undecided (and its first holes are
-    counted once it is found to be per-tick).
+    counted once it is found to be per-tick). ``saw_start`` with each simulator status event
+    that shows where its run starts (:func:`run_start`): the ticks lost before a topic's first
+    recorded one are then counted too (the module's docstring says when).
     """
 
     def __init__(self) -> None:
         self.rates: list[float] = []
         self._topics: dict[str, _TopicTicks] = {}
+        self.start_tick: int | None = None  # the run's first tick, once an event showed it
+        self._start_final = False  # the ``started`` event itself was taken
+        self._at_start: set[str] = set()  # topics recorded when the start was shown
+        self._reported_leading: set[str] = set()
 
     def add_rate(self, rate: float) -> None:
         if rate not in self.rates:
@@ -170,6 +228,7 @@ class TickCounter:
         state = self._topics.setdefault(topic, _TopicTicks())
         last, state.last = state.last, stamp
         if last is None:
+            state.first = stamp
             return 0
         difference = stamp - last
         if state.decided:
@@ -192,9 +251,105 @@ class TickCounter:
         state.probe = []
         return found
 
+    def saw_start(self, start: RunStart, recording: Iterable[str]) -> None:
+        """A simulator status event showed its run's start (``start``) while the stamped topics
+        ``recording`` were subscribed: their ticks from ``start.tick`` on were the recorder's to
+        catch. The ``started`` event is final (a second run's does not move the start); a
+        ``stats`` event from before the start adds the topics subscribed by then."""
+        if self._start_final:
+            return
+        self.start_tick = start.tick
+        self._at_start.update(recording)
+        if start.rate is not None:
+            self.add_rate(start.rate)
+        self._start_final = start.started
+
+    def _tick_step(self, state: _TopicTicks) -> float | None:
+        """The topic's step if it is the tick of a known rate (its stamps then number ticks)."""
+        if state.step is None:
+            return None
+        for rate in self.rates:
+            step = NS_PER_S / rate
+            if abs(state.step - step) <= STEP_TOLERANCE * step:
+                return step
+        return None
+
+    def first_ticks(self) -> dict[str, int]:
+        """The tick of each per-tick topic's first recorded stamp (topics on a known rate's grid)."""
+        out = {}
+        for name, state in self._topics.items():
+            step = self._tick_step(state)
+            if step is not None and state.first is not None:
+                out[name] = round(state.first / step)
+        return out
+
+    def leading_missing(self) -> dict[str, int]:
+        """Ticks lost before each topic's first recorded one, on topics recorded at the run's start."""
+        start = self.start_tick
+        if start is None:
+            return {}
+        return {
+            name: first - start
+            for name, first in self.first_ticks().items()
+            if name in self._at_start and first > start
+        }
+
+    def new_leading_missing(self) -> dict[str, int]:
+        """:meth:`leading_missing` of the topics not returned by an earlier call (to warn once)."""
+        new = {n: c for n, c in self.leading_missing().items() if n not in self._reported_leading}
+        self._reported_leading.update(new)
+        return new
+
+    def late_starts(self) -> dict[str, tuple[int, str]]:
+        """``(first tick, why not missing)`` of the topics first recorded after the run's first tick
+        whose earlier ticks are not counted as missing (the recorder cannot tell them lost)."""
+        leading = self.leading_missing()
+        start = self.start_tick or 0
+        why = "run start not seen" if self.start_tick is None else "subscribed after the run started"
+        return {
+            name: (first, why)
+            for name, first in self.first_ticks().items()
+            if first > start and name not in leading
+        }
+
     def per_tick_topics(self) -> list[str]:
         return [name for name, state in self._topics.items() if state.step is not None]
 
     def missing(self) -> dict[str, int]:
-        """Missing ticks per per-tick topic (0 for a complete one)."""
-        return {name: state.missing for name, state in self._topics.items() if state.step is not None}
+        """Missing ticks per per-tick topic (0 for a complete one): the holes between its stamps
+        and, once the run's start was seen, the ticks lost before its first recorded one."""
+        leading = self.leading_missing()
+        return {
+            name: state.missing + leading.get(name, 0)
+            for name, state in self._topics.items()
+            if state.step is not None
+        }
+
+    def summary(self) -> str:
+        """One line: the missing ticks per topic (those before the first recorded tick named), and
+        the topics whose recording started after the run's first tick without a loss known."""
+        missing = self.missing()
+        if not missing:
+            return "no per-tick topic seen"
+        leading = self.leading_missing()
+        first = self.first_ticks()
+        lost = []
+        for name, count in sorted(missing.items()):
+            if not count:
+                continue
+            before = leading.get(name, 0)
+            if before:
+                lost.append(f"{name} {count} ({before} before its first recorded tick {first[name]})")
+            else:
+                lost.append(f"{name} {count}")
+        text = (
+            "missing ticks: " + ", ".join(lost)
+            if lost
+            else f"no tick missing on {len(missing)} per-tick topics"
+        )
+        late: dict[tuple[int, str], list[str]] = {}
+        for name, (tick, why) in sorted(self.late_starts().items()):
+            late.setdefault((tick, why), []).append(name)
+        for (tick, why), names in sorted(late.items()):
+            text += f"; started at tick {tick} on {', '.join(names)} ({why}: not counted as missing)"
+        return text

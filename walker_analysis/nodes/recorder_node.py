@@ -32,9 +32,14 @@ Missing ticks: the stamps of every stamped topic (a Header or Time first: joint_
 /clock, effort_command, the analysis outputs) are read from the raw bytes; on a topic whose
 stamps follow the tick grid (step ``1 / rate``, ``rate`` from the latched model_description, or
 inferred) a hole of ``n`` ticks is counted (walker_analysis.bag.ticks, the same rule as
-``walker bag info``). New holes are warned about at most once a second, the totals are in the
-final line and on /diagnostics (1 Hz: messages, bytes, files, missing ticks per topic; WARN once
-a tick went missing, ERROR after a write failure).
+``walker bag info``). The ticks lost before a topic's first recorded one are counted too when the
+recorder saw the run start (it took the simulator's ``started`` status event, or a ``stats`` one
+from before the start) while it was already subscribed to that topic; a first recorded tick
+``k > 0`` that the recorder cannot tell lost (it came to a running simulator, or subscribed after
+the start: the publisher may be new) is reported as "started at tick k" instead (the reasons are
+in walker_analysis.bag.ticks). New holes are warned about at most once a second, the totals are in
+the final line and on /diagnostics (1 Hz: messages, bytes, files, missing ticks and the first
+recorded tick per topic; WARN once a tick went missing, ERROR after a write failure).
 """
 
 from __future__ import annotations
@@ -71,8 +76,11 @@ from walker_analysis.bag.qos import (
 from walker_analysis.bag.ticks import (
     TickCounter,
     is_model_description,
+    is_simulator_status,
     is_stamped,
+    json_object,
     rate_from_description,
+    run_start,
     stamp_ns,
 )
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, MIN_BAG_SIZE, BagWriter
@@ -209,6 +217,7 @@ class RecorderNode(Node):
         self.ticks = TickCounter()
         self._stamped: set[str] = set()
         self._descriptions: set[str] = set()
+        self._statuses: set[str] = set()  # the simulator's status events: where its run starts
         self._unreported: dict[str, int] = {}
         self._flushed_at = 0
         self._recorded = BatchedTakes(self)  # raw subscriptions, taken in batches (take_all)
@@ -305,6 +314,8 @@ class RecorderNode(Node):
             self._stamped.add(topic)
         if is_model_description(topic, type_name):
             self._descriptions.add(topic)
+        if is_simulator_status(topic, type_name):
+            self._statuses.add(topic)
         self._recorded.add(topic, message_type, request_qos(publishers))
         self.log.info(f"subscribed to {topic} [{type_name}]")
 
@@ -337,13 +348,27 @@ class RecorderNode(Node):
             rate = rate_from_description(data)
             if rate is not None:
                 self.ticks.add_rate(rate)
+        elif topic in self._statuses:
+            start = run_start(json_object(data))
+            if start is not None:
+                # The stamped topics subscribed by now were recorded when the run started (it
+                # has not, or just has: the event and the first ticks may come in either order).
+                self.ticks.saw_start(start, self._stamped)
 
     # -- loss and health ------------------------------------------------------------------------
     def _warn_loss(self) -> None:
         """At most once a second: the ticks found missing since the last warning, per topic."""
-        if not self._unreported:
+        leading = self.ticks.new_leading_missing()
+        if not self._unreported and not leading:
             return
-        new = ", ".join(f"{topic} {count}" for topic, count in sorted(self._unreported.items()))
+        first = self.ticks.first_ticks()
+        new = ", ".join(
+            [f"{topic} {count}" for topic, count in sorted(self._unreported.items())]
+            + [
+                f"{topic} {count} before its first recorded tick {first[topic]}"
+                for topic, count in sorted(leading.items())
+            ]
+        )
         total = ", ".join(
             f"{topic} {count}" for topic, count in sorted(self.ticks.missing().items()) if count
         )
@@ -351,13 +376,7 @@ class RecorderNode(Node):
         self.log.warning(f"missing ticks (messages lost before the recorder): {new}; so far: {total}")
 
     def missing_summary(self) -> str:
-        missing = self.ticks.missing()
-        if not missing:
-            return "no per-tick topic seen"
-        lost = {topic: count for topic, count in missing.items() if count}
-        if not lost:
-            return f"no tick missing on {len(missing)} per-tick topics"
-        return "missing ticks: " + ", ".join(f"{topic} {count}" for topic, count in sorted(lost.items()))
+        return self.ticks.summary()
 
     def diagnostic_report(self) -> tuple[bytes, str, dict[str, object]]:
         """Level, message and key values for /diagnostics."""
@@ -370,6 +389,9 @@ class RecorderNode(Node):
             "topics": len(self._recorded),
         }
         values.update({f"missing_ticks {topic}": count for topic, count in sorted(missing.items())})
+        values.update(
+            {f"first_tick {topic}": tick for topic, tick in sorted(self.ticks.first_ticks().items())}
+        )
         if self.failure is not None:
             return ERROR, f"write failed: {self.failure}", values
         lost = sum(missing.values())

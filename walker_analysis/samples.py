@@ -118,7 +118,10 @@ def params_from_description(text_or_dict: str | dict[str, Any]) -> WalkerParamet
     The simulator adds run settings (rate, dt, mode, torque_limit, initial_state, ...) beside
     the model's fields; only the model's fields are read. Raises ValueError/TypeError if invalid.
     """
-    data = json.loads(text_or_dict) if isinstance(text_or_dict, str) else text_or_dict
+    try:
+        data = json.loads(text_or_dict) if isinstance(text_or_dict, str) else text_or_dict
+    except RecursionError:  # json's own error for deep nesting: the ValueError promised above
+        raise ValueError("model_description nests deeper than JSON can be read") from None
     if not isinstance(data, dict):
         raise ValueError("model_description is not a JSON object")
     known = {f.name for f in fields(WalkerParameters)}

@@ -8,7 +8,7 @@ import pytest
 
 from walker_analysis.disturbed import parse_disturbance
 from walker_analysis.live_ground import parse_strike_ground
-from walker_analysis.samples import parse_heel_strike, parse_reset
+from walker_analysis.samples import params_from_description, parse_heel_strike, parse_reset
 from walker_sim.payloads import finite_number, json_object, json_value
 
 DEEP = "[" * 100_000  # deeper than the interpreter's stack: json.loads raises RecursionError
@@ -49,3 +49,11 @@ def test_event_parsers_still_read_good_payloads() -> None:
     assert parse_heel_strike('{"t": 2.0}') == 2.0
     assert parse_reset('{"event": "reset", "time": 3.0}') == 3.0
     assert parse_reset('{"event": "reset", "time": NaN}') is None
+
+
+def test_a_model_description_nested_too_deep_is_a_value_error() -> None:
+    # params_from_description promises ValueError / TypeError; json raises RecursionError here
+    with pytest.raises(ValueError, match="nests deeper"):
+        params_from_description(DEEP)
+    with pytest.raises(ValueError, match="not a JSON object"):
+        params_from_description("[1, 2]")

@@ -258,3 +258,11 @@ def test_garbage_on_a_status_topic_changes_nothing() -> None:
     node._on_message(STATUS, b"\x00\x01\x00\x00\x04\x00\x00\x00\xff\xfe{}\x00")
     _ticks(node, {JS: range(30, 100)})
     assert node.ticks.start_tick is None and node.ticks.missing() == {JS: 0}
+
+
+def test_a_model_description_nested_too_deep_gives_no_rate() -> None:
+    from walker_analysis.bag.ticks import rate_from_description
+
+    deep = bytes(serialize_message(String(data="[" * 100_000 + "]" * 100_000)))
+    assert rate_from_description(deep) is None
+    assert rate_from_description(bytes(serialize_message(String(data='{"rate": 500}')))) == 500.0

@@ -111,7 +111,9 @@ class StepMetrics:
     period: float  # T [s]
     step_length: float  # Delta X_g, CoM advance [m] (Eq. 26)
     speed: float  # v = Delta X_g / T [m/s] (Eq. 26)
-    input_work: float  # int theta'^T S u dt of the real actuators = E(T-) - E(0+) (Eq. 3) [J]
+    # int theta'^T S u dt of the real actuators [J]: E(T-) - E(0+) (Eq. 3); with virtual-flat
+    # feet E(T-) - E(0+) = input_work + the virtual ankle's work (Eq. 31)
+    input_work: float
     impact_loss: float  # K(T-) - K(T+) of the heel strike ending the step [J]
     specific_resistance: float  # int |p| dt / (M g Delta X_g) (Eq. 24-27), NaN if Delta X_g <= 0
     input_energy: float  # int |theta1' u1| + |theta_H' u2| dt of the real actuators (Eq. 25) [J]

@@ -90,7 +90,9 @@ class StepRecord:
     x_offset: float  # world x of the stance frame's origin during this step [m]
     step_length: float  # Delta X_g, the CoM advance [m]
     input_energy: float  # int |theta'^T S u| dt per joint (Eq. 25 numerator) [J]
-    input_work: float  # int theta'^T S u dt = E(T-) - E(0+) (Eq. 3) [J]
+    # int theta'^T S u dt of the real actuators [J]: E(T-) - E(0+) (Eq. 3), plus
+    # virtual_ankle_work with virtual-flat feet (their E(T-) - E(0+) is the sum of the two)
+    input_work: float
     virtual_ankle_work: float  # int theta1' (-M R g sin theta1) dt (Eq. 31) [J]
     impact_loss: float  # kinetic energy lost at the heel strike [J]
     saturated: bool  # the torque limit was hit during the step

@@ -59,7 +59,10 @@ def simulate_samples(
     """Sample a run the way the simulator node does: one tick per 1/rate s, the law's command held.
 
     Sample k carries the state at t_k and the torques applied over (t_{k-1}, t_k] (sample 0: the
-    torques about to be applied). Heel-strike times are the exact ones located in the ticks.
+    torques about to be applied; the simulator publishes zero there), as the simulator publishes
+    them (docs/topics.md, joint_states): on virtual-flat feet u1 is the virtual ankle torque at
+    the sample's own state (Eq. 30).
+    Heel-strike times are the exact ones located in the ticks.
     """
     from walker_sim.hybrid import TickSimulator
 
@@ -80,12 +83,12 @@ def simulate_samples(
     cmd = torque_flagged(*sim.state)[:2]
     record(0, sim.state, sim.applied_torque(cmd), 0.0, 0.0)
     for k in range(1, n_ticks + 1):
-        applied = sim.applied_torque(cmd)
         res = sim.advance(dt, cmd)
         strikes.extend(t for t, _ in res.heel_strikes)
         t_k = k * dt  # the simulator's stamps: tick count / rate, no accumulated rounding
         sim.time = t_k
-        record(k, sim.state, applied, t_k, sim.x_offset)
+        # the held command as applied (u1 = 0 without an ankle), the virtual ankle's at this state
+        record(k, sim.state, sim.applied_torque(cmd), t_k, sim.x_offset)
         cmd = torque_flagged(*sim.state)[:2]
     samples = JointSamples(*(np.ascontiguousarray(out[:, i]) for i in range(7)))
     return SampledRun(

@@ -1,6 +1,7 @@
 """Throws random messages at every topic the stack's nodes subscribe (run by test_fuzz.py).
 
-``python fuzz_publisher.py --seconds S --rate HZ --seed N [--skip NODE ...] --ros-args -r __ns:=/walker``
+``python fuzz_publisher.py --seconds S --rate HZ --seed N [--skip NODE ...] [--expect NODE ...]
+[--tick-rate HZ] [--report PATH] --ros-args -r __ns:=/walker``
 
 Finds, in the graph, every topic with a subscriber in the namespace (other than itself and the
 ``--skip`` nodes), and for each publishes, at about HZ messages per second in all:
@@ -12,15 +13,26 @@ Finds, in the graph, every topic with a subscriber in the namespace (other than 
   DDS does not match them with the subscribers, but the graph and the recorder see the names;
 * on JointState topics, raw CDR bytes that are no valid message or a mutated one (random bytes,
   truncations, flipped bytes of a real message): the nodes read joint_states as raw bytes at fixed
-  offsets (walker_sim.wire) and must refuse them without dying.
+  offsets (walker_sim.wire) and must refuse them without dying;
+* on ``<controller>/effort_command``, now and then a burst of well-formed commands (hip torques
+  within the limit) stamped at the ticks the simulator is about to run (from the latest /clock,
+  ``--tick-rate``): what the controller would send. Only the sender is wrong; each must be
+  refused as ``foreign_publisher``, and an accepted one would move the walker.
 
-Prints one line per topic fuzzed, then the counts.
+Before the first message, every publisher of the topic's own type must have matched every
+subscription the graph lists for it (``Publisher.get_subscription_count()``, at most
+``--match-timeout`` s; else exit 3 naming the topics not matched): a fuzz that reached nobody
+proves nothing. After the last, every publisher waits (bounded) for its messages to be
+acknowledged. Prints one line per topic fuzzed, then per topic what was sent; ``--report`` writes
+the same as JSON, with the SHA-1 of every message of the topic's type as it went on the wire (the
+test finds them in the recorder's bag, and tells the simulator's joint_states from the fuzz's).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import json
 import math
 import random
@@ -30,9 +42,12 @@ from typing import Any
 
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -175,6 +190,26 @@ def garbage(msg: Any, rng: random.Random) -> bytes:
     return bytes(data)
 
 
+AIM_BURST = 20  # commands in a burst stamped at the next ticks (one per tick)
+
+
+def aimed_commands(clock_ns: int, period_ns: int, rng: random.Random) -> list[bytes]:
+    """A controller's commands for the ticks from ``clock_ns`` on: hip torques, names right."""
+    out = []
+    for i in range(AIM_BURST):
+        msg = JointState()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(clock_ns + i * period_ns, 1_000_000_000)
+        msg.name = ["hip"]
+        msg.effort = [rng.uniform(-5.0, 5.0)]
+        out.append(serialize_message(msg))
+    return out
+
+
+def wire_sha1(data: bytes) -> str:
+    """SHA-1 of a message as a subscriber takes it: Fast DDS pads the payload to 4 bytes with 0s."""
+    return hashlib.sha1(data + bytes(-len(data) % 4)).hexdigest()
+
+
 def disarm(topic: str, msg: Any, rng: Any) -> Any:
     if topic.endswith("/ground_step") and hasattr(msg, "data") and isinstance(msg.data, float):
         msg.data = rng.choice(OUT_OF_RANGE)
@@ -190,6 +225,9 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--skip", nargs="*", default=[])
     parser.add_argument("--expect", nargs="*", default=[], help="nodes whose subscriptions must be found")
+    parser.add_argument("--match-timeout", type=float, default=15.0, help="s for every publisher to match")
+    parser.add_argument("--report", default="", help="write the per-topic report (JSON) here")
+    parser.add_argument("--tick-rate", type=float, default=500.0, help="the simulator's rate [Hz]")
     args, ros_args = parser.parse_known_args()
     rclpy.init(args=[sys.argv[0], *ros_args])
     node = Node("fuzzer")
@@ -197,10 +235,32 @@ def main() -> int:
     wrong_context = Context()
     rclpy.init(args=[sys.argv[0], *ros_args], context=wrong_context)
     wrong_node = Node("fuzzer_types", context=wrong_context)
+    # The simulator's /clock (the tick it is at), on a third participant: the fuzzer's own
+    # participant publishes a Clock there, the second a String. Best effort: the lockstep
+    # simulator does not wait for it.
+    clock_context = Context()
+    rclpy.init(args=[sys.argv[0], *ros_args], context=clock_context)
+    clock_node = Node("fuzzer_clock", context=clock_context)
+    clock = {"ns": -1}
+    own_clocks: set[int] = set()  # the fuzz's own /clock stamps
+
+    def on_clock(msg: Clock) -> None:
+        stamp = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if stamp not in own_clocks and stamp > clock["ns"]:
+            clock["ns"] = stamp
+
+    best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    clock_node.create_subscription(Clock, "/clock", on_clock, best_effort)
+    clock_executor = SingleThreadedExecutor(context=clock_context)
+    clock_executor.add_node(clock_node)
+    period_ns = round(1e9 / args.tick_rate)
     ns = node.get_namespace().rstrip("/")
-    skip = {f"{ns}/fuzzer", f"{ns}/fuzzer_types", *(f"{ns}/{s}" for s in args.skip)}
+    own = {f"{ns}/fuzzer", f"{ns}/fuzzer_types", f"{ns}/fuzzer_clock"}
+    skip = {*own, *(f"{ns}/{s}" for s in args.skip)}
     fuzz = Fuzz(args.seed)
-    publishers: list[tuple[str, Any, Any]] = []  # (topic, publisher, type to generate)
+    # (report entry, publisher, type to generate, of the topic's own type)
+    publishers: list[tuple[dict[str, Any], Any, Any, bool]] = []
+    report: dict[str, dict[str, Any]] = {}  # topic (+ type if it has two) -> what was fuzzed there
 
     def targets() -> dict[tuple[str, str], tuple[bool, tuple[str, ...]]]:
         """(topic, type) -> (a subscriber is transient_local, the subscribing nodes)."""
@@ -221,6 +281,14 @@ def main() -> int:
                     )
         return found
 
+    def endpoints(topic: str, type_name: str) -> int:
+        """Subscriptions of ``topic`` with ``type_name`` in the graph, any node's but the fuzzer's."""
+        return sum(
+            1
+            for i in node.get_subscriptions_info_by_topic(topic)
+            if i.topic_type == type_name and f"{i.node_namespace.rstrip('/')}/{i.node_name}" not in own
+        )
+
     # Discovery: wait until every --expect node subscribes something and the graph stood still 1 s.
     deadline = time.monotonic() + 15.0
     seen, since = targets(), time.monotonic()
@@ -240,32 +308,94 @@ def main() -> int:
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
         msg_type = import_message_type(type_name)
-        publishers.append((topic, node.create_publisher(msg_type, topic, qos), msg_type))
+        pub = node.create_publisher(msg_type, topic, qos)
+        entry: dict[str, Any] = {
+            "type": type_name,
+            "subscribers": list(who),
+            "pub": pub,
+            "expected": 0,
+            "matched": 0,
+            "sent": 0,
+            "wrong_type_sent": 0,
+            "aimed": 0,
+            "acked": False,
+            "sha1": [],
+        }
+        report[topic if topic not in report else f"{topic} [{type_name}]"] = entry
+        publishers.append((entry, pub, msg_type, True))
         wrong = JointState if msg_type is String else String
-        publishers.append((topic, wrong_node.create_publisher(wrong, topic, qos), wrong))
+        publishers.append((entry, wrong_node.create_publisher(wrong, topic, qos), wrong, False))
         print(f"fuzzing {topic} [{type_name}] subscribed by {', '.join(who)}", flush=True)
-    time.sleep(0.5)  # matching
-    sent = 0
+    # Matching: every publisher of the right type has matched every subscription the graph lists
+    # (the fuzz's wrong types match none, by design). Counted again each round: the graph may
+    # learn of a subscription after the publisher matched it.
+    deadline = time.monotonic() + args.match_timeout
+    while True:
+        for entry in report.values():
+            entry["expected"] = endpoints(entry["pub"].topic_name, entry["type"])
+            entry["matched"] = entry["pub"].get_subscription_count()
+        missing = {t: e for t, e in report.items() if e["matched"] < max(e["expected"], 1)}
+        if not missing or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    if missing:
+        for topic, e in sorted(missing.items()):
+            print(
+                f"NOT MATCHED after {args.match_timeout:g} s: {topic} [{e['type']}]: "
+                f"{e['matched']} of {e['expected']} subscriptions ({', '.join(e['subscribers'])})",
+                flush=True,
+            )
+        return 3
     end = time.monotonic() + args.seconds
     period = 1.0 / args.rate
     next_t = time.monotonic()
     while time.monotonic() < end and publishers:
-        topic, pub, msg_type = fuzz.rng.choice(publishers)
-        msg = disarm(topic, fuzz.message(msg_type), fuzz.rng)
-        if msg_type is JointState and fuzz.rng.random() < 0.5:
-            pub.publish(garbage(msg, fuzz.rng))
+        clock_executor.spin_once(timeout_sec=0.0)
+        entry, pub, msg_type, own_type = fuzz.rng.choice(publishers)
+        topic = pub.topic_name
+        if own_type and topic.endswith("/effort_command") and clock["ns"] >= 0 and fuzz.rng.random() < 0.3:
+            for data in aimed_commands(clock["ns"], period_ns, fuzz.rng):
+                pub.publish(data)
+                entry["sent"] += 1
+                entry["aimed"] += 1
+                entry["sha1"].append(wire_sha1(data))
         else:
-            pub.publish(msg)
-        sent += 1
+            msg = disarm(topic, fuzz.message(msg_type), fuzz.rng)
+            if isinstance(msg, Clock):
+                own_clocks.add(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+            bad = msg_type is JointState and fuzz.rng.random() < 0.5
+            data = garbage(msg, fuzz.rng) if bad else serialize_message(msg)
+            pub.publish(data)  # serialized: what goes on the wire is what is hashed
+            if own_type:
+                entry["sent"] += 1
+                entry["sha1"].append(wire_sha1(data))
+            else:
+                entry["wrong_type_sent"] += 1
         next_t += period
         delay = next_t - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-    print(f"sent {sent} messages on {len({p[0] for p in publishers})} topics", flush=True)
+    for entry in report.values():  # reliable: the last ones may still be in flight
+        entry["acked"] = entry["pub"].wait_for_all_acked(Duration(seconds=5.0))
+    for topic, e in sorted(report.items()):
+        print(
+            f"sent {e['sent']} on {topic} ({e['aimed']} aimed, {e['wrong_type_sent']} of a wrong "
+            f"type), matched {e['matched']} of {e['expected']} subscriptions, acknowledged: {e['acked']}",
+            flush=True,
+        )
+        del e["pub"]
+    total = sum(e["sent"] + e["wrong_type_sent"] for e in report.values())
+    print(f"sent {total} messages on {len(report)} topics", flush=True)
+    if args.report:
+        with open(args.report, "w") as f:
+            json.dump(report, f)
+    clock_executor.shutdown()
     node.destroy_node()
     wrong_node.destroy_node()
+    clock_node.destroy_node()
     rclpy.try_shutdown()
     rclpy.try_shutdown(context=wrong_context)
+    rclpy.try_shutdown(context=clock_context)
     return 0
 
 

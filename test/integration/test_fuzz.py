@@ -7,24 +7,41 @@ node analyses the simulator's inputs only: the fuzz's are refused by sender, non
 the controller answers the simulator's states only (the fuzz's joint_states and model_description
 are refused by sender, on its /diagnostics).
 
-ROS_DOMAIN_ID 154.
+Delivery is proven, not assumed: the fuzzer sends nothing before each of its publishers matched
+every subscription the graph lists for the topic, and reports per topic what it sent (with the
+SHA-1 of each message). Anyone may push, step the ground or select a controller (docs/topics.md,
+"Who may command the walker"), so there the fuzz is out of range or names no live standby, and the
+simulator must reject each (push_rejected, ground_step_rejected, swaps_refused) without moving
+the walker; it refuses every command on the controller's topic by sender (foreign_publisher), the
+fuzz's well-formed ones stamped at the next ticks among them; the recorder's bag holds every
+message the fuzz sent on a topic it subscribed (status among them), byte for byte. The stack runs
+in lockstep, a pure function of its parameters: the simulator's joint_states of the whole fuzzed
+run (the bag's, less the fuzz's by SHA-1) equal bit for bit those of an unfuzzed run of the same
+parameters and length.
+
+ROS_DOMAIN_ID 154; 155 for the unfuzzed reference run.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
+from walker_analysis.bag.reader import BagReader
+from walker_analysis.codec import decode_joint_state
 from walker_analysis.limit_cycle import find_limit_cycle
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
@@ -33,18 +50,12 @@ from walker_sim.ros_contract import stream_qos
 
 HERE = Path(__file__).resolve().parent
 NODES = ("simulator", "uvpdw_controller", "analysis", "recorder", "walker_bringup")
-BRINGUP = [
-    sys.executable,
-    "-m",
-    "walker_analysis.bringup",
-    "--duration",
-    "0",
-    "--quiet",
-    "--startup-timeout",
-    "60",
-]
+BRINGUP = [sys.executable, "-m", "walker_analysis.bringup", "--quiet", "--startup-timeout", "60"]
+RATE = 500.0  # Hz: the simulator's default tick rate (bringup does not set it)
+PERIOD_NS = round(1e9 / RATE)
+NS = "/walker"
 FUZZER = [sys.executable, str(HERE / "fuzz_publisher.py"), "--seconds", "3", "--rate", "800", "--seed", "9"]
-FUZZER += ["--skip", "tester"]
+FUZZER += ["--skip", "tester", "--tick-rate", f"{RATE:g}"]
 
 
 def _cycle_speed() -> float:
@@ -62,13 +73,37 @@ def _alive(stack: Any) -> set[str]:
     return {name for name, ns in stack.node.get_node_names_and_namespaces() if ns == stack.namespace}
 
 
+def _sha1(data: bytes) -> str:
+    """As fuzz_publisher.wire_sha1: of the data padded to 4 bytes (a payload on the wire is)."""
+    return hashlib.sha1(data + bytes(-len(data) % 4)).hexdigest()
+
+
+def _recorded(bag: Path, topic: str) -> list[bytes]:
+    with BagReader(bag) as reader:
+        return [m.data for m in reader.messages(topics=[topic])]
+
+
+def _reference_states(tmp_path: Path, env: dict[str, str], ticks: int) -> list[bytes]:
+    """joint_states of an unfuzzed bringup (same command line) of ``ticks`` ticks, from its bag."""
+    env = dict(env, ROS_DOMAIN_ID="155")
+    bag = tmp_path / "reference"
+    argv = [*BRINGUP, "--duration", f"{ticks / RATE:.6f}", "--record", str(bag)]
+    out = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    return _recorded(bag, f"{NS}/joint_states")
+
+
+def _first_difference(a: list[bytes], b: list[bytes]) -> int:
+    return next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), min(len(a), len(b)))
+
+
 def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack: Any, tmp_path: Path) -> None:
     expected = _cycle_speed()
     stack = make_stack(154)
     out_path = tmp_path / "bringup.out"
     with open(out_path, "w") as out:
         bringup = subprocess.Popen(
-            [*BRINGUP, "--record", str(tmp_path / "bag")],
+            [*BRINGUP, "--duration", "0", "--record", str(tmp_path / "bag")],
             env=stack.env,
             stdout=out,
             stderr=subprocess.STDOUT,
@@ -103,10 +138,14 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
     assert stack.spin_until(fake_reaches_bringup, 30.0)
     for event in ({"event": "fall", "reason": "fake", "time": 1.0}, {"event": "finished", "time": 1.0}):
         fake.publish(String(data=json.dumps(event)))
+    # the fuzz starts after this tick (the last heel strike's: all the simulator's before the fuzz)
+    tick_before = max(s["tick"] for s in stack.strikes if isinstance(s.get("tick"), int))
     log = tmp_path / "fuzzer.log"
+    report_path = tmp_path / "fuzz.json"
+    ros_args = ["--ros-args", "-r", f"__ns:={stack.namespace}"]
     with open(log, "w") as fuzz_out:
         fuzzer = subprocess.Popen(
-            [*FUZZER, "--expect", *NODES, "--ros-args", "-r", f"__ns:={stack.namespace}"],
+            [*FUZZER, "--expect", *NODES, "--report", str(report_path), *ros_args],
             env=stack.env,
             stdout=fuzz_out,
             stderr=subprocess.STDOUT,
@@ -116,10 +155,20 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
         finally:
             if fuzzer.poll() is None:
                 fuzzer.kill()
-    report = log.read_text()
-    assert fuzzer.returncode == 0, report
+    n_stats = len(stack.events("stats"))
+    assert stack.spin_until(lambda: len(stack.events("stats")) > n_stats, 10.0)
+    tick_after = stack.events("stats")[-1]["tick"]  # ... and ended before this one
+    text = log.read_text()
+    assert fuzzer.returncode == 0, text
+    sent: dict[str, dict[str, Any]] = json.loads(report_path.read_text())
+    # Every topic was fuzzed for its subscribers, each publisher matched every subscription the
+    # graph lists for the topic before the first message, and every message was acknowledged.
+    for topic, e in sent.items():
+        assert e["matched"] >= e["expected"] >= 1 and e["sent"] > 0 and e["acked"], (topic, e, text)
     for topic, node in (
         ("select_controller", "simulator"),
+        ("push", "simulator"),
+        ("ground_step", "simulator"),
         ("uvpdw_controller/effort_command", "simulator"),
         ("joint_states", "uvpdw_controller"),
         ("joint_states", "analysis"),
@@ -131,8 +180,8 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
         ("analysis/steps", "walker_bringup"),
         ("status", "recorder"),
     ):
-        line = next((x for x in report.splitlines() if f"/walker/{topic} [" in x), "")
-        assert f"/walker/{node}" in line, f"{topic} was not fuzzed for {node}:\n{report}"
+        entry = sent.get(f"{NS}/{topic}", {})
+        assert f"{NS}/{node}" in entry.get("subscribers", []), f"{topic} was not fuzzed for {node}:\n{text}"
     # The analysis node took none of the fuzz (none dropped as unusable, as before: only the
     # simulator's messages are analysed) and says by topic and sender what it refused.
     wanted = [
@@ -154,6 +203,38 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
         return all(by_sender.get(key, 0) > 0 for key in fuzzed)
 
     assert stack.spin_until(controller_refused, 10.0), controller[-1:]
+    # The simulator took the fuzz's pushes, ground steps and controller selections (anyone may send
+    # them: the fuzz's are out of range, or name no live standby) and rejected every one: each
+    # rejected push and ground step is a status event, each refused selection is counted in stats
+    # (a selection of the active controller is no swap, and no refusal). And it refused every
+    # command on the controller's topic, the well-formed ones aimed at the next ticks among them,
+    # by sender (keep-all: none is lost).
+    active = String(data="uvpdw_controller")
+    no_swap = _sha1(serialize_message(active))
+    selections = sent[f"{NS}/select_controller"]["sha1"]
+    wanted_counts = {
+        "push_rejected": sent[f"{NS}/push"]["sent"],
+        "ground_step_rejected": sent[f"{NS}/ground_step"]["sent"],
+        "swaps_refused": sum(1 for h in selections if h != no_swap),
+        "foreign_publisher": sent[f"{NS}/uvpdw_controller/effort_command"]["sent"],
+    }
+    assert sent[f"{NS}/uvpdw_controller/effort_command"]["aimed"] > 0, text
+
+    def simulator_counts() -> dict[str, int]:
+        return {
+            "push_rejected": len(stack.events("push_rejected")),
+            "ground_step_rejected": len(stack.events("ground_step_rejected")),
+            "swaps_refused": stack.events("stats")[-1]["swaps_refused"],
+            "foreign_publisher": stack.events("stats")[-1]["rejected"]["foreign_publisher"],
+        }
+
+    stack.spin_until(lambda: simulator_counts() == wanted_counts, 10.0)
+    print(f"fuzz sent {wanted_counts}, simulator counted {simulator_counts()}")
+    assert simulator_counts() == wanted_counts, (simulator_counts(), wanted_counts)
+    for kind in ("push_queued", "push", "ground_step", "controller_swap"):
+        assert not stack.events(kind), stack.events(kind)[:3]
+    assert stack.events("stats")[-1]["swaps"] == 0
+    assert stack.events("stats")[-1]["active_controller"] == "uvpdw_controller"
     stack.spin_for(0.5)
     assert bringup.poll() is None, stack.log_text("bringup")
     assert set(NODES) <= _alive(stack), stack.log_text("bringup")
@@ -181,3 +262,29 @@ def test_fuzz_every_subscribed_topic_no_node_dies_and_the_gait_holds(make_stack:
         assert re.search(rf"bringup: ignored \d+ message\(s\) on {topic} from /walker/\w+", text), text
     # ... the fake fall and finished among them: they reached bringup, and did not end the run
     assert re.search(r"bringup: ignored \d+ message\(s\) on status from /walker/tester ", text), text
+    # The recorder got every message the fuzz sent on a topic it subscribes, status among them,
+    # byte for byte (each publisher had matched it and had every message acknowledged).
+    recorded: dict[str, list[bytes]] = {}
+    with BagReader(tmp_path / "bag") as reader:
+        for m in reader.messages():
+            recorded.setdefault(m.topic, []).append(m.data)
+    to_recorder = [t for t, e in sent.items() if f"{NS}/recorder" in e["subscribers"]]
+    assert f"{NS}/status" in to_recorder and f"{NS}/joint_states" in to_recorder, to_recorder
+    lost = {
+        t: sum((Counter(sent[t]["sha1"]) - Counter(map(_sha1, recorded.get(t, [])))).values())
+        for t in to_recorder
+    }
+    assert not any(lost.values()), f"fuzz messages not recorded, by topic: {lost}"
+    # The simulator's joint_states (the bag's, less the fuzz's) of the whole run, the fuzz (after
+    # tick tick_before, before tick tick_after) included, are bit for bit those of an unfuzzed run.
+    fuzz_states = set(sent[f"{NS}/joint_states"]["sha1"])
+    states = [d for d in recorded[f"{NS}/joint_states"] if _sha1(d) not in fuzz_states]
+    stamps = [decode_joint_state(d).stamp_ns for d in states]
+    assert stamps == [k * PERIOD_NS for k in range(len(stamps))], "a tick missing or added"
+    assert len(states) > tick_after > tick_before >= 0, (len(states), tick_before, tick_after)
+    reference = _reference_states(tmp_path, stack.env, len(states) - 1)
+    i = _first_difference(states, reference)
+    assert i == len(states) == len(reference), (
+        f"joint_states differ from the unfuzzed run's from tick {i} on (the fuzz ran between ticks "
+        f"{tick_before} and {tick_after}; {len(states)} ticks, {len(reference)} in the reference)"
+    )

@@ -181,8 +181,29 @@ def test_flat_feet_zmp_from_ankle_torque_and_normal_force() -> None:
     n_fd = model.M * (zdd + model.g)
     n_mid = 0.5 * (r.normal_force[:-1] + r.normal_force[1:])
     np.testing.assert_allclose(n_mid[5:-5], n_fd[5:-5], rtol=2e-3)
-    np.testing.assert_allclose(r.zmp_x, -r.u1 / r.normal_force, rtol=1e-12)
     assert np.all(r.zmp_x < 0.0)  # u1 = mu u2 > 0 pushes the leg forward: the ZMP sits behind the ankle
+    # The ZMP from the whole robot's momentum instead (no foot model, no u1): with the three point
+    # masses (flat feet: stance mass a, hip l, swing mass b below the hip), ground force
+    # F = sum m_i (r_i'' - g) and zero moment about (x_zmp, 0): x_zmp F_z = sum m_i (x_i (z_i'' + g_n)
+    # - z_i (x_i'' - g_t)), gravity (g_t, -g_n) in the stance frame. Accelerations by central
+    # differences at 2 kHz; the held torque steps between ticks, hence 1e-3.
+    p = model.params
+    g_n, g_t = p.gravity * math.cos(p.slope), p.gravity * math.sin(p.slope)
+    th1, th2 = s.theta1, s.theta1 - s.theta_h
+    bodies = [
+        (p.mass_leg, p.a * np.sin(th1), p.a * np.cos(th1)),
+        (p.mass_hip, p.l * np.sin(th1), p.l * np.cos(th1)),
+        (p.mass_leg, p.l * np.sin(th1) - p.b * np.sin(th2), p.l * np.cos(th1) - p.b * np.cos(th2)),
+    ]
+    h = s.t[1] - s.t[0]
+    moment = np.zeros(len(s.t) - 2)
+    f_z = np.zeros(len(s.t) - 2)
+    for m, x, z in bodies:
+        xdd, zdd_i = (np.diff(v, 2) / h**2 for v in (x, z))
+        moment += m * (x[1:-1] * (zdd_i + g_n) - z[1:-1] * (xdd - g_t))
+        f_z += m * (zdd_i + g_n)
+    zmp_momentum = moment / f_z
+    np.testing.assert_allclose(r.zmp_x[1:-1][5:-5], zmp_momentum[5:-5], rtol=1e-3, atol=1e-4)
 
 
 def test_virtual_ankle_work_eq31_and_energy_restoration_eq32() -> None:

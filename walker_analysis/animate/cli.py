@@ -13,6 +13,7 @@ Plays in real time by default (``--speed 2`` plays twice as fast), ``--fps`` fra
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -21,7 +22,7 @@ from typing import Any, TextIO
 
 from walker_analysis.animate.errors import AnimateError
 from walker_analysis.animate.track import Track
-from walker_analysis.animate.writers import MAX_FPS, MIN_FPS, SUFFIXES, open_writer
+from walker_analysis.animate.writers import MAX_FPS, MIN_FPS, SUFFIXES, check_writable, open_writer
 from walker_analysis.model_args import UsageError, add_model_arguments, finite_float
 from walker_sim.disturbances import Terrain
 
@@ -29,6 +30,7 @@ MIN_WIDTH, MAX_WIDTH = 640, 1920
 DEFAULT_FPS = 25.0
 DEFAULT_DURATION = 10.0  # s of sim time, offline
 MAX_FRAMES = 20_000
+MAX_DURATION = 600.0  # s of sim time, offline (the run is simulated whole, 500 ticks a second)
 DISTURBANCES = ("push", "step_down", "terrain_sigma", "terrain_seed")
 MODEL_DESTS = (
     "feet",
@@ -70,9 +72,23 @@ class Progress:
         self.stream.flush()
 
 
+def frame_count(start: float, end: float, speed: float, fps: float) -> int:
+    """round((end - start) / speed * fps), at least 1; UsageError (naming MAX_FRAMES) past it,
+    an infinite or NaN count included (--speed 1e-308: no OverflowError, no list of 1e300 times)."""
+    n = (end - start) / speed * fps
+    if not n <= MAX_FRAMES + 0.5:
+        shown = "too many" if not math.isfinite(n) else f"{n:.0f}" if n < 1e9 else f"{n:.3g}"
+        raise UsageError(
+            f"{shown} frames ({end - start:g} s of sim time at --speed {speed:g}, --fps {fps:g}): "
+            f"expected at most {MAX_FRAMES} (raise --speed, lower --fps, or show less with "
+            "--start/--end or --duration)"
+        )
+    return max(1, round(n))
+
+
 def frame_times(start: float, end: float, speed: float, fps: float) -> list[float]:
     """Sim times of the frames: n = round((end - start) / speed * fps) frames, 1/fps apart on screen."""
-    n = max(1, round((end - start) / speed * fps))
+    n = frame_count(start, end, speed, fps)
     return [start + k * speed / fps for k in range(n)]
 
 
@@ -92,8 +108,6 @@ def write_animation(
 
     t0, t1 = window(track, start, end)
     times = frame_times(t0, t1, speed, fps)
-    if len(times) > MAX_FRAMES:
-        raise UsageError(f"{len(times)} frames: at most {MAX_FRAMES} (raise --speed, lower --fps or cut)")
     renderer = Renderer(track, width)
     try:
         with open_writer(out, renderer.width, renderer.height, fps) as writer:
@@ -161,8 +175,6 @@ def check_args(args: argparse.Namespace) -> Path:
     suffix = out.suffix.lower()
     if suffix not in SUFFIXES:
         raise UsageError(f"--out {args.out}: unknown suffix {suffix or '(none)'!r}; expected .gif or .mp4")
-    if not out.parent.is_dir():
-        raise UsageError(f"--out {args.out}: the directory {out.parent} does not exist")
     if not (args.speed > 0.0):
         raise UsageError(f"--speed {args.speed:g}: expected a playback speed > 0 (1 = real time)")
     hi = MAX_FPS[suffix]
@@ -186,10 +198,25 @@ def check_args(args: argparse.Namespace) -> Path:
                 "(the bag carries its model and run)"
             )
     else:
-        if args.duration is not None and not args.duration > 0.0:
-            raise UsageError(f"--duration {args.duration:g}: expected > 0 s of sim time")
+        duration = DEFAULT_DURATION if args.duration is None else args.duration
+        if not 0.0 < duration <= MAX_DURATION:
+            raise UsageError(
+                f"--duration {duration:g}: expected > 0 and at most {MAX_DURATION:g} s of sim time"
+            )
         if (args.swap_at is None) != (args.swap_phi is None and args.swap_mu is None):
             raise UsageError("--swap-at needs --swap-phi and/or --swap-mu, and they need --swap-at")
+        if args.swap_at is not None and not 0.0 <= args.swap_at < duration:
+            raise UsageError(
+                f"--swap-at {args.swap_at:g}: expected a sim time in [0, {duration:g}) s "
+                f"(within --duration {duration:g} s)"
+            )
+        # the frames of the window the flags ask for, before anything is simulated
+        t0 = 0.0 if args.start is None else max(args.start, 0.0)
+        t1 = duration if args.end is None else min(args.end, duration)
+        if t1 > t0:
+            frame_count(t0, t1, args.speed, args.fps)
+    if not out.parent.exists():
+        raise UsageError(f"--out {args.out}: the directory {out.parent} does not exist")
     return out
 
 
@@ -270,6 +297,20 @@ def disturbances(
 
 def run(args: argparse.Namespace) -> int:
     out = check_args(args)
+    try:
+        check_writable(out)  # before anything is simulated or read; exit 1 as other commands' outputs
+    except AnimateError as exc:
+        print(f"walker animate: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        return _run(args, out)
+    except KeyboardInterrupt:
+        kept = "the old file is kept" if out.exists() else "nothing written"
+        print(f"\nwalker animate: interrupted: {out} not written ({kept})", file=sys.stderr)
+        return 130
+
+
+def _run(args: argparse.Namespace, out: Path) -> int:
     if args.bag is not None:
         from walker_analysis.animate.sources import track_from_bag
         from walker_analysis.bag.errors import BagError

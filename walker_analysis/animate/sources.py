@@ -70,12 +70,38 @@ def _in_namespace(name: str, namespace: str | None) -> bool:
     return namespace is None or name.startswith("/" + namespace.strip("/") + "/")
 
 
+def check_namespace(path: str | Path, namespace: str | None) -> None:
+    """AnimateError naming ``namespace`` and what the bag has (the namespaces of its joint_states
+    topics, else its topics) when the namespace holds no joint_states topic."""
+    from walker_analysis.bag.reader import BagReader
+    from walker_analysis.codec import JOINT_STATE
+
+    if namespace is None:
+        return
+    with BagReader(path) as reader:
+        topics = sorted((t.name, t.type) for t in reader.topics())
+    js = [n for n, ty in topics if ty == JOINT_STATE and n.rsplit("/", 1)[-1] == "joint_states"]
+    js = [n for n in js if "/analysis/" not in n]
+    want = "/" + "/".join(p for p in (namespace.strip("/"), "joint_states") if p)
+    if want in js:
+        return
+    if js:
+        spaces = sorted({n.rsplit("/", 1)[0] or "/" for n in js})
+        has = f"the bag's joint_states topics are in {', '.join(spaces)} ({', '.join(js)})"
+    else:
+        shown = ", ".join(n for n, _ in topics[:12]) + (", ..." if len(topics) > 12 else "")
+        has = f"the bag has no joint_states topic at all; its topics: {shown or '(none)'}"
+    raise AnimateError(f"--namespace {namespace}: no {want} topic of type {JOINT_STATE}: {has}")
+
+
 def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
-    """Read a bag into a track. Raises UsageError (no joint_states, no model) or BagError."""
+    """Read a bag into a track. Raises UsageError (no joint_states, no model), AnimateError (no
+    joint_states in ``namespace``) or BagError."""
     from walker_analysis.bag.reader import BagReader
     from walker_analysis.codec import decode_vector3_stamped
     from walker_analysis.run_bag import load_bag
 
+    check_namespace(path, namespace)
     run = load_bag(path, namespace)
     with BagReader(path) as reader:
         topics = {t.name: t.type for t in reader.topics() if _in_namespace(t.name, namespace)}

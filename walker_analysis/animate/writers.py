@@ -9,10 +9,16 @@ each, which would play 10 % fast). Browsers play delays under 2 cs as 10 cs: hen
 The GIF frames are quantized to one fixed palette as they come and kept zlib-compressed until
 the file is written (Pillow writes a GIF in one call), so a long clip needs little memory. The MP4
 frames stream straight into the bundled static ffmpeg (libx264, yuv420p, +faststart).
+
+Either writes a temporary ``.<name>.partial-<pid>`` beside the target and moves it onto the target
+(``os.replace``) only once the file is complete: a failure, a full disk or Ctrl-C removes the
+temporary and leaves an existing target as it was.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
@@ -24,6 +30,55 @@ from walker_analysis.animate.errors import AnimateError
 SUFFIXES = (".gif", ".mp4")
 MIN_FPS = 1.0
 MAX_FPS = {".gif": 50.0, ".mp4": 60.0}
+NAME_MAX = 255  # bytes of one file name (ext4, xfs, btrfs, tmpfs)
+
+
+def partial_path(path: Path) -> Path:
+    """The temporary beside ``path`` the writers fill: ``.<name>.partial-<pid>`` (name cut to fit)."""
+    tail = f".partial-{os.getpid()}"
+    name = path.name
+    while len(os.fsencode(f".{name}{tail}")) > NAME_MAX:
+        name = name[:-1]
+    return path.with_name(f".{name}{tail}")
+
+
+def _remove(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        path.unlink(missing_ok=True)
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def check_writable(path: Path) -> None:
+    """Raise AnimateError (one line) unless a file can be written at ``path``: its directory exists,
+    is a directory and is writable, its name is not too long, it is not a directory itself."""
+    path = Path(path)
+    parent = path.parent
+    size = len(os.fsencode(path.name))
+    if size > NAME_MAX:
+        raise AnimateError(
+            f"cannot write {parent / (path.name[:24] + '...' + path.suffix)}: the file name is {size} "
+            f"bytes long: expected at most {NAME_MAX}"
+        )
+    if not parent.exists():
+        raise AnimateError(f"cannot write {path}: the directory {parent} does not exist: create it first")
+    if not parent.is_dir():
+        raise AnimateError(f"cannot write {path}: {parent} is a file, not a directory")
+    if path.is_dir():
+        raise AnimateError(
+            f"cannot write {path}: it is a directory: expected a file name ending in .gif or .mp4"
+        )
+    probe = partial_path(path)
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        return  # a temporary of this very process: the directory is writable
+    except OSError as exc:
+        raise AnimateError(f"cannot write {path}: {_why(exc)}") from None
+    os.close(fd)
+    _remove(probe)
 
 
 def gif_delays_cs(n: int, fps: float) -> list[int]:
@@ -47,6 +102,7 @@ class FrameWriter:
 
     def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
         self.path, self.width, self.height, self.fps = Path(path), width, height, fps
+        self.partial = partial_path(self.path)  # written, then moved onto self.path when complete
         self.frames = 0
 
     def __enter__(self) -> FrameWriter:
@@ -62,6 +118,14 @@ class FrameWriter:
 
     def close(self, failed: bool = False) -> None:
         raise NotImplementedError
+
+    def _commit(self) -> None:
+        """Move the complete temporary onto the target (the old target stays until this)."""
+        try:
+            os.replace(self.partial, self.path)
+        except OSError as exc:
+            _remove(self.partial)
+            raise AnimateError(f"{self.path}: cannot replace it with the new file: {_why(exc)}") from None
 
     def _check(self, rgba: memoryview | bytes) -> bytes:
         data = bytes(rgba)
@@ -107,7 +171,7 @@ class GifWriter(FrameWriter):
         durations = [10 * d for d in gif_delays_cs(len(frames), self.fps)]  # Pillow takes ms
         try:
             self._decode(frames[0]).save(
-                self.path,
+                self.partial,
                 format="GIF",
                 save_all=True,
                 append_images=self._images(),
@@ -117,10 +181,14 @@ class GifWriter(FrameWriter):
                 disposal=1,
             )
         except OSError as exc:
-            self.path.unlink(missing_ok=True)  # no half-written GIF left behind
-            raise AnimateError(f"{self.path}: cannot write the GIF: {exc}") from None
+            _remove(self.partial)  # never the target: an old GIF stays as it was
+            raise AnimateError(f"{self.path}: cannot write the GIF: {_why(exc)}") from None
+        except BaseException:  # Ctrl-C, MemoryError ...: no half-written temporary left behind
+            _remove(self.partial)
+            raise
         finally:
             self._frames = []
+        self._commit()
 
 
 class Mp4Writer(FrameWriter):
@@ -131,7 +199,7 @@ class Mp4Writer(FrameWriter):
         if width % 2 or height % 2:
             raise AnimateError(f"{path}: H.264 yuv420p needs an even frame size, got {width}x{height}")
         self._gen = imageio_ffmpeg.write_frames(
-            str(self.path),
+            str(self.partial),
             (width, height),
             pix_fmt_in="rgba",
             pix_fmt_out="yuv420p",
@@ -139,12 +207,16 @@ class Mp4Writer(FrameWriter):
             codec="libx264",
             quality=None,
             macro_block_size=2,
-            output_params=["-crf", "23", "-preset", "veryfast", "-movflags", "+faststart"],
+            output_params=["-crf", "23", "-preset", "veryfast", "-movflags", "+faststart", "-f", "mp4"],
         )
         try:
             self._gen.send(None)
         except (OSError, RuntimeError) as exc:
+            _remove(self.partial)
             raise AnimateError(f"{path}: cannot start ffmpeg: {exc}") from None
+        except BaseException:
+            _remove(self.partial)
+            raise
 
     def write(self, rgba: memoryview | bytes) -> None:
         data = self._check(rgba)
@@ -158,10 +230,48 @@ class Mp4Writer(FrameWriter):
         try:
             self._gen.close()
         except (OSError, RuntimeError) as exc:
+            _remove(self.partial)
             if not failed:
                 raise AnimateError(f"{self.path}: ffmpeg failed to finish the file: {exc}") from None
+        except BaseException:  # Ctrl-C while ffmpeg finishes
+            _remove(self.partial)
+            raise
         if failed:
-            self.path.unlink(missing_ok=True)
+            _remove(self.partial)  # never the target: an old MP4 stays as it was
+            return
+        why = _mp4_incomplete(self.partial)
+        if why:
+            _remove(self.partial)
+            raise AnimateError(f"{self.path}: ffmpeg did not finish the file ({why}); the old one is kept")
+        self._commit()
+
+
+def _mp4_incomplete(path: Path) -> str:
+    """'' when the file's top-level MP4 boxes span it exactly and include moov and mdat (ffmpeg
+    finished it), else what is wrong (ffmpeg died, the disk filled up)."""
+    try:
+        size = os.path.getsize(path)
+        seen: set[bytes] = set()
+        with open(path, "rb") as f:
+            pos = 0
+            while pos < size:
+                f.seek(pos)
+                head = f.read(16)
+                if len(head) < 8:
+                    return f"a truncated box at byte {pos}"
+                n, kind = int.from_bytes(head[:4], "big"), head[4:8]
+                if n == 1 and len(head) == 16:
+                    n = int.from_bytes(head[8:16], "big")
+                elif n == 0:
+                    n = size - pos
+                if n < 8 or pos + n > size:
+                    return f"the {kind.decode('latin-1')!r} box at byte {pos} is cut short"
+                seen.add(kind)
+                pos += n
+    except OSError as exc:
+        return _why(exc)
+    missing = [k.decode() for k in (b"moov", b"mdat") if k not in seen]
+    return f"no {' or '.join(missing)} box" if missing else ""
 
 
 def open_writer(path: Path, width: int, height: int, fps: float) -> FrameWriter:

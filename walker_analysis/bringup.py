@@ -50,7 +50,9 @@ __all__ = [
     "RunState",
     "UsageError",
     "build_parser",
+    "check_demo",
     "demo",
+    "demo_argv",
     "main",
     "make_plan",
     "node_argv",
@@ -188,16 +190,16 @@ def run(args: argparse.Namespace) -> int:
             print(line)
     else:
         print("bringup: no heel strike")
-    if args.record:
+    if args.record is not None:
         print(f"bag: {args.record}")
     return rc
 
 
-def demo(duration: float = 20.0, record: str | None = None) -> int:
-    """What `make demo` runs: UVPDW phi 0.01 -> 0.02 halfway, recorded."""
+def demo_argv(duration: float = 20.0, record: str | None = None) -> list[str]:
+    """The bringup flags of `make demo`: UVPDW phi 0.01 -> 0.02 halfway, recorded."""
     if record is None:
         record = str(Path("bags") / time.strftime("demo-%Y%m%d-%H%M%S"))
-    argv = [
+    return [
         "--duration",
         repr(float(duration)),
         "--swap-at",
@@ -207,7 +209,16 @@ def demo(duration: float = 20.0, record: str | None = None) -> int:
         "--record",
         record,
     ]
-    return main(argv)
+
+
+def check_demo(duration: float = 20.0, record: str | None = None) -> None:
+    """Check the demo's bringup flags as bringup would (UsageError), before anything runs."""
+    make_plan(build_parser().parse_args(demo_argv(duration, record)))
+
+
+def demo(duration: float = 20.0, record: str | None = None) -> int:
+    """What `make demo` runs: UVPDW phi 0.01 -> 0.02 halfway, recorded."""
+    return main(demo_argv(duration, record))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -45,6 +45,44 @@ class UsageError(ValueError):
     pass
 
 
+def _node_rule(flag: str, parameter: str, check: Any, value: Any) -> None:
+    """Apply a node's own validator to what a flag passes on; its reason, with the flag's name."""
+    from walker_sim.sim_config import ConfigError
+
+    try:
+        check(value)
+    except ConfigError as exc:
+        raise UsageError(str(exc).replace(f"{parameter}=", f"{flag}=", 1)) from None
+
+
+def check_node_flags(args: argparse.Namespace) -> None:
+    """Check what bringup passes to the nodes with the nodes' own validators (the same bounds and
+    reasons), before anything is started: a bad value refused by a node would leave a half-started
+    stack (and an empty bag)."""
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+
+    from walker_analysis.nodes.recorder_node import validate_parameter as recorder_rule
+    from walker_sim.sim_config import check_dynamic, check_rate, check_startup_timeout
+
+    try:
+        validate_namespace(args.namespace)
+    except InvalidNamespaceException as exc:
+        why = str(exc).splitlines()[0].removeprefix("Invalid namespace: ").rstrip(":")
+        raise UsageError(
+            f"--namespace {args.namespace!r} is invalid ({why}): expected an absolute ROS namespace "
+            "of letters, digits and '_' (e.g. /walker)"
+        ) from None
+    _node_rule("--duration", "duration", lambda v: check_dynamic("duration", v), float(args.duration))
+    if args.rate is not None:
+        _node_rule("--rate", "rate", check_rate, float(args.rate))
+    _node_rule("--startup-timeout", "startup_timeout", check_startup_timeout, float(args.startup_timeout))
+    if args.record is not None:
+        reason = recorder_rule("output", args.record)
+        if reason is not None:
+            raise UsageError(f"--record {args.record!r}: {reason.replace('-p output:=', '--record ')}")
+
+
 def make_plan(args: argparse.Namespace, available: Any = executables.available) -> Plan:
     """The nodes to start; checks the flags (UsageError) before anything is started."""
     from walker_control.errors import ControlError
@@ -53,10 +91,7 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
     from walker_sim.model import WalkerModel
     from walker_sim.parameters import Feet, WalkerParameters
 
-    if args.duration < 0 or not math.isfinite(args.duration):
-        raise UsageError(f"--duration={args.duration}: expected seconds of sim time >= 0")
-    if args.rate is not None and not 0.0 < args.rate <= 10000.0:
-        raise UsageError(f"--rate={args.rate}: expected a tick rate in (0, 10000] Hz")
+    check_node_flags(args)
     if args.params_file is not None and not os.path.isfile(args.params_file):
         raise UsageError(f"--params-file {args.params_file}: no such file")
     sim: dict[str, Any] = {}
@@ -131,7 +166,7 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
             waits.append("analysis")
         else:
             notes.append("analysis node not available: not started")
-    if args.record:
+    if args.record is not None:
         if not available("recorder"):
             raise UsageError("--record: the recorder node is not available in this build")
         nodes.append(NodeSpec("recorder", "recorder", {"output": str(args.record)}))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from walker_analysis.gait_cli import gait_summary
 from walker_analysis.limit_cycle import find_limit_cycle
+from walker_analysis.model_args import finite_float
 from walker_control.laws import make_law
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
@@ -33,8 +34,12 @@ DEMO_WIDTH = 640
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("demo", help="the paper's headline gaits, then a recorded bringup with a swap")
     p.add_argument("--offline", action="store_true", help="only the offline gaits (no ROS 2 stack)")
-    p.add_argument("--duration", type=float, default=20.0, help="bringup length in sim seconds")
-    p.add_argument("--record", default=None, help="bag directory (default: a new one under ./bags/)")
+    p.add_argument(
+        "--duration", type=finite_float, default=20.0, help="bringup length in sim seconds (as bringup's)"
+    )
+    p.add_argument(
+        "--record", default=None, help="bag directory to create (default: a new one under ./bags/)"
+    )
     p.set_defaults(func=run)
 
 
@@ -66,16 +71,24 @@ def offline_gaits(echo: Callable[[str], None] = print) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    offline_gaits()
-    if args.offline:
-        return 0
-    if importlib.util.find_spec("walker_analysis.bringup") is None:
-        print("(the ROS 2 bringup is not available in this build)")
-        return 0
-    bringup = importlib.import_module("walker_analysis.bringup")
+    online = not args.offline and importlib.util.find_spec("walker_analysis.bringup") is not None
     record = (
         args.record if args.record is not None else str(Path("bags") / time.strftime("demo-%Y%m%d-%H%M%S"))
     )
+    if online:
+        # the bringup's flags checked as bringup checks them, before the offline part runs
+        bringup = importlib.import_module("walker_analysis.bringup")
+        try:
+            bringup.check_demo(duration=args.duration, record=record)
+        except bringup.UsageError as exc:
+            print(f"walker demo: error: {exc}", file=sys.stderr)
+            return 2
+    offline_gaits()
+    if args.offline:
+        return 0
+    if not online:
+        print("(the ROS 2 bringup is not available in this build)")
+        return 0
     code = int(bringup.demo(duration=args.duration, record=record))
     if code == 0 or Path(record).is_dir():
         animation = animate_run(Path(record))

@@ -10,7 +10,13 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from walker_analysis.disturbance_args import add_disturbance_arguments, pushes_from_args, terrain_from_args
-from walker_analysis.model_args import UsageError, add_model_arguments, finite_float, model_and_law
+from walker_analysis.model_args import (
+    UsageError,
+    add_model_arguments,
+    check_gains,
+    finite_float,
+    model_and_law,
+)
 from walker_sim.errors import StateError
 from walker_sim.hybrid import StepRecord, simulate
 from walker_sim.model import WalkerModel
@@ -86,15 +92,22 @@ def disturbance_label(rec: StepRecord) -> str:
     return "; ".join(parts)
 
 
+GAINS_EPILOG = (
+    "A gain the controller does not read is refused (exit 2), as sweep refuses --param mu without "
+    "ctr: --phi applies to vpdw, uvpdw and ctr, --mu to ctr only (not to passive)."
+)
+
+
 def add_gait_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("gait", help="find the period-1 limit cycle and its stability")
+    p = sub.add_parser("gait", help="find the period-1 limit cycle and its stability", epilog=GAINS_EPILOG)
     add_model_arguments(p)
+    p.set_defaults(phi=None, mu=None)  # None = not given: check_gains refuses one the law ignores
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_gait)
 
 
 def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser("simulate", help="walk N steps and print one record per step")
+    p = sub.add_parser("simulate", help="walk N steps and print one record per step", epilog=GAINS_EPILOG)
     p.add_argument("--steps", type=int, required=True, help="number of steps (1..100000)")
     p.add_argument(
         "--initial",
@@ -104,6 +117,7 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
         help="state just after a heel strike [rad, rad, rad/s, rad/s] (default: the limit cycle)",
     )
     add_model_arguments(p)
+    p.set_defaults(phi=None, mu=None)
     add_disturbance_arguments(p)
     out = p.add_mutually_exclusive_group()
     out.add_argument("--json", action="store_true", help="JSON Lines, one object per step")
@@ -114,6 +128,7 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
 def run_gait(args: argparse.Namespace) -> int:
     from walker_analysis.limit_cycle import find_limit_cycle
 
+    check_gains(args)
     model, law = model_and_law(args)
     cycle = find_limit_cycle(model, law.torque_flagged)
     summary = gait_summary(model, cycle)
@@ -130,7 +145,9 @@ def _gait_text(model: WalkerModel, law: dict[str, Any], s: dict[str, Any]) -> st
         f"{k} = {v}" for k, v in law.items() if k != "torque_limit"
     )
     if not s["converged"]:
-        return f"{head}\nno gait: {s['reason']}"
+        reason = str(s["reason"])
+        # find_limit_cycle's reasons may already say "no gait: ..." (not twice)
+        return f"{head}\nno gait: {reason.removeprefix('no gait: ')}"
     fp = s["fixed_point"]
     mults = ", ".join(f"{abs(complex(*m)):.4f}" for m in s["floquet_multipliers"])
     return "\n".join(
@@ -152,6 +169,7 @@ def _gait_text(model: WalkerModel, law: dict[str, Any], s: dict[str, Any]) -> st
 def run_simulate(args: argparse.Namespace) -> int:
     if not 1 <= args.steps <= 100_000:
         raise UsageError(f"--steps={args.steps}: expected an integer in [1, 100000]")
+    check_gains(args)
     model, law = model_and_law(args)
     pushes = pushes_from_args(args, args.steps)
     terrain = terrain_from_args(args, args.steps, model.l)

@@ -13,7 +13,7 @@ from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, LAWS, ControlLaw, make_law
 from walker_sim.errors import ParameterError
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import SPECS, Feet, WalkerParameters
+from walker_sim.parameters import SPECS, TORQUE_LIMIT, Feet, WalkerParameters
 
 DEFAULT_PHI = 0.01  # rad, the paper's Fig. 8
 DEFAULT_MU = 2.5  # the paper's Fig. 3 (a)
@@ -68,7 +68,36 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     )
     c.add_argument("--phi", type=finite_float, default=DEFAULT_PHI, help="virtual slope phi [rad]")
     c.add_argument("--mu", type=finite_float, default=DEFAULT_MU, help="CTR torque ratio mu = u1/u2")
-    c.add_argument("--torque-limit", type=finite_float, default=DEFAULT_TORQUE_LIMIT, help="[N m]")
+    c.add_argument(
+        "--torque-limit",
+        type=finite_float,
+        default=DEFAULT_TORQUE_LIMIT,
+        help=f"saturation of every torque [N m], in {TORQUE_LIMIT.range_text()}",
+    )
+
+
+# The gains each law reads; a parser that defaults --phi/--mu to None (walker gait, simulate)
+# has a flag the chosen law does not read refused by check_gains (as sweep refuses --param mu
+# without ctr) instead of silently ignored.
+GAINS = {"passive": (), "vpdw": ("phi",), "uvpdw": ("phi",), "ctr": ("phi", "mu")}
+GAIN_DEFAULTS = {"phi": DEFAULT_PHI, "mu": DEFAULT_MU}
+
+
+def check_gains(args: argparse.Namespace) -> None:
+    """Refuse a --phi/--mu given (not None) that the controller does not read; fill in the defaults.
+
+    Only for parsers whose --phi/--mu default to None (call it before :func:`model_and_law`)."""
+    name = controller_name(args, Feet.parse(args.feet))
+    for gain, default in GAIN_DEFAULTS.items():
+        if getattr(args, gain, None) is None:
+            setattr(args, gain, default)
+        elif gain not in GAINS.get(name, (gain,)):
+            reads = ", ".join(f"--{g}" for g in GAINS[name]) or "no gain"
+            users = " or ".join(n for n, gains in GAINS.items() if gain in gains)
+            raise UsageError(
+                f"--{gain} does not apply to --controller {name} (it reads {reads}): "
+                f"drop it or use --controller {users}"
+            )
 
 
 def params_from_args(args: argparse.Namespace) -> WalkerParameters:
@@ -101,6 +130,10 @@ def controller_name(args: argparse.Namespace, feet: Feet) -> str:
 
 def law_from_args(args: argparse.Namespace, model: WalkerModel) -> ControlLaw:
     name = controller_name(args, model.feet)
+    try:
+        TORQUE_LIMIT.check(args.torque_limit)
+    except ParameterError as exc:
+        raise UsageError(f"--torque-limit={exc.value!r} is invalid: expected {exc.expected}") from None
     try:
         return make_law(name, model, phi=args.phi, mu=args.mu, torque_limit=args.torque_limit)
     except ControlError as exc:

@@ -65,12 +65,20 @@ class ParameterSpec:
         return f"{'[' if self.low_inclusive else '('}{self.low:g}, {self.high:g}]"
 
 
+# The smallest point mass [kg]. The mass matrix M(theta) has eigenvalues of order m_H l^2 and
+# m b^2, and M^-1 (torque limit) sets the joint accelerations: with a leg of 1e-20 kg the swing
+# leg's acceleration under the default 20 N m is ~1e22 rad/s^2 and the integrator's step underflows
+# (1e-300 kg divides by zero). From 1 g up, with the 1e4 kg maximum, the mass ratio stays <= 1e7, so
+# M is well-conditioned in double precision (round-off ~1e-16 * 1e7 = 1e-9) and the default
+# gaits' accelerations stay in the integrator's range.
+MIN_MASS = 1e-3
+
 # Table I of the paper: m_H = 10 kg, m = 5 kg, a = b = 0.5 m (l = a + b = 1 m).
 SPECS: dict[str, ParameterSpec] = {
     s.name: s
     for s in (
-        ParameterSpec("mass_hip", "kg", 10.0, 0.0, 1e4, False, "hip point mass m_H"),
-        ParameterSpec("mass_leg", "kg", 5.0, 0.0, 1e4, False, "leg point mass m"),
+        ParameterSpec("mass_hip", "kg", 10.0, MIN_MASS, 1e4, True, "hip point mass m_H"),
+        ParameterSpec("mass_leg", "kg", 5.0, MIN_MASS, 1e4, True, "leg point mass m"),
         ParameterSpec("a", "m", 0.5, 0.0, 100.0, False, "foot (tip) to leg mass distance"),
         ParameterSpec("b", "m", 0.5, 0.0, 100.0, False, "leg mass to hip distance"),
         ParameterSpec("radius", "m", 0.5, 0.0, 100.0, True, "foot radius R (0 = point feet)"),
@@ -78,6 +86,12 @@ SPECS: dict[str, ParameterSpec] = {
         ParameterSpec("gravity", "m/s^2", 9.81, 0.0, 100.0, False, "gravitational acceleration g"),
     )
 }
+
+# The saturation of every applied torque [N m] (the controllers' and the simulator's torque_limit;
+# not part of the model record, but bounded here so every CLI and node share the bound). Above
+# 1e6 N m a saturated law accelerates the default legs by > 1e6 rad/s^2: the integrator's step
+# underflows (1e10 N m fails at t = 0). The paper's gaits need |u| < 2 N m.
+TORQUE_LIMIT = ParameterSpec("torque_limit", "N m", 20.0, 0.0, 1e6, False, "saturation of every torque")
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from walker_sim.disturbances import MAX_PUSH, DisturbanceError, Terrain, random_terrain, terrain_from_steps
-from walker_sim.parameters import WalkerParameters
+from walker_sim.parameters import TORQUE_LIMIT, WalkerParameters
 from walker_sim.state import WalkerState
 
 
@@ -74,6 +74,27 @@ def check_range(name: str, value: float, low: float, high: float, unit: str, low
         )
 
 
+# Tick rate [Hz]: a tick is the controller's zero-order-hold period, 1/rate s of sim time. Below
+# 1 Hz a tick is longer than a whole step (~0.8 s) and 1/rate overflows to inf for tiny rates
+# (rate:=1e-300 ended in "cannot convert float infinity to integer").
+RATE_MIN, RATE_MAX = 1.0, 10_000.0
+STARTUP_TIMEOUT_MAX = 3600.0  # s
+
+
+def check_rate(value: Any) -> None:
+    """Validate the simulator's ``rate`` (ConfigError with the reason); bringup's --rate too."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"rate={value!r} is invalid: expected a double")
+    check_range("rate", value, RATE_MIN, RATE_MAX, "Hz")
+
+
+def check_startup_timeout(value: Any) -> None:
+    """Validate the simulator's ``startup_timeout`` (ConfigError); bringup's --startup-timeout too."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"startup_timeout={value!r} is invalid: expected a double")
+    check_range("startup_timeout", value, 0.0, STARTUP_TIMEOUT_MAX, "s")
+
+
 def check_dynamic(name: str, value: Any) -> None:
     """Validate one of DYNAMIC_PARAMS (raises ConfigError with the reason)."""
     if name == "hold_at_end":
@@ -89,7 +110,8 @@ def check_dynamic(name: str, value: Any) -> None:
     if name == "command_timeout":
         check_range(name, value, 0.0, 3600.0, "s (0 disables the watchdog)")
     elif name == "torque_limit":
-        check_range(name, value, 0.0, 1e6, "N m", low_open=True)
+        # the bound every CLI's --torque-limit has (walker_sim.parameters.TORQUE_LIMIT)
+        check_range(name, value, TORQUE_LIMIT.low, TORQUE_LIMIT.high, "N m", low_open=True)
     elif name == "fall_height":
         check_range(name, value, 0.0, 1.0, "(fraction of the leg length l)")
     elif name == "max_leg_angle":

@@ -54,11 +54,19 @@ def test_dynamics_and_impact_radius() -> None:
     assert flat.dynamics_radius == flat.impact_radius == 0.0
 
 
-@pytest.mark.parametrize("name", ["mass_hip", "mass_leg", "a", "b", "gravity"])
+@pytest.mark.parametrize("name", ["a", "b", "gravity"])
 @pytest.mark.parametrize("value", [-1.0, 0.0, -1e-12])
 def test_positive_quantities_reject_zero_and_negative(name: str, value: float) -> None:
-    # Masses, lengths and g must be > 0: the open lower bound is printed as "(0, ...".
+    # Lengths and g must be > 0: the open lower bound is printed as "(0, ...".
     _raises(name, "(0, ", **{name: value})
+
+
+@pytest.mark.parametrize("name", ["mass_hip", "mass_leg"])
+@pytest.mark.parametrize("value", [-1.0, 0.0, -1e-12, 1e-20, 1e-300, 0.000999])
+def test_masses_reject_values_below_one_gram(name: str, value: float) -> None:
+    # A near-massless leg or hip makes the mass matrix ill-conditioned (the integrator's step
+    # underflowed at 1e-20 kg, 1e-300 kg divided by zero): the closed bound is "[0.001, ...".
+    _raises(name, "[0.001, 10000] kg", **{name: value})
 
 
 @pytest.mark.parametrize("name", ["mass_hip", "mass_leg", "a", "b", "gravity", "radius", "slope"])
@@ -75,8 +83,8 @@ def test_non_finite_and_non_numbers_rejected(name: str, value: object) -> None:
 @pytest.mark.parametrize(
     ("name", "value", "range_text"),
     [
-        ("mass_hip", 1e4 * (1 + 1e-12), "(0, 10000] kg"),
-        ("mass_leg", 2e4, "(0, 10000] kg"),
+        ("mass_hip", 1e4 * (1 + 1e-12), "[0.001, 10000] kg"),
+        ("mass_leg", 2e4, "[0.001, 10000] kg"),
         ("gravity", 100.5, "(0, 100] m/s^2"),
         ("slope", 0.5 + 1e-12, "[-0.5, 0.5] rad"),
         ("slope", -0.5 - 1e-12, "[-0.5, 0.5] rad"),

@@ -44,6 +44,7 @@ recorded tick per topic; WARN once a tick went missing, ERROR after a write fail
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -141,8 +142,8 @@ def validate_parameter(name: str, value: Any) -> str | None:
             return "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\""
     elif name in ("discovery_period", "flush_period"):
         number = _number(value)
-        if number is None:
-            return f"{name} must be a number of seconds"
+        if number is None or not math.isfinite(number):
+            return f"{name}={value!r}: {name} must be a finite number of seconds"
         if name == "discovery_period" and number <= 0.0:
             return "discovery_period must be > 0 s"
         if number < 0.0:

@@ -25,7 +25,8 @@ from walker_sim.sim_config import (
     ConfigError,
     SimConfig,
     check_dynamic,
-    check_range,
+    check_rate,
+    check_startup_timeout,
     read_terrain,
     type_error_text,
 )
@@ -129,13 +130,13 @@ def declare_and_read(node: Node) -> SimConfig:
     except ParameterError as exc:
         raise ConfigError(str(exc)) from None
     rate = get("rate")
-    check_range("rate", rate, 0.0, 10_000.0, "Hz", low_open=True)
+    check_rate(rate)
     mode = get("mode")
     if mode not in MODES:
         raise ConfigError(f"mode={mode!r} is invalid: expected one of {', '.join(MODES)}")
     for name in DYNAMIC_PARAMS:
         check_dynamic(name, get(name))
-    check_range("startup_timeout", get("startup_timeout"), 0.0, 3600.0, "s")
+    check_startup_timeout(get("startup_timeout"))
     depth = get("queue_depth")
     if not 1 <= depth <= 100_000:
         raise ConfigError(f"queue_depth={depth!r} is invalid: expected an integer in [1, 100000]")

@@ -35,7 +35,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from walker_analysis import distributed
+from walker_analysis import distributed, outputs
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
 from walker_sim.batch import simulate_batch
 from walker_sim.hybrid import DEFAULT_TOLERANCES, SIMULATOR_LIMITS, Failure, engine_params, simulate_step
@@ -325,11 +325,10 @@ def run(args: argparse.Namespace) -> int:
         _int_flag("--workers", args.workers, 1, 256) if args.workers is not None else (os.cpu_count() or 1)
     )
     model, law = model_and_law(args)
-    out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"--out {args.out!r}: cannot create the directory: {exc.strerror}") from None
+        out = outputs.out_dir(args.out)
+    except outputs.OutputError as exc:
+        return outputs.report("basin", exc)
     t0 = time.monotonic()
     cycle = find_limit_cycle(model, law.torque_flagged)
     if not cycle.converged or cycle.fixed_point is None:
@@ -342,18 +341,24 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(len(cells), not args.no_progress)
     fn = functools.partial(run_chunk, job)
 
-    with distributed.open_executor(workers, args.scheduler) as ex:
-        parts = run_chunks(fn, chunks, ex, progress, lambda: cf.ProcessPoolExecutor(max_workers=workers))
+    try:
+        with distributed.open_executor(workers, args.scheduler) as ex:
+            parts = run_chunks(fn, chunks, ex, progress, lambda: distributed.process_pool(workers))
+    except KeyboardInterrupt:
+        return distributed.interrupted("basin", progress.done, len(cells), "cells", progress.enabled)
     results = [r for part in parts for r in part]
     wall = time.monotonic() - t0
     csv_path, png_path = out / "basin.csv", out / "basin.png"
-    write_csv(results, csv_path)
     title = ", ".join(
         [f"{args.feet} feet, R = {model.params.radius:g} m, slope {model.params.slope:g} rad"]
         + [f"{k} {v}" for k, v in law.describe().items() if k != "torque_limit"]
         + [f"{steps} steps, tol {tol:g}" + (f", rtol {rtol:g}" if rtol != DEFAULT_TOLERANCES.rtol else "")]
     )
-    plot(results, x, y, fp, png_path, title)
+    try:
+        write_csv(results, csv_path)
+        plot(results, x, y, fp, png_path, title)
+    except outputs.OutputError as exc:
+        return outputs.report("basin", exc)
     counts = {k: sum(1 for r in results if r[3] == k) for k in ("converged", "fell", "undecided")}
     summary = {
         "cells": len(results),
@@ -410,9 +415,7 @@ def write_csv(results: Sequence[CellResult], path: Path) -> None:
     for ix, iy, z, outcome, steps, reason in results:
         lines.append(f"{ix},{iy},{num(z[0])},{num(z[1])},{num(z[2])},{text(outcome)},{steps},{text(reason)}")
     lines.append("")
-    tmp = path.with_suffix(".csv.tmp")
-    tmp.write_text("\n".join(lines), newline="")
-    os.replace(tmp, path)
+    outputs.write_text(path, "\n".join(lines))
 
 
 def read_csv(path: Path) -> list[CellResult]:

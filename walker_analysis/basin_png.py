@@ -14,7 +14,6 @@ fixed point a red star with a black edge.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 from PIL import Image, ImageDraw, ImageFont
+
+from walker_analysis.outputs import atomic_path
 
 Font = ImageFont.FreeTypeFont | ImageFont.ImageFont
 
@@ -149,9 +150,8 @@ def draw(
 
     _colour_bar(img, d, steps, font)
     _legend(d, font, right)
-    tmp = path.with_name(path.name + ".tmp")
-    img.save(tmp, format="PNG")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        img.save(tmp, format="PNG")
 
 
 def _star(cx: float, cy: float, r: float) -> list[tuple[float, float]]:

@@ -8,13 +8,21 @@ over the chunks and returns the results in the chunks' order whatever the comple
 reporting each chunk as it completes. A chunk whose worker dies is run again (Dask reschedules it
 by itself; a broken local pool is replaced and the unfinished chunks resubmitted), so no cell is
 lost; an unreachable scheduler is one clear error within ``connect_timeout`` seconds.
+
+Ctrl-C (or any exception) in the parent cancels the queued chunks and terminates the local worker
+processes at once, rather than waiting for every queued chunk; the workers ignore SIGINT (the
+parent ends them) and end themselves when the parent dies (PR_SET_PDEATHSIG on Linux, and a
+check of the parent's pid before each chunk), so no worker outlives its command.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import os
 import re
+import signal
+import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
@@ -26,6 +34,11 @@ R = TypeVar("R")
 CONNECT_TIMEOUT = 5.0  # s
 MAX_RERUNS = 3  # times a chunk is run again after its worker died
 _ADDRESS = re.compile(r"^tcp://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.-]+):(\d{1,5})$")
+
+
+_PARENT: list[int] = []  # in a local pool's worker: the pid of the process that started it
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 class DistributedError(RuntimeError):
@@ -78,8 +91,63 @@ def open_executor(
     elif workers <= 1:
         yield InlineExecutor()
     else:
-        with cf.ProcessPoolExecutor(max_workers=workers) as pool:
+        pool = process_pool(workers)
+        try:
             yield pool
+        except BaseException:
+            stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _worker_init() -> None:
+    """A local pool worker: Ctrl-C is the parent's to handle; die with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _PARENT[:] = [os.getppid()]
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != _PARENT[0]:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _guarded(fn: Callable[[T], R], chunk: T) -> R:
+    """fn(chunk), unless this is a local pool worker whose parent has gone: then exit at once."""
+    if _PARENT and os.getppid() != _PARENT[0]:
+        os._exit(1)
+    return fn(chunk)
+
+
+def process_pool(workers: int) -> cf.ProcessPoolExecutor:
+    """A local process pool whose workers ignore SIGINT and die with this process."""
+    return cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+
+
+def stop_pool(pool: cf.Executor) -> None:
+    """Cancel the queued chunks and, for a local pool, terminate its workers now (no waiting
+    for the running chunks)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(timeout=2.0)
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=2.0)
+
+
+def interrupted(command: str, done: int, total: int, unit: str, progress_shown: bool) -> int:
+    """The one line of a run stopped by Ctrl-C (nothing written); exit code 130."""
+    if progress_shown:
+        sys.stderr.write("\n")
+    print(f"walker {command}: interrupted: {done} of {total} {unit} done, nothing written", file=sys.stderr)
+    return 130
 
 
 def _broken_pool(exc: BaseException) -> bool:
@@ -126,9 +194,13 @@ def run_chunks(
     todo = list(range(len(chunks)))
     ex: cf.Executor = executor if executor is not None else InlineExecutor()
     fresh: list[cf.Executor] = []
+    ok = False
     try:
         for attempt in range(MAX_RERUNS + 1):
-            futures = {ex.submit(fn, chunks[i]): i for i in todo}
+            if isinstance(ex, cf.ProcessPoolExecutor):  # local workers check their parent first
+                futures = {ex.submit(_guarded, fn, chunks[i]): i for i in todo}
+            else:
+                futures = {ex.submit(fn, chunks[i]): i for i in todo}
             lost: list[int] = []
             broken = False
             for fut in cf.as_completed(futures):
@@ -157,7 +229,11 @@ def run_chunks(
                     )
                 ex = make_executor()
                 fresh.append(ex)
+        ok = True
     finally:
         for f in fresh:
-            f.shutdown(wait=True, cancel_futures=True)
+            if ok:
+                f.shutdown(wait=True, cancel_futures=True)
+            else:
+                stop_pool(f)
     return [results[i] for i in range(len(chunks))]

@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.offline import SampledRun, load_bag, simulate_samples
+from walker_analysis.outputs import OutputError, out_dir, report, save_figure
 from walker_analysis.steps import find_strikes, running_quantities
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
@@ -201,8 +202,10 @@ def fig_orbit_arrows(windows: Sequence[Window], title: str, path: Path, contact:
         ax.legend(fontsize=7, loc="lower left" if not contact else "center left")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def fig_projections(windows: Sequence[Window], bound: float | None, path: Path) -> None:
@@ -222,8 +225,10 @@ def fig_projections(windows: Sequence[Window], bound: float | None, path: Path) 
     axes[0][0].set_ylabel("projection coefficient [N]")
     fig.suptitle("Orthogonal projections of $f_1$, $f_2$, $f_g$ on $\\dot r_g$ (Eq. 16-18)")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def fig_perp(windows: Sequence[Window], path: Path) -> None:
@@ -242,8 +247,10 @@ def fig_perp(windows: Sequence[Window], path: Path) -> None:
     )
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def fig_time_histories(w: Window, title: str, path: Path, virtual: bool = False) -> None:
@@ -291,8 +298,10 @@ def fig_time_histories(w: Window, title: str, path: Path, virtual: bool = False)
         a.set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 def _draw_stick(ax: Any, model: WalkerModel, t1: float, t2: float, x_off: float, alpha: float) -> None:
@@ -335,8 +344,10 @@ def fig_sticks(windows: Sequence[Window], path: Path) -> None:
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("x [m] (world)")
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 # --- the two sources -------------------------------------------------------------------------------
@@ -473,15 +484,17 @@ def run(args: argparse.Namespace) -> int:
     unknown = [x for x in only if x not in FIGURES]
     if unknown or not only:
         raise UsageError(f"--only {args.only!r}: expected a comma-separated subset of {','.join(FIGURES)}")
-    out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"walker figures: cannot create {out}: {exc.strerror}", file=sys.stderr)
-        return 1
-    if args.bag is None:
-        paper_figures(out, only)
-        return 0
+        out = out_dir(args.out)
+        if args.bag is None:
+            paper_figures(out, only)
+            return 0
+        return _bag_run(args, out, only)
+    except OutputError as exc:
+        return report("figures", exc)
+
+
+def _bag_run(args: argparse.Namespace, out: Path, only: Sequence[str]) -> int:
     from walker_analysis.bag.errors import BagError
 
     try:

@@ -20,6 +20,7 @@ from typing import Any
 
 from walker_analysis.gait_cli import gait_summary
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
+from walker_analysis.outputs import OutputError, out_dir, report, save_figure
 from walker_analysis.robustness import (
     MAX_AFTER,
     PHASE_TOLERANCE,
@@ -68,12 +69,10 @@ def run(args: argparse.Namespace) -> int:
 
     after = parse_after(args.after)
     model, law = model_and_law(args)
-    out = Path(args.out) if args.out is not None else None
-    if out is not None:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise UsageError(f"--out {args.out!r}: cannot create the directory: {exc.strerror}") from None
+    try:
+        out = out_dir(args.out) if args.out is not None else None
+    except OutputError as exc:
+        return report("robustness", exc)
     t0 = time.monotonic()
     cycle = find_limit_cycle(model, law.torque_flagged)
     summary = gait_summary(model, cycle)
@@ -87,7 +86,10 @@ def run(args: argparse.Namespace) -> int:
     result: dict[str, Any] = {"gait": summary, **robustness(gait, after)}
     written = []
     if out is not None:
-        written = write_figures(gait, after, result, out)
+        try:
+            written = write_figures(gait, after, result, out)
+        except OutputError as exc:
+            return report("robustness", exc)
     result["figures"] = [str(p) for p in written]
     result["wall_time"] = time.monotonic() - t0
     if args.json:
@@ -162,8 +164,10 @@ def write_figures(gait: Gait, after: int, result: dict[str, Any], out: Path) -> 
     fig.suptitle(f"recovery after forward pushes (max {top:.4g} N s)")
     fig.tight_layout()
     paths.append(out / "recovery.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, paths[-1], dpi=110)
+    finally:
+        plt.close(fig)
     # largest survivable push against the phase of the step
     curve = push_phase_curve(gait, after)
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -178,8 +182,10 @@ def write_figures(gait: Gait, after: int, result: dict[str, Any], out: Path) -> 
     ax.legend()
     fig.tight_layout()
     paths.append(out / "push_phase.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, paths[-1], dpi=110)
+    finally:
+        plt.close(fig)
     result["push_phase"] = [{"phase": s, "forward": f, "backward": b} for s, f, b in curve]
     return paths
 

@@ -17,19 +17,20 @@ Floquet multiplier (and the max forward push with ``--metrics robustness``).
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import copy
 import csv
 import functools
+import io
 import math
 import os
+import re
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from walker_analysis import distributed
+from walker_analysis import distributed, outputs
 from walker_analysis.model_args import UsageError, add_model_arguments, controller_name, model_and_law
 from walker_analysis.sweep_plots import plot, plot_map, plot_robustness
 from walker_sim.errors import WalkerSimError
@@ -89,10 +90,36 @@ def parse_values(text: str) -> list[float]:
         raise UsageError(
             f"--values {text!r}: STEP {step:g} goes away from STOP {stop:g} (START {start:g}); flip its sign"
         )
-    count = math.floor((stop - start) / step + 1e-9) + 1
+    span = (stop - start) / step
+    if not span <= MAX_POINTS:  # also inf: a STEP so small the count overflows
+        raise UsageError(
+            f"--values {text!r}: more than {MAX_POINTS} points ({_count_text(span)}): "
+            f"expected at most {MAX_POINTS}; use a larger STEP"
+        )
+    count = math.floor(span + 1e-9) + 1
     if count > MAX_POINTS:
-        raise UsageError(f"--values {text!r}: {count} points, at most {MAX_POINTS}; use a larger STEP")
+        raise UsageError(
+            f"--values {text!r}: {count} points: expected at most {MAX_POINTS}; use a larger STEP"
+        )
     return [round(start + i * step, 12) for i in range(count)]  # 0.3, not 0.30000000000000004
+
+
+def _count_text(span: float) -> str:
+    """About how many points, readably: 1001, or 1.5e+297 rather than 298 digits."""
+    return f"about {span + 1:.3g}" if math.isfinite(span) else "too many to count"
+
+
+def check_values(args: argparse.Namespace, param: str, flag: str, text: str, values: Sequence[float]) -> None:
+    """Every value must make a valid model and law (as `walker gait` checks them), else UsageError
+    naming the first bad one and the valid range (from the model's own check)."""
+    for value in values:
+        try:
+            model_and_law(argparse.Namespace(**{**vars(args), param: value}))
+        except (UsageError, WalkerSimError, ValueError) as exc:
+            raise UsageError(
+                f"{flag} {text!r}: {param}={value:g} is outside the valid range ({exc}); "
+                "expected START and STOP within it"
+            ) from None
 
 
 def _args_for(args: argparse.Namespace, value: float, value2: float | None = None) -> argparse.Namespace:
@@ -293,16 +320,19 @@ def run_sweep(
             progress.update(row)
 
     with distributed.open_executor(workers, getattr(args, "scheduler", None)) as ex:
-        parts = distributed.run_chunks(fn, chunks, ex, done, lambda: cf.ProcessPoolExecutor(workers))
+        parts = distributed.run_chunks(fn, chunks, ex, done, lambda: distributed.process_pool(workers))
     return sorted((r for part in parts for r in part), key=lambda r: r["index"])
 
 
 def write_csv(rows: Sequence[dict[str, Any]], path: Path, fields: Sequence[str] = CSV_FIELDS) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n", extrasaction="ignore")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in fields})
+    """The rows as CSV, written whole to a temporary file, then renamed over ``path``
+    (:mod:`walker_analysis.outputs`: an earlier file stays intact on any failure)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n", extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r.get(k, "") for k in fields})
+    outputs.write_text(path, buf.getvalue())
 
 
 def sweep_title(args: argparse.Namespace, ctrl: str) -> str:
@@ -321,7 +351,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     _configure(p)
 
 
+# a negative START (``--values -1:1:0.5``) is a value, not a flag; argparse's own test takes only
+# plain negative numbers as values
+_NEGATIVE_VALUE = re.compile(r"^-(\d|\.\d)[0-9.eE:+-]*$")
+
+
 def _configure(p: argparse.ArgumentParser) -> None:
+    p._negative_number_matcher = _NEGATIVE_VALUE
     p.add_argument("--param", choices=PARAMS, required=True, help="the swept parameter")
     p.add_argument(
         "--values", required=True, metavar="START:STOP:STEP", help="inclusive range, e.g. 2.5:8:0.5"
@@ -381,22 +417,40 @@ def _check_param2(args: argparse.Namespace, n_values: int) -> list[float] | None
 def run(args: argparse.Namespace) -> int:
     values = parse_values(args.values)
     check_args(args)
+    check_values(args, args.param, "--values", args.values, values)
     values2 = _check_param2(args, len(values))
+    if values2 is not None:
+        check_values(args, args.param2, "--values2", args.values2, values2)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
         raise UsageError(f"--jobs {jobs}: expected at least 1")
     if args.scheduler is not None:
         distributed.check_scheduler_address(args.scheduler)
-    if values2 is not None:
-        return _run_map(args, values, values2, jobs)
-    out = Path(args.out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"walker sweep: cannot create {out}: {exc.strerror}", file=sys.stderr)
-        return 1
-    progress = Progress(len(values), not args.no_progress)
-    rows = run_sweep(args, values, jobs, progress)
+        out = outputs.out_dir(args.out)
+        if values2 is not None:
+            return _run_map(args, out, values, values2, jobs)
+        return _run_line(args, out, values, jobs)
+    except outputs.OutputError as exc:
+        return outputs.report("sweep", exc)
+
+
+def _interruptible(
+    args: argparse.Namespace, values: Sequence[float], jobs: int, values2: Sequence[float] | None = None
+) -> list[dict[str, Any]] | int:
+    """run_sweep's rows, or 130 after Ctrl-C (one line, nothing written)."""
+    total = len(values) * (len(values2) if values2 is not None else 1)
+    progress = Progress(total, not args.no_progress)
+    try:
+        return run_sweep(args, values, jobs, progress, values2)
+    except KeyboardInterrupt:
+        return distributed.interrupted("sweep", progress.done, total, "points", progress.enabled)
+
+
+def _run_line(args: argparse.Namespace, out: Path, values: list[float], jobs: int) -> int:
+    rows = _interruptible(args, values, jobs)
+    if isinstance(rows, int):
+        return rows
     csv_path, png_path = out / f"sweep_{args.param}.csv", out / f"sweep_{args.param}.png"
     robust = args.metrics == "robustness"
     write_csv(rows, csv_path, (*CSV_FIELDS, *ROBUSTNESS_FIELDS) if robust else CSV_FIELDS)
@@ -412,15 +466,12 @@ def run(args: argparse.Namespace) -> int:
     return 0 if n_ok else 1
 
 
-def _run_map(args: argparse.Namespace, values: list[float], values2: list[float], jobs: int) -> int:
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"walker sweep: cannot create {out}: {exc.strerror}", file=sys.stderr)
-        return 1
-    progress = Progress(len(values) * len(values2), not args.no_progress)
-    rows = run_sweep(args, values, jobs, progress, values2)
+def _run_map(
+    args: argparse.Namespace, out: Path, values: list[float], values2: list[float], jobs: int
+) -> int:
+    rows = _interruptible(args, values, jobs, values2)
+    if isinstance(rows, int):
+        return rows
     stem = f"sweep_{args.param}_{args.param2}"
     csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
     robust = args.metrics == "robustness"

@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from walker_analysis.outputs import save_figure
+
 PARAM_LABEL = {
     "mu": "torque ratio mu = u1/u2 [-]",
     "phi": "virtual slope phi [rad]",
@@ -66,8 +68,10 @@ def plot(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> 
     axes[0, 0].legend(handles, labels, fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def plot_robustness(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> None:
@@ -95,8 +99,10 @@ def plot_robustness(rows: Sequence[dict[str, Any]], param: str, path: Path, titl
     axes[1].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 MAP_PANELS = (
@@ -146,5 +152,7 @@ def plot_map(
         ax.set_title(label.split(" [")[0])
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure(fig, path, dpi=110)
+    finally:
+        plt.close(fig)

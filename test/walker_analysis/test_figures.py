@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from collections.abc import Iterator
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
@@ -59,7 +60,8 @@ def drawn(monkeypatch: pytest.MonkeyPatch) -> Iterator[dict[str, Figure]]:
     real = Figure.savefig
 
     def savefig(self: Figure, fname: Any, *args: Any, **kwargs: Any) -> None:
-        saved[Path(fname).name] = self
+        name = Path(fname).name  # the target's, not that of the temporary it is written to
+        saved[re.sub(r"^\.(.+)\.[^.]+\.tmp$", r"\1", name)] = self
         real(self, fname, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", savefig)

@@ -44,3 +44,19 @@ def write_track_bag(
             com = (float(tr.com_x[k]), 0.0, float(tr.com_z[k]))
             w.write(f"{NS}/com_pose", encode_pose_stamped(t_ns, com), t_ns)
     return path
+
+
+def run_animate(*argv: str) -> tuple[int, str, str]:
+    """``walker animate ARGV`` in this process: (exit code, stdout, stderr)."""
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    from walker_analysis.animate import cli as animate_cli
+
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = animate_cli.main(list(argv))
+        except SystemExit as exc:
+            code = int(exc.code or 0)
+    return code, out.getvalue(), err.getvalue()

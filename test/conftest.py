@@ -45,6 +45,13 @@ def record_bringup() -> Callable[..., Path]:
     return fn
 
 
+@pytest.fixture(scope="session")
+def bag_stamps() -> Callable[..., list[int]]:
+    """bag_stamps(reader, topic, msg_type) -> the stamps [ns] of a topic's messages in a bag."""
+    fn: Callable[..., list[int]] = load_stack_helpers().Stack.bag_stamps
+    return fn
+
+
 @pytest.fixture
 def make_stack() -> Iterator[Callable[[int], Any]]:
     """make_stack(domain_id) -> Stack; every stack made is closed (children killed) afterwards."""

@@ -41,16 +41,6 @@ CTL = "uvpdw_controller"
 PERIOD_NS = 2_000_000  # 500 Hz: tick k is stamped k * PERIOD_NS exactly
 
 
-def _bag_stamps(reader: BagReader, topic: str, msg_type: Any) -> list[int]:
-    """The stamps [ns] of ``topic``'s messages in the bag, in order (a Header's, or a Clock's)."""
-    out = []
-    for m in reader.messages(topics=[topic]):
-        msg = deserialize_message(m.data, msg_type)
-        stamp = msg.clock if msg_type is Clock else msg.header.stamp
-        out.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
-    return out
-
-
 def _lockstep(duration: float, **extra: Any) -> dict[str, Any]:
     return {
         "mode": "lockstep",
@@ -186,7 +176,7 @@ def test_composed_run_with_a_frozen_recorder_loses_no_tick(make_stack: Any, tmp_
     assert commands[:ticks] == expected[:ticks]  # the answer to every tick that was run
 
 
-def test_bringup_compose_records_every_tick(tmp_path: Path) -> None:
+def test_bringup_compose_records_every_tick(tmp_path: Path, bag_stamps: Any) -> None:
     bag = tmp_path / "bag"
     env = executables.child_env()
     env["ROS_DOMAIN_ID"] = "173"
@@ -227,11 +217,11 @@ def test_bringup_compose_records_every_tick(tmp_path: Path) -> None:
             ("/walker/com_pose", PoseStamped),
             ("/clock", Clock),
         ):
-            stamps = _bag_stamps(reader, topic, msg_type)
+            stamps = bag_stamps(reader, topic, msg_type)
             assert stamps == expected, (topic, len(stamps), stamps[:2], stamps[-2:])
         for controller in (CTL, f"{CTL}_b"):  # the active one and the standby swapped to
             topic = f"/walker/{controller}/effort_command"
-            commands = _bag_stamps(reader, topic, JointState)
+            commands = bag_stamps(reader, topic, JointState)
             # the answer to every tick the simulator ran; the one to its final state (after which
             # it stops) may come too late for the composed controller's own stop
             assert commands[:ticks] == expected[:ticks], (topic, len(commands), commands[:2])

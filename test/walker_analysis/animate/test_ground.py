@@ -4,14 +4,12 @@ walker meets them, a random terrain; from a bag (heel_strike ground_step, com_po
 
 from __future__ import annotations
 
-import io
 import math
-from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
 import numpy as np
 import pytest
-from animate_bags import write_track_bag
+from animate_bags import run_animate, write_track_bag
 
 from walker_analysis.animate import cli as animate_cli
 from walker_analysis.animate.render import Renderer, level_at
@@ -26,14 +24,7 @@ from walker_sim.parameters import Feet, WalkerParameters
 DOWN, UP = 0.03, -0.015  # m at the heel strikes ending steps 3 and 5
 
 
-def _animate(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            code = animate_cli.main(list(argv))
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
+_animate = run_animate
 
 
 @pytest.fixture(scope="module")

@@ -7,15 +7,13 @@ or read, in one line with exit 2 (frame and duration limits, --swap-at, unwritab
 from __future__ import annotations
 
 import errno
-import io
 import os
 from collections.abc import Iterator
-from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 from typing import Any
 
 import pytest
-from animate_bags import write_track_bag
+from animate_bags import run_animate, write_track_bag
 
 from walker_analysis.animate import cli as animate_cli
 from walker_analysis.animate import sources, writers
@@ -28,14 +26,7 @@ from walker_sim.parameters import Feet, WalkerParameters
 SHORT = ["--duration", "0.6", "--fps", "10", "--width", "640", "--no-progress"]  # 6 frames
 
 
-def _animate(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with redirect_stdout(out), redirect_stderr(err):
-        try:
-            code = animate_cli.main(list(argv))
-        except SystemExit as exc:
-            code = int(exc.code or 0)
-    return code, out.getvalue(), err.getvalue()
+_animate = run_animate
 
 
 def _one_line(err: str, *needles: str) -> str:

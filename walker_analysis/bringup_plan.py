@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import shlex
 from dataclasses import dataclass, field
 from typing import Any
@@ -55,24 +56,44 @@ def _node_rule(flag: str, parameter: str, check: Any, value: Any) -> None:
         raise UsageError(str(exc).replace(f"{parameter}=", f"{flag}=", 1)) from None
 
 
+NAMESPACE_MAX_LENGTH = 245  # characters, what rmw's validate_namespace accepts (Jazzy)
+_NAMESPACE_CHARS = re.compile(r"^[A-Za-z0-9_/]*$")
+
+
+def namespace_problem(ns: str) -> str | None:
+    """Why ``ns`` is not a valid ROS namespace, or None: rmw's rules (rclpy.validate_namespace;
+    test_flag_bounds checks that the two agree), written out so that this pure module needs no
+    rclpy."""
+    if not ns:
+        return "it must not be empty"
+    if not ns.startswith("/"):
+        return "it must be absolute, leading with a '/'"
+    if not _NAMESPACE_CHARS.match(ns):
+        return "it must not contain characters other than letters, digits, '_' and '/'"
+    if "//" in ns:
+        return "it must not contain repeated '/'"
+    if ns != "/" and ns.endswith("/"):
+        return "it must not end with a '/'"
+    if any(token[:1].isdigit() for token in ns.split("/")):
+        return "no token may start with a digit"
+    if len(ns) > NAMESPACE_MAX_LENGTH:
+        return f"it must be at most {NAMESPACE_MAX_LENGTH} characters"
+    return None
+
+
 def check_node_flags(args: argparse.Namespace) -> None:
     """Check what bringup passes to the nodes with the nodes' own validators (the same bounds and
     reasons), before anything is started: a bad value refused by a node would leave a half-started
     stack (and an empty bag)."""
-    from rclpy.exceptions import InvalidNamespaceException
-    from rclpy.validate_namespace import validate_namespace
-
-    from walker_analysis.nodes.recorder_node import validate_parameter as recorder_rule
+    from walker_analysis.recorder_params import validate_parameter as recorder_rule
     from walker_sim.sim_config import check_dynamic, check_rate, check_startup_timeout
 
-    try:
-        validate_namespace(args.namespace)
-    except InvalidNamespaceException as exc:
-        why = str(exc).splitlines()[0].removeprefix("Invalid namespace: ").rstrip(":")
+    why = namespace_problem(args.namespace)
+    if why is not None:
         raise UsageError(
             f"--namespace {args.namespace!r} is invalid ({why}): expected an absolute ROS namespace "
             "of letters, digits and '_' (e.g. /walker)"
-        ) from None
+        )
     _node_rule("--duration", "duration", lambda v: check_dynamic("duration", v), float(args.duration))
     if args.rate is not None:
         _node_rule("--rate", "rate", check_rate, float(args.rate))

@@ -10,7 +10,7 @@ from walker_analysis import bringup
 from walker_analysis.bringup_plan import check_node_flags
 from walker_analysis.cli import main as walker_main
 from walker_analysis.gait_cli import _gait_text
-from walker_analysis.nodes.recorder_node import validate_parameter as recorder_rule
+from walker_analysis.recorder_params import validate_parameter as recorder_rule
 from walker_sim.errors import ParameterError
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import WalkerParameters
@@ -131,3 +131,23 @@ def test_demo_checks_before_running(
 def test_recorder_refuses_nan_periods(name: str) -> None:
     reason = recorder_rule(name, float("nan"))
     assert reason is not None and "finite" in reason
+
+
+NAMESPACES = ["/walker", "", "walker", "/a//b", "/a/", "/", "/9a", "/a/9b", "/a b", "/a-b", "/ä", "/~"]
+NAMESPACES += ["/a_1/b_2", "/_a", "/" + "a" * 244, "/" + "a" * 245, "/x/" + "b" * 300]
+
+
+@pytest.mark.parametrize("ns", NAMESPACES, ids=lambda n: repr(n[:12]) + f"[{len(n)}]")
+def test_the_namespace_rule_is_rclpys(ns: str) -> None:
+    # bringup_plan is pure (no rclpy): its written-out rule must accept exactly what rmw accepts
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+
+    from walker_analysis.bringup_plan import namespace_problem
+
+    try:
+        validate_namespace(ns)
+        valid = True
+    except InvalidNamespaceException:
+        valid = False
+    assert (namespace_problem(ns) is None) == valid, (ns[:20], len(ns), namespace_problem(ns))

@@ -44,7 +44,6 @@ recorded tick per topic; WARN once a tick went missing, ERROR after a write fail
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from collections.abc import Sequence
@@ -84,8 +83,9 @@ from walker_analysis.bag.ticks import (
     run_start,
     stamp_ns,
 )
-from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, MIN_BAG_SIZE, BagWriter
+from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 from walker_analysis.nodes.batched_takes import BatchedTakes
+from walker_analysis.recorder_params import EXECUTORS, validate_parameter
 from walker_sim.ros_contract import ERROR, OK, WARN, Diagnostics
 from walker_sim.ros_runtime import (
     RosArgumentsError,
@@ -102,7 +102,6 @@ EXIT_BAG_ERROR = 1
 EXIT_BAD_PARAMETERS = 2
 DEFAULT_EXCLUDED = frozenset({"/rosout", "/parameter_events"})
 DRAIN_TIMEOUT_S = 2.0
-EXECUTORS = ("events", "single")
 LOSS_WARNING_PERIOD_S = 1.0
 BATCH_S = 0.002  # s: the longest a message waits before the recorder takes it (spin_batched)
 
@@ -122,47 +121,6 @@ class RecorderSettings:
 
 def normalize_topic(name: str) -> str:
     return name if name.startswith("/") else "/" + name
-
-
-def _number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    return float(value)
-
-
-def validate_parameter(name: str, value: Any) -> str | None:
-    """The reason ``value`` is not acceptable for parameter ``name``, or None."""
-    if name == "output":
-        if not isinstance(value, str) or not value.strip():
-            return "output must be the path of the bag directory to create (e.g. -p output:=bags/run1)"
-    elif name == "topics":
-        if value is None:
-            return None
-        if not isinstance(value, list | tuple) or not all(isinstance(t, str) and t.strip("/") for t in value):
-            return "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\""
-    elif name in ("discovery_period", "flush_period"):
-        number = _number(value)
-        if number is None or not math.isfinite(number):
-            return f"{name}={value!r}: {name} must be a finite number of seconds"
-        if name == "discovery_period" and number <= 0.0:
-            return "discovery_period must be > 0 s"
-        if number < 0.0:
-            return f"{name} must be >= 0 s"
-    elif name == "chunk_size":
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1024:
-            return "chunk_size must be an integer >= 1024 bytes"
-    elif name == "max_bag_size":
-        if isinstance(value, bool) or not isinstance(value, int) or (value != 0 and value < MIN_BAG_SIZE):
-            return f"max_bag_size must be 0 (no split) or an integer >= {MIN_BAG_SIZE} bytes"
-    elif name == "max_bag_duration":
-        number = _number(value)
-        if number is None or not (number >= 0.0 and number != float("inf")):
-            return "max_bag_duration must be a finite number of seconds >= 0 (0 = no split)"
-    elif name == "fsync" and not isinstance(value, bool):
-        return "fsync must be true or false"
-    elif name == "executor" and value not in EXECUTORS:
-        return f"executor must be one of {', '.join(EXECUTORS)}"
-    return None
 
 
 def qos_from_rclpy(profile: QoSProfile) -> QosProfile:

@@ -17,9 +17,13 @@ from collections.abc import Sequence
 from typing import Any
 
 from walker_analysis.disturbed import annotate
-from walker_analysis.model_args import add_model_arguments, finite_float, params_from_args
+from walker_analysis.model_args import UsageError, add_model_arguments, finite_float, params_from_args
 from walker_analysis.run_bag import load_bag
 from walker_analysis.steps import STEP_FIELDS, StepMetrics
+from walker_control.errors import ControlError
+from walker_control.laws import make_law
+from walker_sim.model import WalkerModel
+from walker_sim.parameters import Feet, WalkerParameters
 
 
 def _fmt(v: Any) -> str:
@@ -80,12 +84,34 @@ def add_model_arguments_optional(p: argparse.ArgumentParser) -> None:
             g._add_action(action)
 
 
-def run(args: argparse.Namespace) -> int:
-    from walker_analysis.bag.errors import BagError
+def _check_flags(args: argparse.Namespace) -> WalkerParameters | None:
+    """The model of the flags (None without --feet); UsageError for an out-of-range value.
 
-    params = params_from_args(args) if getattr(args, "feet", None) is not None else None
+    Given flags are checked even without --feet (they are then used only as a fallback), the same
+    way `walker gait`/`simulate` check them, and --phi as their controllers do."""
+    if not str(args.bag).strip():
+        raise UsageError("empty bag path: give a bag directory or a .mcap file (e.g. bags/run1)")
+    checked = argparse.Namespace(**vars(args))
+    if checked.feet is None:
+        checked.feet = Feet.SEMICIRCULAR.value
+    params = params_from_args(checked)
+    phi = getattr(args, "phi", None)
+    if phi is not None:
+        try:
+            make_law("uvpdw", WalkerModel(params), phi=phi)
+        except ControlError as exc:
+            raise UsageError(f"--phi={phi!r} is invalid: {str(exc).split(': ', 1)[-1]}") from None
+    return params if args.feet is not None else None
+
+
+def run(args: argparse.Namespace) -> int:
+    from walker_analysis.bag.errors import BagError, BagPathError
+
+    params = _check_flags(args)
     try:
         run_ = load_bag(args.bag, args.namespace, params, with_com=False)  # steps need joint states only
+    except BagPathError as exc:  # empty path, a FIFO or device: bad usage
+        raise UsageError(str(exc)) from None
     except BagError as exc:
         print(f"walker analyze: {exc}", file=sys.stderr)
         return 1

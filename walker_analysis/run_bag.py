@@ -43,6 +43,30 @@ def _pick_topic(topics: dict[str, str], basename: str, type_name: str, namespace
     return cands[0] if cands else None
 
 
+def _namespace_of(topic: str) -> str:
+    return topic.rsplit("/", 1)[0] or "/"
+
+
+def _no_joint_states(path: str | Path, topics: dict[str, str], namespace: str | None) -> str:
+    """The error for a bag without (the namespace's) joint_states: what there is instead."""
+    states = sorted(n for n, t in topics.items() if t == JOINT_STATE and "/analysis/" not in n)
+    if namespace is not None:
+        want = "/" + "/".join(p for p in (namespace.strip("/"), "joint_states") if p)
+        have = sorted({_namespace_of(n) for n in states})
+        if have:
+            return (
+                f"{path}: no joint_states topic in namespace {namespace!r} (no {want}); the bag has "
+                f"joint_states in namespace(s) {', '.join(have)}: use --namespace with one of them"
+            )
+        listed = ", ".join(sorted(topics)) or "none"
+        return (
+            f"{path}: no joint_states topic in namespace {namespace!r} (no {want} of type {JOINT_STATE}), "
+            f"nor in any other; the bag's topics: {listed}"
+        )
+    listed = ", ".join(sorted(topics)) or "none"
+    return f"{path}: no joint_states topic of type {JOINT_STATE} in the bag; its topics: {listed}"
+
+
 def load_bag(
     path: str | Path,
     namespace: str | None = None,
@@ -63,7 +87,7 @@ def load_bag(
         topics = {t.name: t.type for t in reader.topics()}
         js = _pick_topic(topics, "joint_states", JOINT_STATE, namespace)
         if js is None:
-            raise UsageError(f"{path}: no joint_states topic of type {JOINT_STATE} in the bag")
+            raise UsageError(_no_joint_states(path, topics, namespace))
         hs = _pick_topic(topics, "heel_strike", STRING, namespace)
         md = _pick_topic(topics, "model_description", STRING, namespace)
         st = _pick_topic(topics, "status", STRING, namespace)

@@ -2,7 +2,8 @@
 
 The main ``walker`` command adds these with :func:`add_bag_parser` and dispatches to
 :func:`run_bag`; ``python -m walker_analysis.bag.cli info BAG`` runs them standalone.
-Exit status: 0 success, 1 bag error (one line on stderr, no traceback), 2 bad usage. ``info``
+Exit status: 0 success, 1 bag error (one line on stderr, no traceback), 2 bad usage (also an
+empty bag path, or one that is a FIFO/device rather than a regular file or directory). ``info``
 exits 1 too when it finds the bag damaged (truncated file, corrupt chunks), after printing what
 it could read and one ``error:`` line per problem naming ``walker bag recover``; what it could work
 around (a garbage metadata.yaml) is a ``warning:`` line and exit 0.
@@ -16,7 +17,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from walker_analysis.bag.errors import BagError
+from walker_analysis.bag.errors import BagError, BagPathError
 from walker_analysis.bag.info import bag_info, format_info, info_to_dict
 from walker_analysis.bag.recover import recover
 
@@ -93,6 +94,8 @@ def run_bag(args: argparse.Namespace) -> int:
             else:
                 print(report.summary())
             return EXIT_OK
+    except BagPathError as error:  # empty path, a FIFO or device: bad usage
+        return _fail(str(error).replace("\n", " "), EXIT_USAGE)
     except BagError as error:
         return _fail(str(error).replace("\n", " "), EXIT_BAG_ERROR)
     except OSError as error:

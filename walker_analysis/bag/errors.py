@@ -31,6 +31,11 @@ class BagNotFoundError(BagError):
     """The bag path does not exist or holds no MCAP file."""
 
 
+class BagPathError(BagNotFoundError):
+    """The bag path is unusable as such: empty, or not a regular file / directory (a FIFO, a device,
+    a socket: opening one would block or read forever). The CLIs exit 2 (bad usage) on it."""
+
+
 class BagFormatError(BagError):
     """A file is not a (readable) rosbag2 MCAP bag: foreign, corrupt or truncated.
 

@@ -228,7 +228,7 @@ def bag_info(path: Path | str, *, check: bool = True) -> BagInfo:
     when there is one, with the error in ``problems``; without metadata.yaml the error is raised.
     """
     target = Path(path)
-    layout = resolve_bag(target)
+    layout = resolve_bag(path)
     try:
         reader = BagReader(target, allow_scan=False, warn=False, layout=layout)
     except BagFormatError as error:

@@ -23,7 +23,13 @@ import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-from walker_analysis.bag.errors import BagError, BagNotFoundError, BagPermissionError, MetadataError
+from walker_analysis.bag.errors import (
+    BagError,
+    BagNotFoundError,
+    BagPathError,
+    BagPermissionError,
+    MetadataError,
+)
 from walker_analysis.bag.metadata import METADATA_FILENAME, BagMetadata, read_metadata
 
 MCAP_SUFFIX = ".mcap"
@@ -51,8 +57,39 @@ def permission_error(path: Path, what: str) -> BagPermissionError:
     )
 
 
+def _kind_name(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def not_regular(path: Path, mode: int) -> BagPathError:
+    return BagPathError(
+        f"{path}: is {_kind_name(mode)}, not a regular file; a bag is a directory of .mcap files or a "
+        "regular .mcap file",
+        path,
+    )
+
+
+def require_regular_file(path: Path) -> None:
+    """BagPathError unless ``path`` is a regular file (opening a FIFO would block forever).
+
+    A missing or unreadable path is left to the caller's open(), which names it."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return
+    if not stat.S_ISREG(mode):
+        raise not_regular(path, mode)
+
+
 def _stat_kind(target: Path) -> str:
-    """``dir``, ``file`` or ``missing``; BagPermissionError when a parent cannot be searched."""
+    """``dir``, ``file`` or ``missing``; BagPermissionError when a parent cannot be searched,
+    BagPathError when it is neither a directory nor a regular file."""
     try:
         mode = os.stat(target).st_mode
     except PermissionError:
@@ -65,6 +102,8 @@ def _stat_kind(target: Path) -> str:
         raise BagError(f"{target}: cannot stat: {error.strerror or error}", target) from None
     if stat.S_ISDIR(mode):
         return "dir"
+    if not stat.S_ISREG(mode):
+        raise not_regular(target, mode)
     return "file"
 
 
@@ -83,7 +122,9 @@ def _listed_files(directory: Path) -> list[Path]:
         ) from None
     except OSError as error:
         raise BagError(f"{directory}: cannot list: {error.strerror or error}", directory) from None
-    found = [directory / name for name in names if name.endswith(MCAP_SUFFIX)]
+    found = sorted((directory / name for name in names if name.endswith(MCAP_SUFFIX)), key=lambda p: p.name)
+    for path in found:
+        require_regular_file(path)
     return sorted((p for p in found if p.is_file()), key=lambda p: split_index(p.name))
 
 
@@ -105,12 +146,24 @@ def _metadata_files(directory: Path, warnings: list[str]) -> tuple[BagMetadata |
     return metadata, listed
 
 
+def _listed_names(directory: Path) -> list[str]:
+    """The storage files metadata.yaml lists (when it parses), for the error naming them."""
+    try:
+        return list(read_metadata(directory).relative_file_paths)
+    except (BagError, OSError):
+        return []
+
+
 def resolve_bag(path: Path | str) -> BagLayout:
     """The files of the bag at ``path`` (bag directory or bare .mcap file), in reading order.
 
     Raises BagNotFoundError (nothing there, or a directory without MCAP file) and
     BagPermissionError (unreadable directory).
     """
+    if not str(path).strip():
+        raise BagPathError(
+            "empty bag path: give a bag directory or a .mcap file (e.g. bags/run1 or run1_0.mcap)", None
+        )
     target = Path(path)
     kind = _stat_kind(target)
     if kind == "missing":
@@ -131,5 +184,12 @@ def resolve_bag(path: Path | str) -> BagLayout:
     else:
         files = present
     if not files:
+        listed = _listed_names(target)
+        if listed:
+            raise BagNotFoundError(
+                f"{target / METADATA_FILENAME}: lists {', '.join(listed)}, which is missing from {target} "
+                "(and no other .mcap file is there); restore the file or point to the directory that has it",
+                target,
+            )
         raise BagNotFoundError(f"{target}: no .mcap file in this directory (not a bag?)", target)
     return BagLayout(target, target, tuple(files), metadata, tuple(warnings))

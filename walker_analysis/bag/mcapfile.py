@@ -25,7 +25,7 @@ from mcap.summary import Summary
 
 from walker_analysis.bag.chunks import RECORD_PREFIX, ChunkDamage, ChunkMessage, chunk_messages, chunk_records
 from walker_analysis.bag.errors import BagChunkError, BagFormatError, BagNotFoundError, BagTruncatedError
-from walker_analysis.bag.layout import permission_error
+from walker_analysis.bag.layout import permission_error, require_regular_file
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4
@@ -120,6 +120,7 @@ class McapFile:
     def __init__(self, path: Path, hint: str, *, allow_scan: bool = True) -> None:
         self.path = path
         self._hint = hint
+        require_regular_file(path)
         try:
             # Closed by close(): the stream lives as long as the file object.
             self._stream: IO[bytes] = open(path, "rb")  # noqa: SIM115

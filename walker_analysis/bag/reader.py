@@ -97,7 +97,7 @@ class BagReader:
     ) -> None:
         del validate_crcs
         self.path = Path(path)
-        self.layout = layout if layout is not None else resolve_bag(self.path)
+        self.layout = layout if layout is not None else resolve_bag(path)
         self.directory = self.layout.directory
         self._hint = recover_hint(self.directory if self.directory is not None else self.layout.files[0])
         self.files: list[McapFile] = []

@@ -19,18 +19,20 @@ the new files are removed and the original names restored.
 
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 
 from walker_analysis.bag.chunks import ChunkMessage
-from walker_analysis.bag.errors import BagChunkError, BagError, BagFormatError
+from walker_analysis.bag.errors import BagChunkError, BagError, BagFormatError, BagWriteError
 from walker_analysis.bag.layout import BagLayout, resolve_bag
-from walker_analysis.bag.mcapfile import MCAP_MAGIC, McapFile, recover_hint
+from walker_analysis.bag.mcapfile import MCAP_MAGIC, READ_ERRORS, McapFile, recover_hint
 from walker_analysis.bag.metadata import (
     METADATA_FILENAME,
     BagMetadata,
@@ -40,7 +42,7 @@ from walker_analysis.bag.metadata import (
     write_metadata,
 )
 from walker_analysis.bag.qos import parse_qos_profiles
-from walker_analysis.bag.salvage import IndexCount, ScanState, SkippedRecord, scan
+from walker_analysis.bag.salvage import Gap, IndexCount, ScanState, SkippedRecord, scan
 from walker_analysis.bag.verify import bad_chunk, check_file
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
@@ -84,6 +86,7 @@ class FileRecovery:
     stop_reason: str = ""
     topics: dict[str, int] = field(default_factory=dict)
     skipped: list[SkippedChunk] = field(default_factory=list)
+    gaps: list[Gap] = field(default_factory=list)
 
     @property
     def bytes_dropped(self) -> int:
@@ -146,9 +149,14 @@ class RecoveryReport:
         for f in self.files:
             lines.append(
                 f"{f.output}: recovered {f.messages_recovered} messages on {len(f.topics)} topics from "
-                f"{f.chunks_recovered} chunks ({f.problem}); dropped {f.bytes_dropped} bytes of truncated "
-                f"tail ({f.stop_reason}); damaged original kept as {f.damaged}"
+                f"{f.chunks_recovered} chunks ({f.problem}); dropped {f.bytes_dropped} bytes of "
+                f"{'unreadable ranges and ' if f.gaps else ''}truncated tail ({f.stop_reason}); damaged "
+                f"original kept as {f.damaged}"
             )
+            for g in f.gaps:
+                lines.append(
+                    f"  skipped bytes {g.start}..{g.end} ({g.reason}); resumed at the next intact record"
+                )
             for s in f.skipped:
                 counts = ", ".join(f"{t} {n}" for t, n in sorted(s.messages.items())) or "unknown messages"
                 lines.append(
@@ -171,6 +179,11 @@ class RecoveryReport:
             "stop_reason": self.stop_reason,
             "topics": self.topics,
             "skipped_chunks": [s.to_dict() for s in self.skipped_chunks],
+            "skipped_bytes": [
+                {"path": str(f.damaged), "start": g.start, "end": g.end, "reason": g.reason}
+                for f in self.files
+                for g in f.gaps
+            ],
             "messages_skipped": self.messages_skipped,
             "metadata_rebuilt": self.metadata_rebuilt,
             "files": [
@@ -265,7 +278,15 @@ def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bo
             os.rename(p, damaged)
             moved.append((p, damaged))
             created.append(p)
-            report.files.append(_rewrite(damaged, p, str(problems[p]), hint, chunk_size))
+            result = _rewrite(damaged, p, str(problems[p]), hint, chunk_size)
+            if result.messages_recovered == 0 and (result.bytes_dropped > 0 or result.gaps):
+                raise BagFormatError(
+                    f"{p}: nothing recovered: no intact record with messages in its {result.bytes_total} "
+                    f"bytes ({result.stop_reason}); a recoverable file has MCAP chunks that pass their "
+                    "CRC check. The file is left as it was",
+                    p,
+                )
+            report.files.append(result)
         report.damaged = report.files[0].damaged if report.files else None
         if rebuild_metadata and directory is not None and metadata_path is not None:
             if had_metadata and metadata_backup is not None:
@@ -276,12 +297,22 @@ def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bo
             report.metadata_rebuilt = True
             report.metadata_problem = metadata_problem
         return report
-    except BaseException:
+    except BaseException as error:
         for p in created:
             if p.exists():
                 p.unlink()
         for original, moved_to in reversed(moved):
             os.replace(moved_to, original)
+        if isinstance(error, OSError) and error.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+            where = target if directory is not None else target.parent
+            raise BagWriteError(
+                f"{where}: cannot write the recovered bag there ({error.strerror}): recover rewrites the "
+                f"files in place (new {broken[0].name}, the old one kept as "
+                f"{broken[0].name}{DAMAGED_SUFFIX}); "
+                f"copy the bag to a writable directory (e.g. `cp -r {target} /tmp/`) and recover "
+                "the copy",
+                where,
+            ) from None
         raise
 
 
@@ -337,6 +368,7 @@ def _from_scan(damaged: Path, size: int, writer: BagWriter, result: FileRecovery
     schemas: dict[int, Schema] = {}
     channels: dict[int, str] = {}
     last_skipped: SkippedChunk | None = None
+    spare_schemas, spare_channels = _summary_definitions(damaged)
     with open(damaged, "rb") as stream:
         for item in scan(stream, size, damaged, state):
             if isinstance(item, SkippedRecord):
@@ -359,14 +391,35 @@ def _from_scan(damaged: Path, size: int, writer: BagWriter, result: FileRecovery
                 channels[record.id] = record.topic
             elif isinstance(record, Message):
                 name = channels.get(record.channel_id)
+                spare = spare_channels.get(record.channel_id)
+                if name is None and spare is not None and spare.schema_id in spare_schemas:
+                    # Its channel record was in the damaged part: the summary section repeats it.
+                    schemas.setdefault(spare.schema_id, spare_schemas[spare.schema_id])
+                    _add_channel(writer, spare, schemas, damaged)
+                    name = channels[spare.id] = spare.topic
                 if name is None:
                     result.messages_without_channel += 1
                     continue
                 _write(writer, name, record, result)
             # Metadata records (rosbag2's serialized metadata) are rewritten by the writer.
-    result.bytes_kept = state.offset
+    result.gaps = list(state.gaps)
+    # Past the data section's end only the summary follows, which the writer rebuilds.
+    end = size if state.stop_reason == "end of data section" else state.offset
+    result.bytes_kept = end - state.skipped_bytes
     result.chunks_recovered = state.chunks
     result.stop_reason = state.stop_reason
+
+
+def _summary_definitions(path: Path) -> tuple[dict[int, Schema], dict[int, Channel]]:
+    """The schemas and channels of the file's summary section, when it is still readable."""
+    try:
+        with open(path, "rb") as stream:
+            summary = SeekingReader(stream).get_summary()
+    except READ_ERRORS:
+        return {}, {}
+    if summary is None:
+        return {}, {}
+    return dict(summary.schemas), dict(summary.channels)
 
 
 def _write(writer: BagWriter, topic: str, message: Message | ChunkMessage, result: FileRecovery) -> None:

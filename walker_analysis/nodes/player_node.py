@@ -5,7 +5,7 @@ Parameters (read-only once started):
   rate                  playback speed factor (default 1.0); 0 = as fast as the subscribers take
                         the messages (reliable KEEP_ALL publishers, flow-controlled by acks)
   topics                topics to play; empty = all
-  start_offset          s into the bag to start from (default 0)
+  start_offset          s into the bag to start from (default 0; at most 9.2e9)
   loop                  play again from the start when done, until SIGINT (default false)
   clock                 publish /clock from the bag's log times (default true; off when the bag's
                         own /clock is played)
@@ -54,7 +54,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from walker_analysis.bag.errors import BagError
+from walker_analysis.bag.errors import BagError, BagPathError
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.reader import BagReader, TopicSummary
 from walker_analysis.nodes.ack_points import AckPoints
@@ -97,6 +97,9 @@ class PlayerSettings:
     wait_for_subscribers: float
 
 
+MAX_START_OFFSET_S = 9.2e9  # s: int64 nanoseconds span ~292 years; beyond, start_ns overflows
+
+
 def _number(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return None
@@ -120,6 +123,11 @@ def validate_parameter(name: str, value: Any) -> str | None:
         if number < 0.0 or number != number:
             hint = " (0 = as fast as the subscribers take them)" if name == "rate" else ""
             return f"{name} must be >= 0{hint}"
+        if name == "start_offset" and number > MAX_START_OFFSET_S:
+            return (
+                f"start_offset must be in [0, {MAX_START_OFFSET_S:g}] s (a bag's log times are int64 "
+                f"nanoseconds), got {number:g}"
+            )
     elif name in ("loop", "clock") and not isinstance(value, bool):
         return f"{name} must be true or false"
     return None
@@ -467,6 +475,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     node = PlayerNode()
                 except (InvalidParameterValueException, InvalidParameterTypeException) as error:
                     print(f"player: error: {error}", file=sys.stderr)
+                    return EXIT_BAD_PARAMETERS
+                except BagPathError as error:  # empty, a FIFO or a device: the parameter is wrong
+                    print(f"player: error: parameter bag refused: {error}", file=sys.stderr)
                     return EXIT_BAD_PARAMETERS
                 except BagError as error:
                     print(f"player: error: {error}", file=sys.stderr)

@@ -76,6 +76,12 @@ def test_every_truncation_point_keeps_all_complete_chunks(
         with pytest.raises(BagTruncatedError, match="walker bag recover"):
             BagReader(bag)
         expected = sum(count for _, end, count in chunks if end <= cut)
+        if expected == 0 and cut != chunks[0][0]:  # a cut header or first chunk: nothing to keep
+            with pytest.raises(BagFormatError, match="nothing recovered"):
+                recover(bag)
+            assert (bag / f"cut{n}_0.mcap").read_bytes() == data[:cut]  # left as it was
+            assert not (bag / f"cut{n}_0.mcap.damaged").exists()
+            continue
         report = recover(bag)
         assert report.messages_recovered == expected, f"cut at byte {cut}"
         assert report.bytes_total == cut and report.bytes_dropped == cut - report.bytes_kept

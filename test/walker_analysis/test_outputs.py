@@ -129,6 +129,168 @@ def test_atomic_write_keeps_the_mode_open_would_give(tmp_path: Path) -> None:
     assert (tmp_path / "a.csv").read_text() == "x\n"
 
 
+# --- the one primitive: outputs.Temporary (also animate's GIF/MP4 writers') -----------------------
+TMP_NAME = re.compile(r"\.(?P<stem>.+)\.\w{8}\.tmp")
+
+
+def _names(d: Path) -> list[str]:
+    return sorted(p.name for p in d.iterdir())
+
+
+def test_temporary_commit_moves_it_onto_the_target(tmp_path: Path) -> None:
+    target = tmp_path / "y.gif"
+    target.write_bytes(OLD)
+    tmp = outputs.Temporary(target)
+    match = TMP_NAME.fullmatch(tmp.path.name)
+    assert tmp.path.parent == tmp_path and match and match["stem"] == "y.gif"
+    assert tmp.path.read_bytes() == b"" and tmp.pending
+    tmp.path.write_bytes(b"new")
+    assert target.read_bytes() == OLD  # untouched until the commit
+    tmp.commit()
+    assert target.read_bytes() == b"new" and not tmp.pending
+    assert _names(tmp_path) == ["y.gif"]
+    tmp.discard()  # a no-op once committed: never the target
+    assert target.read_bytes() == b"new"
+    with pytest.raises(RuntimeError, match="already committed or discarded"):
+        tmp.commit()
+
+
+def test_temporary_discard_removes_it_and_keeps_the_target(tmp_path: Path) -> None:
+    target = tmp_path / "y.mp4"
+    target.write_bytes(OLD)
+    tmp = outputs.Temporary(target)
+    tmp.path.write_bytes(b"half")
+    tmp.discard()
+    tmp.discard()
+    assert target.read_bytes() == OLD and _names(tmp_path) == ["y.mp4"]
+    with pytest.raises(RuntimeError, match="already committed or discarded"):
+        tmp.commit()
+    assert target.read_bytes() == OLD
+
+
+def test_temporary_as_a_context_manager(tmp_path: Path) -> None:
+    target = tmp_path / "a.csv"
+    target.write_bytes(OLD)
+    with pytest.raises(ValueError, match="mid-block"), outputs.Temporary(target) as tmp:
+        tmp.path.write_bytes(b"half")
+        raise ValueError("mid-block")
+    assert target.read_bytes() == OLD and _names(tmp_path) == ["a.csv"]
+    with pytest.raises(outputs.OutputError) as exc, outputs.Temporary(target) as tmp:
+        tmp.path.write_bytes(b"half")
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    assert str(exc.value) == f"cannot write {target}: No space left on device"
+    assert exc.value.errno == errno.ENOSPC and exc.value.path == target
+    assert target.read_bytes() == OLD and _names(tmp_path) == ["a.csv"]
+    with pytest.raises(KeyboardInterrupt), outputs.Temporary(target) as tmp:
+        tmp.path.write_bytes(b"half")
+        raise KeyboardInterrupt
+    assert target.read_bytes() == OLD and _names(tmp_path) == ["a.csv"]
+    with outputs.Temporary(target) as tmp:
+        tmp.path.write_bytes(b"whole")
+    assert target.read_bytes() == b"whole" and _names(tmp_path) == ["a.csv"]
+    with outputs.Temporary(target) as tmp:  # discarded in the block: nothing to commit on exit
+        tmp.discard()
+    assert target.read_bytes() == b"whole" and _names(tmp_path) == ["a.csv"]
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o077, 0o002, 0o027], ids=lambda m: f"umask{m:03o}")
+def test_temporary_has_the_mode_open_would_create(mask: int, tmp_path: Path) -> None:
+    old = os.umask(mask)
+    try:
+        with open(tmp_path / "by_open", "w"):
+            pass
+        tmp = outputs.Temporary(tmp_path / "y.gif")
+        mode = tmp.path.stat().st_mode & 0o7777
+        tmp.commit()
+    finally:
+        os.umask(old)
+    assert mode == (tmp_path / "by_open").stat().st_mode & 0o7777 == 0o666 & ~mask
+    assert (tmp_path / "y.gif").stat().st_mode & 0o7777 == mode
+
+
+def test_a_failing_rename_leaves_the_old_file_and_no_temporary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    target = tmp_path / "y.gif"
+    target.write_bytes(OLD)
+
+    def replace(src: Any, dst: Any) -> None:
+        raise OSError(errno.EXDEV, os.strerror(errno.EXDEV))
+
+    monkeypatch.setattr(outputs.os, "replace", replace)
+    tmp = outputs.Temporary(target)
+    tmp.path.write_bytes(b"new")
+    with pytest.raises(outputs.OutputError) as exc:
+        tmp.commit()
+    assert str(exc.value) == f"cannot write {target}: {os.strerror(errno.EXDEV)}"
+    assert not tmp.pending and target.read_bytes() == OLD and _names(tmp_path) == ["y.gif"]
+    with pytest.raises(outputs.OutputError, match="Invalid cross-device link"):
+        outputs.write_text(target, "new")  # atomic_path is the same primitive
+    assert target.read_bytes() == OLD and _names(tmp_path) == ["y.gif"]
+
+
+def test_a_temporary_of_a_long_multibyte_name_fits(tmp_path: Path) -> None:
+    target = tmp_path / ("\u00e9" * 120 + ".gif")  # 244 bytes: a valid name, 64 characters too many
+    tmp = outputs.Temporary(target)
+    assert len(os.fsencode(tmp.path.name)) <= outputs.NAME_MAX
+    assert tmp.path.name.startswith("." + "\u00e9" * 64 + ".")
+    tmp.commit()
+    assert _names(tmp_path) == [target.name]
+    wide = tmp_path / ("\U0001f600" * 60 + ".gif")  # 244 bytes; 64 characters would be 245 bytes
+    with outputs.Temporary(wide) as t:
+        assert len(os.fsencode(t.path.name)) <= outputs.NAME_MAX
+    assert wide.exists()
+
+
+def test_temporary_in_a_directory_that_is_not_there(tmp_path: Path) -> None:
+    with pytest.raises(outputs.OutputError) as exc:
+        outputs.Temporary(tmp_path / "nope" / "y.gif")
+    assert str(exc.value) == f"cannot write {tmp_path / 'nope' / 'y.gif'}: No such file or directory"
+
+
+# --- the one pre-flight: check_writable (animate's file) and out_dir (the others' directory) --------
+def _read_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Creating a file in tmp_path fails as in a read-only directory (root ignores chmod)."""
+    real_open = os.open
+
+    def read_only(path: Any, flags: int, *args: Any, **kwargs: Any) -> int:
+        if Path(path).parent == tmp_path and flags & os.O_CREAT:
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(path))
+        return real_open(path, flags, *args, **kwargs)
+
+    monkeypatch.setattr(outputs.os, "open", read_only)
+
+
+def test_check_writable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert outputs.check_writable(tmp_path / "x.gif") == tmp_path / "x.gif"
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "d.gif").mkdir()
+    cases = {
+        tmp_path / "afile" / "x.gif": f"{tmp_path / 'afile'} is a file, not a directory",
+        tmp_path / "none" / "x.gif": f"the directory {tmp_path / 'none'} does not exist: create it first",
+        tmp_path / "d.gif": "it is a directory: expected the name of a file to write",
+        tmp_path / ("a" * 300 + ".gif"): "the file name is 304 bytes long: expected at most 255",
+    }
+    for path, why in cases.items():
+        with pytest.raises(outputs.OutputError) as exc:
+            outputs.check_writable(path)
+        assert str(exc.value).endswith(f": {why}") and str(exc.value).startswith("cannot write ")
+        assert len(str(exc.value)) < 300
+    assert _names(tmp_path) == ["afile", "d.gif"]
+    _read_only(tmp_path, monkeypatch)
+    with pytest.raises(outputs.OutputError, match="Permission denied"):
+        outputs.check_writable(tmp_path / "x.gif")
+
+
+def test_out_dir_probes_and_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert outputs.out_dir(str(tmp_path / "new")) == tmp_path / "new"
+    assert _names(tmp_path / "new") == []
+    _read_only(tmp_path / "new", monkeypatch)
+    with pytest.raises(outputs.OutputError) as exc:
+        outputs.out_dir(str(tmp_path / "new"))
+    assert str(exc.value) == f"cannot write in the directory {tmp_path / 'new'}: Permission denied"
+
+
 UNWRITABLE_RUNS = {
     "sweep": ["sweep", "--param", "phi", "--values", "0.01:0.02:0.01", *FLAT_CTR],
     "basin": ["basin", "--x", "theta1:-0.4:-0.2:2", "--y", "dtheta1:1:1.2:2"],
@@ -148,6 +310,27 @@ def test_an_out_that_cannot_be_created_is_exit_1_for_all_four(
     assert err.strip().splitlines() == [
         f"walker {command}: error: cannot create the directory {tmp_path / 'file' / 'sub'}: Not a directory"
     ]
+
+
+@pytest.mark.parametrize("command", sorted(UNWRITABLE_RUNS))
+def test_an_out_that_cannot_be_written_in_is_exit_1_before_the_run(
+    command: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import walker_analysis.limit_cycle as limit_cycle
+
+    def no_run(*args: Any, **kwargs: Any) -> Any:
+        raise AssertionError("ran before --out was checked")
+
+    monkeypatch.setattr(sweep, "run_sweep", no_run)
+    monkeypatch.setattr(limit_cycle, "find_limit_cycle", no_run)  # basin, robustness, figures: lazy imports
+    _read_only(tmp_path, monkeypatch)
+    code = main([*UNWRITABLE_RUNS[command], "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.strip().splitlines() == [
+        f"walker {command}: error: cannot write in the directory {tmp_path}: Permission denied"
+    ]
+    assert _names(tmp_path) == []
 
 
 @pytest.mark.parametrize("command", sorted(UNWRITABLE_RUNS))

@@ -22,8 +22,9 @@ from typing import Any, TextIO
 
 from walker_analysis.animate.errors import AnimateError
 from walker_analysis.animate.track import Track
-from walker_analysis.animate.writers import MAX_FPS, MIN_FPS, SUFFIXES, check_writable, open_writer
+from walker_analysis.animate.writers import MAX_FPS, MIN_FPS, SUFFIXES, open_writer
 from walker_analysis.model_args import UsageError, add_model_arguments, finite_float
+from walker_analysis.outputs import OutputError, check_writable, report
 from walker_sim.disturbances import Terrain
 
 MIN_WIDTH, MAX_WIDTH = 640, 1920
@@ -299,9 +300,8 @@ def run(args: argparse.Namespace) -> int:
     out = check_args(args)
     try:
         check_writable(out)  # before anything is simulated or read; exit 1 as other commands' outputs
-    except AnimateError as exc:
-        print(f"walker animate: error: {exc}", file=sys.stderr)
-        return 1
+    except OutputError as exc:
+        return report("animate", exc)
     try:
         return _run(args, out)
     except KeyboardInterrupt:

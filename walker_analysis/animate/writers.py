@@ -10,14 +10,13 @@ The GIF frames are quantized to one fixed palette as they come and kept zlib-com
 the file is written (Pillow writes a GIF in one call), so a long clip needs little memory. The MP4
 frames stream straight into the bundled static ffmpeg (libx264, yuv420p, +faststart).
 
-Either writes a temporary ``.<name>.partial-<pid>`` beside the target and moves it onto the target
-(``os.replace``) only once the file is complete: a failure, a full disk or Ctrl-C removes the
-temporary and leaves an existing target as it was.
+Either writes a :class:`walker_analysis.outputs.Temporary` beside the target (``.<name>.<random>.tmp``)
+and moves it onto the target (``os.replace``) only once the file is complete: a failure, a full disk
+or Ctrl-C removes the temporary and leaves an existing target as it was.
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 import zlib
 from collections.abc import Iterator
@@ -26,59 +25,11 @@ from types import TracebackType
 from typing import Any
 
 from walker_analysis.animate.errors import AnimateError
+from walker_analysis.outputs import OutputError, Temporary, reason
 
 SUFFIXES = (".gif", ".mp4")
 MIN_FPS = 1.0
 MAX_FPS = {".gif": 50.0, ".mp4": 60.0}
-NAME_MAX = 255  # bytes of one file name (ext4, xfs, btrfs, tmpfs)
-
-
-def partial_path(path: Path) -> Path:
-    """The temporary beside ``path`` the writers fill: ``.<name>.partial-<pid>`` (name cut to fit)."""
-    tail = f".partial-{os.getpid()}"
-    name = path.name
-    while len(os.fsencode(f".{name}{tail}")) > NAME_MAX:
-        name = name[:-1]
-    return path.with_name(f".{name}{tail}")
-
-
-def _remove(path: Path) -> None:
-    with contextlib.suppress(OSError):
-        path.unlink(missing_ok=True)
-
-
-def _why(exc: OSError) -> str:
-    return exc.strerror or str(exc)
-
-
-def check_writable(path: Path) -> None:
-    """Raise AnimateError (one line) unless a file can be written at ``path``: its directory exists,
-    is a directory and is writable, its name is not too long, it is not a directory itself."""
-    path = Path(path)
-    parent = path.parent
-    size = len(os.fsencode(path.name))
-    if size > NAME_MAX:
-        raise AnimateError(
-            f"cannot write {parent / (path.name[:24] + '...' + path.suffix)}: the file name is {size} "
-            f"bytes long: expected at most {NAME_MAX}"
-        )
-    if not parent.exists():
-        raise AnimateError(f"cannot write {path}: the directory {parent} does not exist: create it first")
-    if not parent.is_dir():
-        raise AnimateError(f"cannot write {path}: {parent} is a file, not a directory")
-    if path.is_dir():
-        raise AnimateError(
-            f"cannot write {path}: it is a directory: expected a file name ending in .gif or .mp4"
-        )
-    probe = partial_path(path)
-    try:
-        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-    except FileExistsError:
-        return  # a temporary of this very process: the directory is writable
-    except OSError as exc:
-        raise AnimateError(f"cannot write {path}: {_why(exc)}") from None
-    os.close(fd)
-    _remove(probe)
 
 
 def gif_delays_cs(n: int, fps: float) -> list[int]:
@@ -98,12 +49,19 @@ def _palette() -> list[int]:
 
 
 class FrameWriter:
-    """Base: ``with writer: writer.write(rgba)`` for each frame; the file is complete on exit."""
+    """Base: ``with writer: writer.write(rgba)`` for each frame; the file is complete on exit.
+
+    The frames go to ``self.temporary`` (made here, so an unwritable target fails before the first
+    frame is rendered), which close() moves onto the target once the subclass's _finish says it
+    holds a whole file, and removes on every other way out (an error, Ctrl-C, ``failed``)."""
 
     def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
         self.path, self.width, self.height, self.fps = Path(path), width, height, fps
-        self.partial = partial_path(self.path)  # written, then moved onto self.path when complete
         self.frames = 0
+        try:
+            self.temporary = Temporary(self.path)
+        except OutputError as exc:
+            raise AnimateError(str(exc)) from None
 
     def __enter__(self) -> FrameWriter:
         return self
@@ -116,16 +74,19 @@ class FrameWriter:
     def write(self, rgba: memoryview | bytes) -> None:
         raise NotImplementedError
 
-    def close(self, failed: bool = False) -> None:
+    def _finish(self, failed: bool) -> bool:
+        """Complete the temporary (or stop at once when ``failed``); True if it holds a whole file."""
         raise NotImplementedError
 
-    def _commit(self) -> None:
-        """Move the complete temporary onto the target (the old target stays until this)."""
+    def close(self, failed: bool = False) -> None:
+        """Move the finished file onto the target (the old target stays until then), or remove it."""
         try:
-            os.replace(self.partial, self.path)
-        except OSError as exc:
-            _remove(self.partial)
-            raise AnimateError(f"{self.path}: cannot replace it with the new file: {_why(exc)}") from None
+            if self._finish(failed):
+                self.temporary.commit()
+        except OutputError as exc:
+            raise AnimateError(str(exc)) from None
+        finally:
+            self.temporary.discard()  # a no-op once committed; never the target
 
     def _check(self, rgba: memoryview | bytes) -> bytes:
         data = bytes(rgba)
@@ -139,9 +100,9 @@ class FrameWriter:
 
 class GifWriter(FrameWriter):
     def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
-        super().__init__(path, width, height, fps)
         from PIL import Image
 
+        super().__init__(path, width, height, fps)
         self._image = Image
         self._pal = Image.new("P", (1, 1))
         self._pal.putpalette(_palette())
@@ -163,15 +124,14 @@ class GifWriter(FrameWriter):
         im.putpalette(_palette())
         return im
 
-    def close(self, failed: bool = False) -> None:
-        frames, self._frames = self._frames, []
-        if failed or not frames:
-            return
-        self._frames = frames
-        durations = [10 * d for d in gif_delays_cs(len(frames), self.fps)]  # Pillow takes ms
+    def _finish(self, failed: bool) -> bool:
+        if failed or not self._frames:
+            self._frames = []
+            return False
+        durations = [10 * d for d in gif_delays_cs(len(self._frames), self.fps)]  # Pillow takes ms
         try:
-            self._decode(frames[0]).save(
-                self.partial,
+            self._decode(self._frames[0]).save(
+                self.temporary.path,
                 format="GIF",
                 save_all=True,
                 append_images=self._images(),
@@ -181,41 +141,37 @@ class GifWriter(FrameWriter):
                 disposal=1,
             )
         except OSError as exc:
-            _remove(self.partial)  # never the target: an old GIF stays as it was
-            raise AnimateError(f"{self.path}: cannot write the GIF: {_why(exc)}") from None
-        except BaseException:  # Ctrl-C, MemoryError ...: no half-written temporary left behind
-            _remove(self.partial)
-            raise
+            raise AnimateError(f"{self.path}: cannot write the GIF: {reason(exc)}") from None
         finally:
             self._frames = []
-        self._commit()
+        return True
 
 
 class Mp4Writer(FrameWriter):
     def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
-        super().__init__(path, width, height, fps)
         import imageio_ffmpeg
 
         if width % 2 or height % 2:
             raise AnimateError(f"{path}: H.264 yuv420p needs an even frame size, got {width}x{height}")
-        self._gen = imageio_ffmpeg.write_frames(
-            str(self.partial),
-            (width, height),
-            pix_fmt_in="rgba",
-            pix_fmt_out="yuv420p",
-            fps=fps,
-            codec="libx264",
-            quality=None,
-            macro_block_size=2,
-            output_params=["-crf", "23", "-preset", "veryfast", "-movflags", "+faststart", "-f", "mp4"],
-        )
+        super().__init__(path, width, height, fps)
         try:
+            self._gen = imageio_ffmpeg.write_frames(
+                str(self.temporary.path),
+                (width, height),
+                pix_fmt_in="rgba",
+                pix_fmt_out="yuv420p",
+                fps=fps,
+                codec="libx264",
+                quality=None,
+                macro_block_size=2,
+                output_params=["-crf", "23", "-preset", "veryfast", "-movflags", "+faststart", "-f", "mp4"],
+            )
             self._gen.send(None)
         except (OSError, RuntimeError) as exc:
-            _remove(self.partial)
+            self.temporary.discard()
             raise AnimateError(f"{path}: cannot start ffmpeg: {exc}") from None
         except BaseException:
-            _remove(self.partial)
+            self.temporary.discard()
             raise
 
     def write(self, rgba: memoryview | bytes) -> None:
@@ -226,24 +182,18 @@ class Mp4Writer(FrameWriter):
             raise AnimateError(f"{self.path}: ffmpeg failed at frame {self.frames}: {exc}") from None
         self.frames += 1
 
-    def close(self, failed: bool = False) -> None:
+    def _finish(self, failed: bool) -> bool:
         try:
             self._gen.close()
         except (OSError, RuntimeError) as exc:
-            _remove(self.partial)
             if not failed:
                 raise AnimateError(f"{self.path}: ffmpeg failed to finish the file: {exc}") from None
-        except BaseException:  # Ctrl-C while ffmpeg finishes
-            _remove(self.partial)
-            raise
         if failed:
-            _remove(self.partial)  # never the target: an old MP4 stays as it was
-            return
-        why = _mp4_incomplete(self.partial)
+            return False
+        why = _mp4_incomplete(self.temporary.path)
         if why:
-            _remove(self.partial)
             raise AnimateError(f"{self.path}: ffmpeg did not finish the file ({why}); the old one is kept")
-        self._commit()
+        return True
 
 
 def _mp4_incomplete(path: Path) -> str:
@@ -269,7 +219,7 @@ def _mp4_incomplete(path: Path) -> str:
                 seen.add(kind)
                 pos += n
     except OSError as exc:
-        return _why(exc)
+        return reason(exc)
     missing = [k.decode() for k in (b"moov", b"mdat") if k not in seen]
     return f"no {' or '.join(missing)} box" if missing else ""
 

@@ -1,13 +1,15 @@
 """`walker animate` never loses or corrupts an existing output: it writes a temporary beside the
 target and moves it on only when complete (a full disk, a failing writer or Ctrl-C leave the old
 file byte for byte and no temporary); bad flags are rejected at once, before anything is simulated
-or read, in one line with exit 2 (frame and duration limits, --swap-at, unwritable --out,
---namespace naming what the bag has)."""
+or read, in one line with exit 2 (frame and duration limits, --swap-at, --namespace naming what the
+bag has), an --out that cannot be written with exit 1. The temporary is walker_analysis.outputs'
+(``.<name>.<random>.tmp``), as every other command's."""
 
 from __future__ import annotations
 
 import errno
 import os
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -15,6 +17,7 @@ from typing import Any
 import pytest
 from animate_bags import run_animate, write_track_bag
 
+from walker_analysis import outputs
 from walker_analysis.animate import cli as animate_cli
 from walker_analysis.animate import sources, writers
 from walker_analysis.animate.sources import simulate_track
@@ -39,7 +42,7 @@ def _one_line(err: str, *needles: str) -> str:
 
 
 def _leftovers(directory: Path) -> list[str]:
-    return sorted(p.name for p in directory.iterdir() if ".partial-" in p.name)
+    return sorted(p.name for p in directory.iterdir() if p.name.endswith(".tmp"))
 
 
 @pytest.fixture(scope="module")
@@ -121,14 +124,15 @@ def test_a_new_output_replaces_the_old_one_whole(
     original = writers.GifWriter.close
 
     def close(self: writers.GifWriter, failed: bool = False) -> None:
-        seen.append(self.partial)
+        seen.append(self.temporary.path)
+        assert self.temporary.path.exists()  # the frames' file, made before the first frame
         assert out.read_bytes() == old_files[".gif"]  # untouched until the new one is complete
         original(self, failed)
 
     monkeypatch.setattr(writers.GifWriter, "close", close)
     code, _, err = _animate("--out", str(out), *SHORT, "--fps", "5")
     assert code == 0, err
-    assert seen and seen[0].parent == tmp_path and seen[0].name.startswith(".y.gif.partial-")
+    assert seen and seen[0].parent == tmp_path and re.fullmatch(r"\.y\.gif\.\w{8}\.tmp", seen[0].name)
     assert out.read_bytes() != old_files[".gif"] and out.read_bytes()[:6] == b"GIF89a"
     assert _leftovers(tmp_path) == []
 
@@ -141,7 +145,7 @@ def test_replace_refused_keeps_the_old_file(
     def replace(src: Any, dst: Any) -> None:
         raise PermissionError(errno.EACCES, os.strerror(errno.EACCES))
 
-    monkeypatch.setattr(writers.os, "replace", replace)
+    monkeypatch.setattr(outputs.os, "replace", replace)
     code, _, err = _animate("--out", str(out), *SHORT)
     assert code == 1
     _one_line(err, str(out), "Permission denied")
@@ -231,7 +235,7 @@ def test_out_in_a_read_only_directory(tmp_path: Path, monkeypatch: pytest.Monkey
     def no_run(*args: Any, **kwargs: Any) -> Track:
         raise AssertionError("simulated before --out was checked")
 
-    monkeypatch.setattr(writers.os, "open", read_only)
+    monkeypatch.setattr(outputs.os, "open", read_only)
     monkeypatch.setattr(sources, "simulate_track", no_run)
     code, _, err = _animate("--out", str(tmp_path / "x.gif"), *SHORT)
     assert code == 1

@@ -104,6 +104,25 @@ def check_node_flags(args: argparse.Namespace) -> None:
             raise UsageError(f"--record {args.record!r}: {reason.replace('-p output:=', '--record ')}")
 
 
+# The gain flags and the gain each sets: --phi/--mu on every controller of the run, --swap-phi/
+# --swap-mu on the one swapped in.
+GAIN_FLAGS = (("--phi", "phi"), ("--mu", "mu"), ("--swap-phi", "phi"), ("--swap-mu", "mu"))
+
+
+def check_gain_flags(args: argparse.Namespace, laws: list[str]) -> None:
+    """Refuse a gain flag that no controller of the run (``laws``: every law it starts or swaps
+    to) reads, as walker gait and simulate refuse it (model_args.gain_refusal): the run would walk
+    on other gains than asked (dropped here, or passed on to a controller that has no such
+    parameter, which ignores an override it did not declare)."""
+    from walker_analysis.model_args import gain_refusal
+
+    for flag, gain in GAIN_FLAGS:
+        if getattr(args, flag[2:].replace("-", "_"), None) is not None:
+            why = gain_refusal(flag, gain, laws)
+            if why is not None:
+                raise UsageError(why)
+
+
 def make_plan(args: argparse.Namespace, available: Any = executables.available) -> Plan:
     """The nodes to start; checks the flags (UsageError) before anything is started."""
     from walker_control.errors import ControlError
@@ -126,10 +145,12 @@ def make_plan(args: argparse.Namespace, available: Any = executables.available) 
             sim[key] = float(value)
     if args.mode is not None:
         sim["mode"] = args.mode
+    # Every controller of the run is --controller's law (the swap's, <law>_controller_b, too).
+    check_gain_flags(args, [args.controller])
     gains: dict[str, Any] = {}
-    if args.phi is not None and args.controller in ("vpdw", "ctr", "uvpdw"):
+    if args.phi is not None:
         gains["phi"] = float(args.phi)
-    if args.mu is not None and args.controller == "ctr":
+    if args.mu is not None:
         gains["mu"] = float(args.mu)
     # The simulator starts on the limit cycle of the controller's gait.
     sim["initial_gait.law"] = args.controller

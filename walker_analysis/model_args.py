@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 
 from walker_control.errors import ControlError
 from walker_control.laws import DEFAULT_TORQUE_LIMIT, LAWS, ControlLaw, make_law
@@ -83,6 +84,25 @@ GAINS = {"passive": (), "vpdw": ("phi",), "uvpdw": ("phi",), "ctr": ("phi", "mu"
 GAIN_DEFAULTS = {"phi": DEFAULT_PHI, "mu": DEFAULT_MU}
 
 
+def gain_refusal(flag: str, gain: str, laws: Sequence[str]) -> str | None:
+    """Why ``flag`` (it sets ``gain``: phi or mu) does not apply to a run whose controllers are
+    ``laws``, or None when at least one of them reads it (walker bringup's flags go to every
+    controller the run starts or swaps to). The reason names the laws that do read it.
+
+    ``flag`` ends with the gain's name; its prefix (``--``, ``--swap-``) spells what they read."""
+    if not laws or any(gain in GAINS.get(law, (gain,)) for law in laws):
+        return None
+    controllers = list(dict.fromkeys(laws))
+    prefix = flag[: -len(gain)]
+    reads = ", ".join(dict.fromkeys(f"{prefix}{g}" for law in controllers for g in GAINS[law])) or "no gain"
+    verb = "it reads" if len(controllers) == 1 else "they read"
+    users = " or ".join(n for n, gains in GAINS.items() if gain in gains)
+    return (
+        f"{flag} does not apply to --controller {', '.join(controllers)} ({verb} {reads}): "
+        f"drop it or use --controller {users}"
+    )
+
+
 def check_gains(args: argparse.Namespace) -> None:
     """Refuse a --phi/--mu given (not None) that the controller does not read; fill in the defaults.
 
@@ -91,13 +111,10 @@ def check_gains(args: argparse.Namespace) -> None:
     for gain, default in GAIN_DEFAULTS.items():
         if getattr(args, gain, None) is None:
             setattr(args, gain, default)
-        elif gain not in GAINS.get(name, (gain,)):
-            reads = ", ".join(f"--{g}" for g in GAINS[name]) or "no gain"
-            users = " or ".join(n for n, gains in GAINS.items() if gain in gains)
-            raise UsageError(
-                f"--{gain} does not apply to --controller {name} (it reads {reads}): "
-                f"drop it or use --controller {users}"
-            )
+        else:
+            why = gain_refusal(f"--{gain}", gain, [name])
+            if why is not None:
+                raise UsageError(why)
 
 
 def params_from_args(args: argparse.Namespace) -> WalkerParameters:

@@ -6,15 +6,10 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from walker_analysis import param_rules
 from walker_analysis.bag.writer import MIN_BAG_SIZE
 
 EXECUTORS = ("events", "single")
-
-
-def _number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    return float(value)
 
 
 def validate_parameter(name: str, value: Any) -> str | None:
@@ -23,12 +18,9 @@ def validate_parameter(name: str, value: Any) -> str | None:
         if not isinstance(value, str) or not value.strip():
             return "output must be the path of the bag directory to create (e.g. -p output:=bags/run1)"
     elif name == "topics":
-        if value is None:
-            return None
-        if not isinstance(value, list | tuple) or not all(isinstance(t, str) and t.strip("/") for t in value):
-            return "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\""
+        return param_rules.topics_error(value)
     elif name in ("discovery_period", "flush_period"):
-        number = _number(value)
+        number = param_rules.number(value)
         if number is None or not math.isfinite(number):
             return f"{name}={value!r}: {name} must be a finite number of seconds"
         if name == "discovery_period" and number <= 0.0:
@@ -42,7 +34,7 @@ def validate_parameter(name: str, value: Any) -> str | None:
         if isinstance(value, bool) or not isinstance(value, int) or (value != 0 and value < MIN_BAG_SIZE):
             return f"max_bag_size must be 0 (no split) or an integer >= {MIN_BAG_SIZE} bytes"
     elif name == "max_bag_duration":
-        number = _number(value)
+        number = param_rules.number(value)
         if number is None or not (number >= 0.0 and number != float("inf")):
             return "max_bag_duration must be a finite number of seconds >= 0 (0 = no split)"
     elif name == "fsync" and not isinstance(value, bool):

@@ -14,6 +14,7 @@ from walker_sim.laws import (
     PassiveLaw,
     UniformVirtualGravityLaw,
     UVPDWLaw,
+    check_gain,
     feet_support,
     make_law,
 )
@@ -26,6 +27,7 @@ __all__ = [
     "PassiveLaw",
     "UVPDWLaw",
     "UniformVirtualGravityLaw",
+    "check_gain",
     "feet_support",
     "make_law",
 ]

@@ -21,11 +21,32 @@ from typing import ClassVar
 
 from walker_sim.engine.laws import law_torque
 from walker_sim.engine.layout import LAW_CODES, set_law
-from walker_sim.errors import ControlError
+from walker_sim.errors import ControlError, ParameterError
 from walker_sim.model import WalkerModel
-from walker_sim.parameters import Feet
+from walker_sim.parameters import TORQUE_LIMIT, Feet
 
 DEFAULT_TORQUE_LIMIT = 20.0  # N m; far above the paper's gaits (|u| < 2 N m), far below a blow-up
+
+
+def check_gain(name: str, value: float) -> None:
+    """A law's rule for ``phi``, ``mu`` or ``torque_limit``: ControlError naming the valid range.
+
+    The laws, the controller nodes' parameters (before any model is known) and their set-parameter
+    callbacks apply it; torque_limit's range is walker_sim.parameters.TORQUE_LIMIT, the one every
+    CLI's --torque-limit and the simulator's parameter have."""
+    if name == "torque_limit":
+        try:
+            TORQUE_LIMIT.check(value)
+        except ParameterError as exc:
+            raise ControlError(str(exc)) from None
+    elif name == "phi":
+        if not (math.isfinite(value) and abs(value) < 0.5):
+            raise ControlError(f"phi={value!r}: expected a virtual slope in (-0.5, 0.5) rad")
+    elif name == "mu":
+        if not (math.isfinite(value) and 0.0 <= value <= 1e3):
+            raise ControlError(f"mu={value!r}: expected a torque ratio u1/u2 in [0, 1000]")
+    else:
+        raise ControlError(f"{name}: expected one of the gains phi, mu, torque_limit")
 
 
 class ControlLaw(ABC):
@@ -35,8 +56,7 @@ class ControlLaw(ABC):
     needs_ankle: ClassVar[bool] = False
 
     def __init__(self, model: WalkerModel, torque_limit: float = DEFAULT_TORQUE_LIMIT) -> None:
-        if not (math.isfinite(torque_limit) and torque_limit > 0.0):
-            raise ControlError(f"torque_limit={torque_limit!r}: expected a finite number > 0 N m")
+        check_gain("torque_limit", torque_limit)
         if self.needs_ankle and not model.feet.has_ankle_actuator:
             raise ControlError(
                 f"controller {self.name} needs an ankle actuator, which only flat feet have "
@@ -82,8 +102,7 @@ class _VirtualSlopeLaw(ControlLaw):
 
     def __init__(self, model: WalkerModel, phi: float, torque_limit: float = DEFAULT_TORQUE_LIMIT) -> None:
         super().__init__(model, torque_limit)
-        if not (math.isfinite(phi) and abs(phi) < 0.5):
-            raise ControlError(f"phi={phi!r}: expected a virtual slope in (-0.5, 0.5) rad")
+        check_gain("phi", phi)
         self.phi = phi
         # M g tan(phi): the uniform virtual gravity force along X (Eq. 9-11).
         self.force = model.M * model.g * math.tan(phi)
@@ -114,8 +133,7 @@ class CTRLaw(_VirtualSlopeLaw):
         self, model: WalkerModel, phi: float, mu: float, torque_limit: float = DEFAULT_TORQUE_LIMIT
     ) -> None:
         super().__init__(model, phi, torque_limit)
-        if not (math.isfinite(mu) and mu >= 0.0 and mu <= 1e3):
-            raise ControlError(f"mu={mu!r}: expected a torque ratio u1/u2 in [0, 1000]")
+        check_gain("mu", mu)
         self.mu = mu
         self._bind()
 

@@ -42,6 +42,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 
+from walker_analysis import param_rules
 from walker_analysis.bag.errors import MessageDefinitionError
 from walker_analysis.bag.msgdefs import MessageDefinitions
 from walker_analysis.foxglove_server import (
@@ -74,14 +75,11 @@ def validate_parameter(name: str, value: Any) -> str | None:
     if name == "port":
         return port_error(value)
     if name == "topics":
-        if value is None:
-            return None
-        if not isinstance(value, list | tuple) or not all(isinstance(t, str) and t.strip("/") for t in value):
-            return "topics must be a list of topic names, e.g. -p topics:=\"['/walker/joint_states']\""
-    elif name == "discovery_period" and (
-        isinstance(value, bool) or not isinstance(value, int | float) or not value > 0.0
-    ):
-        return f"discovery_period must be a number of seconds > 0, got {value!r}"
+        return param_rules.topics_error(value, "/walker/joint_states")
+    if name == "discovery_period":
+        period = param_rules.number(value)
+        if period is None or not period > 0.0:
+            return f"discovery_period must be a number of seconds > 0, got {value!r}"
     return None
 
 

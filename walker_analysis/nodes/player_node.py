@@ -54,6 +54,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from walker_analysis import param_rules
 from walker_analysis.bag.errors import BagError, BagPathError
 from walker_analysis.bag.qos import QosProfile
 from walker_analysis.bag.reader import BagReader, TopicSummary
@@ -100,24 +101,15 @@ class PlayerSettings:
 MAX_START_OFFSET_S = 9.2e9  # s: int64 nanoseconds span ~292 years; beyond, start_ns overflows
 
 
-def _number(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    return float(value)
-
-
 def validate_parameter(name: str, value: Any) -> str | None:
     """The reason ``value`` is not acceptable for parameter ``name``, or None."""
     if name == "bag":
         if not isinstance(value, str) or not value.strip():
             return "bag must be the path of a bag directory or .mcap file (e.g. -p bag:=bags/run1)"
     elif name == "topics":
-        if value is not None and (
-            not isinstance(value, list | tuple) or not all(isinstance(t, str) and t.strip("/") for t in value)
-        ):
-            return "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\""
+        return param_rules.topics_error(value)
     elif name in ("rate", "start_offset", "wait_for_subscribers"):
-        number = _number(value)
+        number = param_rules.number(value)
         if number is None:
             return f"{name} must be a number"
         if number < 0.0 or number != number:

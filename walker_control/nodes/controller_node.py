@@ -15,8 +15,10 @@ A law node is a wiring diagram:
   warned about at most once a second per topic and reported on /diagnostics. These subscriptions
   are served with their publisher GIDs by a raw wait set in their own thread
   (walker_sim.nodes.command_port), the simulator's when composed with it;
-* ``phi``, ``mu`` and ``torque_limit`` are dynamic parameters, validated by building the law with
-  the new values (the law's ControlError is the rejection reason).
+* ``phi``, ``mu`` and ``torque_limit`` are dynamic parameters, checked with the laws' own rule
+  (walker_control.laws.check_gain: torque_limit in walker_sim.parameters.TORQUE_LIMIT's range, as
+  every CLI and the simulator) and then by building the law with the new values (the law's
+  ControlError is the rejection reason); at start-up a value out of range is one line, exit 2.
 
 A law that cannot drive the simulator's feet (ctr or vpdw on semicircular feet) is a fatal
 configuration error: it is logged as one clear line, nothing is published, and the process exits
@@ -46,11 +48,12 @@ from std_msgs.msg import String
 from walker_control.bootstrap import CHECK as BOOT_CHECK
 from walker_control.bootstrap import Bootstrap
 from walker_control.errors import ControlError
-from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, make_law
+from walker_control.laws import DEFAULT_TORQUE_LIMIT, ControlLaw, check_gain, make_law
 from walker_sim.command_gate import HeldUntilKnown, Refusals, ReportLimiter
 from walker_sim.engine.warm import prime
 from walker_sim.model import WalkerModel
 from walker_sim.nodes.command_port import CommandPort
+from walker_sim.parameters import TORQUE_LIMIT
 from walker_sim.ros_contract import (
     ANKLE,
     COMMAND_SUFFIX,
@@ -121,7 +124,7 @@ class ControllerNode(Node):
         texts = {
             "phi": "virtual slope angle [rad]",
             "mu": "torque ratio u1 / u2 of the CTR formula",
-            "torque_limit": "law-side torque clip [N m]",
+            "torque_limit": f"law-side torque clip [N m], in {TORQUE_LIMIT.range_text()}",
         }
         for name in (*self.gains, "torque_limit"):
             try:
@@ -211,12 +214,7 @@ class ControllerNode(Node):
         for name, v in values.items():
             if isinstance(v, bool) or not isinstance(v, float) or not math.isfinite(v):
                 raise ControlError(f"{name}={v!r}: expected a finite double")
-        if "phi" in values and not abs(values["phi"]) < 0.5:
-            raise ControlError(f"phi={values['phi']!r}: expected a virtual slope in (-0.5, 0.5) rad")
-        if "mu" in values and not 0.0 <= values["mu"] <= 1e3:
-            raise ControlError(f"mu={values['mu']!r}: expected a torque ratio u1/u2 in [0, 1000]")
-        if not values["torque_limit"] > 0.0:
-            raise ControlError(f"torque_limit={values['torque_limit']!r}: expected a finite number > 0 N m")
+            check_gain(name, v)  # the laws' ranges; torque_limit's is walker_sim.parameters'
 
     def _build(self, values: dict[str, float]) -> ControlLaw:
         assert self.model is not None
@@ -471,7 +469,7 @@ def controller_help(cls: type[ControllerNode]) -> str:
         f"usage: {cls.law_name}_controller [-h] "
         "[--ros-args -r __ns:=/walker -r __node:=NAME -p NAME:=VALUE]\n\n"
         f"{(cls.__doc__ or '').strip()}\n\n"
-        f"dynamic parameters: {gains}, torque_limit (double, N m)\n"
+        f"dynamic parameters: {gains}, torque_limit (double, N m, in {TORQUE_LIMIT.range_text()})\n"
         "read-only parameter: simulator (string, default simulator): the node whose inputs count\n"
         "subscribes joint_states and the latched model_description (the simulator's only); "
         "publishes ~/effort_command\n"

@@ -1,0 +1,90 @@
+"""walker_analysis.param_rules: the number and topics rules the recorder, player and foxglove_bridge
+validators share (one copy, tested here and through each node's validator)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+
+from walker_analysis.nodes.foxglove_bridge_node import validate_parameter as bridge_rule
+from walker_analysis.nodes.player_node import validate_parameter as player_rule
+from walker_analysis.param_rules import number, topics_error
+from walker_analysis.recorder_params import validate_parameter as recorder_rule
+
+
+@pytest.mark.parametrize(("value", "expected"), [(0, 0.0), (3, 3.0), (-2, -2.0), (1.5, 1.5), (-0.0, 0.0)])
+def test_ints_and_floats_are_numbers(value: Any, expected: float) -> None:
+    got = number(value)
+    assert got == expected and type(got) is float
+
+
+@pytest.mark.parametrize("value", [True, False, "1.0", "", None, [1.0], b"1", 1j, 10**400])
+def test_bools_strings_and_the_rest_are_not(value: Any) -> None:
+    # True is an int to Python; 10**400 has no float (OverflowError, not a crash)
+    assert number(value) is None
+
+
+def test_nan_and_inf_are_left_to_the_callers_bound() -> None:
+    assert math.isnan(number(math.nan) or 0.0)
+    assert number(math.inf) == math.inf and number(-math.inf) == -math.inf
+
+
+TOPICS_OK: list[Any] = [
+    None,
+    [],
+    (),
+    ["/joint_states"],
+    ["joint_states"],
+    ["/walker/joint_states", "/clock"],
+    ("/a",),
+]
+TOPICS_BAD: list[Any] = [
+    [""],
+    ["/"],
+    ["//"],
+    ["/joint_states", ""],
+    [1],
+    ["/a", None],
+    "/joint_states",
+    {"/joint_states": 1},
+    42,
+]
+
+
+@pytest.mark.parametrize("value", TOPICS_OK)
+def test_topics_accepted(value: Any) -> None:
+    assert topics_error(value) is None
+
+
+@pytest.mark.parametrize("value", TOPICS_BAD)
+def test_topics_refused(value: Any) -> None:
+    reason = "topics must be a list of topic names, e.g. -p topics:="
+    assert topics_error(value) == reason + "\"['/joint_states']\""
+    assert topics_error(value, "/walker/x") == reason + "\"['/walker/x']\""
+
+
+@pytest.mark.parametrize(
+    "rule", [recorder_rule, player_rule, bridge_rule], ids=["recorder", "player", "bridge"]
+)
+def test_every_node_applies_the_one_topics_rule(rule: Any) -> None:
+    for value in TOPICS_OK:
+        assert rule("topics", value) is None, value
+    for value in TOPICS_BAD:
+        reason = rule("topics", value)
+        assert reason is not None and reason.startswith("topics must be a list of topic names"), value
+
+
+def test_the_nodes_number_rules_refuse_bools_and_nan() -> None:
+    assert player_rule("rate", True) == "rate must be a number"
+    assert player_rule("rate", "1.0") == "rate must be a number"
+    assert player_rule("rate", 2) is None
+    assert player_rule("wait_for_subscribers", math.nan) == "wait_for_subscribers must be >= 0"
+    finite = "flush_period=True: flush_period must be a finite number of seconds"
+    assert recorder_rule("flush_period", True) == finite
+    assert recorder_rule("flush_period", math.inf) is not None
+    assert recorder_rule("flush_period", 1) is None
+    assert recorder_rule("max_bag_duration", False) is not None
+    assert bridge_rule("discovery_period", True) is not None
+    assert bridge_rule("discovery_period", 1) is None

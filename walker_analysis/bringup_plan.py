@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import re
 import shlex
 from dataclasses import dataclass, field
 from typing import Any
 
 from walker_analysis import executables
+from walker_analysis.param_rules import namespace_problem
 
 BRINGUP_NODE = "walker_bringup"
 
@@ -54,31 +54,6 @@ def _node_rule(flag: str, parameter: str, check: Any, value: Any) -> None:
         check(value)
     except ConfigError as exc:
         raise UsageError(str(exc).replace(f"{parameter}=", f"{flag}=", 1)) from None
-
-
-NAMESPACE_MAX_LENGTH = 245  # characters, what rmw's validate_namespace accepts (Jazzy)
-_NAMESPACE_CHARS = re.compile(r"^[A-Za-z0-9_/]*$")
-
-
-def namespace_problem(ns: str) -> str | None:
-    """Why ``ns`` is not a valid ROS namespace, or None: rmw's rules (rclpy.validate_namespace;
-    test_flag_bounds checks that the two agree), written out so that this pure module needs no
-    rclpy."""
-    if not ns:
-        return "it must not be empty"
-    if not ns.startswith("/"):
-        return "it must be absolute, leading with a '/'"
-    if not _NAMESPACE_CHARS.match(ns):
-        return "it must not contain characters other than letters, digits, '_' and '/'"
-    if "//" in ns:
-        return "it must not contain repeated '/'"
-    if ns != "/" and ns.endswith("/"):
-        return "it must not end with a '/'"
-    if any(token[:1].isdigit() for token in ns.split("/")):
-        return "no token may start with a digit"
-    if len(ns) > NAMESPACE_MAX_LENGTH:
-        return f"it must be at most {NAMESPACE_MAX_LENGTH} characters"
-    return None
 
 
 def check_node_flags(args: argparse.Namespace) -> None:

@@ -134,7 +134,7 @@ def test_recorder_refuses_nan_periods(name: str) -> None:
 
 
 NAMESPACES = ["/walker", "", "walker", "/a//b", "/a/", "/", "/9a", "/a/9b", "/a b", "/a-b", "/ä", "/~"]
-NAMESPACES += ["/a_1/b_2", "/_a", "/" + "a" * 244, "/" + "a" * 245, "/x/" + "b" * 300]
+NAMESPACES += ["/a_1/b_2", "/_a", "/" + "a" * 244, "/" + "a" * 245, "/x/" + "b" * 300, "/a\n", "/\n"]
 
 
 @pytest.mark.parametrize("ns", NAMESPACES, ids=lambda n: repr(n[:12]) + f"[{len(n)}]")
@@ -143,7 +143,7 @@ def test_the_namespace_rule_is_rclpys(ns: str) -> None:
     from rclpy.exceptions import InvalidNamespaceException
     from rclpy.validate_namespace import validate_namespace
 
-    from walker_analysis.bringup_plan import namespace_problem
+    from walker_analysis.param_rules import namespace_problem
 
     try:
         validate_namespace(ns)

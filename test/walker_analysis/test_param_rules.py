@@ -10,7 +10,7 @@ import pytest
 
 from walker_analysis.nodes.foxglove_bridge_node import validate_parameter as bridge_rule
 from walker_analysis.nodes.player_node import validate_parameter as player_rule
-from walker_analysis.param_rules import number, topics_error
+from walker_analysis.param_rules import number, topic_problem, topics_error
 from walker_analysis.recorder_params import validate_parameter as recorder_rule
 
 
@@ -50,6 +50,13 @@ TOPICS_BAD: list[Any] = [
     "/joint_states",
     {"/joint_states": 1},
     42,
+    ["/a b"],  # names rmw refuses could never be matched: recording nothing, silently
+    ["joint states"],
+    ["/walker/9x"],
+    ["/a\n"],
+    ["/walker/"],
+    ["~/x"],
+    ["/" + "a" * 247],
 ]
 
 
@@ -61,8 +68,37 @@ def test_topics_accepted(value: Any) -> None:
 @pytest.mark.parametrize("value", TOPICS_BAD)
 def test_topics_refused(value: Any) -> None:
     reason = "topics must be a list of topic names, e.g. -p topics:="
-    assert topics_error(value) == reason + "\"['/joint_states']\""
-    assert topics_error(value, "/walker/x") == reason + "\"['/walker/x']\""
+    assert (topics_error(value) or "").startswith(reason + "\"['/joint_states']\"")
+    assert (topics_error(value, "/walker/x") or "").startswith(reason + "\"['/walker/x']\"")
+
+
+def test_a_refused_name_is_named_with_its_reason() -> None:
+    assert topics_error(["/clock", "/a b"]) == (
+        "topics must be a list of topic names, e.g. -p topics:=\"['/joint_states']\": '/a b': a topic "
+        "name must not contain characters other than letters, digits, '_' and '/'"
+    )
+    assert (topics_error(["/walker/9x"]) or "").endswith("'/walker/9x': no token may start with a digit")
+
+
+TOPIC_NAMES = ["/a", "a", "/walker/joint_states", "/_a", "/a__b", "/a/b_/c", "/", "", "//a", "/a/"]
+TOPIC_NAMES += ["/a b", "/1a", "/a/1b", "/a~", "~/a", "/{x}", "/ä", "/a\n", "/a-b", "a/b"]
+TOPIC_NAMES += ["/" + "a" * 246, "/" + "a" * 247, "a" * 246, "a" * 247]
+
+
+@pytest.mark.parametrize("name", TOPIC_NAMES, ids=lambda n: repr(n[:12]) + f"[{len(n)}]")
+def test_the_topic_rule_is_rclpys(name: str) -> None:
+    # param_rules is pure (no rclpy): its written-out rule must accept exactly what rmw accepts of
+    # the name resolved from the root
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    full = name if name.startswith("/") else "/" + name
+    try:
+        validate_full_topic_name(full)
+        valid = True
+    except InvalidTopicNameException:
+        valid = False
+    assert (topic_problem(name) is None) == valid, (name[:20], len(name), topic_problem(name))
 
 
 @pytest.mark.parametrize(

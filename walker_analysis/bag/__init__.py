@@ -4,7 +4,7 @@ Modules: ``errors`` (BagError family), ``msgdefs`` (.msg schemas), ``qos`` (offe
 profiles), ``metadata`` (metadata.yaml v9), ``layout`` (which files make a bag, split bags),
 ``mcapfile`` (one MCAP file, chunk decoding), ``writer`` (BagWriter), ``reader`` (BagReader),
 ``verify`` (chunk checks), ``ticks`` (missing ticks), ``info`` (``walker bag info``),
-``salvage`` and ``recover`` (``walker bag recover``), ``cli``.
+``salvage``, ``rebuild`` and ``recover`` (``walker bag recover``), ``cli``.
 """
 
 from __future__ import annotations

@@ -1,12 +1,13 @@
-"""``walker bag info BAG [--json]`` and ``walker bag recover BAG [--force] [--json]``.
+"""``walker bag info BAG [--json]`` and ``walker bag recover BAG [--out PATH] [--force] [--json]``.
 
 The main ``walker`` command adds these with :func:`add_bag_parser` and dispatches to
 :func:`run_bag`; ``python -m walker_analysis.bag.cli info BAG`` runs them standalone.
 Exit status: 0 success, 1 bag error (one line on stderr, no traceback), 2 bad usage (also an
-empty bag path, or one that is a FIFO/device rather than a regular file or directory). ``info``
-exits 1 too when it finds the bag damaged (truncated file, corrupt chunks), after printing what
-it could read and one ``error:`` line per problem naming ``walker bag recover``; what it could work
-around (a garbage metadata.yaml) is a ``warning:`` line and exit 0.
+empty bag path or ``--out``, a bag path that is a FIFO/device rather than a regular file or
+directory, an ``--out`` that is the bag itself). ``info`` exits 1 too when it finds the bag
+damaged (truncated file, corrupt chunks), after printing what it could read and one ``error:``
+line per problem naming ``walker bag recover``; what it could work around (a garbage
+metadata.yaml) is a ``warning:`` line and exit 0.
 """
 
 from __future__ import annotations
@@ -42,9 +43,16 @@ def _add_commands(parser: argparse.ArgumentParser) -> None:
     )
     rescue = commands.add_parser(
         "recover",
-        help="rebuild a bag whose recorder was killed (keeps the damaged original as .damaged)",
+        help="rebuild a bag whose recorder was killed (in place, keeping the damaged original as .damaged)",
     )
     rescue.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
+    rescue.add_argument(
+        "--out",
+        metavar="PATH",
+        help="write the recovered bag to PATH and leave BAG as it is (e.g. on a read-only medium): a new "
+        "bag directory for a bag directory; for a .mcap a new file, or an existing directory to put it "
+        "in. Never an existing path. Default: rewrite BAG in place",
+    )
     rescue.add_argument("--force", action="store_true", help="rewrite even a bag that opens cleanly")
     rescue.add_argument("--json", action="store_true", help="print the report as JSON")
 
@@ -88,7 +96,7 @@ def run_bag(args: argparse.Namespace) -> int:
                 print(f"{PROG}: error: {problem}", file=sys.stderr)
             return EXIT_BAG_ERROR if info.problems else EXIT_OK
         if command == "recover":
-            report = recover(args.bag, force=args.force)
+            report = recover(args.bag, force=args.force, out=args.out)
             if args.json:
                 print(json.dumps(report.to_dict(), indent=2))
             else:

@@ -6,7 +6,9 @@ message index) and the stamps of per-tick topics are read from the same bytes, t
 ticks missing per topic (:mod:`ticks`); that reads the whole file but parses no record in
 Python (0.2 s for 100 MiB, see the README). Problems (a truncated file, bad chunks) are listed
 and make ``walker bag info`` exit 1, pointing to ``walker bag recover``. A truncated file's
-counts come from metadata.yaml, labelled as such. A garbage metadata.yaml is a warning.
+counts come from metadata.yaml, labelled as such. For a damaged bag ``recoverable`` is what
+``walker bag recover`` then keeps, counted by the same code (:mod:`rebuild`): it reads the
+damaged files through. A garbage metadata.yaml is a warning.
 """
 
 from __future__ import annotations
@@ -20,10 +22,9 @@ import numpy as np
 
 from walker_analysis.bag.errors import BagChunkError, BagFormatError, BagTruncatedError
 from walker_analysis.bag.layout import BagLayout, resolve_bag
-from walker_analysis.bag.mcapfile import McapFile
 from walker_analysis.bag.metadata import METADATA_FILENAME, BagMetadata
 from walker_analysis.bag.reader import BagReader
-from walker_analysis.bag.salvage import count_recoverable
+from walker_analysis.bag.rebuild import recoverable_messages
 from walker_analysis.bag.ticks import count_missing, is_model_description, is_stamped, rate_from_description
 from walker_analysis.bag.verify import BadChunk, check_file
 from walker_analysis.bag.writer import MCAP_METADATA_NAME
@@ -50,7 +51,8 @@ class BagInfo:
     ``missing_ticks`` has the per-tick topics (those whose stamps follow a tick grid) and the
     ticks missing in each, ``tick_step_ns`` their grid step; ``problems`` are one-line errors
     (truncated file, bad chunks: also in ``bad_chunks``), ``warnings`` what could be worked
-    around. ``checked`` says whether the chunks were verified.
+    around. ``checked`` says whether the chunks were verified. ``recoverable``: the messages the bag
+    has after ``walker bag recover`` (None when it is not known to be damaged, or unreadable).
     """
 
     path: Path
@@ -171,25 +173,8 @@ def _from_reader(reader: BagReader, target: Path, check: bool) -> BagInfo:
         tick_step_ns=steps,
         problems=tuple(_bad_chunk_line(b, target) for b in bad),
         warnings=reader.warnings,
+        recoverable=recoverable_messages(reader.layout) if bad else None,
     )
-
-
-def _recoverable(layout: BagLayout) -> int | None:
-    """Messages ``walker bag recover`` would keep: the intact files' counts plus the salvageable."""
-    total = 0
-    for path in layout.files:
-        try:
-            file = McapFile(path, "", allow_scan=False)
-        except BagFormatError:
-            try:
-                total += count_recoverable(path)[0]
-            except OSError:
-                return None
-            continue
-        with_bad = check_file(file).bad_chunks
-        total += int(file.statistics.message_count) - sum(sum(b.messages.values()) for b in with_bad)
-        file.close()
-    return total
 
 
 def _from_metadata(metadata: BagMetadata, layout: BagLayout, error: BagFormatError) -> BagInfo:
@@ -217,7 +202,7 @@ def _from_metadata(metadata: BagMetadata, layout: BagLayout, error: BagFormatErr
         truncated=isinstance(error, BagTruncatedError),
         problems=(str(error).replace("\n", " "),),
         warnings=layout.warnings,
-        recoverable=_recoverable(layout),
+        recoverable=recoverable_messages(layout),
     )
 
 
@@ -297,9 +282,9 @@ def format_info(info: BagInfo) -> str:
         lines.append(
             f"{'Source:':<{label}}{info.source} (the MCAP file is {what}: these counts are not all there)"
         )
-        if info.recoverable is not None:
-            kept = f"{info.recoverable} of {info.message_count} messages (`walker bag recover`)"
-            lines.append(f"{'Recoverable:':<{label}}{kept}")
+    if info.recoverable is not None:
+        kept = f"{info.recoverable} of {info.message_count} messages (what `walker bag recover` keeps)"
+        lines.append(f"{'Recoverable:':<{label}}{kept}")
     return "\n".join(lines)
 
 

@@ -1,38 +1,46 @@
 """Recover a damaged bag: keep every intact chunk of every file, rebuild indexes and metadata.yaml.
 
 Each MCAP file of the bag (one, or several for a split bag) is checked (it opens, and every
-chunk passes :mod:`verify`). A file that fails is rewritten:
+chunk passes :mod:`verify`). A file that fails is rewritten (:mod:`rebuild`, which ``walker bag
+info`` counts with too):
 
 * its summary is intact (bytes flipped inside a chunk): every chunk listed in the summary's
   chunk index is decoded; the ones that fail (CRC, decompression, records) are skipped and
   reported with the topics, message counts (from their message indexes) and log-time range
   they held; every other chunk is kept;
 * no summary (writer killed, file cut short): :mod:`salvage` reads it record by record, skips
-  complete chunks that do not decode and stops at the truncated tail.
+  complete chunks that do not decode, resynchronises after garbage and stops at the truncated
+  tail; channels whose records were lost come from the summary or metadata.yaml, and messages of
+  channels nothing names are reported as skipped.
 
-Nothing is destroyed: the damaged file is renamed to ``<name>.mcap.damaged`` and the salvaged
-records written to a new ``<name>.mcap`` with summary and footer. For a bag directory
-metadata.yaml is rebuilt from the MCAP files (the old one kept as ``metadata.yaml.damaged``)
-whenever a file was rewritten or it was missing, garbage or inconsistent. If anything fails,
-the new files are removed and the original names restored.
+In place (the default) nothing is destroyed: the damaged file is renamed to
+``<name>.mcap.damaged`` and the salvaged records written to a new ``<name>.mcap`` with summary
+and footer. For a bag directory metadata.yaml is rebuilt from the MCAP files (the old one kept as
+``metadata.yaml.damaged``) whenever a file was rewritten or it was missing, garbage or
+inconsistent. If anything fails, the new files are removed and the original names restored.
+
+With ``out`` the bag is left as it is (it may be on a read-only medium) and the recovered bag is
+written there: for a bag directory a new directory with every file (the rewritten ones, the intact
+ones copied) and a rebuilt metadata.yaml, made in a temporary directory beside it and renamed
+into place once complete; for a bare .mcap a new file (``out``, or ``out/<name>`` for an existing
+directory), through :func:`walker_analysis.outputs.atomic_path`. The source and an existing path
+are refused.
 """
 
 from __future__ import annotations
 
 import errno
 import os
+import shutil
+import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Message, Schema
-
-from walker_analysis.bag.chunks import ChunkMessage
-from walker_analysis.bag.errors import BagChunkError, BagError, BagFormatError, BagWriteError
-from walker_analysis.bag.layout import BagLayout, resolve_bag
-from walker_analysis.bag.mcapfile import MCAP_MAGIC, READ_ERRORS, McapFile, recover_hint
+from walker_analysis.bag.errors import BagError, BagExistsError, BagFormatError, BagPathError, BagWriteError
+from walker_analysis.bag.layout import MCAP_SUFFIX, BagLayout, resolve_bag
+from walker_analysis.bag.mcapfile import MCAP_MAGIC, McapFile, recover_hint
 from walker_analysis.bag.metadata import (
     METADATA_FILENAME,
     BagMetadata,
@@ -42,60 +50,24 @@ from walker_analysis.bag.metadata import (
     write_metadata,
 )
 from walker_analysis.bag.qos import parse_qos_profiles
-from walker_analysis.bag.salvage import Gap, IndexCount, ScanState, SkippedRecord, scan
-from walker_analysis.bag.verify import bad_chunk, check_file
+from walker_analysis.bag.rebuild import (
+    FileRecovery,
+    SkippedChunk,
+    file_problem,
+    nothing_recovered,
+    salvage_file,
+)
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
+from walker_analysis.outputs import OutputError, atomic_path
 
 DAMAGED_SUFFIX = ".damaged"
 
 
 @dataclass
-class SkippedChunk:
-    """A chunk that could not be kept: where, why, what it held."""
-
-    path: str
-    offset: int
-    reason: str
-    start_ns: int
-    end_ns: int
-    messages: dict[str, int] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "path": self.path,
-            "offset": self.offset,
-            "reason": self.reason,
-            "start_ns": self.start_ns,
-            "end_ns": self.end_ns,
-            "messages": dict(self.messages),
-        }
-
-
-@dataclass
-class FileRecovery:
-    """What was salvaged from one MCAP file (``bytes_kept``: up to the end of the last complete record)."""
-
-    output: Path
-    damaged: Path
-    problem: str
-    messages_recovered: int = 0
-    chunks_recovered: int = 0
-    messages_without_channel: int = 0
-    bytes_total: int = 0
-    bytes_kept: int = 0
-    stop_reason: str = ""
-    topics: dict[str, int] = field(default_factory=dict)
-    skipped: list[SkippedChunk] = field(default_factory=list)
-    gaps: list[Gap] = field(default_factory=list)
-
-    @property
-    def bytes_dropped(self) -> int:
-        return self.bytes_total - self.bytes_kept
-
-
-@dataclass
 class RecoveryReport:
-    """What :func:`recover` did. ``files`` has one entry per rewritten MCAP file."""
+    """What :func:`recover` did. ``files`` has one entry per rewritten MCAP file; ``source`` is the
+    bag read and left as it was when the recovered one went elsewhere (``out``), ``copied`` the
+    intact files copied there unchanged."""
 
     output: Path
     damaged: Path | None
@@ -103,6 +75,9 @@ class RecoveryReport:
     files: list[FileRecovery] = field(default_factory=list)
     metadata_rebuilt: bool = False
     metadata_problem: str = ""
+    source: Path | None = None
+    copied: list[Path] = field(default_factory=list)
+    unwritten: Path | None = None  # the --out of an intact bag: nothing written there
 
     @property
     def messages_recovered(self) -> int:
@@ -137,21 +112,35 @@ class RecoveryReport:
         return [s for f in self.files for s in f.skipped]
 
     @property
+    def messages_without_channel(self) -> int:
+        return sum(f.messages_without_channel for f in self.files)
+
+    @property
     def messages_skipped(self) -> dict[str, int]:
-        return _merge(s.messages for s in self.skipped_chunks)
+        """Per topic, the messages of skipped chunks and (as ``#<channel id>``) of unnamed channels."""
+        unnamed = ({f"#{u.channel_id}": u.messages} for f in self.files for u in f.unresolved.values())
+        return _merge([*(s.messages for s in self.skipped_chunks), *unnamed])
 
     def summary(self) -> str:
         if self.already_intact:
+            unwritten = (
+                f" ({self.unwritten} not written; --force rewrites it there)" if self.unwritten else ""
+            )
             return (
-                f"{self.output}: intact (every file has its summary, every chunk checks); nothing to recover"
+                f"{self.output}: intact (every file has its summary, every chunk checks); nothing to "
+                f"recover{unwritten}"
             )
         lines: list[str] = []
         for f in self.files:
+            kept = (
+                f"read from {f.damaged}, left as it was"
+                if self.source is not None
+                else f"damaged original kept as {f.damaged}"
+            )
             lines.append(
                 f"{f.output}: recovered {f.messages_recovered} messages on {len(f.topics)} topics from "
                 f"{f.chunks_recovered} chunks ({f.problem}); dropped {f.bytes_dropped} bytes of "
-                f"{'unreadable ranges and ' if f.gaps else ''}truncated tail ({f.stop_reason}); damaged "
-                f"original kept as {f.damaged}"
+                f"{'unreadable ranges and ' if f.gaps else ''}truncated tail ({f.stop_reason}); {kept}"
             )
             for g in f.gaps:
                 lines.append(
@@ -163,6 +152,12 @@ class RecoveryReport:
                     f"  skipped the chunk at byte {s.offset} ({s.reason}): {counts}, logged "
                     f"{s.start_ns}..{s.end_ns} ns"
                 )
+            for u in f.unresolved.values():
+                if u.messages:
+                    lines.append(f"  skipped {u.messages} messages of channel {u.channel_id}: {u.reason}")
+        if self.copied:
+            names = ", ".join(p.name for p in self.copied)
+            lines.append(f"{self.output}: copied the intact {names} from {self.source} unchanged")
         if self.metadata_rebuilt:
             why = f" ({self.metadata_problem})" if self.metadata_problem else ""
             lines.append(f"{self.output}: metadata.yaml rebuilt from the MCAP files{why}")
@@ -171,6 +166,7 @@ class RecoveryReport:
     def to_dict(self) -> dict[str, Any]:
         return {
             "output": str(self.output),
+            "source": str(self.source) if self.source else None,
             "damaged": str(self.damaged) if self.damaged else None,
             "already_intact": self.already_intact,
             "messages_recovered": self.messages_recovered,
@@ -184,8 +180,20 @@ class RecoveryReport:
                 for f in self.files
                 for g in f.gaps
             ],
+            "unnamed_channels": [
+                {
+                    "path": str(f.damaged),
+                    "channel_id": u.channel_id,
+                    "messages": u.messages,
+                    "reason": u.reason,
+                }
+                for f in self.files
+                for u in f.unresolved.values()
+                if u.messages
+            ],
             "messages_skipped": self.messages_skipped,
             "metadata_rebuilt": self.metadata_rebuilt,
+            "copied": [str(p) for p in self.copied],
             "files": [
                 {
                     "output": str(f.output),
@@ -196,6 +204,7 @@ class RecoveryReport:
                     "bytes_dropped": f.bytes_dropped,
                     "stop_reason": f.stop_reason,
                     "topics": f.topics,
+                    "messages_without_channel": f.messages_without_channel,
                 }
                 for f in self.files
             ],
@@ -210,19 +219,6 @@ def _merge(parts: Iterable[dict[str, int]]) -> dict[str, int]:
     return merged
 
 
-def _problem(path: Path, hint: str) -> str | None:
-    """Why the MCAP file ``path`` needs recovering, or None when it is intact."""
-    try:
-        file = McapFile(path, hint, allow_scan=False)
-    except BagFormatError as error:
-        return str(error).split(": ", 1)[-1].split(";", 1)[0]
-    try:
-        bad = check_file(file).bad_chunks
-    finally:
-        file.close()
-    return f"{len(bad)} corrupt chunk(s)" if bad else None
-
-
 def _metadata_problem(layout: BagLayout) -> str:
     if layout.directory is None:
         return ""
@@ -233,17 +229,58 @@ def _metadata_problem(layout: BagLayout) -> str:
     return ""
 
 
-def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bool = False) -> RecoveryReport:
+def _same(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _destination(layout: BagLayout, out: Path | str) -> Path:
+    """Where ``out`` puts the recovered bag; BagPathError for the source itself or an empty path,
+    BagExistsError for a path that exists (nothing is ever written over)."""
+    if not str(out).strip():
+        raise BagPathError("--out '': expected the path of the recovered bag, e.g. --out /tmp/run1", None)
+    destination = Path(out)
+    if layout.directory is None and destination.is_dir():
+        destination = destination / layout.target.name  # a bare .mcap into an existing directory
+    if os.path.lexists(destination):
+        if _same(destination, layout.target):
+            raise BagPathError(
+                f"--out {destination}: is the bag being recovered; give a new path (without --out the "
+                f"bag is recovered in place, the damaged files kept as <name>{DAMAGED_SUFFIX})",
+                destination,
+            )
+        raise BagExistsError(destination)
+    if layout.directory is not None and destination.suffix == MCAP_SUFFIX:
+        raise BagPathError(
+            f"--out {destination}: a bag directory is recovered into a new directory, not a .mcap file "
+            f"(e.g. --out {destination.with_suffix('')})",
+            destination,
+        )
+    return destination
+
+
+def recover(
+    path: Path | str,
+    *,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    force: bool = False,
+    out: Path | str | None = None,
+) -> RecoveryReport:
     """Repair the bag at ``path`` (bag directory or bare .mcap): see the module docstring.
 
     An intact bag is left alone (``already_intact``) unless ``force`` (then every file is
-    rewritten). Raises BagFormatError for a file that is not a ros2 MCAP at all and BagError when
-    a previous recovery's ``.damaged`` file is in the way. On any failure the bag is put back.
+    rewritten). ``out``: write the recovered bag there and leave ``path`` as it is. Raises
+    BagFormatError for a file that is not a ros2 MCAP at all, BagError when a previous recovery's
+    ``.damaged`` file is in the way, BagPathError/BagExistsError for an unusable ``out``. On any
+    failure the bag is put back (in place) or nothing is left at ``out``.
     """
     layout = resolve_bag(path)
+    destination = _destination(layout, out) if out is not None else None
     directory = layout.directory
     hint = recover_hint(directory if directory is not None else layout.files[0])
-    problems = {p: _problem(p, hint) for p in layout.files}
+    problems = {p: file_problem(p, hint) for p in layout.files}
     if force:
         problems = {p: reason or "intact, rewritten on request (--force)" for p, reason in problems.items()}
     broken = [p for p in layout.files if problems[p] is not None]
@@ -251,7 +288,30 @@ def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bo
     rebuild_metadata = directory is not None and (bool(broken) or bool(metadata_problem))
     target = directory if directory is not None else layout.files[0]
     if not broken and not rebuild_metadata:
-        return RecoveryReport(output=target, damaged=None, already_intact=True)
+        return RecoveryReport(output=target, damaged=None, already_intact=True, unwritten=destination)
+    for p in broken:
+        with open(p, "rb") as probe:
+            if probe.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise BagFormatError(f"{p}: not an MCAP file (bad magic at byte 0); nothing to recover", p, 0)
+    if destination is not None:
+        report = RecoveryReport(output=destination, damaged=None, already_intact=False, source=layout.target)
+        _recover_elsewhere(layout, destination, problems, hint, chunk_size, report)
+        report.metadata_problem = metadata_problem if report.metadata_rebuilt else ""
+        return report
+    return _recover_in_place(layout, target, broken, problems, hint, chunk_size, metadata_problem)
+
+
+def _recover_in_place(
+    layout: BagLayout,
+    target: Path,
+    broken: list[Path],
+    problems: dict[Path, str | None],
+    hint: str,
+    chunk_size: int,
+    metadata_problem: str,
+) -> RecoveryReport:
+    directory = layout.directory
+    rebuild_metadata = directory is not None and (bool(broken) or bool(metadata_problem))
     metadata_path = directory / METADATA_FILENAME if directory is not None else None
     metadata_backup = directory / (METADATA_FILENAME + DAMAGED_SUFFIX) if directory is not None else None
     had_metadata = metadata_path is not None and os.path.lexists(metadata_path)
@@ -261,14 +321,10 @@ def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bo
     for blocker in blockers:
         if os.path.lexists(blocker):
             raise BagError(
-                f"{blocker}: exists already (kept by an earlier recovery); move it away to recover again",
+                f"{blocker}: exists already (kept by an earlier recovery); move it away to recover again "
+                "(or recover elsewhere with --out)",
                 blocker,
             )
-    for p in broken:
-        with open(p, "rb") as probe:
-            if probe.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                raise BagFormatError(f"{p}: not an MCAP file (bad magic at byte 0); nothing to recover", p, 0)
-
     report = RecoveryReport(output=target, damaged=None, already_intact=False)
     moved: list[tuple[Path, Path]] = []
     created: list[Path] = []
@@ -278,15 +334,9 @@ def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bo
             os.rename(p, damaged)
             moved.append((p, damaged))
             created.append(p)
-            result = _rewrite(damaged, p, str(problems[p]), hint, chunk_size)
-            if result.messages_recovered == 0 and (result.bytes_dropped > 0 or result.gaps):
-                raise BagFormatError(
-                    f"{p}: nothing recovered: no intact record with messages in its {result.bytes_total} "
-                    f"bytes ({result.stop_reason}); a recoverable file has MCAP chunks that pass their "
-                    "CRC check. The file is left as it was",
-                    p,
-                )
-            report.files.append(result)
+            report.files.append(
+                _rewrite(damaged, p, p, p, str(problems[p]), hint, chunk_size, layout.metadata)
+            )
         report.damaged = report.files[0].damaged if report.files else None
         if rebuild_metadata and directory is not None and metadata_path is not None:
             if had_metadata and metadata_backup is not None:
@@ -308,146 +358,115 @@ def recover(path: Path | str, *, chunk_size: int = DEFAULT_CHUNK_SIZE, force: bo
             raise BagWriteError(
                 f"{where}: cannot write the recovered bag there ({error.strerror}): recover rewrites the "
                 f"files in place (new {broken[0].name}, the old one kept as "
-                f"{broken[0].name}{DAMAGED_SUFFIX}); "
-                f"copy the bag to a writable directory (e.g. `cp -r {target} /tmp/`) and recover "
-                "the copy",
+                f"{broken[0].name}{DAMAGED_SUFFIX}); write it to a writable directory instead, e.g. "
+                f"`walker bag recover {target} --out /tmp/{target.name}` (the bag is left as it is)",
                 where,
             ) from None
         raise
 
 
-def _rewrite(damaged: Path, output: Path, problem: str, hint: str, chunk_size: int) -> FileRecovery:
-    size = damaged.stat().st_size
-    result = FileRecovery(output=output, damaged=damaged, problem=problem, bytes_total=size)
-    writer = BagWriter.into_directory(
-        output.parent, output.name, write_metadata_yaml=False, chunk_size=chunk_size
+def _recover_elsewhere(
+    layout: BagLayout,
+    destination: Path,
+    problems: dict[Path, str | None],
+    hint: str,
+    chunk_size: int,
+    report: RecoveryReport,
+) -> None:
+    """Write the recovered bag to ``destination`` (see the module docstring); the bag is not touched."""
+    try:
+        if layout.directory is None:
+            source = layout.files[0]
+            with atomic_path(destination) as tmp:
+                tmp.unlink()  # BagWriter makes its file itself, O_EXCL: never over anybody's
+                result = _rewrite(
+                    source, tmp, destination, source, str(problems[source]), hint, chunk_size, None
+                )
+            report.files.append(result)
+        else:
+            _into_new_directory(layout, destination, problems, hint, chunk_size, report)
+    except OutputError as error:  # atomic_path's: making or renaming its temporary
+        why = str(error).rsplit(": ", 1)[-1]
+        raise _unwritable(destination, layout.target, why) from None
+    except BagWriteError as error:  # the writer's, naming its temporary file
+        raise _unwritable(
+            destination, layout.target, str(error).split(": ", 1)[-1].split(";", 1)[0]
+        ) from None
+    except OSError as error:
+        if error.filename is not None and str(error.filename) in {str(p) for p in layout.files}:
+            raise  # reading the bag failed, not writing the new one
+        raise _unwritable(destination, layout.target, error.strerror or str(error)) from None
+
+
+def _unwritable(destination: Path, source: Path, why: str) -> BagWriteError:
+    return BagWriteError(
+        f"{destination}: cannot write the recovered bag there ({why}); nothing was written and {source} "
+        "is unchanged: choose a writable --out with room for the bag",
+        destination,
+    )
+
+
+def _into_new_directory(
+    layout: BagLayout,
+    destination: Path,
+    problems: dict[Path, str | None],
+    hint: str,
+    chunk_size: int,
+    report: RecoveryReport,
+) -> None:
+    """The recovered bag directory, made as a temporary directory beside ``destination`` and
+    renamed to it once complete (removed on any failure, Ctrl-C included)."""
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(
+        tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name[:64]}.", suffix=".tmp")
     )
     try:
-        try:
-            file = McapFile(damaged, hint, allow_scan=False)
-        except BagFormatError:
-            _from_scan(damaged, size, writer, result)
-        else:
-            try:
-                if file.summary.chunk_indexes:
-                    _from_summary(file, writer, result)
-                else:
-                    _from_scan(damaged, size, writer, result)
-            finally:
-                file.close()
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(staging, 0o777 & ~mask)  # mkdtemp's 0700 -> what mkdir would have made
+        for p in layout.files:
+            problem = problems[p]
+            if problem is None:
+                shutil.copyfile(p, staging / p.name)
+                report.copied.append(destination / p.name)
+            else:
+                new = destination / p.name
+                report.files.append(
+                    _rewrite(p, staging / p.name, new, p, problem, hint, chunk_size, layout.metadata)
+                )
+        write_metadata(staging, metadata_from_files([staging / p.name for p in layout.files], hint))
+        report.metadata_rebuilt = True
+        os.rename(staging, destination)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def _rewrite(
+    source: Path,
+    write_to: Path,
+    output: Path,
+    original: Path,
+    problem: str,
+    hint: str,
+    chunk_size: int,
+    metadata: BagMetadata | None,
+) -> FileRecovery:
+    """Salvage ``source`` into the new file ``write_to`` (reported as ``output``); BagFormatError
+    naming ``original`` when nothing could be kept."""
+    writer = BagWriter.into_directory(
+        write_to.parent, write_to.name, write_metadata_yaml=False, chunk_size=chunk_size
+    )
+    try:
+        result = salvage_file(source, output, problem, hint, writer, metadata)
     finally:
         writer.close()
     if writer.failed is not None:
         raise writer.failed
+    error = nothing_recovered(result, original)
+    if error is not None:
+        raise BagFormatError(error, original)
     return result
-
-
-def _from_summary(file: McapFile, writer: BagWriter, result: FileRecovery) -> None:
-    """Keep every chunk the intact summary lists that decodes; skip and describe the others."""
-    for channel in sorted(file.summary.channels.values(), key=lambda c: c.id):
-        _add_channel(writer, channel, file.summary.schemas, file.path)
-    for index in sorted(file.summary.chunk_indexes, key=lambda i: i.chunk_start_offset):
-        try:
-            messages = file.load_chunk(index)
-        except BagChunkError as error:
-            bad = bad_chunk(file, index, error.reason)
-            result.skipped.append(
-                SkippedChunk(bad.path, bad.offset, bad.reason, bad.start_ns, bad.end_ns, dict(bad.messages))
-            )
-            continue
-        result.chunks_recovered += 1
-        for message in messages:
-            _write(writer, file.summary.channels[message.channel_id].topic, message, result)
-    result.bytes_kept = result.bytes_total
-    result.stop_reason = "summary intact"
-
-
-def _from_scan(damaged: Path, size: int, writer: BagWriter, result: FileRecovery) -> None:
-    """Keep every complete, decodable record of a file without usable summary."""
-    state = ScanState()
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, str] = {}
-    last_skipped: SkippedChunk | None = None
-    spare_schemas, spare_channels = _summary_definitions(damaged)
-    with open(damaged, "rb") as stream:
-        for item in scan(stream, size, damaged, state):
-            if isinstance(item, SkippedRecord):
-                last_skipped = SkippedChunk(
-                    str(damaged), item.offset, item.reason, item.start_ns, item.end_ns
-                )
-                result.skipped.append(last_skipped)
-                continue
-            if isinstance(item, IndexCount):
-                if last_skipped is not None:
-                    topic = channels.get(item.channel_id, f"#{item.channel_id}")
-                    last_skipped.messages[topic] = last_skipped.messages.get(topic, 0) + item.count
-                continue
-            last_skipped = None
-            record = item.record
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                _add_channel(writer, record, schemas, damaged)
-                channels[record.id] = record.topic
-            elif isinstance(record, Message):
-                name = channels.get(record.channel_id)
-                spare = spare_channels.get(record.channel_id)
-                if name is None and spare is not None and spare.schema_id in spare_schemas:
-                    # Its channel record was in the damaged part: the summary section repeats it.
-                    schemas.setdefault(spare.schema_id, spare_schemas[spare.schema_id])
-                    _add_channel(writer, spare, schemas, damaged)
-                    name = channels[spare.id] = spare.topic
-                if name is None:
-                    result.messages_without_channel += 1
-                    continue
-                _write(writer, name, record, result)
-            # Metadata records (rosbag2's serialized metadata) are rewritten by the writer.
-    result.gaps = list(state.gaps)
-    # Past the data section's end only the summary follows, which the writer rebuilds.
-    end = size if state.stop_reason == "end of data section" else state.offset
-    result.bytes_kept = end - state.skipped_bytes
-    result.chunks_recovered = state.chunks
-    result.stop_reason = state.stop_reason
-
-
-def _summary_definitions(path: Path) -> tuple[dict[int, Schema], dict[int, Channel]]:
-    """The schemas and channels of the file's summary section, when it is still readable."""
-    try:
-        with open(path, "rb") as stream:
-            summary = SeekingReader(stream).get_summary()
-    except READ_ERRORS:
-        return {}, {}
-    if summary is None:
-        return {}, {}
-    return dict(summary.schemas), dict(summary.channels)
-
-
-def _write(writer: BagWriter, topic: str, message: Message | ChunkMessage, result: FileRecovery) -> None:
-    writer.write(topic, message.data, message.log_time, message.publish_time)
-    result.messages_recovered += 1
-    result.topics[topic] = result.topics.get(topic, 0) + 1
-
-
-def _add_channel(writer: BagWriter, channel: Channel, schemas: dict[int, Schema], path: Path) -> None:
-    schema = schemas.get(channel.schema_id)
-    if schema is None:
-        raise BagFormatError(
-            f"{path}: channel {channel.topic} refers to schema {channel.schema_id}, which is not in the file",
-            path,
-        )
-    qos = channel.metadata.get("offered_qos_profiles", "")
-    try:
-        parse_qos_profiles(qos)
-    except BagFormatError:
-        qos = ""
-    writer.add_topic(
-        channel.topic,
-        schema.name,
-        qos,
-        type_description_hash=channel.metadata.get("topic_type_hash", ""),
-        message_definition=bytes(schema.data).decode("utf-8", errors="replace"),
-        schema_encoding=schema.encoding,
-    )
 
 
 def metadata_from_files(paths: Iterable[Path], hint: str) -> BagMetadata:

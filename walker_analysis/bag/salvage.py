@@ -1,16 +1,16 @@
 """Sequential salvage of a damaged MCAP file: every complete record, every chunk that decodes.
 
-Used by :mod:`recover` when the file has no usable summary (its writer was killed, or it was
-cut short). The file is read record by record from the start: schemas, channels, messages and
-metadata outside chunks, and the content of every complete chunk whose CRC matches, are
-kept. A complete chunk that does not decode (CRC mismatch, bad compression) is skipped, and the
-message indexes after it tell how many messages of which channel it held; the scan goes on with
-the next record. Where the records stop parsing (a corrupt header, garbage after the magic, a
-record header whose opcode or length makes no sense) the scan resynchronises: it looks forward
-for the next plausible record -- a chunk whose length fields agree and whose CRC/decompression
-check passes, or a well-formed ros2 schema or channel record -- skips the bytes in between
-(``ScanState.gaps``) and goes on from there. When no such record follows, the scan ends there (the
-truncated tail).
+Used by :mod:`rebuild` (``walker bag recover`` and info's count) when the file has no usable
+summary (its writer was killed, or it was cut short). The file is read record by record from the
+start: schemas, channels, messages and metadata outside chunks, and the content of every complete
+chunk whose CRC matches, are kept. A complete chunk that does not decode (CRC mismatch, bad
+compression) is skipped, and the message indexes after it tell how many messages of which channel
+it held; the scan goes on with the next record. Where the records stop parsing (a corrupt header,
+garbage after the magic, a record header whose opcode or length makes no sense) the scan
+resynchronises: it looks forward for the next plausible record -- a chunk whose length fields
+agree and whose CRC/decompression check passes, or a well-formed ros2 schema or channel record --
+skips the bytes in between (``ScanState.gaps``) and goes on from there. When no such record
+follows, the scan ends there (the truncated tail).
 """
 
 from __future__ import annotations
@@ -45,9 +45,9 @@ _INDEX_HEAD = struct.Struct("<HI")
 
 @dataclass
 class Salvaged:
-    """A record found complete and decodable."""
+    """A record found complete and decodable (the header: who wrote the file)."""
 
-    record: Schema | Channel | Message | Metadata
+    record: Header | Schema | Channel | Message | Metadata
 
 
 @dataclass
@@ -288,6 +288,7 @@ def _parse(opcode: int, body: bytes, header_seen: bool) -> Iterator[Salvaged | I
         header = Header.read(stream)
         if header.profile != ROS2_PROFILE:
             raise HeaderError(f"MCAP profile is {header.profile!r}, not 'ros2'")
+        yield Salvaged(header)
         return
     if opcode == Opcode.CHUNK:
         chunk = Chunk.read(stream)
@@ -305,45 +306,3 @@ def _parse(opcode: int, body: bytes, header_seen: bool) -> Iterator[Salvaged | I
     elif opcode == Opcode.METADATA:
         yield Salvaged(Metadata.read(stream))
     # Indexes, statistics, attachments' indexes, summary offsets: rebuilt by the writer.
-
-
-def count_recoverable(path: Path) -> tuple[int, int]:
-    """``(messages, chunks)`` that :func:`scan` would keep from the file at ``path``, cheaply.
-
-    Reads the record headers, checks each chunk's CRC and counts the entries of the message
-    indexes after each intact chunk (and messages outside chunks); nothing is parsed.
-    """
-    size = path.stat().st_size
-    messages = chunks = 0
-    with open(path, "rb") as stream:
-        if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            return 0, 0
-        offset = len(MCAP_MAGIC)
-        intact_chunk = False
-        while True:
-            prefix = stream.read(RECORD_PREFIX.size)
-            if len(prefix) < RECORD_PREFIX.size:
-                break
-            opcode, length = RECORD_PREFIX.unpack(prefix)
-            if (
-                opcode not in _VALID_OPCODES and opcode < 0x80
-            ) or length > size - offset - RECORD_PREFIX.size:
-                break
-            body = stream.read(length)
-            if len(body) < length or opcode in (Opcode.DATA_END, Opcode.FOOTER):
-                break
-            if opcode == Opcode.CHUNK:
-                try:
-                    chunk_records(prefix + body, RECORD_PREFIX.size + length)
-                    intact_chunk = True
-                    chunks += 1
-                except CHUNK_ERRORS:
-                    intact_chunk = False
-            elif opcode == Opcode.MESSAGE_INDEX:
-                if intact_chunk and len(body) >= _INDEX_HEAD.size:
-                    messages += _INDEX_HEAD.unpack_from(body)[1] // 16
-            else:
-                intact_chunk = False
-                messages += opcode == Opcode.MESSAGE
-            offset += RECORD_PREFIX.size + length
-    return messages, chunks

@@ -239,6 +239,7 @@ def test_recover_in_a_read_only_directory_names_the_place_and_the_fix(
         recover(bag)
     message = str(caught.value)
     assert str(bag) in message and "Read-only file system" in message and "writable directory" in message
+    assert f"walker bag recover {bag} --out /tmp/src" in message  # recover it elsewhere, not a copy
     assert mcap.read_bytes() == content
 
 

@@ -24,6 +24,7 @@ here too) stored it as one YAML string.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -167,16 +168,22 @@ def serialized_metadata(metadata: BagMetadata) -> str:
 
 
 def write_metadata(directory: Path | str, metadata: BagMetadata, *, fsync: bool = True) -> Path:
-    """Write ``<directory>/metadata.yaml`` atomically (temporary file, then rename)."""
+    """Write ``<directory>/metadata.yaml`` atomically (temporary file, then rename): an OSError
+    (a full disk) leaves the previous metadata.yaml, if any, and no temporary behind."""
     path = Path(directory) / METADATA_FILENAME
     tmp = path.with_name(METADATA_FILENAME + ".tmp")
     text = dump_metadata(metadata).encode("utf-8")
-    with open(tmp, "wb") as stream:
-        stream.write(text)
-        stream.flush()
-        if fsync:
-            os.fsync(stream.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as stream:
+            stream.write(text)
+            stream.flush()
+            if fsync:
+                os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        raise
     return path
 
 

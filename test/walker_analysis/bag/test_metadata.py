@@ -98,6 +98,23 @@ def test_round_trip_through_file(tmp_path: Path) -> None:
     assert read_metadata(tmp_path) == original
 
 
+def test_a_failed_write_keeps_the_old_metadata_and_leaves_no_temporary(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    write_metadata(tmp_path, _metadata())
+    before = (tmp_path / "metadata.yaml").read_bytes()
+
+    def full_disk(fd: int) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("walker_analysis.bag.metadata.os.fsync", full_disk)
+    changed = BagMetadata(**{**_metadata().__dict__, "message_count": 99})
+    with pytest.raises(OSError, match="No space"):
+        write_metadata(tmp_path, changed)
+    assert (tmp_path / "metadata.yaml").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metadata.yaml"]
+
+
 def test_reads_version_8_with_qos_as_string_of_integers() -> None:
     qos_v8 = (
         "- history: 1\n  depth: 10\n  reliability: 1\n  durability: 1\n"

@@ -9,7 +9,9 @@ its fixed-point value. Each cell is walked from its state for up to ``--steps`` 
   of the fixed point; ``steps`` = heel strikes completed until then (0: the cell starts there);
 * ``fell``: the walker fell as the simulator node defines it (:data:`walker_sim.hybrid.SIMULATOR_LIMITS`:
   hip below 0.5 l, stance leg beyond 1.2 rad, no heel strike for 3 s), with the reason;
-* ``undecided``: neither within ``--steps``.
+* ``undecided``: neither within ``--steps``;
+* ``error``: its integration failed (the dynamics too stiff or singular there for these
+  parameters), with the reason and what to try; the other cells go on.
 
 The cells run in coarse chunks (:func:`run_chunks`) on any ``concurrent.futures.Executor``
 (local processes by default, ``--workers N``), in the grid's order whatever the completion order;
@@ -37,7 +39,8 @@ import numpy as np
 
 from walker_analysis import distributed, outputs
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
-from walker_sim.batch import simulate_batch
+from walker_sim.batch import ERROR, simulate_batch
+from walker_sim.errors import IntegrationError
 from walker_sim.hybrid import DEFAULT_TOLERANCES, SIMULATOR_LIMITS, Failure, engine_params, simulate_step
 from walker_sim.integrator import Tolerances
 from walker_sim.state import WalkerState
@@ -50,6 +53,8 @@ MAX_CELLS = 1_000_000
 MAX_STEPS = 10_000
 RTOL_RANGE = (1e-13, 1e-6)  # --rtol: tighter is round-off; 1e-6 is the accuracy Drake defaults to
 CSV_FIELDS = ("ix", "iy", "theta1", "dtheta1", "dtheta2", "outcome", "steps", "reason")
+OUTCOMES = ("converged", "fell", "undecided", ERROR)  # in basin_png's kind order
+CANCEL_CHECK_CELLS = 16  # cells per sub-batch of a chunk running on Dask
 Section = tuple[float, float, float]
 Cell = tuple[int, int, Section]  # (ix, iy, post-impact section point)
 CellResult = tuple[int, int, Section, str, int, str]  # + (outcome, steps, reason)
@@ -137,7 +142,10 @@ def walk_cell(
     state = WalkerState(z[0], -z[0], z[1], z[2])
     t = 0.0
     for k in range(steps):
-        out = simulate_step(model, law, state, t, limits=SIMULATOR_LIMITS, tolerances=tolerances)
+        try:
+            out = simulate_step(model, law, state, t, limits=SIMULATOR_LIMITS, tolerances=tolerances)
+        except IntegrationError as exc:  # as the batch says it (its rows do not keep the time)
+            return ERROR, k, str(type(exc)(exc.what, None, exc.state, f"in step {k + 1}", exc.detail, k + 1))
         if isinstance(out, Failure):
             return "fell", k, f"{out.kind.value}: {out.message}"
         state, t = out.next_start, t + out.period
@@ -172,23 +180,31 @@ def run_chunk(job: BasinJob, cells: Sequence[Cell], parallel: bool = False) -> l
     """Walk the cells of one chunk in one compiled batch (a module-level function: picklable for
     any executor); the same outcomes, steps and reasons as :func:`walk_cell` cell by cell."""
     model, law = _model_and_law(tuple(sorted(job.model_args.items())))
-    if not cells:
-        return []
-    starts = np.array([(z[0], -z[0], z[1], z[2]) for _, _, z in cells])
     params = engine_params(model, law, SIMULATOR_LIMITS, job.tolerances)
-    res = simulate_batch(params, starts, job.steps, job.fixed_point, job.tol, parallel)
-    outcomes, steps = res.outcome.tolist(), res.steps.tolist()
-    return [
-        (
-            ix,
-            iy,
-            z,
-            res.outcome_name(i),
-            steps[i],
-            res.reason(i, model, SIMULATOR_LIMITS) if outcomes[i] == 2 else "",
+    # Under Dask, in sub-batches that look between them whether the run was cancelled (a
+    # cancelled task keeps its worker's thread until it returns); elsewhere in one.
+    size = CANCEL_CHECK_CELLS if distributed.in_dask_task() else max(1, len(cells))
+    out: list[CellResult] = []
+    for first in range(0, len(cells), size):
+        distributed.stop_if_cancelled()
+        part = cells[first : first + size]
+        starts = np.array([(z[0], -z[0], z[1], z[2]) for _, _, z in part])
+        res = simulate_batch(
+            params, starts, job.steps, job.fixed_point, job.tol, parallel, record_errors=True
         )
-        for i, (ix, iy, z) in enumerate(cells)
-    ]
+        outcomes, steps = res.outcome.tolist(), res.steps.tolist()
+        out.extend(
+            (
+                ix,
+                iy,
+                z,
+                res.outcome_name(i),
+                steps[i],
+                res.reason(i, model, SIMULATOR_LIMITS) if outcomes[i] == 2 else "",
+            )
+            for i, (ix, iy, z) in enumerate(part)
+        )
+    return out
 
 
 def run_chunks(
@@ -359,7 +375,7 @@ def run(args: argparse.Namespace) -> int:
         plot(results, x, y, fp, png_path, title)
     except outputs.OutputError as exc:
         return outputs.report("basin", exc)
-    counts = {k: sum(1 for r in results if r[3] == k) for k in ("converged", "fell", "undecided")}
+    counts = {k: sum(1 for r in results if r[3] == k) for k in OUTCOMES}
     summary = {
         "cells": len(results),
         **counts,
@@ -380,9 +396,12 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
+        errors = (
+            f", {counts[ERROR]} whose integration failed (see the reason in the CSV)" if counts[ERROR] else ""
+        )
         print(
             f"{len(results)} cells: {counts['converged']} converged, {counts['fell']} fell, "
-            f"{counts['undecided']} undecided in {wall:.1f} s; wrote {csv_path} and {png_path}"
+            f"{counts['undecided']} undecided{errors} in {wall:.1f} s; wrote {csv_path} and {png_path}"
         )
     return 0
 
@@ -437,12 +456,12 @@ def read_csv(path: Path) -> list[CellResult]:
 
 def plot(results: Sequence[CellResult], x: Axis, y: Axis, fp: Section, path: Path, title: str) -> None:
     """basin.png (:mod:`walker_analysis.basin_png`): converged cells shaded by heel strikes to
-    converge, fell and undecided cells, the fixed point."""
+    converge, fell, undecided and error cells, the fixed point."""
     from walker_analysis import basin_png
 
     steps = np.full((y.n, x.n), np.nan)
-    kind = np.zeros((y.n, x.n), dtype=np.int64)  # 0 converged, 1 fell, 2 undecided
-    code = {"converged": 0, "fell": 1, "undecided": 2}
+    kind = np.zeros((y.n, x.n), dtype=np.int64)  # 0 converged, 1 fell, 2 undecided, 3 error
+    code = {name: i for i, name in enumerate(OUTCOMES)}
     for ix, iy, _, outcome, n, _ in results:
         if outcome == "converged":
             steps[iy, ix] = n

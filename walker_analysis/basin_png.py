@@ -8,7 +8,8 @@ Pillow (already a requirement, for the GIFs) imports in 0.04 s and draws this in
 
 The colours are those of the matplotlib version: converged cells by heel strikes to converge
 (viridis reversed: few strikes yellow, many purple), fell grey (0.75), undecided #f5d76e, the
-fixed point a red star with a black edge.
+fixed point a red star with a black edge; cells whose integration failed (outcome "error") are
+black, and the legend names them only when there are some.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ PLOT = (88, 40, 742, 650)  # the map's box: left, top, right, bottom [px]
 BAR = (770, 40, 788, 650)  # the colour bar's box
 FELL = (191, 191, 191)
 UNDECIDED = (245, 215, 110)
+ERROR = (0, 0, 0)
 BACKGROUND = (255, 255, 255)
 INK = (0, 0, 0)
 STAR = (255, 0, 0)
@@ -96,11 +98,13 @@ def steps_span(steps: npt.NDArray[np.float64]) -> float:
 
 
 def cell_colours(kind: npt.NDArray[np.int64], steps: npt.NDArray[np.float64]) -> npt.NDArray[np.uint8]:
-    """(ny, nx, 3) colours, row 0 the lowest y: kind 0 converged (by steps), 1 fell, 2 undecided."""
+    """(ny, nx, 3) colours, row 0 the lowest y: kind 0 converged (by steps), 1 fell, 2 undecided,
+    3 error (the integration failed)."""
     scaled = np.nan_to_num(steps, nan=0.0) / steps_span(steps)
     rgb = viridis_r(scaled)
     rgb[kind == 1] = FELL
     rgb[kind == 2] = UNDECIDED
+    rgb[kind == 3] = ERROR
     return rgb
 
 
@@ -149,7 +153,7 @@ def draw(
         d.polygon(_star(fx, fy, 10.0), fill=STAR, outline=INK)
 
     _colour_bar(img, d, steps, font)
-    _legend(d, font, right)
+    _legend(d, font, right, bool((kind == 3).any()))
     with atomic_path(path) as tmp:
         img.save(tmp, format="PNG")
 
@@ -198,11 +202,14 @@ def _colour_bar(img: Image.Image, d: ImageDraw.ImageDraw, steps: npt.NDArray[np.
     _vertical_text(img, "heel strikes to converge", font, (right + 70, (top + bottom) // 2))
 
 
-def _legend(d: ImageDraw.ImageDraw, font: Font, right: int) -> None:
+def _legend(d: ImageDraw.ImageDraw, font: Font, right: int, errors: bool = False) -> None:
     x0, y0 = right - 120, PLOT[1] + 8
-    d.rectangle((x0, y0, right - 8, y0 + 62), fill=BACKGROUND, outline=(160, 160, 160))
+    rows = ["fixed point", "fell", "undecided", *(["integration failed"] if errors else [])]
+    if errors:
+        x0 = right - 8 - max(112, round(d.textlength(rows[-1], font=font)) + 42)
+    d.rectangle((x0, y0, right - 8, y0 + 26 + 18 * len(rows[1:])), fill=BACKGROUND, outline=(160, 160, 160))
     d.polygon(_star(x0 + 16, y0 + 13, 7.0), fill=STAR, outline=INK)
-    d.rectangle((x0 + 9, y0 + 27, x0 + 23, y0 + 37), fill=FELL)
-    d.rectangle((x0 + 9, y0 + 45, x0 + 23, y0 + 55), fill=UNDECIDED)
-    for row, text in enumerate(("fixed point", "fell", "undecided")):
+    for row, colour in enumerate((FELL, UNDECIDED, ERROR)[: len(rows) - 1], start=1):
+        d.rectangle((x0 + 9, y0 + 9 + 18 * row, x0 + 23, y0 + 19 + 18 * row), fill=colour)
+    for row, text in enumerate(rows):
         d.text((x0 + 32, y0 + 13 + 18 * row), text, fill=INK, font=font, anchor="lm")

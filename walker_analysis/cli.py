@@ -1,8 +1,9 @@
 """The `walker` command: one entry point for the offline tools and the ROS 2 stack.
 
 Subcommands are loaded lazily, so `walker simulate` does not pay for importing rclpy or
-matplotlib. Exit codes: 0 success, 1 the job failed (no gait, a node died, a bad bag),
-2 bad arguments (one line naming the flag and what is valid; never a traceback).
+matplotlib. Exit codes: 0 success, 1 the job failed (no gait, a node died, a bad bag, an
+integration the parameters made too stiff), 2 bad arguments (one line naming the flag and what
+is valid; never a traceback), 130 Ctrl-C.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import TextIO
 
 from walker_analysis.distributed import DistributedError
 from walker_analysis.model_args import UsageError
+from walker_sim.errors import IntegrationError
 
 # subcommand -> (module, function adding its parser(s) to the subparsers, help)
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
@@ -116,6 +118,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except DistributedError as exc:
         print(f"walker {command}: error: {exc}", file=sys.stderr)
+        return 1
+    except IntegrationError as exc:  # the message says where, why, and what to try
+        print(f"walker {command}: error: the integration failed: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

@@ -12,7 +12,10 @@ lost; an unreachable scheduler is one clear error within ``connect_timeout`` sec
 Ctrl-C (or any exception) in the parent cancels the queued chunks and terminates the local worker
 processes at once, rather than waiting for every queued chunk; the workers ignore SIGINT (the
 parent ends them) and end themselves when the parent dies (PR_SET_PDEATHSIG on Linux, and a
-check of the parent's pid before each chunk), so no worker outlives its command.
+check of the parent's pid before each chunk), so no worker outlives its command. On Dask the
+client cancels its futures and closes; a chunk already running on a worker cannot be killed
+there (it would take the worker), so the chunk functions call :func:`stop_if_cancelled` between
+their cells and give the worker's thread back within a cell or so of the cancel.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import os
 import re
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
@@ -43,6 +47,41 @@ PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 class DistributedError(RuntimeError):
     """The cluster cannot be reached or lost the work; the message says which and why."""
+
+
+class ChunkCancelledError(Exception):
+    """Raised inside a chunk whose Dask future was cancelled: the chunk stops; nobody reads it."""
+
+
+def _dask_task_state() -> str | None:
+    """The worker's state of the Dask task this thread runs ("executing", "cancelled", ...), or
+    None outside a Dask task. Looks only if distributed is imported (a worker has it)."""
+    if "distributed" not in sys.modules:
+        return None
+    from dask.context import thread_state
+    from distributed.worker import get_worker
+
+    key = getattr(thread_state, "key", None)
+    if key is None:
+        return None
+    try:
+        task = get_worker().state.tasks.get(key)
+    except ValueError:  # no worker in this thread
+        return None
+    return "released" if task is None else str(task.state)
+
+
+def in_dask_task() -> bool:
+    return _dask_task_state() is not None
+
+
+def stop_if_cancelled() -> None:
+    """In a chunk running as a Dask task whose future was cancelled (Ctrl-C in the client, or
+    the client gone): raise ChunkCancelledError, so the worker is free for the next run. Elsewhere a
+    no-op (local workers are terminated instead)."""
+    state = _dask_task_state()
+    if state is not None and state in ("cancelled", "released", "forgotten"):
+        raise ChunkCancelledError("the run was cancelled")
 
 
 class InlineExecutor(cf.Executor):
@@ -84,8 +123,17 @@ def open_executor(
     """The executor of a run: Dask when ``scheduler`` is given, else local (inline or processes)."""
     if scheduler is not None:
         client = connect(check_scheduler_address(scheduler), connect_timeout)
+        executor = client.get_executor(pure=False)
         try:
-            yield client.get_executor(pure=False)
+            yield executor
+        except BaseException:
+            # Ctrl-C or an error: the queued and running chunks are cancelled on the scheduler
+            # (running ones stop at their next stop_if_cancelled), not left for the cluster to
+            # run; from a thread, so that a scheduler gone quiet cannot hold the exit up
+            cancel = threading.Thread(target=_cancel_all, args=(executor,), daemon=True)
+            cancel.start()
+            cancel.join(connect_timeout)
+            raise
         finally:
             client.close()
     elif workers <= 1:
@@ -98,6 +146,12 @@ def open_executor(
             stop_pool(pool)
             raise
         pool.shutdown(wait=True)
+
+
+def _cancel_all(executor: cf.Executor) -> None:
+    """Cancel a Dask executor's futures (its shutdown without waiting); quiet about failures."""
+    with contextlib.suppress(Exception):
+        executor.shutdown(wait=False)
 
 
 def _worker_init() -> None:
@@ -142,11 +196,16 @@ def stop_pool(pool: cf.Executor) -> None:
                 p.join(timeout=2.0)
 
 
-def interrupted(command: str, done: int, total: int, unit: str, progress_shown: bool) -> int:
-    """The one line of a run stopped by Ctrl-C (nothing written); exit code 130."""
+def interrupted(
+    command: str, done: int, total: int | None, unit: str, progress_shown: bool, written: Sequence[str] = ()
+) -> int:
+    """The one line of a run stopped by Ctrl-C: how much was done (of ``total``, when known), and
+    what was written (the files complete before it; none by sweep and basin); exit code 130."""
     if progress_shown:
         sys.stderr.write("\n")
-    print(f"walker {command}: interrupted: {done} of {total} {unit} done, nothing written", file=sys.stderr)
+    wrote = f"wrote {', '.join(written)}" if written else "nothing written"
+    of = f" of {total}" if total is not None else ""
+    print(f"walker {command}: interrupted: {done}{of} {unit} done, {wrote}", file=sys.stderr)
     return 130
 
 

@@ -7,7 +7,8 @@ tick, zero-order hold). With a bag, the same plots are drawn from the bag's reco
 states. Either way the quantities are those of :mod:`walker_analysis.virtual_gravity` and
 :mod:`walker_analysis.steps`, the node's functions.
 
-Flagged (near-singular, |Delta_g| small) samples are left out of the f_g plots.
+Flagged (near-singular, |Delta_g| small) samples are left out of the f_g plots. Ctrl-C: one
+line naming the figures written before it (each is whole), exit 130.
 """
 
 from __future__ import annotations
@@ -43,6 +44,15 @@ def _plt() -> Any:
 
     plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9})
     return plt
+
+
+def _save(plt: Any, fig: Any, path: Path) -> None:
+    """The figure laid out and written whole (save_figure), then closed, whatever happened."""
+    fig.tight_layout()
+    try:
+        save_figure(fig, path)
+    finally:
+        plt.close(fig)
 
 
 @dataclass
@@ -201,11 +211,7 @@ def fig_orbit_arrows(windows: Sequence[Window], title: str, path: Path, contact:
         ax.set_ylim(-0.05 if contact else float(z.min()) - 0.25, float(z.max()) + 0.25)
         ax.legend(fontsize=7, loc="lower left" if not contact else "center left")
     fig.suptitle(title)
-    fig.tight_layout()
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    _save(plt, fig, path)
 
 
 def fig_projections(windows: Sequence[Window], bound: float | None, path: Path) -> None:
@@ -224,11 +230,7 @@ def fig_projections(windows: Sequence[Window], bound: float | None, path: Path) 
         ax.legend(fontsize=7)
     axes[0][0].set_ylabel("projection coefficient [N]")
     fig.suptitle("Orthogonal projections of $f_1$, $f_2$, $f_g$ on $\\dot r_g$ (Eq. 16-18)")
-    fig.tight_layout()
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    _save(plt, fig, path)
 
 
 def fig_perp(windows: Sequence[Window], path: Path) -> None:
@@ -246,11 +248,7 @@ def fig_perp(windows: Sequence[Window], path: Path) -> None:
         "(gaps: flagged samples near $\\theta_1=\\theta_2$)"
     )
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    _save(plt, fig, path)
 
 
 def fig_time_histories(w: Window, title: str, path: Path, virtual: bool = False) -> None:
@@ -297,11 +295,7 @@ def fig_time_histories(w: Window, title: str, path: Path, virtual: bool = False)
     for a in axes[-1]:
         a.set_xlabel("time [s]")
     fig.suptitle(title)
-    fig.tight_layout()
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    _save(plt, fig, path)
 
 
 def _draw_stick(ax: Any, model: WalkerModel, t1: float, t2: float, x_off: float, alpha: float) -> None:
@@ -343,11 +337,7 @@ def fig_sticks(windows: Sequence[Window], path: Path) -> None:
         ax.set_title(w.run.label + ": blue stance leg, red swing leg (semicircular soles, R = 0.5 m)")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("x [m] (world)")
-    fig.tight_layout()
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
+    _save(plt, fig, path)
 
 
 # --- the two sources -------------------------------------------------------------------------------
@@ -478,33 +468,38 @@ def _configure(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from walker_analysis.distributed import interrupted
     from walker_analysis.model_args import UsageError
 
     only = [x.strip() for x in args.only.split(",") if x.strip()]
     unknown = [x for x in only if x not in FIGURES]
     if unknown or not only:
         raise UsageError(f"--only {args.only!r}: expected a comma-separated subset of {','.join(FIGURES)}")
+    written: list[str] = []
+
+    def echo(path: str) -> None:
+        written.append(path)
+        print(path)
+
     try:
         out = out_dir(args.out)
         if args.bag is None:
-            paper_figures(out, only)
+            paper_figures(out, only, echo)
             return 0
-        return _bag_run(args, out, only)
+        return _bag_run(args, out, only, echo)
     except OutputError as exc:
         return report("figures", exc)
+    except KeyboardInterrupt:  # the figures written before it are whole (written, then renamed)
+        total = len(only) if args.bag is None else None  # a bag's figures are not one per --only
+        return interrupted("figures", len(written), total, "figures", False, written)
 
 
-def _bag_run(args: argparse.Namespace, out: Path, only: Sequence[str]) -> int:
+def _bag_run(args: argparse.Namespace, out: Path, only: Sequence[str], echo: Callable[[str], None]) -> int:
     from walker_analysis.bag.errors import BagError
 
     try:
-        recorded = load_bag(args.bag, args.namespace)
-    except BagError as exc:
-        print(f"walker figures: {exc}", file=sys.stderr)
-        return 1
-    try:
-        bag_figures(recorded, out, only)
-    except ValueError as exc:
+        bag_figures(load_bag(args.bag, args.namespace), out, only, echo)
+    except (BagError, ValueError) as exc:
         print(f"walker figures: {exc}", file=sys.stderr)
         return 1
     return 0

@@ -11,7 +11,9 @@ From the limit cycle's post-impact fixed point:
   stalls, torques chattering at their limit, counts as a fall). Bisection between the largest
   survived and the smallest failed impulse until they are within 0.1 % of each other (survival
   need not be monotonic in the impulse: the bisection finds one such boundary, the first above 0
-  that the doubling bracket meets).
+  that the doubling bracket meets). A walk whose integration fails (the disturbance drives the
+  dynamics where these parameters make them too stiff or singular) is not survived either; the
+  boundary's reason says so and why.
 * ``max_step_down`` / ``max_step_up`` [m]: the same for a ground step at the heel strike ending
   step 0.
 * ``gait_sensitivity_norm`` [per m] (Hobbelen & Wisse 2007): the 2-norm of the response of the
@@ -31,6 +33,7 @@ from typing import Any
 
 from walker_analysis.limit_cycle import LimitCycle, to_section
 from walker_sim.disturbances import MAX_PUSH, MAX_STEP_HEIGHT_FRACTION, Push, Terrain
+from walker_sim.errors import IntegrationError
 from walker_sim.hybrid import SIMULATOR_LIMITS, Failure, StepRecord, simulate, simulate_step
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
@@ -133,13 +136,24 @@ def failure_text(outcome: tuple[list[StepRecord], Failure | None]) -> str | None
     return f"{failure.kind.value} in step {len(records)}: {failure.message}"
 
 
+INTEGRATION_FAILED = "the integration failed"
+
+
+def trial(gait: Gait, after: int, push: Push | None = None, ground_step: float = 0.0) -> str | None:
+    """None if the walker survives the disturbance, else why not: a fall, or a failed integration."""
+    try:
+        return failure_text(walk(gait, after, push=push, ground_step=ground_step))
+    except IntegrationError as exc:  # numbered as failure_text numbers: the disturbed step is 0
+        return f"{INTEGRATION_FAILED}: {exc.located(f'in step {(exc.step or 1) - 1}')}"
+
+
 def max_push(
     gait: Gait, direction: float, after: int, at: float | None = None, tol: float = BISECTION_TOLERANCE
 ) -> Boundary:
     """Largest horizontal impulse (direction +1 forward, -1 backward) at midstance (or ``at`` s)."""
     scale = 0.05 * gait.model.M * gait.step.speed  # 5 % of the walker's momentum
     return bisect_boundary(
-        lambda p: failure_text(walk(gait, after, push=Push(direction * p, 0.0, at))),
+        lambda p: trial(gait, after, push=Push(direction * p, 0.0, at)),
         max(scale, 1e-3),
         MAX_PUSH,
         tol,
@@ -149,16 +163,17 @@ def max_push(
 def max_step(gait: Gait, direction: float, after: int) -> Boundary:
     """Largest ground step (direction +1 down, -1 up) at the heel strike ending step 0."""
     cap = MAX_STEP_HEIGHT_FRACTION * gait.model.l * (1.0 - 1e-9)
-    return bisect_boundary(
-        lambda h: failure_text(walk(gait, after, ground_step=direction * h)), 0.002 * gait.model.l, cap
-    )
+    return bisect_boundary(lambda h: trial(gait, after, ground_step=direction * h), 0.002 * gait.model.l, cap)
 
 
 def gait_sensitivity_norm(gait: Gait) -> float:
     """sqrt(sum_k sum_i (d indicator_i,k / d h)^2) over steps 1..10 after the step (central difference)."""
     responses = []
     for h in (GSN_STEP, -GSN_STEP):
-        records, failure = walk(gait, GSN_STEPS, ground_step=h)
+        try:
+            records, failure = walk(gait, GSN_STEPS, ground_step=h)
+        except IntegrationError:
+            return math.nan
         if failure is not None:
             return math.nan
         responses.append([(r.period, r.step_length) for r in records[1:]])
@@ -182,9 +197,12 @@ def recovery(
     records: list[StepRecord] = []
     t, x, state = 0.0, 0.0, gait.start
     for k in range(max_steps):
-        out = simulate_step(
-            gait.model, gait.law, state, t, x, SIMULATOR_LIMITS, push=Push(impulse) if k == 0 else None
-        )
+        try:
+            out = simulate_step(
+                gait.model, gait.law, state, t, x, SIMULATOR_LIMITS, push=Push(impulse) if k == 0 else None
+            )
+        except IntegrationError:
+            return None, records
         if isinstance(out, Failure):
             return None, records
         records.append(out)
@@ -194,16 +212,28 @@ def recovery(
     return None, records
 
 
-def robustness(gait: Gait, after: int) -> dict[str, Any]:
-    """Every indicator of the module docstring, as a JSON-ready dict."""
-    forward, backward = max_push(gait, 1.0, after), max_push(gait, -1.0, after)
-    down, up = max_step(gait, 1.0, after), max_step(gait, -1.0, after)
+INDICATORS = 6  # the calls of ``progress`` in robustness()
+
+
+def robustness(gait: Gait, after: int, progress: Callable[[], None] = lambda: None) -> dict[str, Any]:
+    """Every indicator of the module docstring, as a JSON-ready dict; ``progress()`` after each
+    of the INDICATORS (for the line of an interrupted run)."""
+    forward = max_push(gait, 1.0, after)
+    progress()
+    backward = max_push(gait, -1.0, after)
+    progress()
+    down = max_step(gait, 1.0, after)
+    progress()
+    up = max_step(gait, -1.0, after)
+    progress()
     steps, _ = recovery(gait, 0.5 * forward.value) if forward.value > 0 else (None, [])
+    progress()
 
     def bound(b: Boundary) -> dict[str, Any]:
         return {"survived": b.survived, "fell": b.fell if math.isfinite(b.fell) else None, "reason": b.reason}
 
     gsn = gait_sensitivity_norm(gait)
+    progress()
     return {
         "max_push_forward": forward.value,
         "max_push_backward": backward.value,

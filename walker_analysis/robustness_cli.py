@@ -4,7 +4,8 @@ Finds the limit cycle (as `walker gait`), then the indicators of
 :mod:`walker_analysis.robustness`. Exit codes as `walker gait`: 0 with a gait, 1 without one,
 2 for bad flags. ``--out DIR`` writes ``recovery.png`` (after pushes of 25, 50 and 90 % of
 ``max_push_forward``) and ``push_phase.png`` (the largest survivable push against the phase of
-the step at which it acts, forward and backward).
+the step at which it acts, forward and backward). Ctrl-C: one line saying how many of the
+measures were done, exit 130.
 """
 
 from __future__ import annotations
@@ -14,14 +15,17 @@ import json
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from walker_analysis.distributed import interrupted
 from walker_analysis.gait_cli import gait_summary
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
 from walker_analysis.outputs import OutputError, out_dir, report, save_figure
 from walker_analysis.robustness import (
+    INDICATORS,
+    INTEGRATION_FAILED,
     MAX_AFTER,
     PHASE_TOLERANCE,
     RECOVERY_FRACTIONS,
@@ -32,6 +36,7 @@ from walker_analysis.robustness import (
     walk,
 )
 from walker_sim.disturbances import Push
+from walker_sim.errors import IntegrationError
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -74,23 +79,27 @@ def run(args: argparse.Namespace) -> int:
     except OutputError as exc:
         return report("robustness", exc)
     t0 = time.monotonic()
-    cycle = find_limit_cycle(model, law.torque_flagged)
-    summary = gait_summary(model, cycle)
-    if not cycle.converged:
-        if args.json:
-            print(json.dumps({"gait": summary, "reason": cycle.reason}))
-        else:
-            print(f"walker robustness: no gait: {cycle.reason}", file=sys.stderr)
-        return 1
-    gait = Gait(model, law.torque_flagged, cycle)
-    result: dict[str, Any] = {"gait": summary, **robustness(gait, after)}
-    written = []
-    if out is not None:
-        try:
-            written = write_figures(gait, after, result, out)
-        except OutputError as exc:
-            return report("robustness", exc)
-    result["figures"] = [str(p) for p in written]
+    done: list[Path | None] = []  # one entry per measure done (the figure's path for a figure)
+    total = INDICATORS + (len(FIGURE_NAMES) if out is not None else 0)
+    try:
+        cycle = find_limit_cycle(model, law.torque_flagged)
+        summary = gait_summary(model, cycle)
+        if not cycle.converged:
+            if args.json:
+                print(json.dumps({"gait": summary, "reason": cycle.reason}))
+            else:
+                print(f"walker robustness: no gait: {cycle.reason}", file=sys.stderr)
+            return 1
+        gait = Gait(model, law.torque_flagged, cycle)
+        result: dict[str, Any] = {"gait": summary, **robustness(gait, after, lambda: done.append(None))}
+        if out is not None:
+            write_figures(gait, after, result, out, done.append)
+    except OutputError as exc:
+        return report("robustness", exc)
+    except KeyboardInterrupt:
+        written = [str(p) for p in done if p is not None]
+        return interrupted("robustness", len(done), total, "measures", False, written)
+    result["figures"] = [str(p) for p in done if p is not None]
     result["wall_time"] = time.monotonic() - t0
     if args.json:
         print(json.dumps(result, default=_num))
@@ -106,7 +115,8 @@ def text_report(r: dict[str, Any]) -> str:
 
     def line(label: str, key: str, unit: str) -> str:
         b = r["boundaries"][key]
-        fell = f"fell at {b['fell']:.6g}: {b['reason']}" if b["fell"] is not None else b["reason"]
+        verb = "failed" if b["reason"].startswith(INTEGRATION_FAILED) else "fell"
+        fell = f"{verb} at {b['fell']:.6g}: {b['reason']}" if b["fell"] is not None else b["reason"]
         return f"  {label:<20}{r[key]:.6g} {unit}  ({fell})"
 
     lines = [
@@ -136,21 +146,35 @@ def _plt() -> Any:
     return plt
 
 
-def write_figures(gait: Gait, after: int, result: dict[str, Any], out: Path) -> list[Path]:
+FIGURE_NAMES = ("recovery.png", "push_phase.png")
+
+
+def write_figures(
+    gait: Gait, after: int, result: dict[str, Any], out: Path, wrote: Callable[[Path], None] = lambda p: None
+) -> list[Path]:
+    """recovery.png and push_phase.png; ``wrote(path)`` as each is written. The push-phase curve
+    (most of the work) is computed first, so that Ctrl-C during it leaves neither."""
     plt = _plt()
     paths = []
+    curve = push_phase_curve(gait, after)
     # recovery after pushes of 25, 50, 90 % of the largest survivable forward push
     fig, (ax_d, ax_v) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     top = result["max_push_forward"]
     for frac in RECOVERY_FRACTIONS:
-        records, failure = walk(gait, after, push=Push(frac * top), steps=max(40, after + 1))
+        try:
+            records, failure = walk(gait, after, push=Push(frac * top), steps=max(40, after + 1))
+        except IntegrationError:  # drawn as far as it is known: nowhere; the label says why
+            records, failure = [], None
+            frac_label = " (the integration failed)"
+        else:
+            frac_label = " fell" if failure else ""
         ks = list(range(1, len(records) + 1))
         ax_d.semilogy(
             ks,
             [max(deviation(gait, r.next_start), 1e-16) for r in records],
             "o-",
             ms=3,
-            label=f"{100 * frac:g} % ({frac * top:.3g} N s)" + (" fell" if failure else ""),
+            label=f"{100 * frac:g} % ({frac * top:.3g} N s)" + frac_label,
         )
         ax_v.plot(range(len(records)), [r.speed for r in records], "o-", ms=3)
     ax_d.axhline(1e-3, color="k", ls="--", lw=0.8, label="recovered (1e-3)")
@@ -163,13 +187,13 @@ def write_figures(gait: Gait, after: int, result: dict[str, Any], out: Path) -> 
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"recovery after forward pushes (max {top:.4g} N s)")
     fig.tight_layout()
-    paths.append(out / "recovery.png")
+    paths.append(out / FIGURE_NAMES[0])
     try:
         save_figure(fig, paths[-1], dpi=110)
     finally:
         plt.close(fig)
+    wrote(paths[-1])
     # largest survivable push against the phase of the step
-    curve = push_phase_curve(gait, after)
     fig, ax = plt.subplots(figsize=(8, 5))
     ax.plot([c[0] for c in curve], [c[1] for c in curve], "o-", label="forward")
     ax.plot([c[0] for c in curve], [c[2] for c in curve], "s-", label="backward")
@@ -181,11 +205,12 @@ def write_figures(gait: Gait, after: int, result: dict[str, Any], out: Path) -> 
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    paths.append(out / "push_phase.png")
+    paths.append(out / FIGURE_NAMES[1])
     try:
         save_figure(fig, paths[-1], dpi=110)
     finally:
         plt.close(fig)
+    wrote(paths[-1])
     result["push_phase"] = [{"phase": s, "forward": f, "backward": b} for s, f, b in curve]
     return paths
 

@@ -3,11 +3,13 @@
 At each value the period-1 fixed point of the heel-strike Poincare map is found by Newton's
 method (:func:`walker_analysis.limit_cycle.find_limit_cycle`), continued from the previous value's
 fixed point (a secant predictor once two are known); where continuation fails, a fresh grid
-search is tried. The values are split into contiguous chunks of CHUNK_VALUES, each continuing
-along itself, run on local worker processes (``--workers``) or a Dask cluster (``--scheduler``)
-through :mod:`walker_analysis.distributed`: the chunking does not depend on where they run, so
-the rows are the same either way. Every value gets a CSV row -- unconverged ones with the reason --
-and a PNG plots speed, period, specific resistance (Eq. 24) and the largest Floquet multiplier.
+search is tried. A value whose integration fails (the parameters make the dynamics too stiff or
+singular) gets its row with the reason; the sweep goes on. The values are split into contiguous
+chunks of CHUNK_VALUES, each continuing along itself, run on local worker processes
+(``--workers``) or a Dask cluster (``--scheduler``) through :mod:`walker_analysis.distributed`:
+the chunking does not depend on where they run, so the rows are the same either way. Every
+value gets a CSV row -- unconverged ones with the reason -- and a PNG plots speed, period,
+specific resistance (Eq. 24) and the largest Floquet multiplier.
 
 Two parameters (``--param2 NAME --values2 ...``): one chunk per value of the second parameter,
 continued along the first; one CSV and heat maps of speed, specific resistance and the largest
@@ -33,7 +35,7 @@ from typing import Any
 from walker_analysis import distributed, outputs
 from walker_analysis.model_args import UsageError, add_model_arguments, controller_name, model_and_law
 from walker_analysis.sweep_plots import plot, plot_map, plot_robustness
-from walker_sim.errors import WalkerSimError
+from walker_sim.errors import IntegrationError, WalkerSimError
 from walker_sim.parameters import Feet
 
 MAX_POINTS = 1000
@@ -179,16 +181,20 @@ def solve_point(
     reasons = []
     cycle = None
     for label, guess in [*(("continued", g) for g in guesses), ("grid", None)]:
-        cycle = find_limit_cycle(model, law.torque_flagged, guess=guess)
+        try:
+            cycle = find_limit_cycle(model, law.torque_flagged, guess=guess)
+        except IntegrationError as exc:  # this value's row says so; the sweep goes on
+            reasons.append(f"{label}: the integration failed: {exc}")
+            continue
         if cycle.converged:
             row["start"] = label
             break
         reasons.append(f"{label}: {cycle.reason}")
-    assert cycle is not None
-    if not cycle.converged or cycle.step is None or cycle.fixed_point is None:
+    if cycle is None or not cycle.converged or cycle.step is None or cycle.fixed_point is None:
         row["reason"] = "; ".join(reasons)
-        row["iterations"] = cycle.iterations
-        row["residual"] = cycle.residual
+        if cycle is not None:
+            row["iterations"] = cycle.iterations
+            row["residual"] = cycle.residual
         return row
     st, fp = cycle.step, cycle.fixed_point
     row.update(
@@ -226,6 +232,7 @@ def sweep_chunk(
     rows = []
     known: list[tuple[float, tuple[float, float, float]]] = []  # (value, fixed point) of the last successes
     for point in chunk:
+        distributed.stop_if_cancelled()  # on Dask, after Ctrl-C in the client: free the worker
         index, value = point[0], point[1]
         value2 = point[2] if len(point) > 2 else None
         guesses: list[tuple[float, ...]] = []
@@ -249,6 +256,8 @@ def safe_sweep_chunk(args: argparse.Namespace, chunk: Sequence[Point]) -> list[d
     """sweep_chunk that reports an exception in every row of its chunk instead of raising."""
     try:
         return sweep_chunk(args, chunk)
+    except distributed.ChunkCancelledError:
+        raise
     except Exception as exc:
         param2 = getattr(args, "param2", None)
         rows = []

@@ -2,7 +2,9 @@
 
 One compiled call walks every row (walker_sim.engine.batch), in parallel over the cores unless
 ``parallel=False``; the results are identical either way and row by row equal to
-:func:`walker_sim.hybrid.simulate` from the same start.
+:func:`walker_sim.hybrid.simulate` from the same start. A row whose integration fails raises an
+IntegrationError naming the row, or, with ``record_errors=True``, is a row of its own outcome
+("error", with the reason), so that one such cell does not end a basin.
 """
 
 from __future__ import annotations
@@ -18,9 +20,11 @@ from walker_sim.engine import batch as _b
 from walker_sim.engine.layout import RISER, SINGULAR_IMPACT, STALLED, UNDERFLOW
 from walker_sim.errors import WalkerSimError
 from walker_sim.hybrid import _KINDS, FailureKind, SimulationLimits, fall_reason
+from walker_sim.integration_errors import integration_error, is_integration_failure, section_text
 from walker_sim.model import WalkerModel
 
 OUTCOMES = {_b.CONVERGED: "converged", _b.UNDECIDED: "undecided", _b.FELL: "fell"}
+ERROR = "error"  # the outcome name of a row whose integration failed (record_errors=True)
 
 
 class BatchError(WalkerSimError, ValueError):
@@ -29,23 +33,40 @@ class BatchError(WalkerSimError, ValueError):
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Per row: outcome (converged / undecided / fell), heel strikes completed, the failure
-    (code, kind) of a row that fell, and the final state (post-impact, or where it failed)."""
+    """Per row: outcome (converged / undecided / fell, or error: its integration failed),
+    heel strikes completed, the failure (code, kind) of a row that fell, the final state
+    (post-impact, or where it failed), and the rows' engine arrays (to explain an error)."""
 
     outcome: NDArray[np.int64]
     steps: NDArray[np.int64]
     codes: NDArray[np.int64]
     final: NDArray[np.float64]
+    params: NDArray[np.float64] | None = None
+
+    def is_error(self, i: int) -> bool:
+        return self.outcome[i] == _b.FELL and is_integration_failure(int(self.codes[i]))
 
     def outcome_name(self, i: int) -> str:
-        return OUTCOMES[int(self.outcome[i])]
+        return ERROR if self.is_error(i) else OUTCOMES[int(self.outcome[i])]
+
+    def error_text(self, i: int) -> str:
+        """Why row i's integration failed and what to try ("" if it did not)."""
+        if not self.is_error(i) or self.params is None:
+            return ""
+        p = self.params[i] if self.params.shape[0] > 1 else self.params[0]
+        step = int(self.steps[i]) + 1
+        err = integration_error(int(self.codes[i]), p, None, self.final[i].tolist(), f"in step {step}", step)
+        return str(err)
 
     def failure_kind(self, i: int) -> FailureKind | None:
         code = int(self.codes[i])
         return _KINDS.get(code) if self.outcome[i] == _b.FELL else None
 
     def reason(self, i: int, model: WalkerModel, limits: SimulationLimits | None = None) -> str:
-        """The failure's "kind: message", as walker_sim.hybrid.Failure names it; "" if it did not fall."""
+        """The failure's "kind: message", as walker_sim.hybrid.Failure names it; "" if it did not fall;
+        for an error row, why its integration failed (:meth:`error_text`)."""
+        if self.is_error(i):
+            return self.error_text(i)
         kind = self.failure_kind(i)
         if kind is None:
             return ""
@@ -91,14 +112,16 @@ def simulate_batch(
     fixed_points: NDArray[np.float64] | Sequence[float] | None = None,
     tol: float = 0.0,
     parallel: bool = True,
+    record_errors: bool = False,
 ) -> BatchResult:
     """Walk every start for up to ``steps`` heel strikes.
 
     ``params``: engine parameter arrays (:func:`walker_sim.hybrid.engine_params`), one for all rows
     (shape (SIZE,) or (1, SIZE)) or one per row. ``starts``: post-impact states (N, 4).
     ``fixed_points``: (theta1, theta1', theta2') per row or one for all; a row converges when its
-    post-impact state comes within ``tol`` (max norm) of it. Raises FloatingPointError /
-    ZeroDivisionError, naming the row, where simulate would.
+    post-impact state comes within ``tol`` (max norm) of it. Raises IntegrationError (a
+    FloatingPointError; SingularImpactError, a ZeroDivisionError, for the impact), naming the row,
+    where simulate would; with ``record_errors`` such a row is an "error" row instead.
     """
     st = _rows("starts", np.asarray(starts, dtype=np.float64), 4, None)
     n = st.shape[0]
@@ -119,9 +142,10 @@ def simulate_batch(
     kernel = _b.walk_batch_parallel if parallel else _b.walk_batch
     kernel(p, st, steps, fp, float(tol), outcome, done, codes, final)
     bad = np.nonzero(np.isin(codes, (UNDERFLOW, SINGULAR_IMPACT)))[0]
-    if bad.size:
+    if bad.size and not record_errors:
         i = int(bad[0])
-        if codes[i] == UNDERFLOW:
-            raise FloatingPointError(f"step size underflow in row {i} (start {tuple(st[i].tolist())})")
-        raise ZeroDivisionError(f"singular matrix in impact solve in row {i} (start {tuple(st[i].tolist())})")
-    return BatchResult(outcome, done, codes, final)
+        where = f"in step {int(done[i]) + 1} of row {i} (from {section_text(st[i].tolist())})"
+        raise integration_error(
+            int(codes[i]), p[i] if p.shape[0] > 1 else p[0], None, final[i].tolist(), where
+        )
+    return BatchResult(outcome, done, codes, final, p)

@@ -13,8 +13,8 @@ Disturbances (walker_sim.disturbances): a push at the hip during a step (at mids
 time after the heel strike), and ground steps at the heel strikes (a terrain), compiled too.
 
 A law is passed as its ``torque_flagged`` bound method; the engine runs the law's compiled twin,
-named by the law's ``engine_law()`` (walker_sim.laws.ControlLaw): (code, M g tan(phi), mu,
-torque limit).
+named by its ``engine_law()`` (walker_sim.laws.ControlLaw): (code, M g tan(phi), mu, torque limit).
+A failed integration raises IntegrationError, which says why (walker_sim.integration_errors).
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ from walker_sim.engine.layout import (
     set_limits,
 )
 from walker_sim.impact import ImpactResult
+from walker_sim.integration_errors import integration_error, raise_if_failed, section_text
 from walker_sim.integrator import Tolerances
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
@@ -218,10 +219,6 @@ def _failure(
     """The Failure of a step whose kernel returned ``code`` with out[] values ``v``."""
     t = v[_w.S_TIME]
     st = WalkerState(v[1], v[2], v[3], v[4])
-    if code == UNDERFLOW:
-        raise FloatingPointError(f"step size underflow at t={t:.9f} s, state={tuple(st)}")
-    if code == SINGULAR_IMPACT:
-        raise ZeroDivisionError("singular matrix in impact solve")
     kind = _KINDS[code]
     if code == STALLED:
         message = (
@@ -337,6 +334,7 @@ def simulate_step(
         trajectory.extend((row[0], WalkerState(row[1], row[2], row[3], row[4])) for row in traj[:n].tolist())
     v: list[float] = out.tolist()
     if code != OK:
+        raise_if_failed(code, p, v[_w.S_TIME], v[1:5], f"in the step from {section_text(st)}")
         return _failure(model, code, v, lim, ground_step)
     return _record(model, v, st, float(t_start), float(x_offset), float(z_offset), float(ground_step), push)
 
@@ -384,8 +382,9 @@ def simulate(
         z_offset -= h
         st = rec.next_start
     if code != OK:
-        h = heights[done] if heights else 0.0
-        return records, _failure(model, code, fail.tolist(), lim, h)
+        h, v = heights[done] if heights else 0.0, fail.tolist()
+        raise_if_failed(code, p, v[_w.S_TIME], v[1:5], f"in step {done + 1}", done + 1)
+        return records, _failure(model, code, v, lim, h)
     return records, None
 
 
@@ -490,13 +489,13 @@ class TickSimulator:
             n_heights = _MAX_STRIKES_PER_TICK
         v: list[float] = out.tolist()
         self._h_guess = v[_w.T_H]
-        if code == UNDERFLOW:
-            st = tuple(v[_w.T_ERROR_Y : _w.T_ERROR_Y + 4])
-            raise FloatingPointError(f"step size underflow at t={v[_w.T_ERROR_T]:.9f} s, state={st}")
-        if code == _w.NON_FINITE:
-            raise FloatingPointError(f"non-finite state at t={v[_w.T_ERROR_T]:.6f} s")
-        if code == SINGULAR_IMPACT:
-            raise ZeroDivisionError("singular matrix in impact solve")
+        if code in (UNDERFLOW, _w.NON_FINITE, SINGULAR_IMPACT):  # where it failed, else the tick's start
+            t, st = (
+                (v[_w.T_ERROR_T], v[_w.T_ERROR_Y : _w.T_ERROR_Y + 4])
+                if code == UNDERFLOW
+                else (self.time, self.state)
+            )
+            raise integration_error(code, p, t, st, f"in the tick from t = {self.time:.6f} s")
         if code in (_w.TOO_MANY_STRIKES, _w.NEED_HEIGHTS):
             raise FloatingPointError(f"more than {_MAX_STRIKES_PER_TICK} heel strikes in one tick")
         strikes = [(row[0], ImpactResult.from_values(row[1:])) for row in self._strikes[:n].tolist()]

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from walker_sim.engine import dop853 as _k
 from walker_sim.engine.layout import ATOL, MAX_STEP, RTOL, TRAJECTORY_FULL, UNDERFLOW
+from walker_sim.integration_errors import integration_error
 
 State4 = tuple[float, float, float, float]
 # (theta', theta'', p_ankle, p_hip, p_virtual): the state derivative plus three signed powers.
@@ -69,8 +70,8 @@ def integrate(
     (t0, y) to t_end, stopping exactly at the first upward crossing of theta1 + theta2 = 0
     (``event``: "armed" once theta1 > 0, "unarmed", or None). With ``trajectory`` the accepted
     points (from the start) are returned too. ``h_guess`` is the first trial step; 0 (the default)
-    lets the integrator choose it (Hairer's initial-step estimate). Raises FloatingPointError on
-    step-size underflow."""
+    lets the integrator choose it (Hairer's initial-step estimate). Raises IntegrationError (a
+    FloatingPointError) on step-size underflow."""
     if event not in EVENTS:
         raise ValueError(f"event={event!r}: expected one of 'armed', 'unarmed', None")
     y0 = np.array([float(v) for v in y])
@@ -98,7 +99,7 @@ def integrate(
         cap *= 4
     r = res.tolist()
     if status == UNDERFLOW:
-        raise FloatingPointError(f"step size underflow at t={r[0]:.9f} s, state={tuple(r[1:5])}")
+        raise integration_error(UNDERFLOW, p, r[0], r[1:5])
     rows = traj[:n].tolist()
     return IntegrationResult(
         t=r[_k.RES_T],

@@ -4,7 +4,8 @@ The Poincare section is "just after heel strike", where theta2 = -theta1; a poin
 z = [theta1, theta1', theta2'] (the full state is [z0, -z0, z1, z2]). The fixed point of
 P(z) - z = 0 is found by Newton's method with a finite-difference Jacobian, so unstable cycles are
 found too; the Floquet multipliers are the eigenvalues of DP at the fixed point, and the cycle is
-stable when all of them lie inside the unit circle.
+stable when all of them lie inside the unit circle. A trial step whose integration fails raises
+its IntegrationError, naming the search and the trial's start.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from itertools import product
 import numpy as np
 from numpy.typing import NDArray
 
+from walker_sim.errors import IntegrationError
 from walker_sim.hybrid import Failure, FailureKind, SimulationLimits, StepRecord, simulate_step
+from walker_sim.integration_errors import section_text
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
 
@@ -72,7 +75,11 @@ class PoincareMap:
         if not (-1.2 < z[0] < 0.0):
             st = to_state(z)
             return Failure(FailureKind.FALL, 0.0, st, f"theta1(0+)={z[0]:.4g} rad is not a post-impact angle")
-        return simulate_step(self.model, self.law, to_state(z), limits=self.limits)
+        try:
+            return simulate_step(self.model, self.law, to_state(z), limits=self.limits)
+        except IntegrationError as exc:  # say that it was a trial walk of the search, and whence
+            where = f"in a trial step of the limit-cycle search from {section_text(to_state(z))}"
+            raise exc.located(where) from None
 
     def __call__(self, z: Vector) -> NDArray[np.float64] | Failure:
         out = self.step(z)

@@ -185,6 +185,80 @@ def test_basin_on_dask_equals_the_local_run(
     assert len(local.splitlines()) == 1 + 20
 
 
+# Two chunks (one per radius) of 1000 phi values, every one a gait with its robustness columns:
+# some 0.1 s a value, minutes a chunk, so a worker still running a cancelled chunk would be busy
+# for minutes; with the fix it stops within a value.
+LONG_MAP = ("sweep", "--param", "phi", "--values", "0.005:0.01499:0.00001", "--param2", "radius",
+            "--values2", "0.4:0.5:0.1", "--metrics", "robustness")  # fmt: skip
+
+
+def _run_keys(client: Any) -> dict[str, list[str]]:
+    """The keys of every task each live worker holds (executing, cancelled, waiting, ...)."""
+    held: dict[str, list[str]] = client.run(lambda dask_worker: [str(k) for k in dask_worker.state.tasks])
+    return held
+
+
+def _until(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    import time
+
+    end = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < end, f"{what} did not happen within {timeout:g} s"
+        time.sleep(0.1)
+
+
+def test_ctrl_c_on_dask_cancels_the_run_and_leaves_the_cluster_usable(
+    cluster: Cluster, tmp_path: Path
+) -> None:
+    from distributed import Client
+
+    out = tmp_path / "interrupted"
+    client = Client(cluster.address, timeout=60, set_as_default=False)
+    try:
+        workers = list(client.scheduler_info()["workers"])
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "walker_analysis.cli", *LONG_MAP, "--scheduler", cluster.address,
+             "--out", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        )  # fmt: skip
+        try:
+            # mid-run: every worker is running one of the run's chunks
+            _until(
+                lambda: all(client.processing().get(w) for w in workers) or proc.poll() is not None,
+                120,
+                "every worker processing a chunk",
+            )
+            assert proc.poll() is None, proc.communicate()
+            proc.send_signal(signal.SIGINT)
+            stdout, stderr = proc.communicate(timeout=120)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        err = stderr.decode()
+        assert proc.returncode == 130, err[-1000:]
+        assert stdout == b"" and "Traceback" not in err
+        assert (
+            err.strip().split("\n")[-1] == "walker sweep: interrupted: 0 of 2000 points done, nothing written"
+        )
+        assert not out.exists() or list(out.iterdir()) == []
+        # the cancelled chunks leave the workers within a value or so (each held minutes of work),
+        # and the scheduler forgets them
+        _until(lambda: not any(_run_keys(client).values()), 30, "the workers dropping the cancelled chunks")
+        _until(
+            lambda: not client.run_on_scheduler(lambda dask_scheduler: list(dask_scheduler.tasks)),
+            30,
+            "the scheduler forgetting the run",
+        )
+    finally:
+        client.close()
+    # the same cluster runs the next sweep, and only its chunks
+    with _on_the_cluster(cluster) as (ran, _client):
+        code, _, err = _walker(*MAP, "--scheduler", cluster.address, "--out", str(tmp_path / "next"))
+    assert code == 0, err
+    assert len(ran.tasks) == 2 and all(key.startswith("safe_sweep_chunk") for key, _w in ran.tasks), ran.tasks
+    assert (tmp_path / "next" / "sweep_phi_radius.csv").exists()
+
+
 def _basin_job() -> tuple[basin.BasinJob, list[list[basin.Cell]]]:
     # 160 cells that never count as converged (tol 1e-12), 60 heel strikes each unless they fall:
     # 16 chunks of 10 cells, long enough that a worker is killed while chunks are in flight.
@@ -326,3 +400,29 @@ def test_a_lost_chunk_is_run_again_in_order() -> None:
 
     assert distributed.run_chunks(lambda c: c * 10, [0, 1, 2, 3], Flaky()) == [0, 10, 20, 30]
     assert calls.count(2) == 2
+
+
+def test_a_cancelled_dask_chunk_stops_between_its_cells(monkeypatch: pytest.MonkeyPatch) -> None:
+    # what a chunk does on a worker once its future is cancelled (the worker's task state says
+    # so): basin and sweep chunks raise between cells instead of running on; a live task walks
+    # its basin cells in sub-batches with the same results as one batch
+    from walker_analysis import sweep
+    from walker_analysis.cli import build_parser
+
+    job, chunks = _basin_job()
+    cells = [c for chunk in chunks for c in chunk]  # 160 cells: 10 sub-batches on Dask
+    whole = basin.run_chunk(job, cells)
+    args = build_parser("sweep").parse_args(
+        ["sweep", "--param", "phi", "--values", "0.01:0.02:0.01", "--out", "x"]
+    )
+    monkeypatch.setattr(distributed, "_dask_task_state", lambda: "executing")
+    assert distributed.in_dask_task()
+    assert basin.run_chunk(job, cells) == whole
+    monkeypatch.setattr(distributed, "_dask_task_state", lambda: "cancelled")
+    with pytest.raises(distributed.ChunkCancelledError):
+        basin.run_chunk(job, cells)
+    with pytest.raises(distributed.ChunkCancelledError):  # not "worker failed" rows
+        sweep.safe_sweep_chunk(args, [(0, 0.01, None)])
+    monkeypatch.setattr(distributed, "_dask_task_state", lambda: None)  # not on Dask: a no-op
+    distributed.stop_if_cancelled()
+    assert not distributed.in_dask_task()

@@ -3,12 +3,14 @@ exit 1 when they cannot be, exit 2 for an empty --out, Ctrl-C ends the run and i
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
 import signal
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -440,3 +442,143 @@ def test_workers_die_with_a_killed_parent(tmp_path: Path) -> None:
     proc.kill()
     proc.communicate(timeout=30)
     assert _wait_dead(kids, 10.0) == []
+
+
+# 1000 values: 63 chunks of limit cycles on 2 workers, far longer than the wait for the first
+BIG_SWEEP = ["sweep", "--param", "phi", "--values", "0.0002:0.2:0.0002", "--workers", "2", *FLAT_CTR]
+
+
+@contextlib.contextmanager
+def _session(argv: list[str]) -> Iterator[subprocess.Popen[bytes]]:
+    """`walker ARGV` in a session of its own; whatever of it is left at the end (a test that
+    failed, a worker that outlived it) is killed with its process group."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "walker_analysis.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    try:
+        yield proc
+    finally:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def _wait_for(condition: Any, proc: subprocess.Popen[bytes], what: str, timeout: float = 120.0) -> None:
+    """Poll ``condition()`` until true; fail if the process ends first or after ``timeout`` s."""
+    import time
+
+    end = time.monotonic() + timeout
+    while not condition():
+        if proc.poll() is not None or time.monotonic() > end:
+            proc.kill()
+            _out, err = proc.communicate()
+            raise AssertionError(f"{what} never happened (exit {proc.returncode}): {err[-800:]!r}")
+        time.sleep(0.02)
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(k) for k in out.split()]
+
+
+def _cpu_seconds(pid: int) -> float:
+    """utime + stime of a process [s]; 0 if it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_sweep_and_its_workers_and_writes_nothing(tmp_path: Path) -> None:
+    (tmp_path / "sweep_phi.csv").write_bytes(OLD)
+    with _session([*BIG_SWEEP, "--out", str(tmp_path)]) as proc:
+        assert proc.stderr is not None
+        seen = b""
+        while not re.search(rb"\rsweep \[[#.]+\] \d+/1000 ", seen):  # a chunk done: mid-run
+            chunk = os.read(proc.stderr.fileno(), 256)
+            assert chunk, f"no progress line before exit: {seen[-500:]!r}"
+            seen += chunk
+        kids = _children(proc.pid)
+        assert len(kids) == 2, kids  # the two local workers
+        proc.send_signal(signal.SIGINT)
+        out, rest = proc.communicate(timeout=60)
+    err = (seen + rest).decode()
+    assert proc.returncode == 130, err[-800:]
+    assert "Traceback" not in err and out == b""
+    match = re.fullmatch(
+        r"walker sweep: interrupted: (\d+) of 1000 points done, nothing written", err.strip().split("\n")[-1]
+    )
+    assert match and 0 < int(match.group(1)) < 1000, err[-300:]
+    assert _wait_dead(kids, 30.0) == []
+    _only_old(tmp_path, "sweep_phi.csv", OLD)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_robustness_with_one_line(tmp_path: Path) -> None:
+    # --after 1000 and --out: about 3 s of CPU for the indicators, 10 s more for the figures' curve
+    with _session(["robustness", "--after", "1000", "--out", str(tmp_path)]) as proc:
+        _wait_for(lambda: _cpu_seconds(proc.pid) >= 1.5, proc, "1.5 s of CPU")  # past the imports, the gait
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-800:]
+    assert out == b"" and "Traceback" not in err.decode()
+    lines = err.decode().strip().split("\n")
+    match = re.fullmatch(
+        r"walker robustness: interrupted: (\d) of 8 measures done, nothing written", lines[-1]
+    )
+    assert match and len(lines) == 1 and int(match.group(1)) < 8, err
+    assert list(tmp_path.iterdir()) == []  # the figures are drawn only once their curve is known
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_stops_figures_with_one_line_naming_what_was_written(tmp_path: Path) -> None:
+    first = tmp_path / "fig3_virtual_gravity_ctr.png"
+    with _session(["figures", "--out", str(tmp_path)]) as proc:
+        _wait_for(first.exists, proc, "the first figure")  # six more to go, each a gait and a plot
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err[-800:]
+    assert "Traceback" not in err.decode()
+    lines = err.decode().strip().split("\n")
+    match = re.fullmatch(r"walker figures: interrupted: (\d) of 7 figures done, wrote (.+)", lines[-1])
+    assert match and len(lines) == 1, err
+    listed = match.group(2).split(", ")
+    assert int(match.group(1)) == len(listed) < 7 and str(first) in listed
+    assert out.decode().split() == listed  # the paths printed as they were written
+    on_disk = sorted(str(p) for p in tmp_path.iterdir())
+    assert set(listed) <= set(on_disk) and all(p.endswith(".png") for p in on_disk), on_disk  # no temporary
+    for p in listed:
+        assert Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_ctrl_c_ends_sweep_workers_in_the_middle_of_long_chunks(tmp_path: Path) -> None:
+    # two chunks of 1000 gaits with their robustness columns, minutes each: only ending the
+    # workers (not waiting for them) frees them within the wait below
+    long_map = [
+        *("sweep", "--param", "phi", "--values", "0.005:0.01499:0.00001", "--param2", "radius"),
+        *("--values2", "0.4:0.5:0.1", "--metrics", "robustness", "--workers", "2", "--no-progress"),
+    ]
+    with _session([*long_map, "--out", str(tmp_path)]) as proc:
+        # mid-run: both workers computing their chunk (0.3 s of CPU each, not just started)
+        def busy() -> bool:
+            kids = _children(proc.pid)
+            return len(kids) == 2 and all(_cpu_seconds(k) >= 0.3 for k in kids)
+
+        _wait_for(busy, proc, "2 busy workers")
+        workers = _children(proc.pid)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        assert proc.returncode == 130, err[-800:]
+        assert out == b"" and err.decode().strip().split("\n") == [
+            "walker sweep: interrupted: 0 of 2000 points done, nothing written"
+        ]
+        assert _wait_dead(workers, 30.0) == []
+    assert list(tmp_path.iterdir()) == []

@@ -5,7 +5,10 @@ The first recorder is SIGKILLed: its bag is not finalized, and ``walker bag reco
 gap-free prefix of the run from tick 0. The second recorder joins a simulator that started long
 before it; it cannot tell a late start from a loss, so its first recorded tick k > 0 is reported
 as "started at tick k", not as k missing ticks, and its bag's tick grid starts at k with no hole
-(the recorder, `walker bag info` and the bag's own stamps agree).
+(the recorder, `walker bag info` and the bag's own stamps agree). The simulator offers joint_states,
+com_pose and /clock transient_local (keep-last QUEUE_DEPTH), so a late recorder also gets the
+history still held, possibly from tick 0; the controller's effort_command is volatile: it starts
+after the second recorder subscribed, past the tick at which the first one was killed.
 
 ROS_DOMAIN_ID 94; localhost discovery only.
 """
@@ -29,6 +32,7 @@ from walker_analysis.bag.recover import recover
 NS = "/walker"
 DT_NS = 2_000_000  # 500 Hz
 TICK_TOPICS = {f"{NS}/joint_states": JointState, "/clock": Clock}
+COMMANDS = f"{NS}/passive_controller/effort_command"  # volatile
 
 
 def _stamp(msg: Any) -> int:
@@ -93,11 +97,14 @@ def test_a_recorder_restarted_mid_run_reports_where_it_started_not_a_loss(
     assert "missing ticks" not in text and "before its first recorded tick" not in final[0], final[0]
     info = bag_info(second_bag)
     assert not info.problems
-    for topic, msg_type in TICK_TOPICS.items():
+    firsts = {}
+    for topic, msg_type in {**TICK_TOPICS, COMMANDS: JointState}.items():
         stamps = _stamps(second_bag, topic, msg_type)
-        k = stamps[0] // DT_NS
-        assert stamps[0] == k * DT_NS and k >= killed_at, (topic, k, killed_at)
-        assert started.get(topic) == k, (topic, k, final[0])
+        k = firsts[topic] = stamps[0] // DT_NS
+        assert stamps[0] == k * DT_NS, topic
+        # "started at tick k" exactly for the topics whose first recorded tick is not the first
+        assert started.get(topic) == (k if k > 0 else None), (topic, k, final[0])
         holes = sum((b - a) // DT_NS - 1 for a, b in itertools.pairwise(stamps))
         assert info.missing_ticks.get(topic, 0) == holes, (topic, holes, info.missing_ticks)
         assert f"{topic} {holes}" in final[0] or holes == 0, (topic, holes, final[0])
+    assert firsts[COMMANDS] >= killed_at, (firsts, killed_at)

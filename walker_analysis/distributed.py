@@ -37,7 +37,7 @@ R = TypeVar("R")
 
 CONNECT_TIMEOUT = 5.0  # s
 MAX_RERUNS = 3  # times a chunk is run again after its worker died
-_ADDRESS = re.compile(r"^tcp://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.-]+):(\d{1,5})$")
+_ADDRESS = re.compile(r"tcp://(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.-]+):(\d{1,5})")  # fullmatch
 
 
 _PARENT: list[int] = []  # in a local pool's worker: the pid of the process that started it
@@ -98,7 +98,7 @@ class InlineExecutor(cf.Executor):
 
 def check_scheduler_address(text: str) -> str:
     """tcp://HOST:PORT with a port in 1..65535, else UsageError naming --scheduler."""
-    m = _ADDRESS.match(text)
+    m = _ADDRESS.fullmatch(text)  # not match: "$" would let a trailing newline through
     if m is None or not 0 < int(m.group(2)) < 65536:
         raise UsageError(f"--scheduler {text!r}: expected tcp://HOST:PORT (a dask.distributed scheduler)")
     return text

@@ -337,7 +337,9 @@ def test_unreachable_scheduler_is_one_error_line(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("command", [MAP, BASIN])
-@pytest.mark.parametrize("address", ["localhost:8786", "tcp://host", "tcp://h:99999", "http://h:1"])
+@pytest.mark.parametrize(
+    "address", ["localhost:8786", "tcp://host", "tcp://h:99999", "http://h:1", "tcp://h:1\n"]
+)
 def test_malformed_scheduler_address_is_a_usage_error(
     command: tuple[str, ...], address: str, tmp_path: Path
 ) -> None:

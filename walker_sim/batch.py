@@ -17,10 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from walker_sim.engine import batch as _b
-from walker_sim.engine.layout import RISER, SINGULAR_IMPACT, STALLED, UNDERFLOW
+from walker_sim.engine.layout import RISER, STALLED
 from walker_sim.errors import WalkerSimError
 from walker_sim.hybrid import _KINDS, FailureKind, SimulationLimits, fall_reason
-from walker_sim.integration_errors import integration_error, is_integration_failure, section_text
+from walker_sim.integration_errors import FAILURES, integration_error, is_integration_failure, section_text
 from walker_sim.model import WalkerModel
 
 OUTCOMES = {_b.CONVERGED: "converged", _b.UNDECIDED: "undecided", _b.FELL: "fell"}
@@ -141,7 +141,7 @@ def simulate_batch(
     final = np.empty((n, 4))
     kernel = _b.walk_batch_parallel if parallel else _b.walk_batch
     kernel(p, st, steps, fp, float(tol), outcome, done, codes, final)
-    bad = np.nonzero(np.isin(codes, (UNDERFLOW, SINGULAR_IMPACT)))[0]
+    bad = np.nonzero(np.isin(codes, FAILURES))[0]
     if bad.size and not record_errors:
         i = int(bad[0])
         where = f"in step {int(done[i]) + 1} of row {i} (from {section_text(st[i].tolist())})"

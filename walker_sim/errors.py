@@ -35,7 +35,8 @@ class ControlError(ValueError):
 
 class IntegrationError(WalkerSimError, FloatingPointError):
     """The stance-phase integration cannot go on: the adaptive step fell below the engine's
-    smallest (1e-14 s) without meeting its tolerance, or the state became non-finite.
+    smallest (1e-14 s) without meeting its tolerance, one integration took more steps than the
+    engine allows (walker_sim.integration_errors.attempt_cap), or the state became non-finite.
 
     ``what`` says which, ``time`` (None: unknown) and ``state`` where; ``where`` names the walking
     step (or batch row) when the caller knows it, ``step`` its number when it is a walk's (from 1,

@@ -42,9 +42,9 @@ from walker_sim.engine.layout import (
     PUSH_PX,
     PUSH_PZ,
     RISER,
-    SINGULAR_IMPACT,
     SINGULARITY,
     STALLED,
+    TOO_MANY_STEPS,
     TRAJECTORY_FULL,
     U1,
     U2,
@@ -53,7 +53,7 @@ from walker_sim.engine.layout import (
     set_limits,
 )
 from walker_sim.impact import ImpactResult
-from walker_sim.integration_errors import integration_error, raise_if_failed, section_text
+from walker_sim.integration_errors import FAILURES, integration_error, raise_if_failed, section_text
 from walker_sim.integrator import Tolerances
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
@@ -489,10 +489,10 @@ class TickSimulator:
             n_heights = _MAX_STRIKES_PER_TICK
         v: list[float] = out.tolist()
         self._h_guess = v[_w.T_H]
-        if code in (UNDERFLOW, _w.NON_FINITE, SINGULAR_IMPACT):  # where it failed, else the tick's start
+        if code in FAILURES:  # where it failed, else the tick's start
             t, st = (
                 (v[_w.T_ERROR_T], v[_w.T_ERROR_Y : _w.T_ERROR_Y + 4])
-                if code == UNDERFLOW
+                if code in (UNDERFLOW, TOO_MANY_STEPS)
                 else (self.time, self.state)
             )
             raise integration_error(code, p, t, st, f"in the tick from t = {self.time:.6f} s")

@@ -1,10 +1,13 @@
 """Why an integration failed, said so that a user can act on it.
 
 The compiled engine reports a failed integration as a code: the adaptive DOP853 step fell below
-1e-14 s without meeting its tolerance (UNDERFLOW), the state became non-finite, or the impact
-equations were singular. :func:`integration_error` turns the code into an
-:class:`~walker_sim.errors.IntegrationError` whose message says where (time, state, the step when
-known), why the dynamics are too stiff or singular there for these parameters, and what to try.
+1e-14 s without meeting its tolerance (UNDERFLOW), one integration took more than
+MAX_ATTEMPTED_STEPS steps, accepted and rejected (TOO_MANY_STEPS, Hairer's NMAX: steps that meet
+the tolerance only when tiny, yet never underflow; a 2 ms tick took a minute of CPU before this
+bound), the state became non-finite, or the impact equations were singular.
+:func:`integration_error` turns the code into an :class:`~walker_sim.errors.IntegrationError`
+whose message says where (time, state, the step when known), why the dynamics are too stiff or
+singular there for these parameters, and what to try.
 
 What makes them so (Eq. 1 and 21, walker_sim.model): the swing leg's inertia about the hip is
 M22 = m b^2, and det M(theta) carries the factor m b^2 for any foot radius, so M^-1 -- the legs'
@@ -35,6 +38,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from walker_sim.engine.dop853 import ATTEMPTS_PER_WATCHED_POINT, MAX_ATTEMPTED_STEPS
 from walker_sim.engine.layout import (
     A0,
     A1,
@@ -50,9 +54,11 @@ from walker_sim.engine.layout import (
     M22,
     M_LEG,
     M_TOTAL,
+    MAX_INTEGRATION_STEPS,
     MB,
     MU,
     SINGULAR_IMPACT,
+    TOO_MANY_STEPS,
     TORQUE_LIMIT,
     U1,
     U2,
@@ -71,7 +77,21 @@ ACCELERATION_SCALE = 1e3
 AT_REST = 1e-6  # rad/s: a velocity this small is a law's 0/0
 NEAR_HIP = 0.05  # b / l below this: the leg mass sits next to the hip
 LAW_NAMES = {LAW_VPDW: "vpdw", LAW_CTR: "ctr", LAW_UVPDW: "uvpdw"}
-WHAT = {UNDERFLOW: "step size underflow", SINGULAR_IMPACT: "singular impact equations"}
+WHAT = {
+    UNDERFLOW: "step size underflow",
+    TOO_MANY_STEPS: "more than {cap} integration steps in one integration",  # attempt_cap(p)
+    SINGULAR_IMPACT: "singular impact equations",
+}
+# the engine codes of a failed integration (NON_FINITE: the tick's only)
+FAILURES = (UNDERFLOW, TOO_MANY_STEPS, SINGULAR_IMPACT, NON_FINITE)
+
+
+def attempt_cap(p: NDArray[np.float64]) -> int:
+    """The steps (accepted and rejected) one integration of the engine array ``p`` may attempt, as
+    walker_sim.engine.dop853.integrate bounds them: Hairer's NMAX, or more for a walking step's
+    own limit on its accepted points (STALLED) to come first."""
+    more = ATTEMPTS_PER_WATCHED_POINT * float(p[MAX_INTEGRATION_STEPS])
+    return int(min(more, 1e18)) if more > MAX_ATTEMPTED_STEPS else MAX_ATTEMPTED_STEPS
 
 
 def _inverse_mass(p: NDArray[np.float64], t1: float, t2: float) -> tuple[float, float, float]:
@@ -190,7 +210,7 @@ def integration_error(
     where: str = "",
     step: int | None = None,
 ) -> IntegrationError:
-    """The error of an engine failure ``code`` (UNDERFLOW, SINGULAR_IMPACT, NON_FINITE) at
+    """The error of an engine failure ``code`` (UNDERFLOW, TOO_MANY_STEPS, SINGULAR_IMPACT, NON_FINITE) at
     (time, state), explained from the engine array ``p``; ``step``: of a walk, from 1."""
     st = (float(state[0]), float(state[1]), float(state[2]), float(state[3]))
     try:
@@ -199,12 +219,13 @@ def integration_error(
         detail = ""
     if code == SINGULAR_IMPACT:
         return SingularImpactError(WHAT[code], time, st, where, detail, step)
-    return IntegrationError(WHAT.get(code, "non-finite state"), time, st, where, detail, step)
+    what = WHAT.get(code, "non-finite state").format(cap=attempt_cap(p))
+    return IntegrationError(what, time, st, where, detail, step)
 
 
 def is_integration_failure(code: int) -> bool:
     """An engine code that is a failed integration, not a fall or another end of a step."""
-    return code in (UNDERFLOW, SINGULAR_IMPACT, NON_FINITE)
+    return code in FAILURES
 
 
 def raise_if_failed(

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from walker_sim.engine import dop853 as _k
-from walker_sim.engine.layout import ATOL, MAX_STEP, RTOL, TRAJECTORY_FULL, UNDERFLOW
+from walker_sim.engine.layout import ATOL, MAX_STEP, RTOL, TOO_MANY_STEPS, TRAJECTORY_FULL, UNDERFLOW
 from walker_sim.integration_errors import integration_error
 
 State4 = tuple[float, float, float, float]
@@ -71,7 +71,8 @@ def integrate(
     (``event``: "armed" once theta1 > 0, "unarmed", or None). With ``trajectory`` the accepted
     points (from the start) are returned too. ``h_guess`` is the first trial step; 0 (the default)
     lets the integrator choose it (Hairer's initial-step estimate). Raises IntegrationError (a
-    FloatingPointError) on step-size underflow."""
+    FloatingPointError) on step-size underflow, or after more steps (accepted and rejected) than
+    walker_sim.integration_errors.attempt_cap(p)."""
     if event not in EVENTS:
         raise ValueError(f"event={event!r}: expected one of 'armed', 'unarmed', None")
     y0 = np.array([float(v) for v in y])
@@ -98,8 +99,8 @@ def integrate(
             break
         cap *= 4
     r = res.tolist()
-    if status == UNDERFLOW:
-        raise integration_error(UNDERFLOW, p, r[0], r[1:5])
+    if status in (UNDERFLOW, TOO_MANY_STEPS):
+        raise integration_error(status, p, r[0], r[1:5])
     rows = traj[:n].tolist()
     return IntegrationResult(
         t=r[_k.RES_T],

@@ -13,9 +13,14 @@ import itertools
 import math
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import pytest
 
+from walker_sim.engine import walking
+from walker_sim.engine.layout import LAW_HELD, TOO_MANY_STEPS, U2, set_law
+from walker_sim.errors import IntegrationError
 from walker_sim.hybrid import (
+    DEFAULT_TOLERANCES,
     Failure,
     FailureKind,
     SimulationLimits,
@@ -459,6 +464,35 @@ def test_tick_simulator_keeps_state_on_floating_point_error(command: tuple[float
     assert (sim.state, sim.time, sim.x_offset, sim.steps) == before
     sim.advance(0.001, (0.0, 0.0))
     assert sim.time == pytest.approx(before[1] + 0.001, abs=1e-15)
+
+
+def test_tick_simulator_keeps_state_when_a_tick_exceeds_the_step_cap() -> None:
+    # A 1 g leg 1 cm below the hip under a held 1e6 N m: tiny steps that never underflow. The tick
+    # stops at the engine's cap of attempted steps (TOO_MANY_STEPS) and raises; as after an
+    # underflow, state, time, offset and step count stay as they were, and the simulator goes on.
+    model = WalkerModel(WalkerParameters(mass_leg=1e-3, b=0.01))
+    sim = TickSimulator(model, WalkerState(-0.14, 0.14, 1.0, 1.0))
+    sim.advance(0.002, (0.0, 0.0))
+    before = (sim.state, sim.time, sim.x_offset, sim.steps)
+    with pytest.raises(
+        IntegrationError, match=r"^more than 100000 integration steps in one integration at t = 0\.002"
+    ):
+        sim.advance(0.002, (0.0, 1e6))
+    assert (sim.state, sim.time, sim.x_offset, sim.steps) == before
+    # the code of the tick kernel itself (its caller's state untouched by design)
+    p = model.engine_array.copy()
+    set_law(p, LAW_HELD)
+    DEFAULT_TOLERANCES.apply(p)
+    p[U2] = 1e6
+    out = np.empty(walking.TICK_SIZE)
+    heights, strikes = np.zeros(64), np.empty((64, 12))
+    code, n = walking.tick(
+        p, np.array(sim.state), sim.time, 0.002, 0.0, 0.0, 0, False, 0.0, heights, strikes, out
+    )
+    assert (code, n) == (TOO_MANY_STEPS, 0)
+    assert sim.time < out[walking.T_ERROR_T] < sim.time + 0.002
+    sim.advance(0.002, (0.0, 0.0))
+    assert sim.time == pytest.approx(before[1] + 0.002, abs=1e-15)
 
 
 def test_round_feet_fall_is_detected_by_the_stance_angle() -> None:

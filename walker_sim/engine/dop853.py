@@ -34,6 +34,7 @@ from walker_sim.engine.layout import (
     RTOL,
     SINGULARITY,
     STALLED,
+    TOO_MANY_STEPS,
     TRAJECTORY_FULL,
     UNDERFLOW,
     Array,
@@ -97,6 +98,23 @@ RES_SATURATED = 11
 RES_ACCEPTED = 12  # accepted points watched so far in this walking step (in and out)
 RES_REJECTED = 13  # trial steps rejected by the error control in this call
 RES_SIZE = 14
+
+# Attempted steps (accepted + rejected) of one integrate() call before it gives up and returns
+# TOO_MANY_STEPS: Hairer's NMAX (IDID = -2, "larger nmax is needed") at his default. Without it an
+# unwatched integration (the simulator's tick, the Python API's integrate) had no bound: dynamics
+# that meet the tolerance only with tiny steps that never underflow (a 1 g leg at b = 0.01 m under
+# a held 1e6 N m) took a minute of CPU for one 2 ms tick; now 0.1 s. Measured maxima of one call
+# over normal runs (2026-12-25): walker gait and simulate --steps 300 of every controller and feet
+# 706; 50 x 50 basins (uvpdw, ctr, passive; falling cells included) 3,801; robustness 3,379;
+# sweep 1,450; 3000 ticks at 500 Hz 3, ticks of 1 s (1 Hz, after a fall too) 112.
+MAX_ATTEMPTED_STEPS = 100_000
+# A watched walking step is ended by its own check, STALLED after p[MAX_INTEGRATION_STEPS]
+# accepted points (a failure the caller handles: a fall, or the sampled re-run of stall_tick),
+# which must come first: the cap is at least this many attempts per accepted point it allows
+# (walker_sim.integration_errors.attempt_cap says the same). Measured: steps that stall at the
+# default 20,000 (fail_on_saturation False, stall_tick 0; uvpdw and ctr, torque limits 20 to
+# 1e4 N m) take up to 76,521 attempts, 3.8 per accepted point. The tick's array has no such limit.
+ATTEMPTS_PER_WATCHED_POINT = 10
 
 
 @inline_kernel
@@ -292,7 +310,11 @@ def integrate(
     (status, points recorded). With ``watching``, res[RES_ACCEPTED] carries the count of accepted
     points of the walking step in and out (the caller zeroes it at the step's start).
     Returns (status, points recorded):
-    status REACHED_END, EVENT, STOPPED (res[RES_KIND] the failure), UNDERFLOW or TRAJECTORY_FULL.
+    status REACHED_END, EVENT, STOPPED (res[RES_KIND] the failure), UNDERFLOW, TOO_MANY_STEPS
+    (more than MAX_ATTEMPTED_STEPS steps attempted, or ATTEMPTS_PER_WATCHED_POINT per point
+    p[MAX_INTEGRATION_STEPS] allows if more; res[RES_STEPS], res[RES_REJECTED] their split) or
+    TRAJECTORY_FULL. On UNDERFLOW and TOO_MANY_STEPS, res[RES_T], res[RES_Y] are the last accepted
+    point and res[RES_H] the call's first trial step.
     """
     rtol, atol, max_step = p[RTOL], p[ATOL], p[MAX_STEP]
     ks = np.empty((N_ROWS, 7))
@@ -320,7 +342,18 @@ def integrate(
     quad = needs_quadrature(p)
     res[RES_KIND] = 0.0
     accepted = int(res[RES_ACCEPTED]) if watching else 0
+    n_max = MAX_ATTEMPTED_STEPS  # Hairer's NMAX, or more for a watched step's STALLED to come first
+    if ATTEMPTS_PER_WATCHED_POINT * p[MAX_INTEGRATION_STEPS] > n_max:
+        n_max = int(min(ATTEMPTS_PER_WATCHED_POINT * p[MAX_INTEGRATION_STEPS], 1e18))
     while t < t_end:
+        if steps + n_rejected >= n_max:  # Hairer's NMAX: where it stopped, as UNDERFLOW
+            res[RES_T] = t
+            for i in range(4):
+                res[RES_Y + i] = y[i]
+            res[RES_STEPS] = steps
+            res[RES_REJECTED] = n_rejected
+            res[RES_H] = h_start
+            return TOO_MANY_STEPS, n_traj
         h = min(h, t_end - t)
         last = h >= t_end - t
         st = dop853_step(p, y[0], y[1], y[2], y[3], k, h, ks, quad)

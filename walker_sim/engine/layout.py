@@ -180,6 +180,9 @@ SINGULAR_IMPACT = 7  # singular impact equations: ZeroDivisionError in the Pytho
 TRAJECTORY_FULL = 8  # the trajectory buffer is full: the wrapper retries with a larger one
 RISER = 9  # a fall: the swing foot hit the riser of a step up
 STALLED = 10  # the integration stalled (more than MAX_INTEGRATION_STEPS accepted steps)
+# more steps (accepted + rejected) in one integration than dop853.integrate allows (its
+# MAX_ATTEMPTED_STEPS, Hairer's NMAX; IDID = -2): IntegrationError in the Python API, as UNDERFLOW
+TOO_MANY_STEPS = 11
 
 # keyed by the Feet value ("virtual_flat" is the one spelling printed; see walker_sim.parameters.Feet)
 _FEET_CODES = {"flat": FEET_FLAT, "semicircular": FEET_SEMICIRCULAR, "virtual_flat": FEET_VIRTUAL_FLAT}

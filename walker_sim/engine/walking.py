@@ -52,6 +52,7 @@ from walker_sim.engine.layout import (
     SINGULAR_IMPACT,
     STALL_TICK,
     STALLED,
+    TOO_MANY_STEPS,
     TRAJECTORY_FULL,
     U1,
     U2,
@@ -90,7 +91,7 @@ T_X_OFFSET = 4
 T_STEPS = 5
 T_H = 6
 T_WORK = 7  # (3): int |p|, int p, int p_virtual over the tick
-T_ERROR_T = 10  # where it failed (UNDERFLOW / non-finite)
+T_ERROR_T = 10  # where it failed (UNDERFLOW, TOO_MANY_STEPS / non-finite)
 T_ERROR_Y = 11  # (4)
 T_Z_OFFSET = 15
 T_LEVEL_PASSED = 16  # a step down's first stage is behind
@@ -169,8 +170,8 @@ def step(p: Array, start: Array, t_start: float, x_offset: float, traj: Array, o
             out[S_TIME] = res[RES_T]
             for i in range(4):
                 out[S_END + i] = res[RES_Y + i]
-            if status == UNDERFLOW:
-                return UNDERFLOW, n_traj
+            if status in (UNDERFLOW, TOO_MANY_STEPS):
+                return status, n_traj
             h_guess = res[RES_H]
             saturated = saturated or res[RES_SATURATED] != 0.0
             out[S_SATURATED] = 1.0 if saturated else 0.0
@@ -303,8 +304,9 @@ def tick(
 
     heights[i] is the ground step at the i-th heel strike of this tick. strikes[] rows: time, then
     the impact (IMPACT_SIZE). Returns (code, strikes); out[] (TICK_SIZE) holds the new state,
-    offsets, steps, the next trial step and the tick's work; on an error (UNDERFLOW, NON_FINITE,
-    SINGULAR_IMPACT, TOO_MANY_STRIKES, NEED_HEIGHTS) the caller keeps its state."""
+    offsets, steps, the next trial step and the tick's work; on an error (UNDERFLOW,
+    TOO_MANY_STEPS, NON_FINITE, SINGULAR_IMPACT, TOO_MANY_STRIKES, NEED_HEIGHTS) the caller keeps
+    its state."""
     res = np.empty(RES_SIZE)
     imp = np.empty(IMPACT_SIZE)
     no_traj = np.empty((0, 5))
@@ -323,11 +325,11 @@ def tick(
         # compiles (walker_sim.integrator) instead of compiling a third (about 35 s)
         use_rate, watching, n0 = bool(True), bool(False), int(0)  # noqa: UP018, RUF046
         status, _ = integrate(p, t, y, t_end, out[T_H], mode, use_rate, watching, no_traj, n0, res)
-        if status == UNDERFLOW:
+        if status in (UNDERFLOW, TOO_MANY_STEPS):
             out[T_ERROR_T] = res[RES_T]
             for i in range(4):
                 out[T_ERROR_Y + i] = res[RES_Y + i]
-            return UNDERFLOW, n_strikes
+            return status, n_strikes
         out[T_H] = res[RES_H]
         w0 += res[RES_QUAD]
         w1 += res[RES_QUAD + 1]

@@ -244,7 +244,7 @@ class SimulatorNode(Node):
         state_before = sim.state
         try:
             res = sim.advance(self.dt, u)
-        except FloatingPointError as exc:
+        except ArithmeticError as exc:  # IntegrationError; any other numerical failure alike
             self._fall(f"numerical failure: {exc}", state_before)
             return
         self.k = k + 1

@@ -46,7 +46,13 @@ def default_initial_state(
         control = make_law(law, model, phi=phi, mu=mu, torque_limit=limit)
     except ControlError as exc:
         raise ConfigError(f"initial_gait: {exc}") from None
-    cycle = find_limit_cycle(model, control.torque_flagged)
+    try:
+        cycle = find_limit_cycle(model, control.torque_flagged)
+    except ArithmeticError as exc:  # IntegrationError: the search's trial steps cannot be integrated
+        raise ConfigError(
+            f"initial_gait: no limit cycle of {law} (phi={phi:g}, mu={mu:g}) on {params.feet.value} feet "
+            f"(the search failed: {exc}); set initial_state explicitly"
+        ) from None
     if not cycle.converged or cycle.fixed_point is None:
         raise ConfigError(
             f"initial_gait: no limit cycle of {law} (phi={phi:g}, mu={mu:g}) on {params.feet.value} feet "

@@ -29,6 +29,7 @@ from walker_sim.ros_contract import saturate, stream_qos, validate_command
 from walker_sim.state import WalkerState
 
 REPO = Path(__file__).resolve().parents[2]
+STIFF_ROBOT = ["-p", "mass_leg:=0.001", "-p", "b:=0.001", "-p", "torque_limit:=1000000.0"]
 
 
 # --- pure parts -----------------------------------------------------------------------------------
@@ -91,6 +92,10 @@ def _sim(args: list[str], domain: int) -> subprocess.CompletedProcess[str]:
         (["-p", "wait_for_nodes:=['rec order']"], "wait_for_nodes[0]='rec order' is invalid"),
         (["-p", "wait_for_nodes:=['/walker//analysis']"], "expected a node name"),
         (["-p", "wait_for_recorders:=['r\u00e9corder']"], "only ASCII"),
+        # no initial_state and a robot whose limit-cycle search cannot be integrated (its trial
+        # steps underflow: 1e6 N m on a swing leg of m b^2 = 1e-9 kg m^2)
+        (STIFF_ROBOT, "initial_gait: no limit cycle of uvpdw (phi=0.01, mu=2.5) on semicircular feet"),
+        (STIFF_ROBOT, "(the search failed: step size underflow at t = 0.000000 s in a trial step"),
     ],
 )
 def test_invalid_startup_parameters_give_one_line_and_exit_2(args: list[str], expected: str) -> None:
@@ -286,6 +291,38 @@ def test_a_stopped_simulator_does_not_blame_its_controller(make_stack: Any, mode
 
 def _set_parameter(stack: Any, name: str, value: ParameterValue) -> tuple[bool, str]:
     return stack.set_parameter("simulator", name, value)  # type: ignore[no-any-return]
+
+
+def test_a_numerical_failure_is_a_fall_that_keeps_the_state_and_reset_recovers(make_stack: Any) -> None:
+    """A tick the engine cannot integrate (the active controller's 1e6 N m on a swing leg of
+    m b^2 = 1e-9 kg m^2: the integrator meets its tolerance only with steps of ~1e-10 s, and gives
+    up at its cap of 100,000 steps instead of grinding on for a minute with the node frozen) halts
+    the run as a fall that says why; the node lives on, publishes no state of that tick, keeps the
+    state it had, and reset starts again."""
+    stack = make_stack(16)
+    ctl = FakeController(stack)
+    initial = [-0.14, 0.14, 1.0, 1.0]
+    _start_sim(stack, mass_leg=0.001, b=0.001, torque_limit=1e6, initial_state=initial, command_timeout=10.0)
+    s0 = ctl.wait_tick(0)
+    ctl.send(0, ["hip"], [1e6])
+    fall = stack.wait_event("fall", 30.0)
+    cap = "numerical failure: more than 100000 integration steps in one integration at t = "
+    assert fall["reason"].startswith(cap), fall
+    assert "m b^2 = 1e-09 kg m^2" in fall["reason"], fall["reason"]
+    assert fall["state"] == initial and fall["steps"] == 0
+    stats = _latest_stats(stack)
+    assert stats["tick"] == 0 and stats["falls"] == 1, stats
+    ctl.send(0, ["hip"], [0.1])  # halted: nothing moves it until reset
+    stack.spin_for(0.5)
+    assert [s[0] for s in stack.states] == [0]
+    client = stack.node.create_client(Trigger, "reset")
+    assert client.wait_for_service(timeout_sec=10.0)
+    future = client.call_async(Trigger.Request())
+    assert stack.spin_until(future.done, 10.0) and future.result().success
+    after = ctl.wait_tick(1)  # the initial state again, under a fresh stamp
+    assert (after[1], after[2]) == (s0[1], s0[2])
+    ctl.send(2_000_000, ["hip"], [0.0])
+    ctl.wait_tick(2)  # and it ticks on a torque it can integrate
 
 
 def test_select_unknown_refused_reset_and_runtime_parameters(make_stack: Any) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -23,6 +24,14 @@ def pytest_configure(config: pytest.Config) -> None:
     from walker_sim.ros_runtime import use_fastdds_profile
 
     use_fastdds_profile()
+    # A suite started in the background of a shell without job control (`cmd &` in a script, some
+    # CI runners) inherits SIGINT ignored, and an ignored signal stays ignored across exec: every
+    # `walker` the tests start would then ignore the Ctrl-C the tests send it (Python installs its
+    # KeyboardInterrupt handler only where SIGINT is at its default), and six Ctrl-C tests failed
+    # that way in a clean clone. A handled signal is reset to the default at exec, so children
+    # start as from a terminal.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def load_stack_helpers() -> ModuleType:

@@ -7,6 +7,7 @@ ROS_DOMAIN_IDs 150..152.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -247,9 +248,15 @@ def test_strangers_on_the_command_topic_cost_the_controller_no_tick(make_stack: 
     # test_rejections_are_reported_once_a_second_per_reason_on_the_simulators_clock (not here
     # against this machine's wall clock).
     counted = [e["counts"]["foreign_publisher"] for e in warnings]
-    assert counted and counted[0] == 1 and counted == sorted(set(counted)), counted
+    assert counted and counted == sorted(set(counted)), counted
     assert len(warnings) < rejected["foreign_publisher"], "every refusal was reported"
     log = stack.log_text("simulator")
+    # The first report is the first refusal (count 1). Read from the simulator's log: the status
+    # event may precede the test's subscription matching (the flood starts before the run does, and
+    # status is volatile), but the log has every report, and the events seen are among them.
+    logged = [int(n) for n in re.findall(r"foreign_publisher: .* \((\d+) so far\)", log)]
+    assert logged and logged[0] == 1 and logged == sorted(set(logged)), logged
+    assert set(counted) <= set(logged), (counted, logged)
     # The (rate-limited) warning names the stranger that was refused first: the rogue or the flooder.
     assert "foreign_publisher" in log
     assert any(f"published by /walker/{who} " in log + str(warnings) for who in ("rogue", "flooder"))

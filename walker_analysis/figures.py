@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.offline import SampledRun, load_bag, simulate_samples
-from walker_analysis.outputs import OutputError, out_dir, report, save_figure
+from walker_analysis.outputs import OutputError, out_dir, report, write_figure
 from walker_analysis.steps import find_strikes, running_quantities
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
@@ -44,15 +44,6 @@ def _plt() -> Any:
 
     plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9})
     return plt
-
-
-def _save(plt: Any, fig: Any, path: Path) -> None:
-    """The figure laid out and written whole (save_figure), then closed, whatever happened."""
-    fig.tight_layout()
-    try:
-        save_figure(fig, path)
-    finally:
-        plt.close(fig)
 
 
 @dataclass
@@ -211,7 +202,7 @@ def fig_orbit_arrows(windows: Sequence[Window], title: str, path: Path, contact:
         ax.set_ylim(-0.05 if contact else float(z.min()) - 0.25, float(z.max()) + 0.25)
         ax.legend(fontsize=7, loc="lower left" if not contact else "center left")
     fig.suptitle(title)
-    _save(plt, fig, path)
+    write_figure(fig, path)
 
 
 def fig_projections(windows: Sequence[Window], bound: float | None, path: Path) -> None:
@@ -230,7 +221,7 @@ def fig_projections(windows: Sequence[Window], bound: float | None, path: Path) 
         ax.legend(fontsize=7)
     axes[0][0].set_ylabel("projection coefficient [N]")
     fig.suptitle("Orthogonal projections of $f_1$, $f_2$, $f_g$ on $\\dot r_g$ (Eq. 16-18)")
-    _save(plt, fig, path)
+    write_figure(fig, path)
 
 
 def fig_perp(windows: Sequence[Window], path: Path) -> None:
@@ -248,7 +239,7 @@ def fig_perp(windows: Sequence[Window], path: Path) -> None:
         "(gaps: flagged samples near $\\theta_1=\\theta_2$)"
     )
     ax.legend(fontsize=8)
-    _save(plt, fig, path)
+    write_figure(fig, path)
 
 
 def fig_time_histories(w: Window, title: str, path: Path, virtual: bool = False) -> None:
@@ -295,7 +286,7 @@ def fig_time_histories(w: Window, title: str, path: Path, virtual: bool = False)
     for a in axes[-1]:
         a.set_xlabel("time [s]")
     fig.suptitle(title)
-    _save(plt, fig, path)
+    write_figure(fig, path)
 
 
 def _draw_stick(ax: Any, model: WalkerModel, t1: float, t2: float, x_off: float, alpha: float) -> None:
@@ -337,7 +328,7 @@ def fig_sticks(windows: Sequence[Window], path: Path) -> None:
         ax.set_title(w.run.label + ": blue stance leg, red swing leg (semicircular soles, R = 0.5 m)")
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("x [m] (world)")
-    _save(plt, fig, path)
+    write_figure(fig, path)
 
 
 # --- the two sources -------------------------------------------------------------------------------

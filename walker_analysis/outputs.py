@@ -200,6 +200,18 @@ def save_figure(fig: Any, path: Path | str, **kwargs: Any) -> None:
         fig.savefig(tmp, **kwargs)
 
 
+def write_figure(fig: Any, path: Path | str, **kwargs: Any) -> None:
+    """A pyplot figure laid out (tight_layout), written whole (:func:`save_figure`), then closed,
+    whatever happened: what every PNG of sweep, robustness and figures needs."""
+    import matplotlib.pyplot as plt  # the callers drew with it: already imported
+
+    try:
+        fig.tight_layout()
+        save_figure(fig, path, **kwargs)
+    finally:
+        plt.close(fig)
+
+
 def report(command: str, exc: OutputError) -> int:
     """The one line of an output that could not be written; exit code 1."""
     print(f"walker {command}: error: {exc}", file=sys.stderr)

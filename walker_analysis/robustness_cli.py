@@ -22,7 +22,7 @@ from typing import Any
 from walker_analysis.distributed import interrupted
 from walker_analysis.gait_cli import gait_summary
 from walker_analysis.model_args import UsageError, add_model_arguments, model_and_law
-from walker_analysis.outputs import OutputError, out_dir, report, save_figure
+from walker_analysis.outputs import OutputError, out_dir, report, write_figure
 from walker_analysis.robustness import (
     INDICATORS,
     INTEGRATION_FAILED,
@@ -186,12 +186,8 @@ def write_figures(
     for ax in (ax_d, ax_v):
         ax.grid(True, alpha=0.3)
     fig.suptitle(f"recovery after forward pushes (max {top:.4g} N s)")
-    fig.tight_layout()
     paths.append(out / FIGURE_NAMES[0])
-    try:
-        save_figure(fig, paths[-1], dpi=110)
-    finally:
-        plt.close(fig)
+    write_figure(fig, paths[-1], dpi=110)
     wrote(paths[-1])
     # largest survivable push against the phase of the step
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -204,12 +200,8 @@ def write_figures(
     )
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.tight_layout()
     paths.append(out / FIGURE_NAMES[1])
-    try:
-        save_figure(fig, paths[-1], dpi=110)
-    finally:
-        plt.close(fig)
+    write_figure(fig, paths[-1], dpi=110)
     wrote(paths[-1])
     result["push_phase"] = [{"phase": s, "forward": f, "backward": b} for s, f, b in curve]
     return paths

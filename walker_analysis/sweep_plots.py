@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from walker_analysis.outputs import save_figure
+from walker_analysis.outputs import write_figure
 
 PARAM_LABEL = {
     "mu": "torque ratio mu = u1/u2 [-]",
@@ -67,11 +67,7 @@ def plot(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> 
         labels.append(f"no cycle ({len(bad)})")
     axes[0, 0].legend(handles, labels, fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    try:
-        save_figure(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
+    write_figure(fig, path, dpi=110)
 
 
 def plot_robustness(rows: Sequence[dict[str, Any]], param: str, path: Path, title: str) -> None:
@@ -98,11 +94,7 @@ def plot_robustness(rows: Sequence[dict[str, Any]], param: str, path: Path, titl
     axes[0].legend(fontsize=8)
     axes[1].legend(fontsize=8)
     fig.suptitle(title)
-    fig.tight_layout()
-    try:
-        save_figure(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
+    write_figure(fig, path, dpi=110)
 
 
 MAP_PANELS = (
@@ -151,8 +143,4 @@ def plot_map(
         ax.set_ylabel(PARAM_LABEL[param2])
         ax.set_title(label.split(" [")[0])
     fig.suptitle(title)
-    fig.tight_layout()
-    try:
-        save_figure(fig, path, dpi=110)
-    finally:
-        plt.close(fig)
+    write_figure(fig, path, dpi=110)

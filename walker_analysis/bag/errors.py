@@ -19,6 +19,11 @@ class BagError(Exception):
         super().__init__(message)
         self.path: Path | None = Path(path) if path is not None else None
 
+    @property
+    def why(self) -> str:
+        """The message without the leading ``<path>: `` and any trailing ``; <what to do>``."""
+        return str(self).split(": ", 1)[-1].split(";", 1)[0]
+
 
 class BagExistsError(BagError):
     """The output bag directory (or file) already exists; bags are never overwritten."""

@@ -132,7 +132,7 @@ def file_problem(path: Path, hint: str) -> str | None:
     try:
         file = McapFile(path, hint, allow_scan=False)
     except BagFormatError as error:
-        return str(error).split(": ", 1)[-1].split(";", 1)[0]
+        return error.why
     try:
         bad = check_file(file).bad_chunks
     finally:

@@ -386,12 +386,9 @@ def _recover_elsewhere(
         else:
             _into_new_directory(layout, destination, problems, hint, chunk_size, report)
     except OutputError as error:  # atomic_path's: making or renaming its temporary
-        why = str(error).rsplit(": ", 1)[-1]
-        raise _unwritable(destination, layout.target, why) from None
+        raise _unwritable(destination, layout.target, error.reason) from None
     except BagWriteError as error:  # the writer's, naming its temporary file
-        raise _unwritable(
-            destination, layout.target, str(error).split(": ", 1)[-1].split(";", 1)[0]
-        ) from None
+        raise _unwritable(destination, layout.target, error.why) from None
     except OSError as error:
         if error.filename is not None and str(error.filename) in {str(p) for p in layout.files}:
             raise  # reading the bag failed, not writing the new one

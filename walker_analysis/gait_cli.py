@@ -17,7 +17,7 @@ from walker_analysis.model_args import (
     finite_float,
     model_and_law,
 )
-from walker_sim.errors import StateError
+from walker_sim.errors import IntegrationError, StateError
 from walker_sim.hybrid import StepRecord, simulate
 from walker_sim.model import WalkerModel
 from walker_sim.state import WalkerState
@@ -192,9 +192,28 @@ def run_simulate(args: argparse.Namespace) -> int:
     from walker_sim.hybrid import SIMULATOR_LIMITS
 
     limits = SIMULATOR_LIMITS if args.falls == "simulator" else None
-    records, failure = simulate(
-        model, law.torque_flagged, start, args.steps, limits, pushes=pushes, terrain=terrain
-    )
+    try:
+        records, failure = simulate(
+            model, law.torque_flagged, start, args.steps, limits, pushes=pushes, terrain=terrain
+        )
+    except IntegrationError as exc:
+        # the steps walked before the failure are still printed; cli prints the error line
+        walked = [r for r in exc.completed if isinstance(r, StepRecord)]
+        if walked:
+            _print_steps(args, model, walked)
+        raise
+    _print_steps(args, model, records)
+    if failure is not None:
+        print(
+            f"walker simulate: the walker failed in step {len(records) + 1} at t = {failure.time:.4f} s: "
+            f"{failure.kind.value}: {failure.message}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def _print_steps(args: argparse.Namespace, model: WalkerModel, records: list[StepRecord]) -> None:
     rows = [step_row(model, i, r) for i, r in enumerate(records)]
     if args.json:
         for row in rows:
@@ -213,14 +232,6 @@ def run_simulate(args: argparse.Namespace) -> int:
                 f"{r['speed']:9.6f} {(sr if sr is not None else math.nan):9.6f} {r['impact_loss']:9.5f}"
                 + (f"  {r['disturbance']}" if r["disturbance"] else "")
             )
-    if failure is not None:
-        print(
-            f"walker simulate: the walker failed in step {len(records) + 1} at t = {failure.time:.4f} s: "
-            f"{failure.kind.value}: {failure.message}",
-            file=sys.stderr,
-        )
-        return 1
-    return 0
 
 
 _FIELDS = [

@@ -41,7 +41,8 @@ class IntegrationError(WalkerSimError, FloatingPointError):
     ``what`` says which, ``time`` (None: unknown) and ``state`` where; ``where`` names the walking
     step (or batch row) when the caller knows it, ``step`` its number when it is a walk's (from 1,
     as :func:`walker_sim.hybrid.simulate` counts), ``detail`` why the dynamics are stiff or
-    singular there for these parameters and what to try (walker_sim.integration_errors). Still a
+    singular there for these parameters and what to try (walker_sim.integration_errors),
+    ``completed`` the walk's steps before it (:func:`walker_sim.hybrid.simulate`). Still a
     FloatingPointError, as before this class existed, so callers that caught that go on working.
     """
 
@@ -56,6 +57,9 @@ class IntegrationError(WalkerSimError, FloatingPointError):
     ) -> None:
         self.what, self.time, self.state, self.where, self.detail = what, time, state, where, detail
         self.step = step
+        # a walk's steps completed before the failure (walker_sim.hybrid.simulate sets its
+        # StepRecords), so that a caller can still report them; not pickled
+        self.completed: tuple[object, ...] = ()
         t1, t2, d1, d2 = state
         at = what + (f" at t = {time:.6f} s" if time is not None else "") + (f" {where}" if where else "")
         text = f"{at} (there theta1 {t1:.4g}, theta2 {t2:.4g} rad, dtheta1 {d1:.3g}, dtheta2 {d2:.3g} rad/s)"

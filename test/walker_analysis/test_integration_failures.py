@@ -150,3 +150,26 @@ def test_sweep_with_robustness_metrics_keeps_its_rows(
     with open(tmp_path / "sweep_phi.csv", newline="") as f:
         (row,) = list(csv.DictReader(f))
     assert row["converged"] == "True" and float(row["max_push_backward"]) > 0, row
+
+
+# a start of the default UVPDW gait's section at a 1e6 N m torque limit (a cell of a 30 x 30
+# basin) that walks one step, then underflows where theta_H' crosses 0 in step 2
+MID_WALK = (
+    *("--torque-limit", "1e6", "--falls", "simulator", "--initial"),
+    *("-0.30013101300915884", "0.30013101300915884", "1.1379310344827587", "1.324137931034483"),
+)
+
+
+@pytest.mark.parametrize("form", ["--json", "--csv", "table"])
+def test_simulate_failing_mid_walk_prints_the_steps_walked_before_the_error(
+    form: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    flags = [] if form == "table" else [form]
+    assert main(["simulate", "--steps", "1", *MID_WALK, *flags]) == 0
+    one_step = capsys.readouterr().out
+    code = main(["simulate", "--steps", "5", *MID_WALK, *flags])
+    out, err = capsys.readouterr()
+    assert code == 1
+    assert out == one_step and out.count("\n") == (1 if form == "--json" else 2)  # the walked step
+    line = _one_line(err, "simulate")
+    assert "in step 2 (there theta1 " in line and "uvpdw divides by theta_H' (Eq. 23)" in line

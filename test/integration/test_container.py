@@ -15,6 +15,7 @@ ROS_DOMAIN_IDs 170..174; localhost discovery only.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -250,6 +251,32 @@ def test_container_usage_errors(argv: list[str], message: str) -> None:
     )
     assert run.returncode == 2, run.stdout + run.stderr
     assert message in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize(
+    ("node", "why"),
+    [
+        # a parameter the node refuses, with its reason (sim_config's)
+        ("simulator --ros-args -p rate:=-5.0", "rate"),
+        # arguments rcl itself refuses
+        ("passive_controller --ros-args -p", "invalid node arguments: "),
+    ],
+)
+def test_the_container_names_the_node_it_cannot_start(node: str, why: str) -> None:
+    other = "simulator" if node.startswith("passive") else "passive_controller"
+    run = subprocess.run(
+        executables.command("container", ["--node", other, "--node", node]),
+        env=executables.child_env({**os.environ, "ROS_DOMAIN_ID": "173"}),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert run.returncode == 2, run.stdout + run.stderr
+    errors = [line for line in run.stderr.splitlines() if line.startswith("container: error: ")]
+    assert len(errors) == 1 and errors[0].startswith(f"container: error: --node '{node}': "), run.stderr
+    assert why in errors[0], run.stderr
+    assert "Traceback" not in run.stderr
 
 
 @pytest.mark.parametrize(

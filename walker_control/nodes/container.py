@@ -67,6 +67,20 @@ class NodeEntry:
     exe: str
     ros_args: list[str]  # this node's own arguments, "--ros-args ..." or empty
 
+    @property
+    def flag(self) -> str:
+        """The ``--node`` argument that names this node, for messages."""
+        return f"--node {shlex.quote(shlex.join([self.exe, *self.ros_args]))}"
+
+
+class NodeStartError(Exception):
+    """A node of the container could not be made; says which (its ``--node``) and why."""
+
+    def __init__(self, entry: NodeEntry, cause: BaseException, invalid_arguments: bool) -> None:
+        self.entry, self.cause = entry, cause
+        why = f"invalid node arguments: {cause}" if invalid_arguments else str(cause)
+        super().__init__(f"{entry.flag}: {why}")
+
 
 def parse_node(text: str) -> NodeEntry:
     """``"EXE [--ros-args ...]"`` -> NodeEntry; ContainerUsageError naming what is wrong."""
@@ -154,14 +168,19 @@ def _build(entries: list[NodeEntry]) -> tuple[SimulatorNode | None, list[Control
     try:
         # The simulator first: the controllers' state subscriptions go on its command thread.
         for entry in sorted(entries, key=lambda e: e.exe != SIMULATOR):
-            if entry.exe == SIMULATOR:
-                sim = SimulatorNode(cli_args=entry.ros_args)
-                built.append(sim)
-            else:
-                port = sim.port if sim is not None else None
-                ctrl = CONTROLLERS[entry.exe](state_port=port, cli_args=entry.ros_args)
-                controllers.append(ctrl)
-                built.append(ctrl)
+            try:
+                if entry.exe == SIMULATOR:
+                    sim = SimulatorNode(cli_args=entry.ros_args)
+                    built.append(sim)
+                else:
+                    port = sim.port if sim is not None else None
+                    ctrl = CONTROLLERS[entry.exe](state_port=port, cli_args=entry.ros_args)
+                    controllers.append(ctrl)
+                    built.append(ctrl)
+            except (ConfigError, ControlError) as exc:  # a parameter refused, with its reason
+                raise NodeStartError(entry, exc, invalid_arguments=False) from exc
+            except Exception as exc:  # rcl refused the node's own --ros-args (an RCLError)
+                raise NodeStartError(entry, exc, invalid_arguments=True) from exc
     except BaseException:
         _destroy(sim, built)
         raise
@@ -178,11 +197,8 @@ def _destroy(sim: SimulatorNode | None, nodes: list[Node]) -> None:
 def _run(entries: list[NodeEntry], stop: StopRequest) -> int:
     try:
         sim, controllers, nodes = _build(entries)
-    except (ConfigError, ControlError) as exc:
+    except NodeStartError as exc:
         print(f"container: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except Exception as exc:  # rcl refused a node's own --ros-args (an RCLError)
-        print(f"container: error: invalid node arguments: {exc}", file=sys.stderr)
         return EXIT_USAGE
     try:
 

@@ -85,7 +85,10 @@ def test_an_out_of_range_start_up_value_is_one_line_and_exit_2(law: str) -> None
 
 def test_the_container_refuses_it_too() -> None:
     node = "uvpdw_controller --ros-args -p torque_limit:=1e7"
-    out = _run(["-m", "walker_control.nodes.container", "--node", node])
+    out = _run(["-m", "walker_control.nodes.container", "--node", "simulator", "--node", node])
     assert out.returncode == 2, out.stderr
     lines = [line for line in out.stderr.splitlines() if line.strip()]
-    assert lines == [f"container: error: torque_limit=10000000.0 is invalid: {BOUND}"], out.stderr
+    # the node named as it was given, among the container's others
+    assert lines == [f"container: error: --node '{node}': torque_limit=10000000.0 is invalid: {BOUND}"], (
+        out.stderr
+    )

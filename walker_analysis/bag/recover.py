@@ -23,8 +23,8 @@ With ``out`` the bag is left as it is (it may be on a read-only medium) and the 
 written there: for a bag directory a new directory with every file (the rewritten ones, the intact
 ones copied) and a rebuilt metadata.yaml, made in a temporary directory beside it and renamed
 into place once complete; for a bare .mcap a new file (``out``, or ``out/<name>`` for an existing
-directory), through :func:`walker_analysis.outputs.atomic_path`. The source and an existing path
-are refused.
+directory), written in a private temporary directory beside it and hard-linked into place, never
+over a file that appeared there meanwhile. The source and an existing path are refused.
 """
 
 from __future__ import annotations
@@ -58,7 +58,6 @@ from walker_analysis.bag.rebuild import (
     salvage_file,
 )
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
-from walker_analysis.outputs import OutputError, atomic_path
 
 DAMAGED_SUFFIX = ".damaged"
 
@@ -376,17 +375,11 @@ def _recover_elsewhere(
     """Write the recovered bag to ``destination`` (see the module docstring); the bag is not touched."""
     try:
         if layout.directory is None:
-            source = layout.files[0]
-            with atomic_path(destination) as tmp:
-                tmp.unlink()  # BagWriter makes its file itself, O_EXCL: never over anybody's
-                result = _rewrite(
-                    source, tmp, destination, source, str(problems[source]), hint, chunk_size, None
-                )
-            report.files.append(result)
+            _into_new_file(
+                layout.files[0], destination, str(problems[layout.files[0]]), hint, chunk_size, report
+            )
         else:
             _into_new_directory(layout, destination, problems, hint, chunk_size, report)
-    except OutputError as error:  # atomic_path's: making or renaming its temporary
-        raise _unwritable(destination, layout.target, error.reason) from None
     except BagWriteError as error:  # the writer's, naming its temporary file
         raise _unwritable(destination, layout.target, error.why) from None
     except OSError as error:
@@ -401,6 +394,35 @@ def _unwritable(destination: Path, source: Path, why: str) -> BagWriteError:
         "is unchanged: choose a writable --out with room for the bag",
         destination,
     )
+
+
+def _into_new_file(
+    source: Path, destination: Path, problem: str, hint: str, chunk_size: int, report: RecoveryReport
+) -> None:
+    """The recovered .mcap, written in a private temporary directory beside ``destination`` (where
+    BagWriter makes its file, O_EXCL, and nobody else can take the name) and hard-linked to
+    ``destination`` once complete: link(2) never replaces a file, so one that appeared there since
+    the check is kept and refused (BagExistsError), where a rename would have overwritten it."""
+    staging = Path(
+        tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name[:64]}.", suffix=".tmp")
+    )
+    try:
+        staged = staging / destination.name
+        result = _rewrite(source, staged, destination, source, problem, hint, chunk_size, None)
+        try:
+            os.link(staged, destination)
+        except FileExistsError:
+            raise BagExistsError(destination) from None
+        except OSError as error:
+            if error.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK):
+                raise
+            # a filesystem without hard links (FAT, some FUSE): rename, after one more look
+            if os.path.lexists(destination):
+                raise BagExistsError(destination) from None
+            os.rename(staged, destination)
+        report.files.append(result)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def _into_new_directory(

@@ -230,3 +230,45 @@ def test_recover_out_that_fails_leaves_nothing(
     assert os.listdir(out.parent) == []  # neither the bag nor a temporary
     assert snapshot(bag) == before
     shutil.rmtree(out.parent)
+
+
+def test_recover_out_never_overwrites_a_file_that_appears_while_it_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from walker_analysis.bag.errors import BagExistsError
+
+    bag = tmp_path / "run"
+    split_bag(bag)
+    before = snapshot(bag)
+    out = tmp_path / "out" / "fixed.mcap"
+    out.parent.mkdir()
+    real_write = durable._write_fd
+
+    def racing_write(fd: int, data: memoryview) -> int:
+        if not out.exists():  # another process takes the name after the up-front check
+            out.write_bytes(b"theirs")
+        return real_write(fd, data)
+
+    monkeypatch.setattr(durable, "_write_fd", racing_write)
+    with pytest.raises(BagExistsError) as caught:
+        recover(bag / "run_1.mcap", out=out)
+    assert str(caught.value).startswith(f"{out}: already exists; refusing to overwrite")
+    assert out.read_bytes() == b"theirs" and os.listdir(out.parent) == ["fixed.mcap"]  # no temporary
+    assert snapshot(bag) == before
+
+
+def test_recover_out_on_a_filesystem_without_hard_links_renames(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import walker_analysis.bag.recover as recover_module
+
+    _, kept = split_bag(tmp_path / "run")
+
+    def no_links(src: object, dst: object) -> None:
+        raise OSError(errno.EPERM, "Operation not permitted")  # as link(2) on FAT
+
+    monkeypatch.setattr(recover_module.os, "link", no_links)
+    out = tmp_path / "out" / "fixed.mcap"
+    out.parent.mkdir()
+    recover(tmp_path / "run" / "run_1.mcap", out=out)
+    assert mcap_messages(out) == kept and os.listdir(out.parent) == ["fixed.mcap"]

@@ -10,6 +10,10 @@ parameters and topics either way).
     ros2 launch compass_walker walker.launch.py controller:=uvpdw phi:=0.01 swap_phi:=0.02
     ros2 topic pub --once /walker/select_controller std_msgs/String "{data: uvpdw_controller_b}"
 
+phi, mu and swap_phi are taken only where the controller reads them (vpdw, uvpdw: phi; ctr: phi
+and mu; passive: neither) and refused otherwise, as `walker bringup` refuses --phi, --mu and
+--swap-phi; unset, phi is 0.01 rad and mu 2.5.
+
 Unlike `walker bringup`, launch does not stop the stack at `duration` (the simulator stops ticking
 and reports `finished` on /walker/status) nor print the per-step table: use `walker analyze` on the
 bag for that.
@@ -26,6 +30,7 @@ from launch_ros.actions import Node
 
 from launch import LaunchDescription
 from walker_analysis.executables import ros_value
+from walker_analysis.model_args import GAIN_DEFAULTS, GAINS
 
 PACKAGE = "compass_walker"
 COMPOSE = ("auto", "true", "false")
@@ -45,6 +50,32 @@ def _composed(ns: str, extra: list[str], inside: list[tuple[str, str, dict[str, 
     return Node(package=PACKAGE, executable="container", namespace=ns, arguments=arguments, parameters=extra)
 
 
+def _number(name: str, text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"{name}:={text!r}: expected a number") from None
+
+
+def _gains(arg):  # type: ignore[no-untyped-def]
+    """(phi and mu, given or default, for the initial gait; the controller's own gains; swap_phi
+    or None). ValueError for a gain the controller does not read (walker bringup's rule)."""
+    law = arg("controller")
+    if law not in GAINS:
+        raise ValueError(f"controller:={law!r}: expected one of {', '.join(GAINS)}")
+    for name, gain in (("phi", "phi"), ("mu", "mu"), ("swap_phi", "phi")):
+        if arg(name) and gain not in GAINS[law]:
+            reads = ", ".join(GAINS[law]) or "no gain"
+            users = ", ".join(n for n, gains in GAINS.items() if gain in gains)
+            raise ValueError(
+                f"{name}:={arg(name)} does not apply to controller:={law} (it reads {reads}): "
+                f"drop it or use controller:={users}"
+            )
+    values = {g: _number(g, arg(g)) if arg(g) else default for g, default in GAIN_DEFAULTS.items()}
+    swap = _number("swap_phi", arg("swap_phi")) if arg("swap_phi") else None
+    return values, {g: values[g] for g in GAINS[law]}, swap
+
+
 def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
     def arg(name: str) -> str:
         return LaunchConfiguration(name).perform(context)
@@ -55,11 +86,7 @@ def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
     radius = arg("radius") or ("0.0" if feet == "flat" else "0.5")
     params_file = arg("params_file")
     extra = [params_file] if params_file else []
-    gains: dict[str, float] = {}
-    if law in ("vpdw", "ctr", "uvpdw"):
-        gains["phi"] = float(arg("phi"))
-    if law == "ctr":
-        gains["mu"] = float(arg("mu"))
+    values, gains, swap_phi = _gains(arg)
     compose = arg("compose")
     if compose not in COMPOSE:
         raise ValueError(f"compose:={compose!r}: expected one of {', '.join(COMPOSE)}")
@@ -67,9 +94,9 @@ def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
     first = f"{law}_controller"
     controllers = [first]
     inside: list[tuple[str, str, dict[str, Any]]] = [(first, first, gains)]
-    if arg("swap_phi"):
+    if swap_phi is not None:
         controllers.append(f"{first}_b")
-        inside.append((first, f"{first}_b", {**gains, "phi": float(arg("swap_phi"))}))
+        inside.append((first, f"{first}_b", {**gains, "phi": swap_phi}))
     nodes = []
     if not composed:
         nodes += [
@@ -101,8 +128,8 @@ def _nodes(context, *args, **kwargs):  # type: ignore[no-untyped-def]
         "controllers": controllers,
         "wait_for_nodes": waits,
         "initial_gait.law": law,
-        "initial_gait.phi": float(arg("phi")),
-        "initial_gait.mu": float(arg("mu")),
+        "initial_gait.phi": values["phi"],
+        "initial_gait.mu": values["mu"],
     }
     if arg("record"):  # set only when recording: launch_ros cannot type an empty list
         sim["wait_for_recorders"] = ["recorder"]
@@ -127,8 +154,8 @@ def generate_launch_description() -> LaunchDescription:
         "feet": "semicircular",
         "radius": "",
         "controller": "uvpdw",
-        "phi": "0.01",
-        "mu": "2.5",
+        "phi": "",  # unset: GAIN_DEFAULTS (0.01 rad, 2.5); set, only where the controller reads it
+        "mu": "",
         "mode": "lockstep",
         "duration": "0.0",
         "swap_phi": "",

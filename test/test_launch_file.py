@@ -169,3 +169,42 @@ def test_the_composed_plan_runs_as_launch_starts_it(launch_file: Any, tmp_path: 
     assert procs["analysis"].returncode == 0, logs["analysis"].read_text()
     text = logs["container"].read_text()
     assert "Traceback" not in text, text
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        (
+            {"controller": "passive", "phi": "0.02"},
+            "phi:=0.02 does not apply to controller:=passive (it reads no gain)",
+        ),
+        ({"controller": "uvpdw", "mu": "5"}, "mu:=5 does not apply to controller:=uvpdw (it reads phi): "),
+        (
+            {"controller": "passive", "swap_phi": "0.02"},
+            "swap_phi:=0.02 does not apply to controller:=passive",
+        ),
+        ({"controller": "walk"}, "controller:='walk': expected one of passive, vpdw, uvpdw, ctr"),
+        ({"controller": "ctr", "mu": "five"}, "mu:='five': expected a number"),
+    ],
+)
+def test_gains_the_controller_does_not_read_are_refused_as_bringup_refuses_them(
+    launch_file: Any, overrides: dict[str, str], message: str
+) -> None:
+    with pytest.raises(ValueError) as caught:
+        _nodes(launch_file, **overrides)
+    assert message in str(caught.value)
+
+
+def _params(nodes: list[_Node], name: str) -> dict[str, Any]:
+    node = next(n for n in nodes if n.kwargs.get("name") == name)
+    return {k: v for p in node.kwargs["parameters"] if isinstance(p, dict) for k, v in p.items()}
+
+
+def test_gains_go_where_they_are_read_with_the_defaults_when_unset(launch_file: Any) -> None:
+    nodes = _nodes(launch_file, controller="ctr", mu="5", swap_phi="0.03", compose="false")
+    assert _params(nodes, "ctr_controller") == {"phi": 0.01, "mu": 5.0}
+    assert _params(nodes, "ctr_controller_b") == {"phi": 0.03, "mu": 5.0}
+    sim = _params(nodes, "simulator")
+    assert (sim["initial_gait.law"], sim["initial_gait.phi"], sim["initial_gait.mu"]) == ("ctr", 0.01, 5.0)
+    passive = _nodes(launch_file, controller="passive", compose="false")
+    assert _params(passive, "passive_controller") == {}

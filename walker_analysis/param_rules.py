@@ -48,6 +48,11 @@ def topic_problem(name: str) -> str | None:
     full = name if name.startswith("/") else "/" + name
     if full == "/":
         return f"{name!r} names no topic"
+    if "~" in name or "{" in name:  # rclpy expands them for a node's own names, not in a value
+        return (
+            f"{name!r}: '~' and '{{...}}' substitutions are not expanded in a topic list: "
+            "give the full name, e.g. '/walker/joint_states'"
+        )
     why = _name_problem(full, "a topic name", TOPIC_MAX_LENGTH)
     return None if why is None else f"{name!r}: {why}"
 

@@ -78,6 +78,11 @@ def test_a_refused_name_is_named_with_its_reason() -> None:
         "name must not contain characters other than letters, digits, '_' and '/'"
     )
     assert (topics_error(["/walker/9x"]) or "").endswith("'/walker/9x': no token may start with a digit")
+    for name in ("~/joint_states", "/{node}/x", "/a~"):  # what a ROS user may expect to be expanded
+        assert (topics_error([name]) or "").endswith(
+            f"{name!r}: '~' and '{{...}}' substitutions are not expanded in a topic list: "
+            "give the full name, e.g. '/walker/joint_states'"
+        )
 
 
 TOPIC_NAMES = ["/a", "a", "/walker/joint_states", "/_a", "/a__b", "/a/b_/c", "/", "", "//a", "/a/"]

@@ -37,10 +37,11 @@ def _fmt(v: Any) -> str:
 
 
 def write_table(steps: Sequence[StepMetrics], out: Any) -> None:
-    out.write("  ".join(f"{c:>19}" for c in STEP_FIELDS) + "\n")
-    for s in steps:
-        rec = s.record()
-        out.write("  ".join(f"{_fmt(rec[c]):>19}" for c in STEP_FIELDS) + "\n")
+    """Right-aligned columns as wide as their header or widest value (not a fixed 19 each)."""
+    cells = [[_fmt(s.record()[c]) for c in STEP_FIELDS] for s in steps]
+    widths = [max([len(c), *(len(row[i]) for row in cells)]) for i, c in enumerate(STEP_FIELDS)]
+    for row in [list(STEP_FIELDS), *cells]:
+        out.write("  ".join(f"{v:>{w}}" for v, w in zip(row, widths, strict=True)) + "\n")
 
 
 def write_csv(steps: Sequence[StepMetrics], out: Any, records: list[dict[str, Any]] | None = None) -> None:

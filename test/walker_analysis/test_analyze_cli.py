@@ -42,7 +42,14 @@ def test_analyze_bag_json_equals_the_sample_analysis(
     assert code == 0 and lines[0].startswith(",".join(STEP_FIELDS)) and len(lines) == 5
     assert [line.split(",")[:2] for line in lines[1:3]] == [["1", "True"], ["2", "False"]]
     code, table, _ = analyze(str(bag))
-    assert code == 0 and "specific_resistance" in table.splitlines()[0]
+    rows = table.splitlines()
+    assert code == 0 and rows[0].split() == list(STEP_FIELDS) and len(rows) == 5
+    # right-aligned columns as wide as their widest entry: every row ends where the header does,
+    # each column two spaces from the next, and the values are the JSON's (at 6 significant digits)
+    assert len({len(r) for r in rows}) == 1 and not rows[0].startswith(" ")
+    assert [float(r.split()[STEP_FIELDS.index("period")]) for r in rows[1:]] == [
+        float(f"{s['period']:.6g}") for s in steps
+    ]
 
 
 def _joint_states(bag: Path, topic: str = "/walker/joint_states") -> list[tuple[str, int, Any]]:

@@ -1,6 +1,6 @@
 """The stack as ROS users expect it (issue 8): lossless lockstep under a frozen subscriber (also
 a recorder frozen when bringup stops the stack), one-message swaps to an unnamed standby, a
-restarted controller, /diagnostics, unique node names, the simulator's exit at `duration`, the
+restarted controller or simulator, /diagnostics, unique node names, the simulator's exit at `duration`, the
 start-up report and stamps in rejections, the start-up wait for a recorder of the commands.
 
 ROS_DOMAIN_IDs 61..68, 176 and 178, one per test; localhost discovery only.
@@ -184,6 +184,45 @@ def test_restarted_controller_gets_the_state_it_must_answer(make_stack: Any) -> 
     assert not stack.events("watchdog")
     assert not stack.events("fall")
     assert not stack.events("finished")
+
+
+def test_a_restarted_simulator_is_driven_by_the_running_controller(make_stack: Any) -> None:
+    """The simulator SIGKILLed mid-run and started again (a new DDS participant: new publisher
+    GIDs) while its controller runs on: the controller, which takes states from its simulator only
+    (by GID), must answer the new one's states from its tick 0, or the lockstep run would wait at
+    tick 0 and its watchdog fire."""
+    stack = make_stack(68)
+    stack.record_states()
+    stack.start("uvpdw_controller")
+    _lockstep(stack, 0.0, command_timeout=2.0)
+    stack.wait_event("started", 60.0)
+    assert stack.spin_until(lambda: len(stack.states) > 200, 30.0)
+    _kill_simulator(stack)
+    first_run = len(stack.states)
+    n_started = len(stack.events("started"))
+    stack.procs.pop("simulator")
+    _lockstep(stack, 0.0, command_timeout=2.0)
+    assert stack.spin_until(lambda: len(stack.events("started")) > n_started, 60.0)
+
+    # the second run, from its own tick 0 (stamps start again at 0 in sim time)
+    def second_run() -> list[Any]:  # from the new simulator's tick 0 (after the old one's last)
+        zeros = [i for i, s in enumerate(stack.states) if s[0] == 0]
+        return stack.states[zeros[-1] :] if len(zeros) >= 2 else []
+
+    assert stack.spin_until(lambda: len(second_run()) > 200, 60.0)
+    second = second_run()
+    stamps = [s[0] for s in second]
+    assert stamps == [k * DT_NS for k in range(len(stamps))]  # every tick, in order
+    assert first_run > 200 and stack.states[0][0] == 0
+    # driven by the controller: the hip torque is UVPDW's, not the watchdog's zero
+    assert any(abs(s[3][1]) > 0.0 for s in second[1:])
+    assert not stack.events("watchdog")
+    # the exits are not under test: a stopped controller would wait FLUSH_TIMEOUT for the killed
+    # simulator's reader (matched until its DDS lease ends)
+    for name in ("simulator", "uvpdw_controller"):
+        proc = stack.procs.pop(name)
+        proc.kill()
+        proc.wait()
 
 
 def _diagnostics(stack: Any) -> list[tuple[str, int, str]]:

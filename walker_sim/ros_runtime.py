@@ -227,21 +227,32 @@ def import_message_type(type_name: str) -> Any:
     return getattr(importlib.import_module(f"{package}.{namespace}"), name)
 
 
-def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> bool:
-    """Wait (bounded) until every reliable publisher of ``nodes`` has all its data acknowledged.
+def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> list[str]:
+    """Wait (bounded) until every reliable publisher of ``nodes`` has all its data acknowledged;
+    the topics whose data was not all acknowledged within ``timeout`` s (empty: all was).
 
     A process that exits with samples still unacknowledged takes them with it: a recorder that
     lags a few hundred ticks behind a fast lockstep run would lose the end of the run.
     """
     deadline = time.monotonic() + timeout
-    acked = True
+    unacked: list[str] = []
     for node in nodes:
         for publisher in node.publishers:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0.0:
-                return False
-            acked = publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))) and acked
-    return acked
+            # at least 1 ns once the deadline has passed: a check, never rmw's "wait forever"
+            remaining = max(1, int((deadline - time.monotonic()) * 1e9))
+            if not publisher.wait_for_all_acked(Duration(nanoseconds=remaining)):
+                unacked.append(publisher.topic_name)
+    return unacked
+
+
+def unacknowledged_text(topics: Sequence[str], timeout: float = FLUSH_TIMEOUT) -> str:
+    """The warning of a node that stops with data some reader has not acknowledged."""
+    names = ", ".join(sorted(set(topics)))
+    return (
+        f"stopping with data not acknowledged by every reader within {timeout:g} s on {names}: "
+        "a reader that lags may miss the end of it; a reader whose process was killed stays "
+        "matched, never acknowledging, until its DDS lease ends (Fast DDS: 20 s)"
+    )
 
 
 BATCH_SCHEDULING = "batch_scheduling"
@@ -341,4 +352,6 @@ def spin(
         if on_stop is not None:
             on_stop()
     if ok(context=node.context):
-        flush_publishers([node, *others])
+        unacked = flush_publishers([node, *others])
+        if unacked:  # reported, never silent: what a lagging reader had not taken is gone now
+            node.get_logger().warning(unacknowledged_text(unacked))  # type: ignore[no-untyped-call]

@@ -76,6 +76,18 @@ def test_a_recorder_restarted_mid_run_reports_where_it_started_not_a_loss(
     stack.wait_event("finished", 120.0)
     assert stack.stop("recorder_2", timeout=60.0) == 0
     assert first.returncode == -signal.SIGKILL
+    # The simulator, at its duration, waited FLUSH_TIMEOUT for the killed recorder's readers
+    # (matched until that participant's DDS lease ends, 20 s) and says so as it stops, naming
+    # the topics; exit 0 all the same (the second recorder has every tick it was sent).
+    assert stack.procs.pop("simulator").wait(timeout=60) == 0
+    stopping = [line for line in stack.log_text("simulator").splitlines() if "stopping with data" in line]
+    assert len(stopping) == 1 and "within 8 s on " in stopping[0], stack.log_text("simulator")[-2000:]
+    assert "/walker/joint_states" in stopping[0] and "DDS lease" in stopping[0]
+    # Its exit is not under test: stopped, the controller would wait the same for the killed
+    # recorder's command reader.
+    controller = stack.procs.pop("passive_controller")
+    controller.kill()
+    controller.wait()
 
     # The killed recorder's bag: what it flushed comes back, from tick 0, without a hole.
     assert not (first_bag / "metadata.yaml").exists()

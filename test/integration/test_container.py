@@ -254,15 +254,19 @@ def test_container_usage_errors(argv: list[str], message: str) -> None:
 
 
 @pytest.mark.parametrize(
-    ("node", "why"),
+    ("node", "label", "why"),
     [
         # a parameter the node refuses, with its reason (sim_config's)
-        ("simulator --ros-args -p rate:=-5.0", "rate"),
-        # arguments rcl itself refuses
-        ("passive_controller --ros-args -p", "invalid node arguments: "),
+        ("simulator --ros-args -p rate:=-5.0", "simulator", "rate=-5.0 is invalid: expected [1, 10000] Hz"),
+        # arguments rcl itself refuses, of a renamed node
+        (
+            "passive_controller --ros-args -r __node:=standby -p",
+            "passive_controller named standby",
+            "invalid node arguments: ",
+        ),
     ],
 )
-def test_the_container_names_the_node_it_cannot_start(node: str, why: str) -> None:
+def test_the_container_names_the_node_it_cannot_start(node: str, label: str, why: str) -> None:
     other = "simulator" if node.startswith("passive") else "passive_controller"
     run = subprocess.run(
         executables.command("container", ["--node", other, "--node", node]),
@@ -274,7 +278,7 @@ def test_the_container_names_the_node_it_cannot_start(node: str, why: str) -> No
     )
     assert run.returncode == 2, run.stdout + run.stderr
     errors = [line for line in run.stderr.splitlines() if line.startswith("container: error: ")]
-    assert len(errors) == 1 and errors[0].startswith(f"container: error: --node '{node}': "), run.stderr
+    assert len(errors) == 1 and errors[0].startswith(f"container: error: --node {label}: "), run.stderr
     assert why in errors[0], run.stderr
     assert "Traceback" not in run.stderr
 

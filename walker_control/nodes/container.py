@@ -69,8 +69,14 @@ class NodeEntry:
 
     @property
     def flag(self) -> str:
-        """The ``--node`` argument that names this node, for messages."""
-        return f"--node {shlex.quote(shlex.join([self.exe, *self.ros_args]))}"
+        """Which ``--node`` this is, for messages: its executable and, if renamed, its name."""
+        renames = [
+            arg.split(":=", 1)[1]
+            for prev, arg in itertools.pairwise(self.ros_args)
+            if prev in ("-r", "--remap") and arg.split(":=", 1)[0] in ("__node", "__name") and ":=" in arg
+        ]
+        name = renames[-1] if renames else self.exe
+        return f"--node {self.exe}" + (f" named {name}" if name != self.exe else "")
 
 
 class NodeStartError(Exception):

@@ -89,6 +89,6 @@ def test_the_container_refuses_it_too() -> None:
     assert out.returncode == 2, out.stderr
     lines = [line for line in out.stderr.splitlines() if line.strip()]
     # the node named as it was given, among the container's others
-    assert lines == [f"container: error: --node '{node}': torque_limit=10000000.0 is invalid: {BOUND}"], (
-        out.stderr
-    )
+    assert lines == [
+        f"container: error: --node uvpdw_controller: torque_limit=10000000.0 is invalid: {BOUND}"
+    ], out.stderr

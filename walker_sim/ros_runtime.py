@@ -11,6 +11,7 @@ then does main() destroy its nodes and shut the context down.
 
 from __future__ import annotations
 
+import difflib
 import faulthandler
 import importlib
 import os
@@ -227,6 +228,30 @@ def import_message_type(type_name: str) -> Any:
     return getattr(importlib.import_module(f"{package}.{namespace}"), name)
 
 
+def undeclared_overrides(node: Node) -> list[str]:
+    """The parameter overrides given to ``node`` (``-p``, ``--params-file``) that name none of its
+    parameters, sorted: rclpy ignores them without a word (a typo such as ``-p rat:=250`` leaves
+    the default in force)."""
+    overrides: dict[str, Any] = getattr(node, "_parameter_overrides", {})  # rclpy keeps no public view
+    return sorted(name for name in overrides if not node.has_parameter(name))
+
+
+def warn_undeclared_overrides(node: Node) -> list[str]:
+    """Log one warning per :func:`undeclared_overrides` entry (with the closest parameter name, if
+    one is close); the names. For each node's main once the node has declared its parameters."""
+    names = undeclared_overrides(node)
+    declared = list(node.list_parameters([], 0).names) if names else []
+    for name in names:
+        close = difflib.get_close_matches(name, declared, n=1)
+        hint = (
+            f"; did you mean {close[0]!r}?" if close else f"; its parameters: {', '.join(sorted(declared))}"
+        )
+        node.get_logger().warning(  # type: ignore[no-untyped-call]
+            f"parameter {name!r} (from -p or a params file) is not a parameter of this node: ignored{hint}"
+        )
+    return names
+
+
 def flush_publishers(nodes: Sequence[Node], timeout: float = FLUSH_TIMEOUT) -> list[str]:
     """Wait (bounded) until every reliable publisher of ``nodes`` has all its data acknowledged;
     the topics whose data was not all acknowledged within ``timeout`` s (empty: all was).
@@ -340,6 +365,7 @@ def spin(
     """
     executor = EventsExecutor(context=node.context)
     for each in (node, *others):
+        warn_undeclared_overrides(each)
         executor.add_node(each)
     try:
         while ok(context=node.context) and not stop.requested and not (until is not None and until()):

@@ -1,5 +1,6 @@
-"""walker_sim.ros_runtime: StopRequest's signal handler, and stop_with_parent (a node started by
-bringup stops when bringup dies).
+"""walker_sim.ros_runtime: StopRequest's signal handler, stop_with_parent (a node started by
+bringup stops when bringup dies), and the warning for parameter overrides no parameter takes
+(ROS_DOMAIN_ID 195).
 
 The stop_with_parent cases run in a child process: the parent-death signal is per process, and
 pytest's own must stay unset."""
@@ -249,3 +250,66 @@ def _alive(pid: int) -> bool:
     except OSError:
         return False
     return state != "Z"
+
+
+def test_undeclared_overrides_are_the_ones_rclpy_would_ignore(ros_domain: Callable[[int], object]) -> None:
+    # rclpy keeps a node's overrides in a private attribute: this pins that it still does
+    from rclpy.node import Node
+
+    ctx = ros_domain(195)
+    params = REPO / "config" / "walker.yaml"  # per-node sections: none of them is for 'probe'
+    node = Node(
+        "probe",
+        context=ctx,
+        cli_args=["--ros-args", "-p", "rat:=250.0", "-p", "rate:=500.0", "--params-file", str(params)],
+    )
+    try:
+        node.declare_parameter("rate", 1.0)
+        assert ros_runtime.undeclared_overrides(node) == ["rat"]
+        warned: list[str] = []
+        node.get_logger().warning = warned.append  # type: ignore[method-assign]
+        assert ros_runtime.warn_undeclared_overrides(node) == ["rat"]
+        assert warned == [
+            "parameter 'rat' (from -p or a params file) is not a parameter of this node: ignored; "
+            "did you mean 'rate'?"
+        ]
+    finally:
+        node.destroy_node()  # type: ignore[no-untyped-call]
+
+
+def test_a_node_started_with_a_misspelt_parameter_says_so() -> None:
+    # as a user starts it: `walker run analysis` with a typo and a gain the analysis node has not
+    env = dict(
+        os.environ, PYTHONPATH=str(REPO), ROS_DOMAIN_ID="195", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"
+    )
+    args = ["--ros-args", "-r", "__ns:=/probe", "-p", "publish_evry:=2", "-p", "phi:=0.1"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "walker_analysis.cli", "run", "analysis", *args],
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr is not None
+    lines: list[str] = []
+    try:
+        while len([line for line in lines if "is not a parameter of this node" in line]) < 2:
+            line = proc.stderr.readline()
+            assert line, "".join(lines)  # the node ended before it warned
+            lines.append(line)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rest = proc.communicate(timeout=30)[1]
+    warned = [line for line in lines if "is not a parameter of this node" in line]
+    assert (
+        "parameter 'phi' (from -p or a params file) is not a parameter of this node: ignored; its "
+        in warned[0]
+    )
+    assert (
+        warned[1]
+        .rstrip()
+        .endswith(
+            "parameter 'publish_evry' (from -p or a params file) is not a parameter of this node: ignored; "
+            "did you mean 'publish_every'?"
+        )
+    )
+    assert proc.returncode == 0, "".join(lines) + rest

@@ -53,7 +53,13 @@ from walker_analysis.foxglove_server import (
     port_error,
 )
 from walker_sim.ros_contract import OK, WARN, Diagnostics
-from walker_sim.ros_runtime import RosArgumentsError, RosSession, import_message_type, parameter_validator
+from walker_sim.ros_runtime import (
+    RosArgumentsError,
+    RosSession,
+    import_message_type,
+    parameter_validator,
+    warn_undeclared_overrides,
+)
 
 EXIT_OK = 0
 EXIT_SERVER = 1
@@ -224,6 +230,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except ForwardError as error:
                     print(f"foxglove_bridge: error: {error}", file=sys.stderr)
                     return EXIT_SERVER
+                warn_undeclared_overrides(node)
                 print(
                     f"foxglove_bridge: serving {len(node.forwarder.topics())} topics on {node.forwarder.url}",
                     flush=True,

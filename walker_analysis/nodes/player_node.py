@@ -68,6 +68,7 @@ from walker_sim.ros_runtime import (
     flush_publishers,
     import_message_type,
     parameter_validator,
+    warn_undeclared_overrides,
 )
 
 EXIT_OK = 0
@@ -474,6 +475,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except BagError as error:
                     print(f"player: error: {error}", file=sys.stderr)
                     return EXIT_BAG_ERROR
+                warn_undeclared_overrides(node)
                 services = ServiceThread(node)
                 try:
                     node.play(stop)

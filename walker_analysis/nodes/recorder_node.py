@@ -95,6 +95,7 @@ from walker_sim.ros_runtime import (
     explain_undeclared_parameters,
     import_message_type,
     parameter_validator,
+    warn_undeclared_overrides,
 )
 
 EXIT_OK = 0
@@ -433,6 +434,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 except BagError as error:
                     print(f"recorder: error: {error}", file=sys.stderr)
                     return EXIT_BAG_ERROR
+                warn_undeclared_overrides(node)
                 if node.batch_scheduling:
                     batch_scheduling()
                 executor = make_executor(node.settings.executor)

@@ -52,7 +52,6 @@ from walker_sim.engine.layout import (
     set_law,
     set_limits,
 )
-from walker_sim.errors import IntegrationError
 from walker_sim.impact import ImpactResult
 from walker_sim.integration_errors import FAILURES, integration_error, raise_if_failed, section_text
 from walker_sim.integrator import Tolerances
@@ -384,11 +383,7 @@ def simulate(
         st = rec.next_start
     if code != OK:
         h, v = heights[done] if heights else 0.0, fail.tolist()
-        try:
-            raise_if_failed(code, p, v[_w.S_TIME], v[1:5], f"in step {done + 1}", done + 1)
-        except IntegrationError as exc:
-            exc.completed = tuple(records)  # the steps walked before it stay reportable
-            raise
+        raise_if_failed(code, p, v[_w.S_TIME], v[1:5], f"in step {done + 1}", done + 1, records)
         return records, _failure(model, code, v, lim, h)
     return records, None
 

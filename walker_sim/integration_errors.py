@@ -229,11 +229,20 @@ def is_integration_failure(code: int) -> bool:
 
 
 def raise_if_failed(
-    code: int, p: NDArray[np.float64], t: float, state: Sequence[float], where: str, step: int | None = None
+    code: int,
+    p: NDArray[np.float64],
+    t: float,
+    state: Sequence[float],
+    where: str,
+    step: int | None = None,
+    completed: Sequence[object] = (),
 ) -> None:
-    """Raise the IntegrationError of ``code`` if it is an integration failure (not a fall)."""
+    """Raise the IntegrationError of ``code`` if it is an integration failure (not a fall);
+    ``completed``: a walk's steps before it (the error's ``.completed``, for a caller to report)."""
     if is_integration_failure(code):
-        raise integration_error(code, p, t, state, where, step)
+        error = integration_error(code, p, t, state, where, step)
+        error.completed = tuple(completed)
+        raise error
 
 
 def section_text(state: Sequence[float]) -> str:

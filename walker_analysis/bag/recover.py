@@ -32,7 +32,6 @@ from __future__ import annotations
 import errno
 import os
 import shutil
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +56,7 @@ from walker_analysis.bag.rebuild import (
     nothing_recovered,
     salvage_file,
 )
+from walker_analysis.bag.staging import link_into_place, staging_directory
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
 DAMAGED_SUFFIX = ".damaged"
@@ -399,27 +399,13 @@ def _unwritable(destination: Path, source: Path, why: str) -> BagWriteError:
 def _into_new_file(
     source: Path, destination: Path, problem: str, hint: str, chunk_size: int, report: RecoveryReport
 ) -> None:
-    """The recovered .mcap, written in a private temporary directory beside ``destination`` (where
-    BagWriter makes its file, O_EXCL, and nobody else can take the name) and hard-linked to
-    ``destination`` once complete: link(2) never replaces a file, so one that appeared there since
-    the check is kept and refused (BagExistsError), where a rename would have overwritten it."""
-    staging = Path(
-        tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name[:64]}.", suffix=".tmp")
-    )
+    """The recovered .mcap, written in a private directory beside ``destination`` (where BagWriter
+    makes its file, O_EXCL, and nobody else can take the name), then linked into place (staging)."""
+    staging = staging_directory(destination)
     try:
         staged = staging / destination.name
         result = _rewrite(source, staged, destination, source, problem, hint, chunk_size, None)
-        try:
-            os.link(staged, destination)
-        except FileExistsError:
-            raise BagExistsError(destination) from None
-        except OSError as error:
-            if error.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK):
-                raise
-            # a filesystem without hard links (FAT, some FUSE): rename, after one more look
-            if os.path.lexists(destination):
-                raise BagExistsError(destination) from None
-            os.rename(staged, destination)
+        link_into_place(staged, destination)
         report.files.append(result)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
@@ -436,13 +422,8 @@ def _into_new_directory(
     """The recovered bag directory, made as a temporary directory beside ``destination`` and
     renamed to it once complete (removed on any failure, Ctrl-C included)."""
     destination.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(
-        tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name[:64]}.", suffix=".tmp")
-    )
+    staging = staging_directory(destination, mode_of_mkdir=True)
     try:
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(staging, 0o777 & ~mask)  # mkdtemp's 0700 -> what mkdir would have made
         for p in layout.files:
             problem = problems[p]
             if problem is None:

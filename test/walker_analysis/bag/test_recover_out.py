@@ -260,14 +260,14 @@ def test_recover_out_never_overwrites_a_file_that_appears_while_it_writes(
 def test_recover_out_on_a_filesystem_without_hard_links_renames(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import walker_analysis.bag.recover as recover_module
+    import walker_analysis.bag.staging as staging
 
     _, kept = split_bag(tmp_path / "run")
 
     def no_links(src: object, dst: object) -> None:
         raise OSError(errno.EPERM, "Operation not permitted")  # as link(2) on FAT
 
-    monkeypatch.setattr(recover_module.os, "link", no_links)
+    monkeypatch.setattr(staging.os, "link", no_links)
     out = tmp_path / "out" / "fixed.mcap"
     out.parent.mkdir()
     recover(tmp_path / "run" / "run_1.mcap", out=out)

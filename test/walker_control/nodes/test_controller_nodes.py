@@ -549,5 +549,6 @@ def test_a_bad_simulator_parameter_is_a_usage_error(container: bool) -> None:
     out = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=60, env=env)
     assert out.returncode == 2, out.stderr
     which = "--node uvpdw_controller: " if container else ""  # the container names the node
-    line = f"{prog}: error: {which}simulator='1simulator': expected a node name (simulator, /walker/simulator): "
+    expected = "expected a node name (simulator, /walker/simulator): "
+    line = f"{prog}: error: {which}simulator='1simulator': {expected}"
     assert line in out.stderr and "number" in out.stderr and "Traceback" not in out.stderr, out.stderr

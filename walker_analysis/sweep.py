@@ -75,34 +75,39 @@ ROBUSTNESS_FIELDS = (  # --metrics robustness (walker_analysis.robustness, --aft
 )
 
 
-def parse_values(text: str) -> list[float]:
+def _negated(number: str) -> str:
+    """A number as written, with the other sign (for a suggestion that keeps the user's digits)."""
+    number = number.strip()
+    return number[1:] if number.startswith("-") else "-" + number.removeprefix("+")
+
+
+def parse_values(text: str, flag: str = "--values") -> list[float]:
     """START:STOP:STEP (inclusive of STOP) -> the values; UsageError with one clear line otherwise."""
     parts = text.split(":")
     if len(parts) != 3:
-        raise UsageError(f"--values {text!r}: expected START:STOP:STEP, e.g. 2.5:8:0.5")
+        raise UsageError(f"{flag} {text!r}: expected START:STOP:STEP, e.g. 2.5:8:0.5")
     try:
         start, stop, step = (float(p) for p in parts)
     except ValueError:
-        raise UsageError(f"--values {text!r}: START, STOP and STEP must be numbers") from None
+        raise UsageError(f"{flag} {text!r}: START, STOP and STEP must be numbers") from None
     if not all(math.isfinite(v) for v in (start, stop, step)):
-        raise UsageError(f"--values {text!r}: START, STOP and STEP must be finite (no NaN or inf)")
+        raise UsageError(f"{flag} {text!r}: START, STOP and STEP must be finite (no NaN or inf)")
     if step == 0.0:
-        raise UsageError(f"--values {text!r}: STEP must not be 0")
+        raise UsageError(f"{flag} {text!r}: STEP must not be 0")
     if (stop - start) * step < 0.0:
         raise UsageError(
-            f"--values {text!r}: STEP {step:g} goes away from STOP {stop:g} (START {start:g}); flip its sign"
+            f"{flag} {text!r}: STEP {step:g} goes away from STOP {stop:g} (START {start:g}); flip its "
+            f"sign: {flag} {parts[0]}:{parts[1]}:{_negated(parts[2])}"
         )
     span = (stop - start) / step
     if not span <= MAX_POINTS:  # also inf: a STEP so small the count overflows
         raise UsageError(
-            f"--values {text!r}: more than {MAX_POINTS} points ({_count_text(span)}): "
+            f"{flag} {text!r}: more than {MAX_POINTS} points ({_count_text(span)}): "
             f"expected at most {MAX_POINTS}; use a larger STEP"
         )
     count = math.floor(span + 1e-9) + 1
     if count > MAX_POINTS:
-        raise UsageError(
-            f"--values {text!r}: {count} points: expected at most {MAX_POINTS}; use a larger STEP"
-        )
+        raise UsageError(f"{flag} {text!r}: {count} points: expected at most {MAX_POINTS}; use a larger STEP")
     return [round(start + i * step, 12) for i in range(count)]  # 0.3, not 0.30000000000000004
 
 
@@ -410,10 +415,7 @@ def _check_param2(args: argparse.Namespace, n_values: int) -> list[float] | None
         raise UsageError(f"--param2 {args.param2} needs --values2 START:STOP:STEP")
     if args.param2 == args.param:
         raise UsageError(f"--param2 {args.param2}: expected a parameter other than --param {args.param}")
-    try:
-        values2 = parse_values(args.values2)
-    except UsageError as exc:
-        raise UsageError(str(exc).replace("--values ", "--values2 ", 1)) from None
+    values2 = parse_values(args.values2, "--values2")
     check_args(argparse.Namespace(**{**vars(args), "param": args.param2}))
     if n_values * len(values2) > MAX_CELLS:
         raise UsageError(

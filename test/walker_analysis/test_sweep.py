@@ -102,7 +102,8 @@ def test_sweep_title_names_only_the_fixed_gains(param: str, ctrl: str, feet: str
     ("values", "needle"),
     [
         ("1:2:0", "STEP must not be 0"),
-        ("3:2:0.5", "flip its sign"),
+        ("3:2:0.5", "STEP 0.5 goes away from STOP 2 (START 3); flip its sign: --values 3:2:-0.5"),
+        ("-0.1:-0.3:+0.05", "flip its sign: --values -0.1:-0.3:-0.05"),
         ("nan:2:0.5", "finite"),
         ("0:2000:1", "at most 1000"),
         ("1:2", "START:STOP:STEP"),
@@ -114,6 +115,14 @@ def test_bad_values_one_line_exit_2(values: str, needle: str, tmp_path: Path) ->
     assert code == 2
     assert needle in err and err.count("\n") == 1 and err.startswith("walker sweep: error:")
     assert not (tmp_path / "x").exists()
+
+
+def test_bad_second_values_name_their_own_flag(tmp_path: Path) -> None:
+    argv = ("--param", "phi", "--values", "0.01:0.02:0.01", "--param2", "radius", "--values2", "0.5:0.2:0.1")
+    code, _, err = _sweep(*argv, "--out", str(tmp_path / "x"))
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith("walker sweep: error: --values2 '0.5:0.2:0.1': STEP 0.1 goes away from STOP 0.2")
+    assert err.rstrip().endswith("flip its sign: --values2 0.5:0.2:-0.1") and not (tmp_path / "x").exists()
 
 
 def test_bad_combinations(tmp_path: Path) -> None:

@@ -44,6 +44,17 @@ def _lockstep(stack: Any, duration: float, **sim: Any) -> None:
     stack.start("simulator", params=params)
 
 
+def _walking(stack: Any, duration: float, **sim: Any) -> Any:
+    """``stack`` with every joint state recorded, a uvpdw_controller and a lockstep simulator, some
+    200 ticks into its run (counted, not timed: a fixed wall-clock wait let a fast run finish)."""
+    stack.record_states()
+    stack.start("uvpdw_controller")
+    _lockstep(stack, duration, **sim)
+    stack.wait_event("started", 60.0)
+    assert stack.spin_until(lambda: len(stack.states) > 200, 30.0)
+    return stack
+
+
 def _kill_simulator(stack: Any) -> None:
     """End a run whose controller was killed: stopping, the simulator would wait FLUSH_TIMEOUT (8 s)
     for that controller's reader, matched until its DDS lease ends; the exit is not under test."""
@@ -153,13 +164,7 @@ def test_one_message_swaps_to_a_standby_nobody_named(make_stack: Any) -> None:
 def test_restarted_controller_gets_the_state_it_must_answer(make_stack: Any) -> None:
     """With the watchdog off (command_timeout 0) a lockstep run used to hang for good when its
     controller was restarted: the state it waited on had been published before it subscribed."""
-    stack = make_stack(63)
-    stack.record_states()
-    stack.start("uvpdw_controller")
-    _lockstep(stack, 20.0, command_timeout=0.0)
-    stack.wait_event("started", 60.0)
-    # Killed mid-run, not after: a fixed wall-clock wait let a fast lockstep run finish first.
-    assert stack.spin_until(lambda: len(stack.states) > 200, 30.0)
+    stack = _walking(make_stack(63), 20.0, command_timeout=0.0)
     controller = stack.procs.pop("uvpdw_controller")  # killed on purpose: spin_until must not mind
     controller.kill()
     controller.wait()
@@ -191,12 +196,7 @@ def test_a_restarted_simulator_is_driven_by_the_running_controller(make_stack: A
     GIDs) while its controller runs on: the controller, which takes states from its simulator only
     (by GID), must answer the new one's states from its tick 0, or the lockstep run would wait at
     tick 0 and its watchdog fire."""
-    stack = make_stack(68)
-    stack.record_states()
-    stack.start("uvpdw_controller")
-    _lockstep(stack, 0.0, command_timeout=2.0)
-    stack.wait_event("started", 60.0)
-    assert stack.spin_until(lambda: len(stack.states) > 200, 30.0)
+    stack = _walking(make_stack(68), 0.0, command_timeout=2.0)
     _kill_simulator(stack)
     first_run = len(stack.states)
     n_started = len(stack.events("started"))

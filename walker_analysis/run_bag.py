@@ -25,7 +25,13 @@ from walker_analysis.codec import (
 )
 from walker_analysis.model_args import UsageError
 from walker_analysis.sampled_run import SampledRun
-from walker_analysis.samples import JointSamples, params_from_description, parse_heel_strike, parse_reset
+from walker_analysis.samples import (
+    JointSamples,
+    params_from_description,
+    parse_heel_strike,
+    parse_heel_strike_step,
+    parse_reset,
+)
 from walker_sim.parameters import WalkerParameters
 from walker_sim.payloads import JSON_ERRORS
 
@@ -95,6 +101,7 @@ def load_bag(
         wanted = [n for n in (js, hs, md, st, cp) if n is not None]
         rows: list[tuple[float, ...]] = []
         strikes: list[float] = []
+        numbers: dict[float, int] = {}
         resets: list[float] = []
         marks: list[tuple[float, str]] = []
         com: list[tuple[float, float, float]] = []
@@ -113,6 +120,8 @@ def load_bag(
                     t = parse_heel_strike(text)
                     if t is not None:
                         strikes.append(t)
+                        if (number := parse_heel_strike_step(text)) is not None:
+                            numbers[t] = number  # the simulator's: a bag begun mid-run numbers as it
                     marked = parse_disturbance(text)
                     if marked is not None:
                         marks.append(marked)
@@ -145,6 +154,7 @@ def load_bag(
         str(path),
         reset_times=sorted(resets),
         disturbances=marks,
+        strike_steps=numbers,
     )
 
 
@@ -163,7 +173,7 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
     """Write a sampled run as the simulator would publish it (for tests and benchmarks).
 
     Topics ``<ns>/model_description`` (String JSON, latched), ``<ns>/joint_states``,
-    ``<ns>/com_pose`` (world frame), ``<ns>/heel_strike`` (String ``{"time": t}``) and
+    ``<ns>/com_pose`` (world frame), ``<ns>/heel_strike`` (String ``{"step": k, "time": t}``) and
     ``<ns>/status`` (String, a ``{"event": "reset", "time": t}`` per reset of the run).
     """
     from walker_analysis.bag.writer import BagWriter
@@ -178,13 +188,13 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
         w.write(f"{ns}/model_description", encode_string(json.dumps(description)), 0)
         strikes = list(run.strike_times)
         resets = list(run.reset_times)
-        si = ri = 0
+        si = ri = number = 0  # number: heel strikes since the start or the reset (StepCounter)
         for k in range(len(s)):
             t_ns = round(float(s.t[k]) * 1e9)
             while ri < len(resets) and resets[ri] <= s.t[k]:  # before the state, as the simulator
                 event = {"event": "reset", "time": resets[ri]}
                 w.write(f"{ns}/status", encode_string(json.dumps(event)), t_ns)
-                ri += 1
+                ri, number = ri + 1, 0
             w.write(
                 f"{ns}/joint_states",
                 encode_joint_state(
@@ -196,7 +206,8 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
                 t_ns,
             )
             while si < len(strikes) and strikes[si] <= s.t[k]:  # after the tick's state, as the simulator
-                event = {"event": "heel_strike", "time": strikes[si]}
+                number = run.strike_steps.get(strikes[si], number + 1)
+                event = {"event": "heel_strike", "step": number, "time": strikes[si]}
                 w.write(f"{ns}/heel_strike", encode_string(json.dumps(event)), t_ns)
                 si += 1
             if k < len(run.com_x):

@@ -39,13 +39,15 @@ class SampledRun:
     reset_times: list[float] = field(default_factory=list)  # the simulator's reset events [s]
     # (heel-strike time [s], label) of the disturbed steps, from their heel_strike events (issue 11)
     disturbances: list[tuple[float, str]] = field(default_factory=list)
+    # heel-strike time [s] -> the simulator's number of it (its heel_strike event's "step")
+    strike_steps: dict[float, int] = field(default_factory=dict)
 
     @property
     def model(self) -> WalkerModel:
         return WalkerModel(self.params)
 
     def steps(self) -> list[StepMetrics]:
-        return analyze_steps(self.model, self.samples, self.strike_times, self.reset_times)
+        return analyze_steps(self.model, self.samples, self.strike_times, self.reset_times, self.strike_steps)
 
 
 def simulate_samples(

@@ -112,6 +112,19 @@ def parse_heel_strike(text: str) -> float | None:
     return None
 
 
+MAX_STEP_NUMBER = 2**53  # an exact float: larger "step" numbers are not the simulator's
+
+
+def parse_heel_strike_step(text: str) -> int | None:
+    """The simulator's number of the heel strike (``"step"``: k for heel strike k since the start
+    or the reset) from a ``heel_strike`` payload, or None (absent, not an integer in [1, 2^53])."""
+    data = json_value(text)
+    step = data.get("step") if isinstance(data, dict) else None
+    if isinstance(step, int) and not isinstance(step, bool) and 1 <= step <= MAX_STEP_NUMBER:
+        return step
+    return None
+
+
 def params_from_description(text_or_dict: str | dict[str, Any]) -> WalkerParameters:
     """The model of the simulator's ``model_description`` JSON (its WalkerParameters fields).
 

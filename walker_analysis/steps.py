@@ -23,7 +23,9 @@ Sampling conventions
   (the first sample) or at the reset, not at a heel strike, and is flagged ``partial``. Every
   later step runs from one heel strike to the next (0+ to T-, Eq. 25-27). A step's impact loss is
   that of the heel strike that ends it (as in :class:`walker_sim.hybrid.StepRecord`). The motion
-  cut short by a reset ends with no heel strike and is no step.
+  cut short by a reset ends with no heel strike and is no step. Samples that begin mid-run (a
+  node restarted, a recorder started late) are numbered from the simulator's heel_strike events,
+  their first step partial (walker_analysis.step_numbering).
 * CoM advance Delta X_g is X_g(T-) - X_g(0+) from Eq. (33) in the step's stance frame (equal to
   the world CoM x advance: the simulator's com_pose comes from the same kinematics).
 
@@ -36,7 +38,7 @@ from __future__ import annotations
 import json
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -51,6 +53,7 @@ from walker_analysis.samples import (  # re-exported: steps.py was their home
     parse_heel_strike,
     parse_reset,
 )
+from walker_analysis.step_numbering import StepCounter  # re-exported: steps.py was its home
 from walker_analysis.strikes import (  # re-exported: steps.py was their home
     Strike,
     detect_strikes,
@@ -134,24 +137,6 @@ class StepMetrics:
     def vpdw_error(self, model: WalkerModel, phi: float) -> float:
         """input_work - M g tan(phi) Delta X_g: zero in (U)VPDW (Eq. 11, 22) [J]."""
         return self.input_work - model.M * model.g * math.tan(phi) * self.step_length
-
-
-class StepCounter:
-    """THE step numbering (module docstring): step k ends with heel strike k since the start or
-    the last reset; step 1 is partial (it begins at the start or the reset, not at a strike)."""
-
-    __slots__ = ("strikes",)
-
-    def __init__(self) -> None:
-        self.strikes = 0  # heel strikes since the start or the last reset
-
-    def reset(self) -> None:
-        self.strikes = 0
-
-    def strike(self) -> tuple[int, bool]:
-        """Count a heel strike: (the number of the step it ends, whether that step is partial)."""
-        self.strikes += 1
-        return self.strikes, self.strikes == 1
 
 
 # --- one step ----------------------------------------------------------------------------------
@@ -279,10 +264,13 @@ def analyze_steps(
     samples: JointSamples,
     strike_times: Sequence[float] | Array = (),
     reset_times: Sequence[float] | Array = (),
+    strike_steps: Mapping[float, int] | None = None,
 ) -> list[StepMetrics]:
     """Every step of a sample sequence, numbered by :class:`StepCounter`: in each episode (from
     the first sample or a reset) the partial step 1 up to the first heel strike, then one step per
-    heel strike. The same records as :class:`StepTracker` fed the same samples and events."""
+    heel strike; ``strike_steps`` (strike time -> the simulator's number) numbers the steps of a
+    recording that began mid-run as the simulator did. The same records as :class:`StepTracker`
+    fed the same samples and events."""
     n = len(samples)
     starts = episode_starts(samples.t, reset_times)
     steps: list[StepMetrics] = []
@@ -293,7 +281,7 @@ def analyze_steps(
         counter = StepCounter()
         start = Strike(0, float(episode.t[0]), True)
         for b in find_strikes(model, episode, strike_times):
-            number, partial = counter.strike()
+            number, partial = counter.strike(strike_steps.get(b.time) if strike_steps and b.exact else None)
             seg = episode.slice(start.index, b.index + 1)
             exact = b.exact if partial else start.exact and b.exact
             steps.append(compute_step(model, seg, start.time, b.time, exact, step=number, partial=partial))
@@ -342,6 +330,7 @@ class StepTracker:
         self._buf = np.zeros((7, capacity))
         self._n = 0  # samples in the buffer (from the current step's first sample)
         self._strike_times: deque[float] = deque(maxlen=self.EVENT_WINDOW)
+        self._strike_steps: deque[tuple[float, int]] = deque(maxlen=self.EVENT_WINDOW)
         self._reset_times: deque[float] = deque(maxlen=self.EVENT_WINDOW)
         self._step_start: Strike | None = None  # where the buffered step began (strike or first sample)
         self._pending: tuple[int, float, float] | None = None  # (buffer index, t_prev, t_k) of a strike
@@ -358,10 +347,13 @@ class StepTracker:
 
     def kept_items(self) -> int:
         """Samples and event times held (a bounded number, whatever the run's length)."""
-        return self._n + len(self._strike_times) + len(self._reset_times)
+        return self._n + len(self._strike_times) + len(self._strike_steps) + len(self._reset_times)
 
-    def add_heel_strike(self, time: float) -> None:
+    def add_heel_strike(self, time: float, step: int | None = None) -> None:
+        """The simulator's heel_strike event: its time and, if given, its number (StepCounter)."""
         self._strike_times.append(time)
+        if step is not None:
+            self._strike_steps.append((time, step))
 
     def add_reset(self, time: float) -> list[StepMetrics]:
         """The simulator reset at ``time`` (the stamp of its first state after the reset).
@@ -489,7 +481,8 @@ class StepTracker:
             u1, u2 = float(self._buf[5, k]), float(self._buf[6, k])
             strike = Strike(k, guard_strike_time(self.model, p, t_k, u1, u2), False)
         self._pending = None
-        number, partial = self.counter.strike()
+        known = [n for t, n in self._strike_steps if t == exact] if exact is not None else []
+        number, partial = self.counter.strike(known[-1] if known else None)
         out: list[StepMetrics] = []
         start = self._step_start
         if start is not None:

@@ -5,6 +5,8 @@ Also: the step tracker's memory stays bounded over many steps (issue 9)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -111,3 +113,46 @@ def test_tracker_memory_is_bounded() -> None:
     assert tracker.kept_items() <= longest + 2 * StepTracker.EVENT_WINDOW
     assert len(tracker._strike_times) == StepTracker.EVENT_WINDOW
     assert tracker._buf.shape[1] == 4096  # never grown
+
+
+def test_the_counter_takes_the_simulators_numbers_over() -> None:
+    c = StepCounter()
+    assert c.strike(7) == (7, True)  # begun mid-run: the simulator's number, first step partial
+    assert c.strike() == (8, False) and c.strike(9) == (9, False)
+    c.reset()
+    assert c.strike(1) == (1, True)
+
+
+def test_samples_begun_mid_run_are_numbered_as_the_simulator_online_and_offline(tmp_path: Path) -> None:
+    """A recorder started late, or an analysis node restarted, sees the run from some sample on:
+    with the heel_strike events' numbers, its steps are the simulator's steps k, k+1, ... (the
+    first partial), the same records offline (a bag) and online (StepTracker), bit for bit."""
+    from walker_analysis.run_bag import load_bag, write_run_bag
+
+    run = _run(4.2)
+    numbers = {t: k for k, t in enumerate(run.strike_times, start=1)}
+    cut = int(np.searchsorted(run.samples.t, run.strike_times[1])) + 40  # in the simulator's step 3
+    late = SampledRun(
+        run.params,
+        run.samples.slice(cut, len(run.samples)),
+        [t for t in run.strike_times if t > run.samples.t[cut]],
+        strike_steps={t: k for t, k in numbers.items() if t > run.samples.t[cut]},
+    )
+    offline = late.steps()
+    assert [s.step for s in offline] == [3, 4, 5] and [s.partial for s in offline] == [True, False, False]
+    for s in offline:
+        assert s.t_start + s.period == run.strike_times[s.step - 1]
+    back = load_bag(write_run_bag(late, tmp_path / "late"))
+    assert back.strike_steps == late.strike_steps  # through a bag (its stamps are whole ns)
+    assert [(s.step, s.partial) for s in back.steps()] == [(s.step, s.partial) for s in offline]
+    tracker = StepTracker(late.model)
+    online: list[StepMetrics] = []
+    pending = sorted(late.strike_times)
+    for k in range(len(late.samples)):
+        online += tracker.add_sample(*late.samples.row(k))
+        while pending and pending[0] <= late.samples.t[k]:
+            t = pending.pop(0)
+            tracker.add_heel_strike(t, late.strike_steps[t])
+    assert online == offline
+    # without the numbers, it counts from its own first sample (a foreign bag)
+    assert [s.step for s in analyze_steps(late.model, late.samples, late.strike_times)] == [1, 2, 3]

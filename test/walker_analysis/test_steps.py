@@ -11,6 +11,7 @@ import pytest
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.limit_cycle import find_limit_cycle
 from walker_analysis.sampled_run import SampledRun, simulate_samples
+from walker_analysis.samples import parse_heel_strike_step
 from walker_analysis.steps import (
     STEP_FIELDS,
     JointSamples,
@@ -177,6 +178,29 @@ def test_detect_strikes_and_event_parsing() -> None:
     assert parse_heel_strike('{"t": 0.25}') == 0.25
     assert parse_heel_strike("not json") is None
     assert parse_heel_strike('{"time": "x"}') is None
+
+
+@pytest.mark.parametrize(
+    ("payload", "step"),
+    [
+        ('{"time": 1.5, "step": 3}', 3),
+        ('{"time": 1.5, "step": 9007199254740992}', 2**53),
+        ('{"time": 1.5}', None),
+        ('{"time": 1.5, "step": 0}', None),
+        ('{"time": 1.5, "step": -2}', None),
+        ('{"time": 1.5, "step": 3.0}', None),
+        ('{"time": 1.5, "step": true}', None),
+        ('{"time": 1.5, "step": "3"}', None),
+        ('{"time": 1.5, "step": 9007199254740993}', None),
+        ('{"time": 1.5, "step": 1' + "0" * 400 + "}", None),
+        ("[3]", None),
+        ("3", None),
+        ("not json", None),
+    ],
+)
+def test_the_simulators_step_number_is_taken_only_when_it_is_one(payload: str, step: int | None) -> None:
+    # heel_strike payloads are untrusted (anyone may publish, a bag may hold anything)
+    assert parse_heel_strike_step(payload) == step
 
 
 def test_records_have_the_analyze_fields_and_json_nulls() -> None:

@@ -106,6 +106,7 @@ from walker_analysis.nodes.analysis_parameters import (
     validate_parameter,
 )
 from walker_analysis.nodes.batched_takes import BatchedTakes
+from walker_analysis.samples import parse_heel_strike_step
 from walker_analysis.steps import StepMetrics, StepTracker, parse_heel_strike, parse_reset
 from walker_sim.command_gate import Refusals, ReportLimiter
 from walker_sim.engine.warm import prime
@@ -332,7 +333,7 @@ class AnalysisNode(Node):
             return
         t = parse_heel_strike(msg.data)
         if t is not None:
-            self.tracker.add_heel_strike(t)
+            self.tracker.add_heel_strike(t, parse_heel_strike_step(msg.data))  # the simulator's number
         marked = parse_disturbance(msg.data)
         if marked is not None:
             self._disturbances.append(marked)

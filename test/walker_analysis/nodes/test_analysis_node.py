@@ -108,11 +108,13 @@ def test_node_values_equal_offline_functions(ros: Any, feet: Feet) -> None:
         assert not bad.successful and "publish_every" in bad.reason
         s = run.samples
         strikes = list(run.strike_times)
+        number = 0  # the simulator's: heel strike k is "step": k
         for k in range(len(s)):
             pub_js.publish(_joint_state(s, k))
             assert _spin_until(ex, lambda k=k: node.samples == k + 1)  # lockstep: one sample at a time
             while strikes and strikes[0] <= s.t[k]:  # the simulator's event follows the tick's state
-                event = {"event": "heel_strike", "time": strikes.pop(0), "step": 1}
+                number += 1
+                event = {"event": "heel_strike", "time": strikes.pop(0), "step": number}
                 pub_hs.publish(String(data=json.dumps(event)))
         n_pub = len(s) // PUBLISH_EVERY
         assert _spin_until(ex, lambda: len(got["scalars"]) == n_pub)
@@ -202,7 +204,8 @@ def test_markers_stand_on_the_stepped_ground(ros: Any) -> None:
                 if ts == first:
                     before = list(sent)
                 j = min(int(np.searchsorted(s.t, ts, side="right")), len(s) - 1)
-                event = {"event": "heel_strike", "time": ts, "step": 1, "x_offset": float(x_off[j])}
+                number = run.strike_times.index(ts) + 1  # the simulator's: heel strike k is "step": k
+                event = {"event": "heel_strike", "time": ts, "step": number, "x_offset": float(x_off[j])}
                 event["ground_step"] = h if ts == first else 0.0
                 node._on_heel_strike(String(data=json.dumps(event)))
         assert before and len(sent) > len(before)
@@ -444,7 +447,8 @@ def _analyse(ctx: Any, run: SampledRun, stranger: bool) -> _Analysed:
             sim.send("joint_states", _joint_state(s, k))
             assert _spin_until(ex, lambda k=k: node.samples >= k + 1)  # lockstep: one sample at a time
             while strikes and strikes[0] <= s.t[k]:  # the simulator's event follows the tick's state
-                event = {"event": "heel_strike", "time": strikes.pop(0), "step": 1}
+                number = run.strike_times.index(strikes[0]) + 1  # heel strike k is "step": k
+                event = {"event": "heel_strike", "time": strikes.pop(0), "step": number}
                 sim.send("heel_strike", String(data=json.dumps(event)))
             if other is None:
                 continue

@@ -6,9 +6,12 @@ gap-free prefix of the run from tick 0. The second recorder joins a simulator th
 before it; it cannot tell a late start from a loss, so its first recorded tick k > 0 is reported
 as "started at tick k", not as k missing ticks, and its bag's tick grid starts at k with no hole
 (the recorder, `walker bag info` and the bag's own stamps agree). The simulator offers joint_states,
-com_pose and /clock transient_local (keep-last QUEUE_DEPTH), so a late recorder also gets the
-history still held, possibly from tick 0; the controller's effort_command is volatile: it starts
-after the second recorder subscribed, past the tick at which the first one was killed.
+com_pose and /clock transient_local (keep-last QUEUE_DEPTH), and the controller its effort_command
+(controller_node: a recorder matched late still gets the first commands), so a late recorder also
+gets the history still held, possibly from tick 0. (Until 2026-12-25 this test took the commands
+for volatile and required them to start past the kill; it passed only while the second recorder
+started late enough for the history not to reach back that far.) Its steps, offline, carry the
+simulator's numbers (walker_analysis.step_numbering).
 
 ROS_DOMAIN_ID 94; localhost discovery only.
 """
@@ -32,7 +35,7 @@ from walker_analysis.bag.recover import recover
 NS = "/walker"
 DT_NS = 2_000_000  # 500 Hz
 TICK_TOPICS = {f"{NS}/joint_states": JointState, "/clock": Clock}
-COMMANDS = f"{NS}/passive_controller/effort_command"  # volatile
+COMMANDS = f"{NS}/passive_controller/effort_command"  # transient_local too
 
 
 def _stamp(msg: Any) -> int:
@@ -71,7 +74,6 @@ def test_a_recorder_restarted_mid_run_reports_where_it_started_not_a_loss(
     first.send_signal(signal.SIGKILL)
     first.wait(timeout=10)
     del stack.procs["recorder"]  # its death is the test's doing, not a failure of the stack
-    killed_at = tick()
     stack.start("recorder", name="recorder_2", params={"output": str(second_bag)}, log_level="info")
     stack.wait_event("finished", 120.0)
     assert stack.stop("recorder_2", timeout=60.0) == 0
@@ -119,4 +121,16 @@ def test_a_recorder_restarted_mid_run_reports_where_it_started_not_a_loss(
         holes = sum((b - a) // DT_NS - 1 for a, b in itertools.pairwise(stamps))
         assert info.missing_ticks.get(topic, 0) == holes, (topic, holes, info.missing_ticks)
         assert f"{topic} {holes}" in final[0] or holes == 0, (topic, holes, final[0])
-    assert firsts[COMMANDS] >= killed_at, (firsts, killed_at)
+
+    # Its steps, offline, carry the simulator's numbers (not 1, 2, ... from where it began): each
+    # ends at the heel strike of its number as the live run's events (the tester's) say.
+    from walker_analysis.run_bag import load_bag
+
+    live = {int(e["step"]): float(e["time"]) for e in stack.strikes}
+    steps = load_bag(second_bag).steps()
+    assert steps and steps[0].partial and not any(s.partial for s in steps[1:])
+    assert steps[0].step > 1 and [s.step for s in steps] == list(
+        range(steps[0].step, steps[0].step + len(steps))
+    )
+    for s in steps:
+        assert abs(s.t_start + s.period - live[s.step]) < 1e-9, (s.step, live)

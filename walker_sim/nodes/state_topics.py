@@ -28,7 +28,6 @@ from walker_sim.ros_contract import (
     TOPIC_JOINT_STATES,
     lean_pub,
     state_qos,
-    stream_qos,
 )
 from walker_sim.state import WalkerState
 from walker_sim.wire import ClockLayout, PoseStampedLayout
@@ -50,7 +49,9 @@ class StateTopics:
         # topics by polling the graph) still gets every tick from the history (queue_depth deep)
         self.pose: Any = lean_pub(node, PoseStamped, TOPIC_COM_POSE, state_qos(depth))
         self.clock: Any = lean_pub(node, Clock, TOPIC_CLOCK, state_qos(depth))
-        self.heel: Any = lean_pub(node, String, TOPIC_HEEL_STRIKE, stream_qos(depth))
+        # heel_strike too: a late recorder's bag then holds the events of the strikes in the state
+        # history it got, and numbers and times those steps as the simulator did (step_numbering)
+        self.heel: Any = lean_pub(node, String, TOPIC_HEEL_STRIKE, state_qos(depth))
 
     def publish(
         self, stamp_ns: int, s: WalkerState, effort: tuple[float, float], x_offset: float, z_offset: float

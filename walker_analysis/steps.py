@@ -329,8 +329,8 @@ class StepTracker:
         self.strike_wait = max(0, strike_wait)
         self._buf = np.zeros((7, capacity))
         self._n = 0  # samples in the buffer (from the current step's first sample)
-        self._strike_times: deque[float] = deque(maxlen=self.EVENT_WINDOW)
-        self._strike_steps: deque[tuple[float, int]] = deque(maxlen=self.EVENT_WINDOW)
+        # the simulator's heel_strike events: (time, its number or None)
+        self._strikes: deque[tuple[float, int | None]] = deque(maxlen=self.EVENT_WINDOW)
         self._reset_times: deque[float] = deque(maxlen=self.EVENT_WINDOW)
         self._step_start: Strike | None = None  # where the buffered step began (strike or first sample)
         self._pending: tuple[int, float, float] | None = None  # (buffer index, t_prev, t_k) of a strike
@@ -347,13 +347,11 @@ class StepTracker:
 
     def kept_items(self) -> int:
         """Samples and event times held (a bounded number, whatever the run's length)."""
-        return self._n + len(self._strike_times) + len(self._strike_steps) + len(self._reset_times)
+        return self._n + len(self._strikes) + len(self._reset_times)
 
     def add_heel_strike(self, time: float, step: int | None = None) -> None:
         """The simulator's heel_strike event: its time and, if given, its number (StepCounter)."""
-        self._strike_times.append(time)
-        if step is not None:
-            self._strike_steps.append((time, step))
+        self._strikes.append((time, step))
 
     def add_reset(self, time: float) -> list[StepMetrics]:
         """The simulator reset at ``time`` (the stamp of its first state after the reset).
@@ -471,7 +469,7 @@ class StepTracker:
     def _finish(self, force: bool) -> list[StepMetrics]:
         assert self._pending is not None
         k, t_prev, t_k = self._pending
-        exact = match_strike_time(t_prev, t_k, sorted(self._strike_times))
+        exact = match_strike_time(t_prev, t_k, sorted(t for t, _ in self._strikes))
         if exact is None and not force and self._pending_age < self.strike_wait:
             return []
         if exact is not None:
@@ -481,7 +479,7 @@ class StepTracker:
             u1, u2 = float(self._buf[5, k]), float(self._buf[6, k])
             strike = Strike(k, guard_strike_time(self.model, p, t_k, u1, u2), False)
         self._pending = None
-        known = [n for t, n in self._strike_steps if t == exact] if exact is not None else []
+        known = [n for t, n in self._strikes if t == exact and n is not None]
         number, partial = self.counter.strike(known[-1] if known else None)
         out: list[StepMetrics] = []
         start = self._step_start

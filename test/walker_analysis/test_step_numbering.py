@@ -111,7 +111,7 @@ def test_tracker_memory_is_bounded() -> None:
     assert len(steps) > 150
     longest = max(x.samples for x in steps) + 1
     assert tracker.kept_items() <= longest + 2 * StepTracker.EVENT_WINDOW
-    assert len(tracker._strike_times) == StepTracker.EVENT_WINDOW
+    assert len(tracker._strikes) == StepTracker.EVENT_WINDOW
     assert tracker._buf.shape[1] == 4096  # never grown
 
 

@@ -49,10 +49,17 @@ class OutputError(RuntimeError):
         self.errno = exc.errno if isinstance(exc, OSError) else None
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's umask (read by setting it, then setting it back)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def temporary_prefix(target: Path) -> str:
+    """``.<stem>.``: how the name of a temporary beside ``target`` begins (a file's, or a staging
+    directory's: walker_analysis.bag.staging), short enough for NAME_MAX with the random part."""
+    return f".{_stem(target.name)}."
 
 
 def _stem(name: str) -> str:
@@ -81,7 +88,7 @@ class Temporary:
         self.target = Path(target)
         try:
             fd, name = tempfile.mkstemp(
-                dir=self.target.parent, prefix=f".{_stem(self.target.name)}.", suffix=".tmp"
+                dir=self.target.parent, prefix=temporary_prefix(self.target), suffix=".tmp"
             )
         except OSError as exc:
             raise OutputError(self.target, exc) from None
@@ -89,7 +96,7 @@ class Temporary:
         self._pending = True  # self.path is ours, neither moved nor removed yet
         try:
             try:
-                os.fchmod(fd, 0o666 & ~_umask())  # mkstemp's 0600 -> what open() would have made
+                os.fchmod(fd, 0o666 & ~current_umask())  # mkstemp's 0600 -> what open() would have made
             finally:
                 os.close(fd)
         except OSError as exc:

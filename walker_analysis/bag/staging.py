@@ -1,7 +1,8 @@
 """A new bag staged beside its destination and put in place whole, never over anybody's file.
 
-:func:`staging_directory` makes the private temporary directory (``.<name>.<random>.tmp`` beside
-the destination, so the move is a rename); :func:`link_into_place` puts a finished file at its
+:func:`staging_directory` makes the private temporary directory (named as
+:class:`walker_analysis.outputs.Temporary` names its files, ``.<name>.<random>.tmp``, beside the
+destination, so the move is a rename); :func:`link_into_place` puts a finished file at its
 destination with link(2), which never replaces a file: one that appeared there since the
 caller checked is kept and refused (BagExistsError), where a rename would have overwritten it.
 """
@@ -14,6 +15,7 @@ import tempfile
 from pathlib import Path
 
 from walker_analysis.bag.errors import BagExistsError
+from walker_analysis.outputs import current_umask, temporary_prefix
 
 # link(2) refused because the filesystem has no hard links (FAT, some FUSE), not because of the name
 _NO_HARD_LINKS = (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK)
@@ -24,12 +26,10 @@ def staging_directory(destination: Path, mode_of_mkdir: bool = False) -> Path:
     ``mode_of_mkdir`` it gets the mode mkdir would have given (for a bag directory renamed into
     place as a whole)."""
     staging = Path(
-        tempfile.mkdtemp(dir=destination.parent, prefix=f".{destination.name[:64]}.", suffix=".tmp")
+        tempfile.mkdtemp(dir=destination.parent, prefix=temporary_prefix(destination), suffix=".tmp")
     )
     if mode_of_mkdir:
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(staging, 0o777 & ~mask)
+        os.chmod(staging, 0o777 & ~current_umask())
     return staging
 
 

@@ -36,3 +36,13 @@ def test_a_staging_directory_for_a_bag_directory_has_mkdirs_mode(tmp_path: Path)
     finally:
         os.umask(mask)
     assert stat.S_IMODE(staging.stat().st_mode) == 0o750
+
+
+def test_a_staging_directory_of_a_long_multibyte_name_fits_name_max(tmp_path: Path) -> None:
+    # 62 four-byte characters and ".mcap": 253 bytes, a legal name; its first 64 characters alone
+    # with the random part and ".tmp" were 264 bytes (ENAMETOOLONG): the stem is cut as
+    # outputs.Temporary cuts it
+    name = "\U0001f600" * 62 + ".mcap"
+    assert len(os.fsencode(name)) <= 255
+    staging = staging_directory(tmp_path / name)
+    assert staging.is_dir() and len(os.fsencode(staging.name)) <= 255

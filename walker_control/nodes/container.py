@@ -70,12 +70,8 @@ class NodeEntry:
     @property
     def flag(self) -> str:
         """Which ``--node`` this is, for messages: its executable and, if renamed, its name."""
-        renames = [
-            arg.split(":=", 1)[1]
-            for prev, arg in itertools.pairwise(self.ros_args)
-            if prev in ("-r", "--remap") and arg.split(":=", 1)[0] in ("__node", "__name") and ":=" in arg
-        ]
-        name = renames[-1] if renames else self.exe
+        names = [name for name in _node_renames(self.ros_args) if name]
+        name = names[-1] if names else self.exe
         return f"--node {self.exe}" + (f" named {name}" if name != self.exe else "")
 
 
@@ -109,12 +105,18 @@ def parse_node(text: str) -> NodeEntry:
     return NodeEntry(exe, rest)
 
 
+def _node_renames(ros_args: Sequence[str]) -> list[str]:
+    """The names of every ``-r __node:=NAME`` (or ``__name``, ``--remap``) in ``ros_args``."""
+    return [
+        arg.partition(":=")[2]
+        for prev, arg in itertools.pairwise(ros_args)
+        if prev in ("-r", "--remap") and arg.split(":=", 1)[0] in ("__node", "__name")
+    ]
+
+
 def _renames_every_node(ros_args: Sequence[str]) -> bool:
     """A process-wide ``-r __node:=X`` would give every node of the container the same name."""
-    return any(
-        prev in ("-r", "--remap") and arg.split(":=", 1)[0] in ("__node", "__name")
-        for prev, arg in itertools.pairwise(ros_args)
-    )
+    return bool(_node_renames(ros_args))
 
 
 def parse_args(argv: Sequence[str]) -> tuple[list[NodeEntry], list[str]]:

@@ -129,8 +129,8 @@ def test_a_recorder_restarted_mid_run_reports_where_it_started_not_a_loss(
     live = {int(e["step"]): float(e["time"]) for e in stack.strikes}
     steps = load_bag(second_bag).steps()
     assert steps and steps[0].partial and not any(s.partial for s in steps[1:])
-    assert steps[0].step > 1 and [s.step for s in steps] == list(
-        range(steps[0].step, steps[0].step + len(steps))
-    )
+    # (its first step is step 1 itself when the state history it got reaches back before heel
+    # strike 1: a clean-clone run's did, from t = 0.22 s)
+    assert [s.step for s in steps] == list(range(steps[0].step, steps[0].step + len(steps)))
     for s in steps:
         assert abs(s.t_start + s.period - live[s.step]) < 1e-9, (s.step, live)

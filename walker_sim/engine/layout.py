@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Callable
-from typing import Any, TypeVar, cast
+from typing import Any, Final, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,10 +43,20 @@ class _LazyJit:
         return self._dispatcher(*args, **kwargs)
 
 
+# numba's default error model ("python") tests every float division for a zero divisor to raise
+# ZeroDivisionError; "numpy" divides as IEEE 754 does (inf, nan), which the kernels handle already
+# (a non-finite derivative or error estimate shrinks the step to an UNDERFLOW; the laws' divisors
+# are guarded by their finite torque limit, the impact solve by its pivot test). Measured on the
+# passive 200 x 200 basin (2026-12-25, AOT, interleaved runs): 13 % less CPU, 3.36 s against
+# 3.88 s, the same basin.csv byte for byte. The AOT exports themselves keep pycc's default: built
+# with "numpy" too they ran as slowly as before.
+ERROR_MODEL: Final = "numpy"
+
+
 def _njit(fn: Callable[..., Any], options: dict[str, Any]) -> Any:
     import numba
 
-    return numba.njit(cache=True, **options)(fn)
+    return numba.njit(cache=True, error_model=ERROR_MODEL, **options)(fn)
 
 
 def _make(fn: F, options: dict[str, Any]) -> F:

@@ -20,6 +20,7 @@ from walker_analysis.bag.errors import (
     BagTruncatedError,
     BagWarning,
     BagWriteError,
+    KeptCopyExistsError,
     MessageDefinitionError,
     MetadataError,
 )
@@ -40,6 +41,7 @@ __all__ = [
     "BagWarning",
     "BagWriteError",
     "BagWriter",
+    "KeptCopyExistsError",
     "MessageDefinitionError",
     "MetadataError",
     "TopicSummary",

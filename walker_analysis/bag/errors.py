@@ -32,6 +32,17 @@ class BagExistsError(BagError):
         super().__init__(f"{path}: already exists; refusing to overwrite a bag (choose another output)", path)
 
 
+class KeptCopyExistsError(BagError):
+    """An in-place recovery's name for a damaged file it keeps (``run_0.mcap.damaged``) is taken."""
+
+    def __init__(self, path: Path | str) -> None:
+        super().__init__(
+            f"{path}: exists already (kept by an earlier recovery); move it away to recover again "
+            "(or recover elsewhere with --out)",
+            path,
+        )
+
+
 class BagNotFoundError(BagError):
     """The bag path does not exist or holds no MCAP file."""
 

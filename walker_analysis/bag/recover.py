@@ -37,7 +37,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from walker_analysis.bag.errors import BagError, BagExistsError, BagFormatError, BagPathError, BagWriteError
+from walker_analysis.bag.errors import (
+    BagExistsError,
+    BagFormatError,
+    BagPathError,
+    BagWriteError,
+    KeptCopyExistsError,
+)
 from walker_analysis.bag.layout import MCAP_SUFFIX, BagLayout, resolve_bag
 from walker_analysis.bag.mcapfile import MCAP_MAGIC, McapFile, recover_hint
 from walker_analysis.bag.metadata import (
@@ -56,7 +62,7 @@ from walker_analysis.bag.rebuild import (
     nothing_recovered,
     salvage_file,
 )
-from walker_analysis.bag.staging import link_into_place, staging_directory
+from walker_analysis.bag.staging import link_into_place, rename_no_replace, staging_directory
 from walker_analysis.bag.writer import DEFAULT_CHUNK_SIZE, BagWriter
 
 DAMAGED_SUFFIX = ".damaged"
@@ -271,8 +277,8 @@ def recover(
 
     An intact bag is left alone (``already_intact``) unless ``force`` (then every file is
     rewritten). ``out``: write the recovered bag there and leave ``path`` as it is. Raises
-    BagFormatError for a file that is not a ros2 MCAP at all, BagError when a previous recovery's
-    ``.damaged`` file is in the way, BagPathError/BagExistsError for an unusable ``out``. On any
+    BagFormatError for a non-MCAP file, KeptCopyExistsError when a previous recovery's ``.damaged``
+    file is in the way, BagPathError/BagExistsError for an unusable ``out`` (never replaced). On any
     failure the bag is put back (in place) or nothing is left at ``out``.
     """
     layout = resolve_bag(path)
@@ -319,18 +325,14 @@ def _recover_in_place(
         blockers.append(metadata_backup)
     for blocker in blockers:
         if os.path.lexists(blocker):
-            raise BagError(
-                f"{blocker}: exists already (kept by an earlier recovery); move it away to recover again "
-                "(or recover elsewhere with --out)",
-                blocker,
-            )
+            raise KeptCopyExistsError(blocker)
     report = RecoveryReport(output=target, damaged=None, already_intact=False)
     moved: list[tuple[Path, Path]] = []
     created: list[Path] = []
     try:
         for p in broken:
             damaged = p.with_name(p.name + DAMAGED_SUFFIX)
-            os.rename(p, damaged)
+            _move_aside(p, damaged)
             moved.append((p, damaged))
             created.append(p)
             report.files.append(
@@ -339,7 +341,7 @@ def _recover_in_place(
         report.damaged = report.files[0].damaged if report.files else None
         if rebuild_metadata and directory is not None and metadata_path is not None:
             if had_metadata and metadata_backup is not None:
-                os.rename(metadata_path, metadata_backup)
+                _move_aside(metadata_path, metadata_backup)
                 moved.append((metadata_path, metadata_backup))
             created.append(metadata_path)
             write_metadata(directory, metadata_from_files(layout.files, hint))
@@ -362,6 +364,14 @@ def _recover_in_place(
                 where,
             ) from None
         raise
+
+
+def _move_aside(path: Path, aside: Path) -> None:
+    """``path`` renamed to ``aside``, never over a file that appeared there since the check."""
+    try:
+        rename_no_replace(path, aside)
+    except BagExistsError:
+        raise KeptCopyExistsError(aside) from None
 
 
 def _recover_elsewhere(
@@ -436,7 +446,7 @@ def _into_new_directory(
                 )
         write_metadata(staging, metadata_from_files([staging / p.name for p in layout.files], hint))
         report.metadata_rebuilt = True
-        os.rename(staging, destination)
+        rename_no_replace(staging, destination)  # rename(2) would replace an empty directory there
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

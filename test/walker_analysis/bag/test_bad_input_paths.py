@@ -231,10 +231,19 @@ def test_recover_in_a_read_only_directory_names_the_place_and_the_fix(
     content = mcap.read_bytes()[:5000]
     mcap.write_bytes(content)
 
+    import ctypes
+
+    import walker_analysis.bag.staging as staging
+
     def read_only(src: object, dst: object) -> None:
         raise OSError(errno.EROFS, "Read-only file system", str(src))
 
+    def read_only_renameat2(*args: object) -> int:
+        ctypes.set_errno(errno.EROFS)
+        return -1
+
     monkeypatch.setattr(os, "rename", read_only)
+    monkeypatch.setattr(staging, "_renameat2", read_only_renameat2)
     with pytest.raises(BagWriteError) as caught:
         recover(bag)
     message = str(caught.value)

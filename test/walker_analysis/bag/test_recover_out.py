@@ -257,6 +257,57 @@ def test_recover_out_never_overwrites_a_file_that_appears_while_it_writes(
     assert snapshot(bag) == before
 
 
+def test_recover_out_never_replaces_an_empty_directory_made_while_it_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from walker_analysis.bag.errors import BagExistsError
+
+    bag = tmp_path / "run"
+    split_bag(bag)
+    before = snapshot(bag)
+    out = tmp_path / "out" / "fixed"
+    out.parent.mkdir()
+    real_write = durable._write_fd
+
+    def racing_write(fd: int, data: memoryview) -> int:
+        if not out.exists():  # another process makes the directory after the up-front check
+            out.mkdir()
+        return real_write(fd, data)
+
+    monkeypatch.setattr(durable, "_write_fd", racing_write)
+    with pytest.raises(BagExistsError) as caught:  # rename(2) replaced it with the bag
+        recover(bag, out=out)
+    assert str(caught.value).startswith(f"{out}: already exists; refusing to overwrite")
+    assert os.listdir(out.parent) == ["fixed"] and os.listdir(out) == []  # theirs; no temporary
+    assert snapshot(bag) == before
+
+
+def test_recover_in_place_never_renames_over_a_damaged_copy_made_meanwhile(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from walker_analysis.bag.errors import KeptCopyExistsError
+
+    bag = tmp_path / "run"
+    split_bag(bag)
+    before = snapshot(bag)
+    aside = bag / "run_1.mcap.damaged"
+    import walker_analysis.bag.staging as staging
+
+    real_renameat2 = staging._renameat2
+
+    def racing_renameat2(*args: object) -> int:
+        if not aside.exists():  # made between the up-front check and the move
+            aside.write_bytes(b"theirs")
+        return int(real_renameat2(*args))
+
+    monkeypatch.setattr(staging, "_renameat2", racing_renameat2)
+    with pytest.raises(KeptCopyExistsError) as caught:
+        recover(bag)
+    assert str(caught.value).startswith(f"{aside}: exists already (kept by an earlier recovery)")
+    assert aside.read_bytes() == b"theirs"
+    assert {k: v for k, v in snapshot(bag).items() if k != aside.name} == before
+
+
 def test_recover_out_on_a_filesystem_without_hard_links_renames(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -232,53 +232,36 @@ def test_recover_out_that_fails_leaves_nothing(
     shutil.rmtree(out.parent)
 
 
-def test_recover_out_never_overwrites_a_file_that_appears_while_it_writes(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("taken", ["file", "empty directory"])
+def test_recover_out_never_replaces_what_appears_at_out_while_it_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, taken: str
 ) -> None:
+    # a bare .mcap is linked into place, a bag directory renamed with RENAME_NOREPLACE: a plain
+    # rename(2) overwrote the file, and replaced the empty directory with the bag
     from walker_analysis.bag.errors import BagExistsError
 
     bag = tmp_path / "run"
     split_bag(bag)
     before = snapshot(bag)
-    out = tmp_path / "out" / "fixed.mcap"
+    out = tmp_path / "out" / ("fixed.mcap" if taken == "file" else "fixed")
     out.parent.mkdir()
     real_write = durable._write_fd
 
     def racing_write(fd: int, data: memoryview) -> int:
-        if not out.exists():  # another process takes the name after the up-front check
+        if out.exists():
+            pass
+        elif taken == "file":  # another process takes the name after the up-front check
             out.write_bytes(b"theirs")
-        return real_write(fd, data)
-
-    monkeypatch.setattr(durable, "_write_fd", racing_write)
-    with pytest.raises(BagExistsError) as caught:
-        recover(bag / "run_1.mcap", out=out)
-    assert str(caught.value).startswith(f"{out}: already exists; refusing to overwrite")
-    assert out.read_bytes() == b"theirs" and os.listdir(out.parent) == ["fixed.mcap"]  # no temporary
-    assert snapshot(bag) == before
-
-
-def test_recover_out_never_replaces_an_empty_directory_made_while_it_writes(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    from walker_analysis.bag.errors import BagExistsError
-
-    bag = tmp_path / "run"
-    split_bag(bag)
-    before = snapshot(bag)
-    out = tmp_path / "out" / "fixed"
-    out.parent.mkdir()
-    real_write = durable._write_fd
-
-    def racing_write(fd: int, data: memoryview) -> int:
-        if not out.exists():  # another process makes the directory after the up-front check
+        else:
             out.mkdir()
         return real_write(fd, data)
 
     monkeypatch.setattr(durable, "_write_fd", racing_write)
-    with pytest.raises(BagExistsError) as caught:  # rename(2) replaced it with the bag
-        recover(bag, out=out)
+    with pytest.raises(BagExistsError) as caught:
+        recover(bag / "run_1.mcap" if taken == "file" else bag, out=out)
     assert str(caught.value).startswith(f"{out}: already exists; refusing to overwrite")
-    assert os.listdir(out.parent) == ["fixed"] and os.listdir(out) == []  # theirs; no temporary
+    assert os.listdir(out.parent) == [out.name]  # theirs, and no temporary
+    assert (out.read_bytes() == b"theirs") if taken == "file" else (os.listdir(out) == [])
     assert snapshot(bag) == before
 
 

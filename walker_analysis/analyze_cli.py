@@ -116,10 +116,21 @@ def run(args: argparse.Namespace) -> int:
     except BagError as exc:
         print(f"walker analyze: {exc}", file=sys.stderr)
         return 1
-    steps = run_.steps()
+    steps: list[StepMetrics] = []
+    recs: list[dict[str, Any]] = []
+    for part in run_.runs():  # more than one: a simulator restarted without a reset (load_bag)
+        own = part.own_steps()
+        marks = part.disturbances  # read with the rest of the bag, in the same pass
+        steps += own
+        recs += annotate([s.record() for s in own], marks) if marks else [s.record() for s in own]
+    if run_.later_runs:
+        print(
+            f"walker analyze: {args.bag} holds {len(run_.runs())} simulator runs (the joint states' "
+            "time goes back: a restart without a reset); their steps follow each other, each run's "
+            "numbered from its start",
+            file=sys.stderr,
+        )
     phi = getattr(args, "phi", None)
-    marks = run_.disturbances  # read with the rest of the bag, in the same pass
-    recs = annotate([s.record() for s in steps], marks) if marks else [s.record() for s in steps]
     if args.json:
         if phi is not None:
             model = run_.model

@@ -12,6 +12,7 @@ Pure: the analysis node, ``walker analyze`` and ``walker bringup`` share it.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -134,3 +135,35 @@ class RecoveryTracker:
             del self.speeds[:drop]
             self.offset += drop
         return done
+
+
+@dataclass
+class LiveLabels:
+    """Online: the disturbance labels of the heel_strike events and the recoveries they conclude,
+    added to the analysis node's step records (the labels and recovered_after of :func:`annotate`).
+    Steps are fed to the recovery tracker one step late, when their heel_strike event has surely
+    arrived. Bounded: the latest 64 labels."""
+
+    marks: deque[tuple[float, str]] = field(default_factory=lambda: deque(maxlen=64))  # (t_end, label)
+    unfed: list[tuple[float, float | None]] = field(default_factory=list)  # (t_end, speed) not yet fed
+    recovery: RecoveryTracker = field(default_factory=RecoveryTracker)
+
+    def label(self, record: dict[str, Any], t_end: float) -> dict[str, Any]:
+        """``record`` (of the step ending at ``t_end``) with its disturbance label and the
+        recoveries that the previous step concluded (``recovered``), when there are any;
+        undisturbed steps keep the plain record (online == offline analysis)."""
+        label = label_for(t_end, self.marks)
+        if label:
+            record["disturbance"] = label
+        recovered = []
+        for prev_end, speed in self.unfed:
+            recovered += self.recovery.add_step(speed, label_for(prev_end, self.marks))
+        if recovered:
+            record["recovered"] = recovered
+        self.unfed = [(t_end, record.get("speed"))]
+        return record
+
+    def forget_times(self) -> None:
+        """A new run whose sim time starts again: the labels kept are of another run's times."""
+        self.marks.clear()
+        self.unfed = []

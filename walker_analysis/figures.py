@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.offline import SampledRun, load_bag, simulate_samples
 from walker_analysis.outputs import OutputError, out_dir, report, write_figure
+from walker_analysis.run_bag import several_runs_note
 from walker_analysis.steps import find_strikes, running_quantities
 from walker_sim.model import WalkerModel
 from walker_sim.parameters import Feet, WalkerParameters
@@ -489,7 +490,10 @@ def _bag_run(args: argparse.Namespace, out: Path, only: Sequence[str], echo: Cal
     from walker_analysis.bag.errors import BagError
 
     try:
-        bag_figures(load_bag(args.bag, args.namespace), out, only, echo)
+        run = load_bag(args.bag, args.namespace)
+        if (note := several_runs_note(args.bag, run, "figures of")) is not None:
+            print(f"walker figures: {note}", file=sys.stderr)
+        bag_figures(run, out, only, echo)
     except (BagError, ValueError) as exc:
         print(f"walker figures: {exc}", file=sys.stderr)
         return 1

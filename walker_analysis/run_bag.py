@@ -6,6 +6,7 @@ simulator would publish it (tests and benchmarks). Messages go through :mod:`wal
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from walker_analysis.samples import (
     parse_heel_strike_step,
     parse_reset,
 )
+from walker_analysis.steps import RESET_TOLERANCE
 from walker_sim.parameters import WalkerParameters
 from walker_sim.payloads import JSON_ERRORS
 
@@ -84,10 +86,12 @@ def load_bag(
 
     The model comes from the bag's latched ``model_description`` (the simulator's), else from
     ``params``; raises UsageError when neither is there, BagError subclasses for a bad bag.
-    Joint states that do not decode or do not carry two joints are skipped.
+    Joint states that do not decode or do not carry two joints are skipped. Where the joint states'
+    time goes back (a simulator restarted without a reset starts at 0 again) a new run begins:
+    the runs after the first are its ``later_runs``, each with the events logged after its first
+    state (com poses split where their own time goes back).
     """
     from walker_analysis.bag.reader import BagReader
-    from walker_analysis.disturbed import parse_disturbance
 
     with BagReader(path) as reader:
         topics = {t.name: t.type for t in reader.topics()}
@@ -99,36 +103,31 @@ def load_bag(
         st = _pick_topic(topics, "status", STRING, namespace)
         cp = _pick_topic(topics, "com_pose", POSE_STAMPED, namespace) if with_com else None
         wanted = [n for n in (js, hs, md, st, cp) if n is not None]
-        rows: list[tuple[float, ...]] = []
-        strikes: list[float] = []
-        numbers: dict[float, int] = {}
-        resets: list[float] = []
-        marks: list[tuple[float, str]] = []
-        com: list[tuple[float, float, float]] = []
+        runs = [_Run()]  # one per simulator run: a new one where the joint states' time goes back
+        com_runs: list[list[tuple[float, float, float]]] = [[]]  # com_pose's own split (it may
+        # come before its tick's joint state)
         description: dict[str, Any] | None = None
         for msg in reader.messages(topics=wanted):
+            run = runs[-1]
             try:
                 if msg.topic == js:
                     row = decode_joint_row(msg.data)
                     if row is not None:
-                        rows.append(row)
+                        if run.rows and row[0] < run.rows[-1][0] - RESET_TOLERANCE:
+                            run = _Run()  # a simulator restarted without a reset (from t = 0)
+                            runs.append(run)
+                        run.rows.append(row)
                 elif msg.topic == cp:
                     stamp, _frame, pos, _q = decode_pose_stamped(msg.data)
-                    com.append((stamp * 1e-9, pos[0], pos[2]))
+                    if com_runs[-1] and stamp * 1e-9 < com_runs[-1][-1][0] - RESET_TOLERANCE:
+                        com_runs.append([])
+                    com_runs[-1].append((stamp * 1e-9, pos[0], pos[2]))
                 elif msg.topic == hs:
-                    text = decode_string(msg.data)
-                    t = parse_heel_strike(text)
-                    if t is not None:
-                        strikes.append(t)
-                        if (number := parse_heel_strike_step(text)) is not None:
-                            numbers[t] = number  # the simulator's: a bag begun mid-run numbers as it
-                    marked = parse_disturbance(text)
-                    if marked is not None:
-                        marks.append(marked)
+                    run.add_heel_strike(decode_string(msg.data))
                 elif msg.topic == st:
                     t = parse_reset(decode_string(msg.data))
                     if t is not None:
-                        resets.append(t)
+                        run.resets.append(t)
                 elif msg.topic == md and description is None:
                     description = json.loads(decode_string(msg.data))
             except (CdrError, *JSON_ERRORS):
@@ -140,21 +139,63 @@ def load_bag(
             raise UsageError(f"{path}: the recorded model_description is invalid: {exc}") from None
     if params is None:
         raise UsageError(f"{path}: no model_description in the bag: give the model flags (--feet ...)")
-    rows.sort(key=lambda r: r[0])
-    samples = JointSamples.from_rows(rows) if rows else JointSamples.empty()
-    c = np.asarray(com, dtype=np.float64).reshape(-1, 3)
-    c = c[np.argsort(c[:, 0], kind="stable")]
-    return SampledRun(
-        params,
-        samples,
-        sorted(strikes),
-        c[:, 0].copy(),
-        c[:, 1].copy(),
-        c[:, 2].copy(),
-        str(path),
-        reset_times=sorted(resets),
-        disturbances=marks,
-        strike_steps=numbers,
+    for run, com in zip(runs, com_runs, strict=False):
+        run.com = com
+    first, *later = (r.sampled(params, str(path)) for r in runs)
+    first.later_runs = later
+    return first
+
+
+@dataclass
+class _Run:
+    """What load_bag read of one simulator run, in log order."""
+
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+    strikes: list[float] = field(default_factory=list)
+    numbers: dict[float, int] = field(default_factory=dict)
+    resets: list[float] = field(default_factory=list)
+    marks: list[tuple[float, str]] = field(default_factory=list)
+    com: list[tuple[float, float, float]] = field(default_factory=list)
+
+    def add_heel_strike(self, text: str) -> None:
+        from walker_analysis.disturbed import parse_disturbance
+
+        t = parse_heel_strike(text)
+        if t is not None:
+            self.strikes.append(t)
+            if (number := parse_heel_strike_step(text)) is not None:
+                self.numbers[t] = number  # the simulator's: a bag begun mid-run numbers as it
+        marked = parse_disturbance(text)
+        if marked is not None:
+            self.marks.append(marked)
+
+    def sampled(self, params: WalkerParameters, label: str) -> SampledRun:
+        rows = sorted(self.rows, key=lambda r: r[0])
+        samples = JointSamples.from_rows(rows) if rows else JointSamples.empty()
+        c = np.asarray(self.com, dtype=np.float64).reshape(-1, 3)
+        c = c[np.argsort(c[:, 0], kind="stable")]
+        return SampledRun(
+            params,
+            samples,
+            sorted(self.strikes),
+            c[:, 0].copy(),
+            c[:, 1].copy(),
+            c[:, 2].copy(),
+            label,
+            reset_times=sorted(self.resets),
+            disturbances=self.marks,
+            strike_steps=self.numbers,
+        )
+
+
+def several_runs_note(path: str | Path, run: SampledRun, what: str) -> str | None:
+    """The one line for a reader of the first run only (``what`` it does with it), or None."""
+    if not run.later_runs:
+        return None
+    return (
+        f"{path} holds {len(run.runs())} simulator runs (the joint states' time goes back: a restart "
+        f"without a reset): {what} the first only (t = 0 to {float(run.samples.t[-1]):.3f} s); "
+        "`walker analyze` reads them all"
     )
 
 
@@ -174,7 +215,8 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
 
     Topics ``<ns>/model_description`` (String JSON, latched), ``<ns>/joint_states``,
     ``<ns>/com_pose`` (world frame), ``<ns>/heel_strike`` (String ``{"step": k, "time": t}``) and
-    ``<ns>/status`` (String, a ``{"event": "reset", "time": t}`` per reset of the run).
+    ``<ns>/status`` (String, a ``{"event": "reset", "time": t}`` per reset of the run). The
+    ``later_runs`` follow, logged after it as a restarted simulator's (their stamps from 0 again).
     """
     from walker_analysis.bag.writer import BagWriter
 
@@ -186,34 +228,36 @@ def write_run_bag(run: SampledRun, directory: str | Path, namespace: str = "/wal
         rate = 1.0 / float(s.t[1] - s.t[0]) if len(s) > 1 else 0.0
         description = {**run.params.to_dict(), "rate": rate, "mode": "lockstep"}  # as the simulator's
         w.write(f"{ns}/model_description", encode_string(json.dumps(description)), 0)
-        strikes = list(run.strike_times)
-        resets = list(run.reset_times)
-        si = ri = number = 0  # number: heel strikes since the start or the reset (StepCounter)
-        for k in range(len(s)):
-            t_ns = round(float(s.t[k]) * 1e9)
-            while ri < len(resets) and resets[ri] <= s.t[k]:  # before the state, as the simulator
-                event = {"event": "reset", "time": resets[ri]}
-                w.write(f"{ns}/status", encode_string(json.dumps(event)), t_ns)
-                ri, number = ri + 1, 0
-            w.write(
-                f"{ns}/joint_states",
-                encode_joint_state(
-                    t_ns,
-                    (float(s.theta1[k]), float(s.theta_h[k])),
-                    (float(s.dtheta1[k]), float(s.dtheta_h[k])),
-                    (float(s.u1[k]), float(s.u2[k])),
-                ),
-                t_ns,
-            )
-            while si < len(strikes) and strikes[si] <= s.t[k]:  # after the tick's state, as the simulator
-                number = run.strike_steps.get(strikes[si], number + 1)
-                event = {"event": "heel_strike", "step": number, "time": strikes[si]}
-                w.write(f"{ns}/heel_strike", encode_string(json.dumps(event)), t_ns)
-                si += 1
-            if k < len(run.com_x):
-                w.write(
-                    f"{ns}/com_pose",
-                    encode_pose_stamped(t_ns, (float(run.com_x[k]), 0.0, float(run.com_z[k]))),
-                    t_ns,
-                )
+        log_ns = 0
+        for part in (run, *run.later_runs):
+            log_ns = _write_samples(w, ns, part, log_ns)
     return Path(directory)
+
+
+def _write_samples(w: Any, ns: str, run: SampledRun, log_from: int) -> int:
+    """One run's messages, logged from ``log_from`` ns on; the log time after its last."""
+    s = run.samples
+    strikes = list(run.strike_times)
+    resets = list(run.reset_times)
+    si = ri = number = 0  # number: heel strikes since the start or the reset (StepCounter)
+    log_ns = log_from
+    for k in range(len(s)):
+        t_ns = round(float(s.t[k]) * 1e9)
+        log_ns = log_from + t_ns
+        while ri < len(resets) and resets[ri] <= s.t[k]:  # before the state, as the simulator
+            event = {"event": "reset", "time": resets[ri]}
+            w.write(f"{ns}/status", encode_string(json.dumps(event)), log_ns)
+            ri, number = ri + 1, 0
+        position = (float(s.theta1[k]), float(s.theta_h[k]))
+        velocity = (float(s.dtheta1[k]), float(s.dtheta_h[k]))
+        effort = (float(s.u1[k]), float(s.u2[k]))
+        w.write(f"{ns}/joint_states", encode_joint_state(t_ns, position, velocity, effort), log_ns)
+        while si < len(strikes) and strikes[si] <= s.t[k]:  # after the tick's state, as the simulator
+            number = run.strike_steps.get(strikes[si], number + 1)
+            event = {"event": "heel_strike", "step": number, "time": strikes[si]}
+            w.write(f"{ns}/heel_strike", encode_string(json.dumps(event)), log_ns)
+            si += 1
+        if k < len(run.com_x):
+            pose = encode_pose_stamped(t_ns, (float(run.com_x[k]), 0.0, float(run.com_z[k])))
+            w.write(f"{ns}/com_pose", pose, log_ns)
+    return log_ns + 1_000_000

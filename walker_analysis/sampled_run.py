@@ -41,13 +41,25 @@ class SampledRun:
     disturbances: list[tuple[float, str]] = field(default_factory=list)
     # heel-strike time [s] -> the simulator's number of it (its heel_strike event's "step")
     strike_steps: dict[float, int] = field(default_factory=dict)
+    # the runs recorded after this one, of a simulator restarted without a reset (time from 0 again)
+    later_runs: list[SampledRun] = field(default_factory=list)
 
     @property
     def model(self) -> WalkerModel:
         return WalkerModel(self.params)
 
-    def steps(self) -> list[StepMetrics]:
+    def runs(self) -> list[SampledRun]:
+        """This run and the later ones."""
+        return [self, *self.later_runs]
+
+    def own_steps(self) -> list[StepMetrics]:
+        """The steps of this run alone."""
         return analyze_steps(self.model, self.samples, self.strike_times, self.reset_times, self.strike_steps)
+
+    def steps(self) -> list[StepMetrics]:
+        """The steps of this run, then of each later run (numbered afresh), as the analysis node
+        gives them live (StepTracker starts afresh where the time goes back)."""
+        return [s for run in self.runs() for s in run.own_steps()]
 
 
 def simulate_samples(

@@ -338,6 +338,8 @@ class StepTracker:
         self._prev: tuple[float, ...] | None = None
         self.counter = StepCounter()
         self.resets = 0
+        self.restarts = 0  # times the samples' time went back (a new simulator run)
+        self.last_restart: tuple[float, float] | None = None  # (time before, time after)
         # running quantities
         self.x_offset = 0.0
         self.hip_work = 0.0
@@ -371,13 +373,16 @@ class StepTracker:
             done.extend(self.add_sample(*row))
         return done
 
-    def _start_episode(self) -> None:
+    def _start_episode(self, restart: bool = False) -> None:
         self._n = 0
         self._prev = None
         self._pending = None
         self._step_start = None
         self.counter.reset()
-        self.resets += 1
+        if restart:
+            self.restarts += 1
+        else:
+            self.resets += 1
         self.x_offset = 0.0
         self.step_index = -1
 
@@ -396,7 +401,14 @@ class StepTracker:
         self, t: float, theta1: float, theta_h: float, d1: float, dh: float, u1: float, u2: float
     ) -> list[StepMetrics]:
         """Add one sample; returns the steps completed by it (zero or one)."""
-        if self._prev is not None and any(
+        if self._prev is not None and t < self._prev[0] - RESET_TOLERANCE:
+            # Time went back: a new simulator run (one restarted without a reset starts at 0
+            # again). Its steps start afresh; the old run's events would pair with its times.
+            self.last_restart = (self._prev[0], t)
+            self._strikes.clear()
+            self._reset_times.clear()
+            self._start_episode(restart=True)
+        elif self._prev is not None and any(
             self._prev[0] < tr - RESET_TOLERANCE <= t for tr in self._reset_times
         ):
             self._start_episode()

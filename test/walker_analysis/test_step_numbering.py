@@ -156,3 +156,36 @@ def test_samples_begun_mid_run_are_numbered_as_the_simulator_online_and_offline(
     assert online == offline
     # without the numbers, it counts from its own first sample (a foreign bag)
     assert [s.step for s in analyze_steps(late.model, late.samples, late.strike_times)] == [1, 2, 3]
+
+
+def test_a_restart_without_reset_starts_the_steps_afresh_online_and_offline(tmp_path: Path) -> None:
+    # A simulator killed and started again publishes from t = 0 without a reset event: the
+    # tracker fed both runs returns the steps of each run alone, none spanning the two (before,
+    # a step ran from the first run's last strike across the jump back in time, period < 0), and
+    # the first run's heel-strike events, at the very times of the second's, pair with nothing of
+    # it. A bag of both runs reads back as the two runs (it was one run sorted by stamp, the two
+    # interleaved) and `walker analyze` gives the node's steps.
+    from walker_analysis.run_bag import load_bag, write_run_bag
+
+    a, b = _run(1.6), _run(2.6)
+    model = a.model
+    alone = [_feed(StepTracker(model), r.samples, list(r.strike_times), []) for r in (a, b)]
+    assert [len(steps) for steps in alone] == [1, 3] and alone[1][0].partial
+    tracker = StepTracker(model)
+    both = _feed(tracker, a.samples, list(a.strike_times), [])
+    both += _feed(tracker, b.samples, list(b.strike_times), [])
+    assert both == alone[0] + alone[1]
+    assert (tracker.restarts, tracker.resets) == (1, 0)
+    assert tracker.last_restart == (float(a.samples.t[-1]), 0.0)
+    a.later_runs = [b]
+    back = load_bag(write_run_bag(a, tmp_path / "restarted"))
+    assert [len(r.samples) for r in (back, *back.later_runs)] == [len(a.samples), len(b.samples)]
+    assert back.strike_times == a.strike_times and back.later_runs[0].strike_times == b.strike_times
+    assert np.allclose(back.later_runs[0].samples.t, b.samples.t, rtol=0.0, atol=1e-12)  # ns stamps
+    live = StepTracker(model)  # the node fed the bag's stamps: the same steps, bit for bit
+    online = [step for r in (back, *back.later_runs) for step in _feed(live, r.samples, r.strike_times, [])]
+    assert back.steps() == online and [s.step for s in online] == [1, 1, 2, 3]
+    # ... while a reset (time going on) is no restart
+    tracker = StepTracker(model)
+    _feed(tracker, a.samples, list(a.strike_times), [0.9])
+    assert (tracker.restarts, tracker.resets) == (0, 1)

@@ -103,6 +103,12 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
 
     check_namespace(path, namespace)
     run = load_bag(path, namespace)
+    if run.later_runs:  # its overlays (virtual gravity, events) would mix the runs' equal times
+        raise AnimateError(
+            f"the bag holds {len(run.runs())} simulator runs (the joint states' time goes back: a "
+            "restart without a reset), which one animation cannot show; record each run in its own "
+            "bag (`walker analyze` reads them all)"
+        )
     with BagReader(path) as reader:
         topics = {t.name: t.type for t in reader.topics() if _in_namespace(t.name, namespace)}
         vg_topics = [

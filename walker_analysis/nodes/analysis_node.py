@@ -22,7 +22,8 @@ the graph cannot place yet is held until it can:
                      detected strike waits up to ``strike_wait`` samples for it.
   status             std_msgs/String JSON events of the simulator; only ``{"event": "reset",
                      "time": t}`` is read: the step numbering restarts at 1 (a partial step)
-                     with the joint state stamped t.
+                     with the joint state stamped t. So it does where the joint states' time
+                     goes back (a simulator restarted without a reset; ``restarts``).
 
 Publications (every ``publish_every``-th joint state, stamped with its stamp; reliable,
 transient_local, keep-last(OUTPUT_HISTORY) unless said otherwise):
@@ -95,7 +96,7 @@ from visualization_msgs.msg import MarkerArray
 
 from walker_analysis import virtual_gravity as vg
 from walker_analysis.bag.ticks import TickCounter, valid_rate
-from walker_analysis.disturbed import RecoveryTracker, label_for, parse_disturbance
+from walker_analysis.disturbed import LiveLabels, parse_disturbance
 from walker_analysis.live_ground import LiveGround, parse_strike_ground
 from walker_analysis.nodes.analysis_markers import fill_markers, make_markers
 from walker_analysis.nodes.analysis_parameters import (
@@ -175,11 +176,7 @@ class AnalysisNode(Node):
         self.steps: deque[StepMetrics] = deque(maxlen=STEP_HISTORY)  # the latest steps only
         self.steps_total = 0
         self._last_sample_wall = -math.inf
-        # disturbances (issue 11): labels from heel_strike events; steps fed to the recovery
-        # tracker one step late, when their heel_strike event has surely arrived
-        self._disturbances: deque[tuple[float, str]] = deque(maxlen=64)  # (t_end, label), the latest
-        self._unfed: list[tuple[float, float | None]] = []  # (t_end, speed) published, not yet fed
-        self._recovery = RecoveryTracker()
+        self.labels = LiveLabels()  # disturbances (issue 11): labels from heel_strike events
         self._count = 0
         self._next_marker = -math.inf
         # CoM orbit as the marker's own Points: one made per analysed sample, not per marker array
@@ -325,7 +322,8 @@ class AnalysisNode(Node):
         for step in steps:
             self.steps.append(step)
             self.steps_total += 1
-            self.pub_steps.publish(String(data=json.dumps(self._step_record(step))))
+            record = self.labels.label(step.record(), step.t_start + step.period)
+            self.pub_steps.publish(String(data=json.dumps(record)))
 
     def _on_heel_strike(self, msg: String) -> None:
         if self.tracker is None:
@@ -336,7 +334,7 @@ class AnalysisNode(Node):
             self.tracker.add_heel_strike(t, parse_heel_strike_step(msg.data))  # the simulator's number
         marked = parse_disturbance(msg.data)
         if marked is not None:
-            self._disturbances.append(marked)
+            self.labels.marks.append(marked)
         ground = parse_strike_ground(msg.data)
         if ground is not None:
             self.ground.add_strike(*ground)
@@ -386,7 +384,10 @@ class AnalysisNode(Node):
         if lost and (n := self._refused.count("lost", time.perf_counter(), lost)) is not None:
             self.log.warning(f"{n} joint states missing on the tick grid ({lost} before t = {t:.3f} s)")
         try:
+            restarts = tracker.restarts
             self._publish_steps(tracker.add_sample(t, t1, th, d1, dh, u1, u2))
+            if tracker.restarts != restarts:
+                self._on_restart(tracker.last_restart)
             self._count += 1
             if self._count >= self.publish_every:
                 self._count = 0
@@ -397,28 +398,25 @@ class AnalysisNode(Node):
             self.tracker = StepTracker(model, self.strike_wait)
             self._drop("math", f"a step the metrics cannot be computed for ({exc}); step tracking restarted")
 
+    def _on_restart(self, times: tuple[float, float] | None) -> None:
+        """The samples' time went back (StepTracker.add_sample): a new simulator run. What is kept
+        by sim time (the ground's steps, disturbance labels, the orbit, the marker clock) goes."""
+        self.ground.reset()
+        self.labels.forget_times()
+        self._orbit.clear()
+        self._next_marker = -math.inf
+        before, after = times or (math.nan, math.nan)
+        self.log.warning(
+            f"joint_states time went back from {before:.3f} s to {after:.3f} s: a new simulator run "
+            "(restarted without a reset); its steps are numbered afresh"
+        )
+
     def _drop(self, kind: str, what: str) -> None:
         """Count a joint state not analysed; warn at most once a second per kind, with the count."""
         self.dropped += 1
         n = self._refused.count(kind, time.perf_counter())
         if n is not None:
             self.log.warning(f"dropped {what} ({n} so far)")
-
-    def _step_record(self, step: StepMetrics) -> dict[str, Any]:
-        """The step's record, plus its disturbance label and the recoveries that the previous step
-        concluded (``recovered``: disturbed_step, disturbance, recovered_after), when there are any."""
-        rec = step.record()
-        t_end = step.t_start + step.period
-        label = label_for(t_end, self._disturbances)
-        if label:  # undisturbed steps keep the plain record (online == offline analysis)
-            rec["disturbance"] = label
-        recovered = []
-        for prev_end, speed in self._unfed:
-            recovered += self._recovery.add_step(speed, label_for(prev_end, self._disturbances))
-        if recovered:
-            rec["recovered"] = recovered
-        self._unfed = [(t_end, rec.get("speed"))]
-        return rec
 
     # -- outputs ------------------------------------------------------------------------------
     def kept_items(self) -> int:
@@ -438,6 +436,7 @@ class AnalysisNode(Node):
             "samples": self.samples,
             "dropped": self.dropped,
             "resets": self.tracker.resets if self.tracker is not None else 0,
+            "restarts": self.tracker.restarts if self.tracker is not None else 0,
             "missing_ticks": self.ticks.missing().get("joint_states", 0),
             "simulator": self.simulator,
             **self.refusals.values(),
@@ -478,17 +477,9 @@ class AnalysisNode(Node):
             self._next_marker = t + self.marker_period
             f_g = None if singular else (float(r.f_g_x[0]), float(r.f_g_z[0]))
             ground = self.ground.polyline(com[0] - 2.0, com[0] + 2.0, t)
+            offset = (x_off, z_off)
             markers = fill_markers(
-                self._markers,
-                stamp,
-                model,
-                s,
-                (x_off, z_off),
-                com,
-                f_g,
-                self._orbit,
-                self.force_scale,
-                ground,
+                self._markers, stamp, model, s, offset, com, f_g, self._orbit, self.force_scale, ground
             )
             self.pub_markers.publish(markers)
 

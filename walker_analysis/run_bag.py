@@ -116,6 +116,8 @@ def load_bag(
                         if run.rows and row[0] < run.rows[-1][0] - RESET_TOLERANCE:
                             run = _Run()  # a simulator restarted without a reset (from t = 0)
                             runs.append(run)
+                        if not run.rows:
+                            run.log_start = msg.log_time_ns
                         run.rows.append(row)
                 elif msg.topic == cp:
                     stamp, _frame, pos, _q = decode_pose_stamped(msg.data)
@@ -156,6 +158,7 @@ class _Run:
     resets: list[float] = field(default_factory=list)
     marks: list[tuple[float, str]] = field(default_factory=list)
     com: list[tuple[float, float, float]] = field(default_factory=list)
+    log_start: int | None = None  # the log time of its first joint state [ns]
 
     def add_heel_strike(self, text: str) -> None:
         from walker_analysis.disturbed import parse_disturbance
@@ -185,6 +188,7 @@ class _Run:
             reset_times=sorted(self.resets),
             disturbances=self.marks,
             strike_steps=self.numbers,
+            log_start_ns=self.log_start,
         )
 
 

@@ -43,6 +43,7 @@ class SampledRun:
     strike_steps: dict[float, int] = field(default_factory=dict)
     # the runs recorded after this one, of a simulator restarted without a reset (time from 0 again)
     later_runs: list[SampledRun] = field(default_factory=list)
+    log_start_ns: int | None = None  # in a bag: the log time of the run's first joint state
 
     @property
     def model(self) -> WalkerModel:

@@ -1,7 +1,7 @@
 """A bag across a simulator restarted without a reset (its joint states' time goes back to 0):
-`walker analyze` gives each run's steps, as the analysis node does live; `walker figures` draws
-the first run and says so; `walker animate` refuses it with the reason. Before, the bag was read
-as one run sorted by stamp, the two runs' samples interleaved, with no word of it."""
+`walker analyze` gives each run's steps, as the analysis node does live; `walker figures` and
+`walker animate` show the first run and say so. Before, the bag was read as one run sorted by
+stamp, the two runs' samples interleaved, with no word of it."""
 
 from __future__ import annotations
 
@@ -63,9 +63,40 @@ def test_figures_draw_the_first_run_and_say_so(restarted: Restarted, tmp_path: P
     assert any((tmp_path / "figs").iterdir())
 
 
-def test_animate_refuses_it_with_the_reason(restarted: Restarted, tmp_path: Path) -> None:
+def test_animate_shows_the_first_run_and_says_so(restarted: Restarted, tmp_path: Path) -> None:
     bag, _ = restarted
     code, _out, err = _run(animate_cli.main, str(bag), "--out", str(tmp_path / "walk.gif"))
-    assert code == 2, err
-    assert err.count("\n") == 1 and "the bag holds 2 simulator runs" in err and "own bag" in err, err
-    assert not (tmp_path / "walk.gif").exists()
+    assert code == 0, err
+    assert f"walker animate: {bag} holds 2 simulator runs" in err and "an animation of the first only" in err
+    assert (tmp_path / "walk.gif").stat().st_size > 0
+
+
+def test_the_animations_overlays_stop_at_the_next_runs_first_state(tmp_path: Path) -> None:
+    # The runs' sim times repeat: a fall event of the second run at t = 0.5 s would be drawn in
+    # the first run's animation at t = 0.5 s. It is cut where the second run's states begin.
+    from walker_analysis.animate.sources import track_from_bag
+    from walker_analysis.bag.writer import BagWriter
+    from walker_analysis.codec import encode_string
+    from walker_analysis.run_bag import _write_samples, run_topics
+
+    model = WalkerModel(WalkerParameters())
+    law = make_law("uvpdw", model, phi=0.01)
+    lc = find_limit_cycle(model, law.torque_flagged)
+    assert lc.fixed_point is not None
+    runs = [simulate_samples(model, law.torque_flagged, lc.fixed_point, d) for d in (1.6, 1.0)]
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as w:
+        for name, type_name in run_topics():
+            w.add_topic(f"/walker/{name}", type_name)
+        description = {**runs[0].params.to_dict(), "rate": 500.0, "mode": "lockstep"}
+        w.write("/walker/model_description", encode_string(json.dumps(description)), 0)
+        log_ns = _write_samples(w, "/walker", runs[0], 0)
+        fall = {"event": "fall", "time": 1.2, "reason": "first run's"}
+        w.write("/walker/status", encode_string(json.dumps(fall)), 1_200_000_000)
+        second = _write_samples(w, "/walker", runs[1], log_ns)
+        fall = {"event": "fall", "time": 0.5, "reason": "second run's"}
+        w.write("/walker/status", encode_string(json.dumps(fall)), second + 1)
+    notes: list[str] = []
+    track = track_from_bag(bag, warn=notes.append)
+    assert track.falls == [(1.2, "first run's")]
+    assert len(notes) == 1 and "holds 2 simulator runs" in notes[0]

@@ -316,7 +316,9 @@ def _run(args: argparse.Namespace, out: Path) -> int:
         from walker_analysis.bag.errors import BagError
 
         try:
-            track = track_from_bag(args.bag, args.namespace)
+            track = track_from_bag(
+                args.bag, args.namespace, lambda note: print(f"walker animate: {note}", file=sys.stderr)
+            )
         except BagError as exc:
             raise UsageError(str(exc)) from None
         except AnimateError as exc:

@@ -94,21 +94,22 @@ def check_namespace(path: str | Path, namespace: str | None) -> None:
     raise AnimateError(f"--namespace {namespace}: no {want} topic of type {JOINT_STATE}: {has}")
 
 
-def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
+def track_from_bag(
+    path: str | Path, namespace: str | None = None, warn: Callable[[str], None] | None = None
+) -> Track:
     """Read a bag into a track. Raises UsageError (no joint_states, no model), AnimateError (no
-    joint_states in ``namespace``) or BagError."""
+    joint_states in ``namespace``) or BagError. Of a bag across a simulator restart (load_bag's
+    ``later_runs``) the first run, its overlays read up to the next run's first state (their
+    times would repeat the first run's), and one line to ``warn`` saying so."""
     from walker_analysis.bag.reader import BagReader
     from walker_analysis.codec import decode_vector3_stamped
-    from walker_analysis.run_bag import load_bag
+    from walker_analysis.run_bag import load_bag, several_runs_note
 
     check_namespace(path, namespace)
     run = load_bag(path, namespace)
-    if run.later_runs:  # its overlays (virtual gravity, events) would mix the runs' equal times
-        raise AnimateError(
-            f"the bag holds {len(run.runs())} simulator runs (the joint states' time goes back: a "
-            "restart without a reset), which one animation cannot show; record each run in its own "
-            "bag (`walker analyze` reads them all)"
-        )
+    until = run.later_runs[0].log_start_ns if run.later_runs else None
+    if (note := several_runs_note(path, run, "an animation of")) is not None and warn is not None:
+        warn(note)
     with BagReader(path) as reader:
         topics = {t.name: t.type for t in reader.topics() if _in_namespace(t.name, namespace)}
         vg_topics = [
@@ -130,6 +131,8 @@ def track_from_bag(path: str | Path, namespace: str | None = None) -> Track:
         seen: list[tuple[float, str]] = []  # (sim time, active controller) reported along the run
         wanted = [*vg_topics[:1], *events]
         for msg in reader.messages(topics=wanted) if wanted else ():
+            if until is not None and msg.log_time_ns >= until:
+                break  # the next run's (messages come in log order)
             if msg.topic in vg_topics:
                 stamp, _frame, v = decode_vector3_stamped(msg.data)
                 fg.append((stamp * 1e-9, v[0], v[2]))

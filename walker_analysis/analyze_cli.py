@@ -18,7 +18,7 @@ from typing import Any
 
 from walker_analysis.disturbed import annotate
 from walker_analysis.model_args import UsageError, add_model_arguments, finite_float, params_from_args
-from walker_analysis.run_bag import load_bag
+from walker_analysis.run_bag import load_bag, several_runs
 from walker_analysis.steps import STEP_FIELDS, StepMetrics
 from walker_control.errors import ControlError
 from walker_control.laws import make_law
@@ -123,11 +123,9 @@ def run(args: argparse.Namespace) -> int:
         marks = part.disturbances  # read with the rest of the bag, in the same pass
         steps += own
         recs += annotate([s.record() for s in own], marks) if marks else [s.record() for s in own]
-    if run_.later_runs:
+    if (several := several_runs(args.bag, run_)) is not None:
         print(
-            f"walker analyze: {args.bag} holds {len(run_.runs())} simulator runs (the joint states' "
-            "time goes back: a restart without a reset); their steps follow each other, each run's "
-            "numbered from its start",
+            f"walker analyze: {several}; their steps follow each other, each run's numbered from its start",
             file=sys.stderr,
         )
     phi = getattr(args, "phi", None)

@@ -24,6 +24,7 @@ from walker_analysis.codec import (
     encode_pose_stamped,
     encode_string,
 )
+from walker_analysis.disturbed import parse_disturbance
 from walker_analysis.model_args import UsageError
 from walker_analysis.sampled_run import SampledRun
 from walker_analysis.samples import (
@@ -33,7 +34,7 @@ from walker_analysis.samples import (
     parse_heel_strike_step,
     parse_reset,
 )
-from walker_analysis.steps import RESET_TOLERANCE
+from walker_analysis.steps import time_went_back
 from walker_sim.parameters import WalkerParameters
 from walker_sim.payloads import JSON_ERRORS
 
@@ -104,8 +105,8 @@ def load_bag(
         cp = _pick_topic(topics, "com_pose", POSE_STAMPED, namespace) if with_com else None
         wanted = [n for n in (js, hs, md, st, cp) if n is not None]
         runs = [_Run()]  # one per simulator run: a new one where the joint states' time goes back
-        com_runs: list[list[tuple[float, float, float]]] = [[]]  # com_pose's own split (it may
-        # come before its tick's joint state)
+        # com_pose split by its own stamps: a tick's pose may be logged before its joint state
+        com_runs: list[list[tuple[float, float, float]]] = [[]]
         description: dict[str, Any] | None = None
         for msg in reader.messages(topics=wanted):
             run = runs[-1]
@@ -113,15 +114,15 @@ def load_bag(
                 if msg.topic == js:
                     row = decode_joint_row(msg.data)
                     if row is not None:
-                        if run.rows and row[0] < run.rows[-1][0] - RESET_TOLERANCE:
-                            run = _Run()  # a simulator restarted without a reset (from t = 0)
+                        if run.rows and time_went_back(run.rows[-1][0], row[0]):
+                            run = _Run()
                             runs.append(run)
                         if not run.rows:
                             run.log_start = msg.log_time_ns
                         run.rows.append(row)
                 elif msg.topic == cp:
                     stamp, _frame, pos, _q = decode_pose_stamped(msg.data)
-                    if com_runs[-1] and stamp * 1e-9 < com_runs[-1][-1][0] - RESET_TOLERANCE:
+                    if com_runs[-1] and time_went_back(com_runs[-1][-1][0], stamp * 1e-9):
                         com_runs.append([])
                     com_runs[-1].append((stamp * 1e-9, pos[0], pos[2]))
                 elif msg.topic == hs:
@@ -161,8 +162,6 @@ class _Run:
     log_start: int | None = None  # the log time of its first joint state [ns]
 
     def add_heel_strike(self, text: str) -> None:
-        from walker_analysis.disturbed import parse_disturbance
-
         t = parse_heel_strike(text)
         if t is not None:
             self.strikes.append(t)
@@ -192,15 +191,23 @@ class _Run:
         )
 
 
-def several_runs_note(path: str | Path, run: SampledRun, what: str) -> str | None:
-    """The one line for a reader of the first run only (``what`` it does with it), or None."""
+def several_runs(path: str | Path, run: SampledRun) -> str | None:
+    """What to say of a bag of several simulator runs (load_bag's ``later_runs``), or None."""
     if not run.later_runs:
         return None
     return (
         f"{path} holds {len(run.runs())} simulator runs (the joint states' time goes back: a restart "
-        f"without a reset): {what} the first only (t = 0 to {float(run.samples.t[-1]):.3f} s); "
-        "`walker analyze` reads them all"
+        "without a reset)"
     )
+
+
+def several_runs_note(path: str | Path, run: SampledRun, what: str) -> str | None:
+    """The one line for a reader of the first run only (``what`` it does with it), or None."""
+    head = several_runs(path, run)
+    if head is None:
+        return None
+    first = f"the first only (t = 0 to {float(run.samples.t[-1]):.3f} s)"
+    return f"{head}: {what} {first}; `walker analyze` reads them all"
 
 
 def run_topics() -> tuple[tuple[str, str], ...]:

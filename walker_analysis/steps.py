@@ -259,6 +259,12 @@ def episode_starts(t: Array, reset_times: Sequence[float] | Array = ()) -> list[
 RESET_TOLERANCE = 1e-9  # s: a reset's time and its joint state's stamp are the same tick
 
 
+def time_went_back(previous: float, t: float) -> bool:
+    """Whether a stamp ``t`` after ``previous`` [s] goes back: a new simulator run (one restarted
+    without a reset starts at 0 again). StepTracker and load_bag split runs by it."""
+    return t < previous - RESET_TOLERANCE
+
+
 def analyze_steps(
     model: WalkerModel,
     samples: JointSamples,
@@ -401,9 +407,9 @@ class StepTracker:
         self, t: float, theta1: float, theta_h: float, d1: float, dh: float, u1: float, u2: float
     ) -> list[StepMetrics]:
         """Add one sample; returns the steps completed by it (zero or one)."""
-        if self._prev is not None and t < self._prev[0] - RESET_TOLERANCE:
-            # Time went back: a new simulator run (one restarted without a reset starts at 0
-            # again). Its steps start afresh; the old run's events would pair with its times.
+        if self._prev is not None and time_went_back(self._prev[0], t):
+            # A new simulator run: its steps start afresh; the old run's events would pair with
+            # its times.
             self.last_restart = (self._prev[0], t)
             self._strikes.clear()
             self._reset_times.clear()

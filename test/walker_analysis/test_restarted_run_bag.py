@@ -100,3 +100,28 @@ def test_the_animations_overlays_stop_at_the_next_runs_first_state(tmp_path: Pat
     track = track_from_bag(bag, warn=notes.append)
     assert track.falls == [(1.2, "first run's")]
     assert len(notes) == 1 and "holds 2 simulator runs" in notes[0]
+
+
+def test_a_bag_whose_time_jumps_back_at_every_other_state_is_read_as_that_many_runs(
+    tmp_path: Path, analyze: object
+) -> None:
+    # Hostile or broken stamps: every jump back is a new run; the bag is still read, each run
+    # analysed (none has a step), with the one line saying how many there are.
+    from walker_analysis.bag.writer import BagWriter
+    from walker_analysis.codec import encode_joint_state, encode_string
+    from walker_analysis.run_bag import load_bag, run_topics
+
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as w:
+        for name, type_name in run_topics():
+            w.add_topic(f"/walker/{name}", type_name)
+        w.write("/walker/model_description", encode_string(json.dumps(WalkerParameters().to_dict())), 0)
+        for k in range(2000):
+            stamp = (k % 2) * 10_000_000_000 + k * 1000
+            state = encode_joint_state(stamp, (-0.3, 0.6), (1.0, 0.5), (0.0, 0.0))
+            w.write("/walker/joint_states", state, k * 1000 + 1)
+    run = load_bag(bag)
+    assert len(run.runs()) == 1000 and all(len(r.samples) == 2 for r in run.runs())
+    code, out, err = analyze(str(bag), "--json")  # type: ignore[operator]
+    assert code == 0 and json.loads(out) == {"steps": []}, err
+    assert err.count("\n") == 1 and f"{bag} holds 1000 simulator runs" in err
